@@ -1,0 +1,1 @@
+//! Integration tests for ftc live in `tests/tests/`.
