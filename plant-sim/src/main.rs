@@ -1,1 +1,95 @@
-fn main() {}
+//! `plant-sim`: the simulated FARA-AT2 arm. `plant-sim dynamics` prints M(q), h(q, q̇) and G(q)
+//! from a URDF so anyone can compare ftc's dynamics with another rigid-body library.
+
+use clap::{Parser, Subcommand};
+use ftc_shared::dynamics::VecN;
+use ftc_shared::robot::Chain;
+use ftc_shared::JOINTS;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(name = "plant-sim", version, about = "The simulated FARA-AT2 arm of an ftc rig")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print the mass matrix, bias C(q,q̇)q̇ + G(q) and gravity G(q) as one JSON object.
+    Dynamics {
+        /// The robot's URDF.
+        #[arg(long)]
+        urdf: PathBuf,
+        /// Joint angles (rad), comma-separated: --q -0.5,0.1,0 or --q=-0.5,0.1,0.
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
+        q: Values,
+        /// Joint velocities (rad/s), comma-separated; zero when omitted.
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
+        qd: Option<Values>,
+    },
+}
+
+/// A comma-separated list of numbers on the command line.
+#[derive(Clone, Debug)]
+struct Values(Vec<f64>);
+
+fn parse_vector(s: &str) -> Result<Values, String> {
+    s.split(',')
+        .map(|x| {
+            let x = x.trim();
+            match x.parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(format!("`{x}` is not a finite number")),
+            }
+        })
+        .collect::<Result<Vec<f64>, String>>()
+        .map(Values)
+}
+
+fn joint_vector(name: &str, v: &[f64]) -> Result<VecN<JOINTS>, String> {
+    if v.len() == JOINTS {
+        Ok(VecN::from_column_slice(v))
+    } else {
+        Err(format!("--{name} has {} values; the robot has {JOINTS} joints", v.len()))
+    }
+}
+
+fn dynamics(urdf: &Path, q: &[f64], qd: Option<&[f64]>) -> Result<String, String> {
+    let chain = Chain::<JOINTS>::from_urdf_file(urdf).map_err(|e| e.to_string())?;
+    let q = joint_vector("q", q)?;
+    let qd = match qd {
+        Some(v) => joint_vector("qd", v)?,
+        None => VecN::zeros(),
+    };
+    let (m, h) = chain.mass_and_bias(&q, &qd);
+    let g = chain.gravity_torque(&q);
+    let rows: Vec<Vec<f64>> = (0..JOINTS).map(|i| m.row(i).iter().copied().collect()).collect();
+    let out = serde_json::json!({
+        "urdf": urdf.display().to_string(),
+        "q": q.as_slice(),
+        "qd": qd.as_slice(),
+        "mass_matrix": rows,
+        "bias": h.as_slice(),
+        "gravity": g.as_slice(),
+    });
+    serde_json::to_string_pretty(&out).map_err(|e| e.to_string())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Dynamics { urdf, q, qd } => dynamics(urdf, &q.0, qd.as_ref().map(|v| v.0.as_slice())),
+    };
+    match result {
+        Ok(text) => {
+            println!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("plant-sim: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,6 +1,15 @@
 //! ftc's bottom layer: what more than one ftc process needs — the robot model and its dynamics,
 //! the plant physics, the expression vocabulary of trajectories and faults, and the config.
 
+pub mod config;
+pub mod control_config;
 pub mod dynamics;
+pub mod fault;
+pub mod plant;
 pub mod robot;
 pub mod signal;
+pub mod trajectory;
+
+/// Joints of the rig this build drives (the FARA-AT2 with joints 4–6 locked). The library code is
+/// generic over the joint count; the services are built for this one.
+pub const JOINTS: usize = 3;

@@ -146,10 +146,8 @@ fn check_inertia(link: &str, i: &Matrix3<f64>) -> Result<(), RobotModelError> {
 impl<const N: usize> Chain<N> {
     /// Reads and checks a URDF file.
     pub fn from_urdf_file(path: &Path) -> Result<Self, RobotModelError> {
-        let text = std::fs::read_to_string(path).map_err(|e| RobotModelError::Read {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| RobotModelError::Read { path: path.display().to_string(), reason: e.to_string() })?;
         Self::from_urdf_str(&text).map_err(|e| match e {
             RobotModelError::Read { reason, .. } => {
                 RobotModelError::Read { path: path.display().to_string(), reason }
@@ -160,17 +158,14 @@ impl<const N: usize> Chain<N> {
 
     /// Parses and checks URDF text.
     pub fn from_urdf_str(text: &str) -> Result<Self, RobotModelError> {
-        let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotModelError::Read {
-            path: "<text>".into(),
-            reason: e.to_string(),
-        })?;
+        let urdf = urdf_rs::read_from_string(text)
+            .map_err(|e| RobotModelError::Read { path: "<text>".into(), reason: e.to_string() })?;
         Self::from_urdf(&urdf)
     }
 
     /// Walks the URDF tree from its root into a serial chain.
     pub fn from_urdf(urdf: &urdf_rs::Robot) -> Result<Self, RobotModelError> {
-        let links: HashMap<&str, &urdf_rs::Link> =
-            urdf.links.iter().map(|l| (l.name.as_str(), l)).collect();
+        let links: HashMap<&str, &urdf_rs::Link> = urdf.links.iter().map(|l| (l.name.as_str(), l)).collect();
         for j in &urdf.joints {
             for link in [&j.parent.link, &j.child.link] {
                 if !links.contains_key(link.as_str()) {
@@ -287,10 +282,9 @@ impl<const N: usize> Chain<N> {
             body.inertia_com = inertia.about_com;
             out.push(body);
         }
-        let bodies: [Body; N] = out.try_into().map_err(|v: Vec<Body>| RobotModelError::JointCount {
-            expected: N,
-            found: v.len(),
-        })?;
+        let bodies: [Body; N] = out
+            .try_into()
+            .map_err(|v: Vec<Body>| RobotModelError::JointCount { expected: N, found: v.len() })?;
         Ok(Chain { name: urdf.name.clone(), bodies, tool, gravity: GRAVITY })
     }
 

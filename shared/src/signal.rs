@@ -103,14 +103,10 @@ impl Term {
     fn eval(&self, t: f64) -> Sample {
         match *self {
             Term::Constant { value } => Sample { value: value.0, ..Sample::default() },
-            Term::Step { at_s, value } if t >= at_s.0 => {
-                Sample { value: value.0, ..Sample::default() }
+            Term::Step { at_s, value } if t >= at_s.0 => Sample { value: value.0, ..Sample::default() },
+            Term::Ramp { at_s, slope } if t >= at_s.0 => {
+                Sample { value: slope.0 * (t - at_s.0), rate: slope.0, accel: 0.0 }
             }
-            Term::Ramp { at_s, slope } if t >= at_s.0 => Sample {
-                value: slope.0 * (t - at_s.0),
-                rate: slope.0,
-                accel: 0.0,
-            },
             Term::Step { .. } | Term::Ramp { .. } => Sample::default(),
             Term::Sin { amplitude: a, omega: w, phase: p } => {
                 let (s, c) = (w.0 * t + p.0).sin_cos();
@@ -213,10 +209,8 @@ mod tests {
 
     #[test]
     fn step_and_bound() {
-        let s = Signal(vec![
-            Term::Constant { value: Num(0.3) },
-            Term::Step { at_s: Num(8.0), value: Num(20.0) },
-        ]);
+        let s =
+            Signal(vec![Term::Constant { value: Num(0.3) }, Term::Step { at_s: Num(8.0), value: Num(20.0) }]);
         assert_eq!(s.value(7.9), 0.3);
         assert_eq!(s.value(8.0), 20.3);
         assert_eq!(s.upper_bound(), 20.3);

@@ -1,0 +1,403 @@
+//! The rig's configuration: one TOML file (`config/paper-sim.toml` and friends), parsed with serde,
+//! unknown keys rejected, every value range-checked with an error that names the file, the key and
+//! what is allowed. The robot itself is a URDF named by `rig.urdf`, relative to the config file.
+
+use crate::dynamics::VecN;
+use crate::fault::{Fault, FaultSchedule};
+use crate::plant::{Brake, Friction, PlantParams, PlantState};
+use crate::robot::{Chain, RobotModelError};
+use crate::signal::Signal;
+use crate::trajectory::Trajectory;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// What can be wrong with a config file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: `{key}` = {found} is not allowed: {allowed}")]
+    Invalid { file: String, key: String, found: String, allowed: String },
+    #[error("{file}: robot model: {source}")]
+    Robot { file: String, source: RobotModelError },
+}
+
+/// A value given once for all joints or once per joint: `k1 = 80` or `k1 = [80, 80, 110]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PerJoint {
+    All(f64),
+    Each(Vec<f64>),
+}
+
+/// `[rig]`: what the rig is and how fast it runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSection {
+    /// Names the iceoryx2 services `ftc/<name>/…`: two rigs on one host never meet.
+    pub name: String,
+    /// The robot's URDF, relative to this config file.
+    pub urdf: PathBuf,
+    pub rate_hz: f64,
+    pub duration_s: f64,
+}
+
+/// `[[trajectory.joint]]`: one signal per joint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectorySection {
+    pub joint: Vec<JointTrajectory>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointTrajectory {
+    /// q_d(t) in rad as a sum of terms.
+    pub terms: Signal,
+}
+
+/// `[plant]`: the true robot's physics beyond the URDF.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    #[serde(default = "default_substep")]
+    pub substep_s: f64,
+    #[serde(default = "zero_per_joint")]
+    pub initial_q_rad: PerJoint,
+    #[serde(default = "zero_per_joint")]
+    pub initial_qd_rad_s: PerJoint,
+    /// Eq. 33 Coulomb coefficient.
+    #[serde(default = "zero_per_joint")]
+    pub friction_coulomb_nm: PerJoint,
+    /// Eq. 33 viscous coefficient.
+    #[serde(default = "zero_per_joint")]
+    pub friction_viscous_nm_s: PerJoint,
+    #[serde(default = "default_brake_damping")]
+    pub brake_damping_nm_s: f64,
+    #[serde(default = "default_brake_lock")]
+    pub brake_lock_speed_rad_s: f64,
+    #[serde(default)]
+    pub fault: Vec<FaultSection>,
+}
+
+/// `[[plant.fault]]`: from `onset_s` on, joint `joint` (1-based, as in the paper) receives
+/// (1 − ρ(t))τ + f(t).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSection {
+    pub joint: usize,
+    pub onset_s: f64,
+    #[serde(default)]
+    pub rho: Signal,
+    #[serde(default)]
+    pub f_nm: Signal,
+}
+
+fn default_substep() -> f64 {
+    1e-4
+}
+fn zero_per_joint() -> PerJoint {
+    PerJoint::All(0.0)
+}
+fn default_brake_damping() -> f64 {
+    8000.0
+}
+fn default_brake_lock() -> f64 {
+    0.05
+}
+
+/// The whole file. Sections other processes own are kept as parsed TOML checked by their owners.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigFile {
+    pub rig: RigSection,
+    pub trajectory: TrajectorySection,
+    pub plant: PlantSection,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<crate::control_config::ControllerSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eso: Option<crate::control_config::EsoSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub law: Option<crate::control_config::LawSections>,
+}
+
+/// A loaded, checked config and where it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigConfig {
+    pub file: RigFile,
+    /// The config file as given (for error messages).
+    pub path: PathBuf,
+}
+
+/// Range checks that name the file and the key.
+#[derive(Debug)]
+pub struct Checker<'a> {
+    pub file: &'a str,
+}
+
+impl Checker<'_> {
+    pub fn invalid(&self, key: &str, found: impl ToString, allowed: impl ToString) -> ConfigError {
+        ConfigError::Invalid {
+            file: self.file.to_owned(),
+            key: key.to_owned(),
+            found: found.to_string(),
+            allowed: allowed.to_string(),
+        }
+    }
+
+    /// `ok` must hold for `value`, else an error saying `allowed`.
+    pub fn require(&self, key: &str, value: f64, ok: bool, allowed: &str) -> Result<(), ConfigError> {
+        if ok && value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, allowed))
+        }
+    }
+
+    pub fn positive(&self, key: &str, value: f64) -> Result<(), ConfigError> {
+        self.require(key, value, value > 0.0, "a finite number > 0")
+    }
+
+    pub fn open_unit(&self, key: &str, value: f64) -> Result<(), ConfigError> {
+        self.require(key, value, value > 0.0 && value < 1.0, "0 < value < 1")
+    }
+
+    /// A per-joint value resolved to N entries, each finite and satisfying `ok`.
+    pub fn per_joint<const N: usize>(
+        &self,
+        key: &str,
+        v: &PerJoint,
+        ok: impl Fn(f64) -> bool,
+        allowed: &str,
+    ) -> Result<VecN<N>, ConfigError> {
+        let out = match v {
+            PerJoint::All(x) => VecN::repeat(*x),
+            PerJoint::Each(xs) if xs.len() == N => VecN::from_column_slice(xs),
+            PerJoint::Each(xs) => {
+                return Err(self.invalid(
+                    key,
+                    format!("{} values", xs.len()),
+                    format!("one value, or {N} (one per joint)"),
+                ))
+            }
+        };
+        self.each(key, &out, ok, allowed)?;
+        Ok(out)
+    }
+
+    /// Every element finite and satisfying `ok`.
+    pub fn each<const N: usize>(
+        &self,
+        key: &str,
+        v: &VecN<N>,
+        ok: impl Fn(f64) -> bool,
+        allowed: &str,
+    ) -> Result<(), ConfigError> {
+        for (i, x) in v.iter().enumerate() {
+            self.require(&format!("{key}[{i}]"), *x, ok(*x), allowed)?;
+        }
+        Ok(())
+    }
+}
+
+/// Rates the loop supports (Hz).
+pub const RATE_RANGE_HZ: (f64, f64) = (10.0, 10_000.0);
+
+impl RigConfig {
+    /// Reads, parses and checks a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file_name = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Read { file: file_name.clone(), reason: e.to_string() })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and checks config text that claims to come from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let file: RigFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: path.display().to_string(),
+            message: e.to_string().trim_end().replace('\n', "\n  "),
+        })?;
+        let cfg = RigConfig { file, path: path.to_owned() };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn checker(&self) -> Checker<'_> {
+        Checker { file: self.path.to_str().unwrap_or("<config>") }
+    }
+
+    /// Every range check that needs no robot model, and those that do.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = self.checker();
+        let rig = &self.file.rig;
+        if rig.name.is_empty()
+            || rig.name.len() > 32
+            || !rig.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+        {
+            return Err(c.invalid("rig.name", format!("{:?}", rig.name), "1 to 32 of A-Z a-z 0-9 - _"));
+        }
+        let (lo, hi) = RATE_RANGE_HZ;
+        c.require(
+            "rig.rate_hz",
+            rig.rate_hz,
+            rig.rate_hz >= lo && rig.rate_hz <= hi,
+            &format!("{lo} ≤ rate ≤ {hi} Hz"),
+        )?;
+        c.require(
+            "rig.duration_s",
+            rig.duration_s,
+            rig.duration_s > 0.0 && rig.duration_s <= 86_400.0,
+            "0 < duration ≤ 86400 s",
+        )?;
+        let p = &self.file.plant;
+        c.require(
+            "plant.substep_s",
+            p.substep_s,
+            p.substep_s > 0.0 && p.substep_s <= 0.01,
+            "0 < substep ≤ 0.01 s",
+        )?;
+        c.positive("plant.brake_damping_nm_s", p.brake_damping_nm_s)?;
+        c.require(
+            "plant.brake_damping_nm_s",
+            p.brake_damping_nm_s,
+            p.brake_damping_nm_s * p.substep_s <= 1.0,
+            "damping × substep ≤ 1 (else RK4 is unstable under the brake)",
+        )?;
+        c.positive("plant.brake_lock_speed_rad_s", p.brake_lock_speed_rad_s)?;
+        let chain = self.chain::<{ crate::JOINTS }>()?;
+        self.plant_params(&chain)?;
+        self.trajectory::<{ crate::JOINTS }>()?;
+        self.initial_state::<{ crate::JOINTS }>()?;
+        crate::control_config::validate(self)?;
+        Ok(())
+    }
+
+    /// The URDF path, resolved against the config file's folder.
+    pub fn urdf_path(&self) -> PathBuf {
+        let u = &self.file.rig.urdf;
+        if u.is_absolute() {
+            u.clone()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(u)
+        }
+    }
+
+    /// Control period (s).
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.file.rig.rate_hz
+    }
+
+    /// Number of control cycles in the run.
+    pub fn cycles(&self) -> u64 {
+        (self.file.rig.duration_s * self.file.rig.rate_hz).round() as u64
+    }
+
+    /// The robot from the URDF.
+    pub fn chain<const N: usize>(&self) -> Result<Chain<N>, ConfigError> {
+        Chain::from_urdf_file(&self.urdf_path())
+            .map_err(|source| ConfigError::Robot { file: self.path.display().to_string(), source })
+    }
+
+    /// q_d(t) per joint.
+    pub fn trajectory<const N: usize>(&self) -> Result<Trajectory<N>, ConfigError> {
+        let c = self.checker();
+        let joints = &self.file.trajectory.joint;
+        if joints.len() != N {
+            return Err(c.invalid(
+                "trajectory.joint",
+                format!("{} entries", joints.len()),
+                format!("{N} (one per joint)"),
+            ));
+        }
+        for (i, j) in joints.iter().enumerate() {
+            if !j.terms.is_finite() {
+                return Err(c.invalid(
+                    &format!("trajectory.joint[{i}].terms"),
+                    "a non-finite number",
+                    "finite numbers",
+                ));
+            }
+        }
+        Ok(Trajectory { joints: std::array::from_fn(|i| joints[i].terms.clone()) })
+    }
+
+    /// Initial plant state.
+    pub fn initial_state<const N: usize>(&self) -> Result<PlantState<N>, ConfigError> {
+        let c = self.checker();
+        let p = &self.file.plant;
+        let q = c.per_joint::<N>("plant.initial_q_rad", &p.initial_q_rad, |_| true, "finite")?;
+        let qd = c.per_joint::<N>("plant.initial_qd_rad_s", &p.initial_qd_rad_s, |_| true, "finite")?;
+        Ok(PlantState { t: 0.0, q, qd })
+    }
+
+    /// The fault schedule; refuses a ρ that could reach 1 (MODEL.md, Eq. 4).
+    pub fn faults<const N: usize>(&self) -> Result<FaultSchedule, ConfigError> {
+        let c = self.checker();
+        let mut faults = Vec::new();
+        for (i, f) in self.file.plant.fault.iter().enumerate() {
+            let key = |k: &str| format!("plant.fault[{i}].{k}");
+            if f.joint == 0 || f.joint > N {
+                return Err(c.invalid(
+                    &key("joint"),
+                    f.joint,
+                    format!("1 to {N} (joints count from 1, as in the paper)"),
+                ));
+            }
+            c.require(&key("onset_s"), f.onset_s, f.onset_s >= 0.0, "onset ≥ 0 s")?;
+            for (name, s) in [("rho", &f.rho), ("f_nm", &f.f_nm)] {
+                if !s.is_finite() {
+                    return Err(c.invalid(&key(name), "a non-finite number", "finite numbers"));
+                }
+            }
+            faults.push(Fault {
+                joint: f.joint - 1,
+                onset_s: f.onset_s,
+                rho: f.rho.clone(),
+                bias_nm: f.f_nm.clone(),
+            });
+        }
+        // ρ summed per joint must stay below 1 at all times.
+        for j in 0..N {
+            let bound: f64 = faults.iter().filter(|f| f.joint == j).map(|f| f.rho.upper_bound()).sum();
+            if bound >= 1.0 {
+                return Err(c.invalid(
+                    &format!("plant.fault (joint {})", j + 1),
+                    format!("ρ reaching up to {bound}"),
+                    "ρ(t) < 1 at all times (ρ = 1 is total loss of the actuator, a different fault)",
+                ));
+            }
+        }
+        Ok(FaultSchedule { faults })
+    }
+
+    /// The plant's physics.
+    pub fn plant_params<const N: usize>(&self, chain: &Chain<N>) -> Result<PlantParams<N>, ConfigError> {
+        let c = self.checker();
+        let p = &self.file.plant;
+        let coulomb =
+            c.per_joint::<N>("plant.friction_coulomb_nm", &p.friction_coulomb_nm, |v| v >= 0.0, "≥ 0")?;
+        let viscous =
+            c.per_joint::<N>("plant.friction_viscous_nm_s", &p.friction_viscous_nm_s, |v| v >= 0.0, "≥ 0")?;
+        Ok(PlantParams {
+            chain: chain.clone(),
+            friction: Friction { coulomb_nm: coulomb, viscous_nm_s: viscous },
+            faults: self.faults::<N>()?,
+            brake: Brake { damping_nm_s: p.brake_damping_nm_s, lock_speed_rad_s: p.brake_lock_speed_rad_s },
+            substep_s: p.substep_s,
+        })
+    }
+
+    /// The resolved config as TOML, with the URDF named as `urdf` (for a run folder that holds a
+    /// copy of it): the run can be repeated from its folder.
+    pub fn to_toml(&self, urdf: &Path) -> Result<String, ConfigError> {
+        let mut file = self.file.clone();
+        file.rig.urdf = urdf.to_owned();
+        toml::to_string_pretty(&file).map_err(|e| ConfigError::Parse {
+            file: self.path.display().to_string(),
+            message: format!("cannot write back: {e}"),
+        })
+    }
+}
