@@ -2,6 +2,7 @@
 //! unknown keys rejected, every value range-checked with an error that names the file, the key and
 //! what is allowed. The robot itself is a URDF named by `rig.urdf`, relative to the config file.
 
+use crate::drive::{Dac, Encoder};
 use crate::dynamics::VecN;
 use crate::fault::{Fault, FaultSchedule};
 use crate::plant::{Brake, Friction, PlantParams, PlantState};
@@ -95,6 +96,45 @@ pub struct FaultSection {
     pub f_nm: Signal,
 }
 
+/// `[drive]`: the emulated FPGA's encoders and DAC.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSection {
+    /// Encoder lines per motor revolution (decoded ×4).
+    #[serde(default = "default_lines")]
+    pub encoder_lines: u32,
+    /// Gear ratio motor:joint per joint.
+    #[serde(default = "default_gears")]
+    pub gear_ratio: PerJoint,
+    /// DAC full scale (V) at code ±32767.
+    #[serde(default = "default_volts")]
+    pub volts_full_scale: f64,
+    /// Drive gain per joint (N·m per V); when omitted, the URDF effort limit is the full scale.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nm_per_volt: Option<PerJoint>,
+}
+
+impl Default for DriveSection {
+    fn default() -> Self {
+        DriveSection {
+            encoder_lines: default_lines(),
+            gear_ratio: default_gears(),
+            volts_full_scale: default_volts(),
+            nm_per_volt: None,
+        }
+    }
+}
+
+fn default_lines() -> u32 {
+    2048
+}
+fn default_gears() -> PerJoint {
+    PerJoint::Each(vec![120.0, 120.0, 100.0])
+}
+fn default_volts() -> f64 {
+    10.0
+}
+
 fn default_substep() -> f64 {
     1e-4
 }
@@ -115,6 +155,8 @@ pub struct RigFile {
     pub rig: RigSection,
     pub trajectory: TrajectorySection,
     pub plant: PlantSection,
+    #[serde(default)]
+    pub drive: DriveSection,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<crate::control_config::ControllerSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -271,6 +313,7 @@ impl RigConfig {
         self.plant_params(&chain)?;
         self.trajectory::<{ crate::JOINTS }>()?;
         self.initial_state::<{ crate::JOINTS }>()?;
+        self.drive(&chain)?;
         crate::control_config::validate(self)?;
         Ok(())
     }
@@ -388,6 +431,24 @@ impl RigConfig {
             brake: Brake { damping_nm_s: p.brake_damping_nm_s, lock_speed_rad_s: p.brake_lock_speed_rad_s },
             substep_s: p.substep_s,
         })
+    }
+
+    /// The encoders and the DAC.
+    pub fn drive<const N: usize>(&self, chain: &Chain<N>) -> Result<(Encoder<N>, Dac<N>), ConfigError> {
+        let c = self.checker();
+        let d = &self.file.drive;
+        let lines = d.encoder_lines;
+        if lines == 0 || lines > 1 << 20 {
+            return Err(c.invalid("drive.encoder_lines", lines, "1 to 1048576"));
+        }
+        let gears = c.per_joint::<N>("drive.gear_ratio", &d.gear_ratio, |v| v > 0.0, "> 0")?;
+        c.positive("drive.volts_full_scale", d.volts_full_scale)?;
+        let effort = chain.effort_limits();
+        let gain = match &d.nm_per_volt {
+            Some(v) => c.per_joint::<N>("drive.nm_per_volt", v, |v| v > 0.0, "> 0")?,
+            None => VecN::from_fn(|i, _| effort[i] / d.volts_full_scale),
+        };
+        Ok((Encoder::new(lines, &gears), Dac::new(&gain, d.volts_full_scale, &effort)))
     }
 
     /// The resolved config as TOML, with the URDF named as `urdf` (for a run folder that holds a

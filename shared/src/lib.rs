@@ -3,6 +3,7 @@
 
 pub mod config;
 pub mod control_config;
+pub mod drive;
 pub mod dynamics;
 pub mod fault;
 pub mod plant;

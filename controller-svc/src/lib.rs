@@ -1,0 +1,8 @@
+//! The controller of an ftc rig: the extended state observer, the synchronisation error, the
+//! three sliding-mode laws of Le & Kang 2020, the control cycle that ties them together, and the
+//! in-process lockstep simulation with its reports.
+
+pub mod eso;
+pub mod law;
+pub mod sliding_surface;
+pub mod sync_error;
