@@ -2,7 +2,13 @@
 //! three sliding-mode laws of Le & Kang 2020, the control cycle that ties them together, and the
 //! in-process lockstep simulation with its reports.
 
+pub mod controller;
 pub mod eso;
 pub mod law;
+pub mod plot;
+pub mod report;
+pub mod run_folder;
+pub mod sim;
 pub mod sliding_surface;
 pub mod sync_error;
+pub mod trace;

@@ -1,0 +1,170 @@
+//! One control cycle (MODEL.md, "One control cycle"). The EncoderFrame of cycle k carries q_k as
+//! counts and, like a DAC read-back, the torque applied during cycle k−1. The controller then
+//! 1. steps the ESO k−1 → k with the stored q_(k−1) and that applied torque,
+//! 2. takes q̇_k by backward difference (or from the ESO), the errors and surfaces,
+//! 3. computes τ_k with φ̂_k from the active law.
+//!
+//! The ESO and the laws' states belong here, so a later switch keeps the observer running.
+//! `cycle` allocates nothing, locks nothing and logs nothing.
+
+use crate::eso::Eso;
+use crate::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
+use crate::sync_error::SyncMatrix;
+use ftc_shared::config::{ConfigError, RigConfig};
+use ftc_shared::control_config::{ControlParams, LawName, VelocitySource};
+use ftc_shared::drive::{Encoder, EncoderDecoder};
+use ftc_shared::dynamics::VecN;
+use ftc_shared::robot::Chain;
+use ftc_shared::trajectory::{Desired, Trajectory};
+
+/// What the controller receives each cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleInput<const N: usize> {
+    pub k: u64,
+    /// Encoder counter registers latched at t_k.
+    pub encoder_counts: [i32; N],
+    /// The torque the drives applied during cycle k−1 (DAC read-back).
+    pub applied_prev_nm: VecN<N>,
+    /// False when the drive held, clamped or safe-stopped cycle k−1 (anti-windup).
+    pub integrate: bool,
+}
+
+/// What the controller computed in one cycle (telemetry and the torque command).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleOutput<const N: usize> {
+    pub k: u64,
+    pub t_s: f64,
+    pub law: LawName,
+    /// Measured joint angles (from the encoder counts).
+    pub q: VecN<N>,
+    /// Velocity used for ė.
+    pub qd: VecN<N>,
+    pub desired: Desired<N>,
+    pub e: VecN<N>,
+    pub ed: VecN<N>,
+    /// ε = T e (with S-TSMC2's ψ).
+    pub sync: VecN<N>,
+    pub surface: VecN<N>,
+    pub phi_hat: VecN<N>,
+    pub tau_nm: VecN<N>,
+    /// ESO fault-detection flags.
+    pub fault: [bool; N],
+}
+
+/// The controller's whole state.
+#[derive(Debug)]
+pub struct Controller<const N: usize> {
+    model: Chain<N>,
+    trajectory: Trajectory<N>,
+    encoder: Encoder<N>,
+    decoder: EncoderDecoder<N>,
+    eso: Eso<N>,
+    telemetry_sync: SyncMatrix<N>,
+    laws: [Box<dyn ControlLaw<N>>; 3],
+    active: LawName,
+    velocity: VelocitySource,
+    dt_s: f64,
+    q_prev: Option<VecN<N>>,
+}
+
+/// The controller's nominal model: the URDF with every link's mass (and so its inertia) scaled.
+fn nominal_model<const N: usize>(chain: &Chain<N>, mass_scale: f64) -> Chain<N> {
+    let mut model = chain.clone();
+    for b in model.bodies.iter_mut() {
+        b.mass_kg *= mass_scale;
+        b.inertia_com *= mass_scale;
+    }
+    model
+}
+
+impl<const N: usize> Controller<N> {
+    /// Builds the controller from a checked config, at the config's rate.
+    pub fn from_config(cfg: &RigConfig) -> Result<Self, ConfigError> {
+        let params: ControlParams<N> = cfg.control_params()?;
+        let chain = cfg.chain::<N>()?;
+        let (encoder, _) = cfg.drive(&chain)?;
+        let c = cfg.checker();
+        let rate = cfg.file.rig.rate_hz;
+        let eso = Eso::new(&params.eso, rate).map_err(|e| {
+            c.invalid("eso", format!("α = {:?}, ε = {}", params.eso.alpha, params.eso.epsilon), e)
+        })?;
+        let sync = |key: &str, psi: &VecN<N>| {
+            SyncMatrix::new(psi).map_err(|e| c.invalid(key, format!("{:?}", psi.as_slice()), e))
+        };
+        let shaping = Shaping { guard: params.guard, boundary_layer: params.boundary_layer };
+        let s1 = sync("law.s-tsmc1.psi", &params.s_tsmc1.psi)?;
+        let s2 = sync("law.s-tsmc2.psi", &params.s_tsmc2.psi)?;
+        let laws: [Box<dyn ControlLaw<N>>; 3] = [
+            Box::new(Baseline { p: params.baseline, shaping }),
+            Box::new(STsmc1 { p: params.s_tsmc1, shaping, sync: s1, integral: VecN::zeros() }),
+            Box::new(STsmc2 { p: params.s_tsmc2, shaping, sync: s2 }),
+        ];
+        Ok(Controller {
+            model: nominal_model(&chain, params.model_mass_scale),
+            trajectory: cfg.trajectory()?,
+            encoder,
+            decoder: EncoderDecoder::default(),
+            eso,
+            telemetry_sync: s2,
+            laws,
+            active: params.active,
+            velocity: params.velocity,
+            dt_s: cfg.period_s(),
+            q_prev: None,
+        })
+    }
+
+    pub fn active(&self) -> LawName {
+        self.active
+    }
+
+    /// Chooses the law before the run starts (a running switch is the hot-swap's business).
+    pub fn set_active(&mut self, law: LawName) {
+        self.active = law;
+    }
+
+    /// One control cycle (no allocation).
+    pub fn cycle(&mut self, input: &CycleInput<N>) -> CycleOutput<N> {
+        let counts = self.decoder.update(&input.encoder_counts);
+        let q = self.encoder.angle(&counts);
+        let t_s = input.k as f64 * self.dt_s;
+        let qd = match self.q_prev {
+            None => {
+                self.eso.reset(&q);
+                VecN::zeros()
+            }
+            Some(q_prev) => {
+                self.eso.step(&self.model, &q_prev, &input.applied_prev_nm);
+                match self.velocity {
+                    VelocitySource::Encoder => (q - q_prev) / self.dt_s,
+                    VelocitySource::Eso => *self.eso.velocity(),
+                }
+            }
+        };
+        self.q_prev = Some(q);
+        let desired = self.trajectory.at(t_s);
+        let e = desired.q - q;
+        let ed = desired.qd - qd;
+        let phi_hat = *self.eso.disturbance();
+        let (m, h) = self.model.mass_and_bias(&q, &qd);
+        let law_input =
+            LawInput { e, ed, qdd_des: desired.qdd, phi_hat, dt_s: self.dt_s, integrate: input.integrate };
+        let law = &mut self.laws[self.active.id() as usize];
+        let out = law.step(&law_input, &ModelTerms { m, h });
+        CycleOutput {
+            k: input.k,
+            t_s,
+            law: self.active,
+            q,
+            qd,
+            desired,
+            e,
+            ed,
+            sync: self.telemetry_sync.apply(&e),
+            surface: out.surface,
+            phi_hat,
+            tau_nm: out.tau_nm,
+            fault: self.eso.fault_flags(),
+        }
+    }
+}

@@ -1,0 +1,210 @@
+//! `report.json` and `report.md`: tracking figures over the whole run and per phase (before and
+//! after the first fault), computed from the trace. `report.json` has stable keys and a `schema`.
+
+use crate::trace::TraceRow;
+use ftc_shared::control_config::{Guard, LawName, VelocitySource};
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// Version of `report.json`'s layout.
+pub const SCHEMA: u32 = 1;
+
+/// Figures over one stretch of time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Phase {
+    pub name: String,
+    pub t_start: f64,
+    pub t_end: f64,
+    pub max_abs_error_rad: Vec<f64>,
+    pub rms_error_rad: Vec<f64>,
+    /// Largest over time of (max_i e_i − min_i e_i).
+    pub max_sync_spread_rad: f64,
+    pub max_abs_torque_nm: Vec<f64>,
+}
+
+/// Tracking over the whole run, and per phase.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Tracking {
+    pub max_abs_error_rad: Vec<f64>,
+    pub rms_error_rad: Vec<f64>,
+    pub max_abs_torque_nm: Vec<f64>,
+    pub max_sync_spread_rad: f64,
+    pub phases: Vec<Phase>,
+}
+
+/// What the drive did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DriveSummary {
+    /// Cycles in which at least one joint's command was clamped at its limit.
+    pub clamped_cycles: u64,
+}
+
+/// The ESO's fault detection (Section 6.2).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FaultDetection {
+    pub first_flag_t_s: Option<f64>,
+    pub flagged_cycles: u64,
+}
+
+/// Telemetry completeness: every cycle is accounted for.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TelemetrySummary {
+    pub rows: u64,
+    /// Cycles missing from the trace (a gap in the cycle numbers).
+    pub gaps: u64,
+}
+
+/// `report.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    pub schema: u32,
+    pub controller: LawName,
+    pub mode: &'static str,
+    pub config: String,
+    pub rate_hz: f64,
+    pub duration_s: f64,
+    pub cycles: u64,
+    pub guard: Guard,
+    pub velocity: VelocitySource,
+    pub fault_onset_s: Option<f64>,
+    pub tracking: Tracking,
+    pub drive: DriveSummary,
+    pub fault_detection: FaultDetection,
+    pub telemetry: TelemetrySummary,
+}
+
+fn phase<const N: usize>(name: &str, rows: &[&TraceRow<N>], t_start: f64, t_end: f64) -> Phase {
+    let mut max = vec![0.0_f64; N];
+    let mut sq = vec![0.0_f64; N];
+    let mut tau = vec![0.0_f64; N];
+    let mut spread = 0.0_f64;
+    for r in rows {
+        for i in 0..N {
+            max[i] = max[i].max(r.e[i].abs());
+            sq[i] += r.e[i] * r.e[i];
+            tau[i] = tau[i].max(r.tau_nm[i].abs());
+        }
+        spread = spread.max(r.e.max() - r.e.min());
+    }
+    let n = rows.len().max(1) as f64;
+    Phase {
+        name: name.to_owned(),
+        t_start,
+        t_end,
+        max_abs_error_rad: max,
+        rms_error_rad: sq.iter().map(|s| (s / n).sqrt()).collect(),
+        max_sync_spread_rad: spread,
+        max_abs_torque_nm: tau,
+    }
+}
+
+/// Tracking figures; phases `before_fault` (from 1 s, past the start-up transient, to the onset)
+/// and `after_fault` (from the onset to the end). Without a fault, `before_fault` runs to the end.
+pub fn tracking<const N: usize>(rows: &[TraceRow<N>], fault_onset_s: Option<f64>) -> Tracking {
+    let end = rows.last().map_or(0.0, |r| r.t_s);
+    let all: Vec<&TraceRow<N>> = rows.iter().collect();
+    let whole = phase("whole", &all, 0.0, end);
+    let settle = 1.0;
+    let onset = fault_onset_s.unwrap_or(f64::INFINITY);
+    let before: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.t_s >= settle && r.t_s < onset).collect();
+    let mut phases = vec![phase("before_fault", &before, settle, onset.min(end))];
+    if let Some(onset) = fault_onset_s.filter(|t| *t <= end) {
+        let after: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.t_s >= onset).collect();
+        phases.push(phase("after_fault", &after, onset, end));
+    }
+    Tracking {
+        max_abs_error_rad: whole.max_abs_error_rad,
+        rms_error_rad: whole.rms_error_rad,
+        max_abs_torque_nm: whole.max_abs_torque_nm,
+        max_sync_spread_rad: whole.max_sync_spread_rad,
+        phases,
+    }
+}
+
+/// Counts of clamps, fault flags and gaps.
+pub fn summaries<const N: usize>(rows: &[TraceRow<N>]) -> (DriveSummary, FaultDetection, TelemetrySummary) {
+    let clamped_cycles = rows.iter().filter(|r| r.clamped).count() as u64;
+    let flagged: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.fault_detected).collect();
+    let gaps = rows.windows(2).map(|w| w[1].cycle.saturating_sub(w[0].cycle + 1)).sum::<u64>()
+        + rows.first().map_or(0, |r| r.cycle);
+    (
+        DriveSummary { clamped_cycles },
+        FaultDetection {
+            first_flag_t_s: flagged.first().map(|r| r.t_s),
+            flagged_cycles: flagged.len() as u64,
+        },
+        TelemetrySummary { rows: rows.len() as u64, gaps },
+    )
+}
+
+fn joints(v: &[f64], scale: f64, digits: usize) -> String {
+    v.iter().map(|x| format!("{:.*}", digits, x * scale)).collect::<Vec<_>>().join(" / ")
+}
+
+/// `report.md`.
+pub fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# ftc run: {} ({} mode)\n", r.controller, r.mode);
+    let _ = writeln!(
+        s,
+        "Config `{}` · {} Hz · {} s · {} cycles · guard `{:?}` · velocity from `{:?}`\n",
+        r.config, r.rate_hz, r.duration_s, r.cycles, r.guard, r.velocity
+    );
+    if let Some(t) = r.fault_onset_s {
+        let _ = writeln!(s, "First fault onset at {t} s.\n");
+    }
+    let _ = writeln!(s, "## Tracking (per joint 1 / 2 / 3)\n");
+    let _ = writeln!(
+        s,
+        "| phase | t (s) | max \\|e\\| (mrad) | RMS e (mrad) | sync spread (mrad) | max \\|τ\\| (N·m) |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let t = &r.tracking;
+    let _ = writeln!(
+        s,
+        "| whole run | 0 – {} | {} | {} | {:.3} | {} |",
+        r.duration_s,
+        joints(&t.max_abs_error_rad, 1e3, 3),
+        joints(&t.rms_error_rad, 1e3, 3),
+        t.max_sync_spread_rad * 1e3,
+        joints(&t.max_abs_torque_nm, 1.0, 1)
+    );
+    for p in &t.phases {
+        let _ = writeln!(
+            s,
+            "| {} | {} – {} | {} | {} | {:.3} | {} |",
+            p.name,
+            p.t_start,
+            p.t_end,
+            joints(&p.max_abs_error_rad, 1e3, 3),
+            joints(&p.rms_error_rad, 1e3, 3),
+            p.max_sync_spread_rad * 1e3,
+            joints(&p.max_abs_torque_nm, 1.0, 1)
+        );
+    }
+    let _ = writeln!(s, "\n## Drive and telemetry\n");
+    let _ = writeln!(s, "- cycles with a clamped command: {}", r.drive.clamped_cycles);
+    match r.fault_detection.first_flag_t_s {
+        Some(t) => {
+            let _ = writeln!(
+                s,
+                "- ESO fault flag first raised at {t} s ({} cycles flagged)",
+                r.fault_detection.flagged_cycles
+            );
+        }
+        None => {
+            let _ = writeln!(s, "- ESO fault flag never raised (thresholds unset or not crossed)");
+        }
+    }
+    let _ = writeln!(s, "- trace rows: {}, gaps: {}", r.telemetry.rows, r.telemetry.gaps);
+    let _ = writeln!(s, "\n## Plots\n");
+    for (f, what) in [
+        ("tracking_error.png", "tracking error per joint (paper Fig. 5)"),
+        ("fault_estimate.png", "ESO estimate φ̂ against the true lumped disturbance φ (Fig. 4)"),
+        ("sync_error.png", "synchronisation error ε = Te (Fig. 6)"),
+        ("torque.png", "commanded torque"),
+    ] {
+        let _ = writeln!(s, "- [{what}]({f})");
+    }
+    s
+}

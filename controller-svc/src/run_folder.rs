@@ -1,0 +1,187 @@
+//! A run folder: `trace.csv`, `report.json`, `report.md`, `config.toml` (with a copy of the URDF,
+//! so the run can be repeated from its folder) and the plots; for several laws, `comparison.*`.
+
+use crate::plot;
+use crate::report::{self, Report};
+use crate::trace::{self, TraceRow};
+use ftc_shared::config::{ConfigError, RigConfig};
+use ftc_shared::control_config::LawName;
+use serde::Serialize;
+use std::path::Path;
+
+/// Writing a run folder failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunFolderError {
+    #[error("cannot write {path}: {reason}")]
+    Io { path: String, reason: String },
+    #[error(transparent)]
+    Plot(#[from] plot::PlotError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunFolderError + '_ {
+    move |e| RunFolderError::Io { path: path.display().to_string(), reason: e.to_string() }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RunFolderError> {
+    std::fs::write(path, text).map_err(io(path))
+}
+
+/// Builds the report of a run from its trace.
+pub fn report<const N: usize>(
+    cfg: &RigConfig,
+    law: LawName,
+    mode: &'static str,
+    rows: &[TraceRow<N>],
+) -> Result<Report, ConfigError> {
+    let onset = cfg.faults::<N>()?.first_onset_s();
+    let params = cfg.control_params::<N>()?;
+    let (drive, fault_detection, telemetry) = report::summaries(rows);
+    Ok(Report {
+        schema: report::SCHEMA,
+        controller: law,
+        mode,
+        config: cfg.path.display().to_string(),
+        rate_hz: cfg.file.rig.rate_hz,
+        duration_s: cfg.file.rig.duration_s,
+        cycles: rows.len() as u64,
+        guard: params.guard,
+        velocity: params.velocity,
+        fault_onset_s: onset,
+        tracking: report::tracking(rows, onset),
+        drive,
+        fault_detection,
+        telemetry,
+    })
+}
+
+/// Writes one run into `dir` and returns its report.
+pub fn write_run<const N: usize>(
+    dir: &Path,
+    cfg: &RigConfig,
+    law: LawName,
+    mode: &'static str,
+    rows: &[TraceRow<N>],
+) -> Result<Report, RunFolderError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let trace_path = dir.join("trace.csv");
+    trace::write_csv(&trace_path, rows).map_err(io(&trace_path))?;
+    let rep = report(cfg, law, mode, rows)?;
+    let json = serde_json::to_string_pretty(&rep)
+        .map_err(|e| RunFolderError::Io { path: "report.json".into(), reason: e.to_string() })?;
+    write(&dir.join("report.json"), &json)?;
+    write(&dir.join("report.md"), &report::markdown(&rep))?;
+    let urdf_name = cfg.urdf_path().file_name().map(|n| n.to_owned()).unwrap_or_else(|| "robot.urdf".into());
+    let urdf_copy = dir.join(&urdf_name);
+    std::fs::copy(cfg.urdf_path(), &urdf_copy).map_err(io(&urdf_copy))?;
+    let mut resolved = cfg.clone();
+    if let Some(c) = resolved.file.controller.as_mut() {
+        c.active = law;
+    }
+    write(&dir.join("config.toml"), &resolved.to_toml(Path::new(&urdf_name))?)?;
+    if !rows.is_empty() {
+        plot::run_plots(dir, law, rows)?;
+    }
+    Ok(rep)
+}
+
+/// One law's line in the comparison.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LawFigures {
+    pub controller: LawName,
+    pub max_abs_error_before_fault_rad: Vec<f64>,
+    pub max_abs_error_after_fault_rad: Vec<f64>,
+    pub rms_error_after_fault_rad: Vec<f64>,
+    /// The largest |e| over joints after the fault (the paper's "picking").
+    pub post_fault_peak_rad: f64,
+    pub max_abs_torque_nm: Vec<f64>,
+    pub max_sync_spread_rad: f64,
+}
+
+/// `comparison.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    pub schema: u32,
+    pub config: String,
+    pub rate_hz: f64,
+    pub laws: Vec<LawFigures>,
+    /// Laws ordered by post-fault peak, smallest first.
+    pub ranking_post_fault_peak: Vec<LawName>,
+}
+
+impl LawFigures {
+    pub fn of(rep: &Report) -> Self {
+        let phase = |name: &str| rep.tracking.phases.iter().find(|p| p.name == name);
+        let before = phase("before_fault").map(|p| p.max_abs_error_rad.clone()).unwrap_or_default();
+        let after = phase("after_fault");
+        let after_max = after.map(|p| p.max_abs_error_rad.clone()).unwrap_or_default();
+        LawFigures {
+            controller: rep.controller,
+            max_abs_error_before_fault_rad: before,
+            post_fault_peak_rad: after_max.iter().copied().fold(0.0, f64::max),
+            max_abs_error_after_fault_rad: after_max,
+            rms_error_after_fault_rad: after.map(|p| p.rms_error_rad.clone()).unwrap_or_default(),
+            max_abs_torque_nm: rep.tracking.max_abs_torque_nm.clone(),
+            max_sync_spread_rad: rep.tracking.max_sync_spread_rad,
+        }
+    }
+}
+
+/// Writes `comparison.json`, `comparison.md` and the overlaid plots into `dir`.
+pub fn write_comparison<const N: usize>(
+    dir: &Path,
+    cfg: &RigConfig,
+    runs: &[(Report, Vec<TraceRow<N>>)],
+) -> Result<Comparison, RunFolderError> {
+    let laws: Vec<LawFigures> = runs.iter().map(|(r, _)| LawFigures::of(r)).collect();
+    let mut ranking: Vec<&LawFigures> = laws.iter().collect();
+    ranking.sort_by(|a, b| a.post_fault_peak_rad.total_cmp(&b.post_fault_peak_rad));
+    let cmp = Comparison {
+        schema: report::SCHEMA,
+        config: cfg.path.display().to_string(),
+        rate_hz: cfg.file.rig.rate_hz,
+        ranking_post_fault_peak: ranking.iter().map(|l| l.controller).collect(),
+        laws,
+    };
+    let json = serde_json::to_string_pretty(&cmp)
+        .map_err(|e| RunFolderError::Io { path: "comparison.json".into(), reason: e.to_string() })?;
+    write(&dir.join("comparison.json"), &json)?;
+    write(&dir.join("comparison.md"), &comparison_markdown(&cmp))?;
+    let views: Vec<(LawName, &[TraceRow<N>])> =
+        runs.iter().map(|(r, rows)| (r.controller, rows.as_slice())).collect();
+    plot::comparison_plots(dir, &views)?;
+    Ok(cmp)
+}
+
+fn mrad(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{:.3}", x * 1e3)).collect::<Vec<_>>().join(" / ")
+}
+
+/// The comparison table, for people.
+pub fn comparison_markdown(c: &Comparison) -> String {
+    let mut s = format!(
+        "# Comparison of laws\n\nConfig `{}` at {} Hz. Per joint 1 / 2 / 3.\n\n",
+        c.config, c.rate_hz
+    );
+    s.push_str("| law | max \\|e\\| before fault (mrad) | max \\|e\\| after fault (mrad) | RMS e after fault (mrad) | post-fault peak (mrad) | max \\|τ\\| (N·m) | sync spread (mrad) |\n");
+    s.push_str("|---|---|---|---|---|---|---|\n");
+    for l in &c.laws {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {:.3} | {} | {:.3} |\n",
+            l.controller,
+            mrad(&l.max_abs_error_before_fault_rad),
+            mrad(&l.max_abs_error_after_fault_rad),
+            mrad(&l.rms_error_after_fault_rad),
+            l.post_fault_peak_rad * 1e3,
+            l.max_abs_torque_nm.iter().map(|t| format!("{t:.1}")).collect::<Vec<_>>().join(" / "),
+            l.max_sync_spread_rad * 1e3
+        ));
+    }
+    let rank: Vec<&str> = c.ranking_post_fault_peak.iter().map(|l| l.as_str()).collect();
+    s.push_str(&format!("\nPost-fault peak, smallest first: {}.\n", rank.join(" < ")));
+    s.push_str(
+        "\n![tracking error](comparison_tracking_error.png)\n![sync spread](comparison_sync_spread.png)\n",
+    );
+    s
+}
