@@ -1,11 +1,42 @@
-//! `controller-svc`: the controller as an iceoryx2 service. The service itself comes with the
-//! three-process issue; until then the controller runs in process through `ftcctl sim`.
+//! `controller-svc`: the controller of an ftc rig as an iceoryx2 service.
 
+use clap::Parser;
+use ftc_shared::control_config::LawName;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+#[derive(Parser, Debug)]
+#[command(name = "controller-svc", version, about = "ESO and sliding-mode controller service of an ftc rig")]
+struct Cli {
+    /// The rig config (TOML).
+    #[arg(long)]
+    config: PathBuf,
+    /// Rig name (overrides [rig] name).
+    #[arg(long)]
+    rig: Option<String>,
+    /// The law to start with: baseline, s-tsmc1 or s-tsmc2 (overrides [controller] active).
+    #[arg(long)]
+    controller: Option<LawName>,
+}
+
 fn main() -> ExitCode {
-    eprintln!(
-        "controller-svc: the service is not built yet; run the controller in process with `ftcctl sim`"
-    );
-    ExitCode::FAILURE
+    let cli = Cli::parse();
+    ftc_shared::process::init_logging();
+    let mut cfg = match ftc_shared::process::load_config(&cli.config, cli.rig.as_deref()) {
+        Ok(cfg) => cfg,
+        Err(e) => {
+            tracing::error!("{e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let (Some(law), Some(ctl)) = (cli.controller, cfg.file.controller.as_mut()) {
+        ctl.active = law;
+    }
+    match controller_svc::service::serve(&cfg) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("controller-svc: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -121,12 +121,14 @@ pub fn tracking<const N: usize>(rows: &[TraceRow<N>], fault_onset_s: Option<f64>
     }
 }
 
-/// Counts of clamps, fault flags and gaps.
-pub fn summaries<const N: usize>(rows: &[TraceRow<N>]) -> (DriveSummary, FaultDetection, TelemetrySummary) {
+/// Counts of clamps, fault flags and gaps (cycles of the run missing from the trace).
+pub fn summaries<const N: usize>(
+    rows: &[TraceRow<N>],
+    expected_cycles: u64,
+) -> (DriveSummary, FaultDetection, TelemetrySummary) {
     let clamped_cycles = rows.iter().filter(|r| r.clamped).count() as u64;
     let flagged: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.fault_detected).collect();
-    let gaps = rows.windows(2).map(|w| w[1].cycle.saturating_sub(w[0].cycle + 1)).sum::<u64>()
-        + rows.first().map_or(0, |r| r.cycle);
+    let gaps = expected_cycles.saturating_sub(rows.len() as u64);
     (
         DriveSummary { clamped_cycles },
         FaultDetection {

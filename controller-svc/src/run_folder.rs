@@ -28,16 +28,17 @@ fn write(path: &Path, text: &str) -> Result<(), RunFolderError> {
     std::fs::write(path, text).map_err(io(path))
 }
 
-/// Builds the report of a run from its trace.
+/// Builds the report of a run from its trace; `expected_cycles` is what the run should have had.
 pub fn report<const N: usize>(
     cfg: &RigConfig,
     law: LawName,
     mode: &'static str,
     rows: &[TraceRow<N>],
+    expected_cycles: u64,
 ) -> Result<Report, ConfigError> {
     let onset = cfg.faults::<N>()?.first_onset_s();
     let params = cfg.control_params::<N>()?;
-    let (drive, fault_detection, telemetry) = report::summaries(rows);
+    let (drive, fault_detection, telemetry) = report::summaries(rows, expected_cycles);
     Ok(Report {
         schema: report::SCHEMA,
         controller: law,
@@ -63,27 +64,39 @@ pub fn write_run<const N: usize>(
     law: LawName,
     mode: &'static str,
     rows: &[TraceRow<N>],
+    expected_cycles: u64,
 ) -> Result<Report, RunFolderError> {
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    write_config(dir, cfg, law)?;
     let trace_path = dir.join("trace.csv");
     trace::write_csv(&trace_path, rows).map_err(io(&trace_path))?;
-    let rep = report(cfg, law, mode, rows)?;
+    let rep = report(cfg, law, mode, rows, expected_cycles)?;
     let json = serde_json::to_string_pretty(&rep)
         .map_err(|e| RunFolderError::Io { path: "report.json".into(), reason: e.to_string() })?;
     write(&dir.join("report.json"), &json)?;
     write(&dir.join("report.md"), &report::markdown(&rep))?;
-    let urdf_name = cfg.urdf_path().file_name().map(|n| n.to_owned()).unwrap_or_else(|| "robot.urdf".into());
-    let urdf_copy = dir.join(&urdf_name);
-    std::fs::copy(cfg.urdf_path(), &urdf_copy).map_err(io(&urdf_copy))?;
-    let mut resolved = cfg.clone();
-    if let Some(c) = resolved.file.controller.as_mut() {
-        c.active = law;
-    }
-    write(&dir.join("config.toml"), &resolved.to_toml(Path::new(&urdf_name))?)?;
     if !rows.is_empty() {
         plot::run_plots(dir, law, rows)?;
     }
     Ok(rep)
+}
+
+/// Creates `dir` and writes the resolved config (with `law` active) and a copy of the URDF into
+/// it; returns the config's path. The run can be repeated from its folder.
+pub fn write_config(dir: &Path, cfg: &RigConfig, law: LawName) -> Result<std::path::PathBuf, RunFolderError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let urdf_name = cfg.urdf_path().file_name().map(|n| n.to_owned()).unwrap_or_else(|| "robot.urdf".into());
+    let urdf_copy = dir.join(&urdf_name);
+    // Re-running from the folder copies the URDF onto itself: skip that.
+    if std::fs::canonicalize(cfg.urdf_path()).ok() != std::fs::canonicalize(&urdf_copy).ok() {
+        std::fs::copy(cfg.urdf_path(), &urdf_copy).map_err(io(&urdf_copy))?;
+    }
+    let mut resolved = cfg.clone();
+    if let Some(c) = resolved.file.controller.as_mut() {
+        c.active = law;
+    }
+    let path = dir.join("config.toml");
+    write(&path, &resolved.to_toml(Path::new(&urdf_name))?)?;
+    Ok(path)
 }
 
 /// One law's line in the comparison.

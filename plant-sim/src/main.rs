@@ -1,5 +1,8 @@
-//! `plant-sim`: the simulated FARA-AT2 arm. `plant-sim dynamics` prints M(q), h(q, q̇) and G(q)
-//! from a URDF so anyone can compare ftc's dynamics with another rigid-body library.
+//! `plant-sim`: the simulated FARA-AT2 arm. `plant-sim --config FILE` runs it as the rig's plant
+//! service; `plant-sim dynamics` prints M(q), h(q, q̇) and G(q) from a URDF so anyone can compare
+//! ftc's dynamics with another rigid-body library.
+
+mod service;
 
 use clap::{Parser, Subcommand};
 use ftc_shared::dynamics::VecN;
@@ -10,9 +13,16 @@ use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
 #[command(name = "plant-sim", version, about = "The simulated FARA-AT2 arm of an ftc rig")]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
+    /// The rig config (TOML): run as the rig's plant service.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Rig name (overrides [rig] name).
+    #[arg(long)]
+    rig: Option<String>,
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -79,8 +89,26 @@ fn dynamics(urdf: &Path, q: &[f64], qd: Option<&[f64]>) -> Result<String, String
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match &cli.command {
-        Command::Dynamics { urdf, q, qd } => dynamics(urdf, &q.0, qd.as_ref().map(|v| v.0.as_slice())),
+    let result = match (&cli.command, &cli.config) {
+        (Some(Command::Dynamics { urdf, q, qd }), _) => {
+            dynamics(urdf, &q.0, qd.as_ref().map(|v| v.0.as_slice()))
+        }
+        (None, Some(config)) => {
+            ftc_shared::process::init_logging();
+            return match ftc_shared::process::load_config(config, cli.rig.as_deref())
+                .map_err(|e| e.to_string())
+                .and_then(|cfg| service::serve(&cfg).map_err(|e| e.to_string()))
+            {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    tracing::error!("plant-sim: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
+        (None, None) => {
+            Err("give --config FILE to run the plant service, or a subcommand (see --help)".into())
+        }
     };
     match result {
         Ok(text) => {

@@ -43,6 +43,21 @@ pub struct RigSection {
     pub urdf: PathBuf,
     pub rate_hz: f64,
     pub duration_s: f64,
+    /// `lockstep` (deterministic, no sleeping) or `realtime` (wall clock).
+    #[serde(default)]
+    pub mode: Mode,
+}
+
+/// How the cycle is clocked (DESIGN.md, "Modes").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The bridge publishes EncoderFrame{k}, waits for the torque, drives the plant exactly one
+    /// period and waits for its answer: deterministic and faster than real time.
+    #[default]
+    Lockstep,
+    /// The bridge wakes on the wall clock; the plant integrates continuously.
+    Realtime,
 }
 
 /// `[[trajectory.joint]]`: one signal per joint.

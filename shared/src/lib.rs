@@ -1,12 +1,16 @@
 //! ftc's bottom layer: what more than one ftc process needs — the robot model and its dynamics,
 //! the plant physics, the expression vocabulary of trajectories and faults, and the config.
 
+pub mod clock;
 pub mod config;
 pub mod control_config;
 pub mod drive;
 pub mod dynamics;
 pub mod fault;
+pub mod frames;
+pub mod ipc;
 pub mod plant;
+pub mod process;
 pub mod robot;
 pub mod signal;
 pub mod trajectory;

@@ -1,0 +1,157 @@
+//! `ftcctl`: the operator's tool of an ftc rig.
+//! - `ftcctl sim` runs plant and controller in one process, lockstep, and writes a run folder.
+//! - `ftcctl up` starts the three processes (plant-sim, controller-svc, hw-bridge), runs the
+//!   scenario through iceoryx2 shared memory, and writes the same run folder from the telemetry.
+
+mod sim;
+mod supervise;
+mod up;
+
+use clap::{Args, Parser, Subcommand};
+use controller_svc::controller::Controller;
+use controller_svc::run_folder::LawFigures;
+use ftc_shared::config::{ConfigError, Mode, RigConfig};
+use ftc_shared::control_config::{Guard, LawName, VelocitySource};
+use ftc_shared::JOINTS;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(name = "ftcctl", version, about = "Operator tool of an ftc fault-tolerant joint-control rig")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Plant and controller in one process, lockstep, through the same drive emulation as the
+    /// bridge; writes trace.csv, report.json, report.md, config.toml and plots.
+    Sim(sim::SimArgs),
+    /// Start plant-sim, controller-svc and hw-bridge, run the scenario through iceoryx2 shared
+    /// memory, gather the telemetry into a run folder, and stop them.
+    Up(up::UpArgs),
+}
+
+/// Options shared by `sim` and `up`; each overrides the config's value.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The rig config (TOML), e.g. config/paper-sim.toml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The law: baseline, s-tsmc1 or s-tsmc2 (`sim` also takes `all`). Default: [controller] active.
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Control rate in Hz (overrides [rig] rate_hz).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Run length in seconds (overrides [rig] duration_s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Singular-term guard (overrides [controller] guard).
+    #[arg(long, value_parser = ["power", "product"])]
+    pub guard: Option<String>,
+    /// Velocity for ė (overrides [controller] velocity).
+    #[arg(long, value_parser = ["encoder", "eso"])]
+    pub velocity: Option<String>,
+    /// Run folder. Default: runs/<config>-<controller>-<UTC time>.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No progress lines.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// A failure, and the exit code it deserves.
+#[derive(Debug)]
+pub struct Failure {
+    pub code: u8,
+    pub message: String,
+}
+
+pub fn usage(message: impl ToString) -> Failure {
+    Failure { code: 2, message: message.to_string() }
+}
+
+pub fn runtime(message: impl ToString) -> Failure {
+    Failure { code: 1, message: message.to_string() }
+}
+
+/// Loads the config and applies the overrides; every check, including the controller's.
+pub fn load(args: &RunArgs, rig: Option<&str>, mode: Option<Mode>) -> Result<RigConfig, Failure> {
+    let mut cfg = RigConfig::load(&args.config).map_err(usage)?;
+    if let Some(r) = args.rate {
+        cfg.file.rig.rate_hz = r;
+    }
+    if let Some(d) = args.duration {
+        cfg.file.rig.duration_s = d;
+    }
+    if let Some(r) = rig {
+        cfg.file.rig.name = r.to_owned();
+    }
+    if let Some(m) = mode {
+        cfg.file.rig.mode = m;
+    }
+    if let Some(ctl) = cfg.file.controller.as_mut() {
+        match args.guard.as_deref() {
+            Some("product") => ctl.guard = Guard::Product,
+            Some(_) => ctl.guard = Guard::Power,
+            None => {}
+        }
+        match args.velocity.as_deref() {
+            Some("eso") => ctl.velocity = VelocitySource::Eso,
+            Some(_) => ctl.velocity = VelocitySource::Encoder,
+            None => {}
+        }
+    }
+    let overridden = |e: ConfigError| usage(format!("{e} (after the command-line overrides)"));
+    cfg.validate().map_err(overridden)?;
+    // The checks that need the controller's math: the ESO's discretisation, a singular T.
+    Controller::<JOINTS>::from_config(&cfg).map_err(overridden)?;
+    Ok(cfg)
+}
+
+/// The law named on the command line, or the config's.
+pub fn law(cfg: &RigConfig, name: Option<&str>) -> Result<LawName, Failure> {
+    match name {
+        Some(name) => name.parse::<LawName>().map_err(usage),
+        None => Ok(cfg.control_params::<JOINTS>().map_err(usage)?.active),
+    }
+}
+
+/// runs/<config>-<label>-<UTC time>.
+pub fn default_out(args: &RunArgs, label: &str) -> PathBuf {
+    let stem = args.config.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
+    let t = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    let stamp = t.replace(['-', ':'], "").trim_end_matches('Z').to_owned();
+    PathBuf::from("runs").join(format!("{stem}-{label}-{stamp}"))
+}
+
+/// One line of figures per law.
+pub fn summary_line(f: &LawFigures) -> String {
+    let mrad = |v: &[f64]| v.iter().map(|x| format!("{:.3}", x * 1e3)).collect::<Vec<_>>().join("/");
+    format!(
+        "{:<9} max|e| before fault {} mrad · after {} mrad · RMS after {} mrad · max|τ| {} N·m · sync spread {:.3} mrad",
+        f.controller.as_str(),
+        mrad(&f.max_abs_error_before_fault_rad),
+        mrad(&f.max_abs_error_after_fault_rad),
+        mrad(&f.rms_error_after_fault_rad),
+        f.max_abs_torque_nm.iter().map(|t| format!("{t:.0}")).collect::<Vec<_>>().join("/"),
+        f.max_sync_spread_rad * 1e3
+    )
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Sim(args) => sim::run(args),
+        Command::Up(args) => up::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("ftcctl: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! `ftcctl sim`: plant and controller in one process.
+
+use crate::{default_out, law, load, runtime, summary_line, usage, Failure, RunArgs};
+use clap::Args;
+use controller_svc::report::Report;
+use controller_svc::run_folder::{self, LawFigures};
+use controller_svc::sim::simulate;
+use controller_svc::trace::TraceRow;
+use ftc_shared::config::RigConfig;
+use ftc_shared::control_config::LawName;
+use ftc_shared::JOINTS;
+use std::path::Path;
+
+#[derive(Args, Debug)]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+type Run = (Report, Vec<TraceRow<JOINTS>>);
+
+fn run_one(cfg: &RigConfig, law: LawName, dir: &Path, quiet: bool) -> Result<Run, Failure> {
+    let mut next_pct = 10;
+    let mut progress = |k: u64, n: u64| {
+        let pct = k * 100 / n.max(1);
+        if !quiet && pct >= next_pct {
+            next_pct = pct - pct % 10 + 10;
+            eprintln!(
+                "[{law}] {pct:>3}% (t = {:.1} s of {:.1} s)",
+                k as f64 * cfg.period_s(),
+                cfg.file.rig.duration_s
+            );
+        }
+    };
+    let rows = simulate::<JOINTS>(cfg, law, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
+    let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64)
+        .map_err(runtime)?;
+    Ok((rep, rows))
+}
+
+pub fn run(args: &SimArgs) -> Result<(), Failure> {
+    let a = &args.run;
+    let cfg = load(a, None, None)?;
+    let laws: Vec<LawName> = match a.controller.as_deref() {
+        Some("all") => LawName::ALL.to_vec(),
+        name => vec![law(&cfg, name).map_err(|f| usage(format!("{}, or all", f.message)))?],
+    };
+    let label = if laws.len() > 1 { "all".to_owned() } else { laws[0].to_string() };
+    let out = a.out.clone().unwrap_or_else(|| default_out(a, &label));
+    if !a.quiet {
+        eprintln!(
+            "ftcctl sim: {label} at {} Hz for {} s → {}",
+            cfg.file.rig.rate_hz,
+            cfg.file.rig.duration_s,
+            out.display()
+        );
+    }
+    let results: Vec<Result<Run, Failure>> = if laws.len() == 1 {
+        vec![run_one(&cfg, laws[0], &out, a.quiet)]
+    } else {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = laws
+                .iter()
+                .map(|&law| {
+                    let (cfg, dir) = (&cfg, out.join(law.as_str()));
+                    s.spawn(move || run_one(cfg, law, &dir, a.quiet))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(runtime("a simulation thread panicked"))))
+                .collect()
+        })
+    };
+    let runs = results.into_iter().collect::<Result<Vec<_>, Failure>>()?;
+    for (rep, _) in &runs {
+        println!("{}", summary_line(&LawFigures::of(rep)));
+    }
+    if runs.len() > 1 {
+        let cmp = run_folder::write_comparison(&out, &cfg, &runs).map_err(runtime)?;
+        let rank: Vec<&str> = cmp.ranking_post_fault_peak.iter().map(|l| l.as_str()).collect();
+        println!("post-fault peak, smallest first: {}", rank.join(" < "));
+        println!("report: {}", out.join("comparison.md").display());
+    } else {
+        println!("report: {}", out.join("report.md").display());
+    }
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! Child processes of `ftcctl up`: started next to ftcctl's own executable, ready when they print
+//! `ready`, their last stderr lines kept for the error message, stopped with SIGTERM (then SIGKILL)
+//! and always reaped. Each child gets PR_SET_PDEATHSIG, so none outlives a killed ftcctl.
+
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{self, Receiver};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const TAIL_LINES: usize = 12;
+
+/// A supervised child.
+#[derive(Debug)]
+pub struct Supervised {
+    pub name: &'static str,
+    child: Child,
+    ready: Receiver<()>,
+    tail: Arc<Mutex<VecDeque<String>>>,
+    exited: Option<ExitStatus>,
+}
+
+/// The executable `name` next to this one.
+pub fn sibling(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find ftcctl's own path: {e}"))?;
+    let path = exe.parent().unwrap_or(Path::new(".")).join(name);
+    if path.is_file() {
+        Ok(path)
+    } else {
+        Err(format!(
+            "cannot find {name} next to ftcctl ({}); build the workspace: cargo build --release",
+            path.display()
+        ))
+    }
+}
+
+/// "exit code 1", "killed by SIGKILL".
+pub fn describe(status: &ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(9)) => "killed by SIGKILL".into(),
+        (None, Some(15)) => "killed by SIGTERM".into(),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        (None, None) => "ended".into(),
+    }
+}
+
+impl Supervised {
+    /// Starts `name` with `args`; with `echo`, its stderr is copied to ours, prefixed.
+    pub fn spawn(name: &'static str, args: &[&str], echo: bool) -> Result<Self, String> {
+        let path = sibling(name)?;
+        let mut cmd = Command::new(&path);
+        cmd.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        // SAFETY: prctl is async-signal-safe; it only asks the kernel to send SIGTERM to this
+        // child when its parent (ftcctl) dies.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let mut child = cmd.spawn().map_err(|e| format!("cannot start {}: {e}", path.display()))?;
+        let (tx, ready) = mpsc::channel();
+        if let Some(out) = child.stdout.take() {
+            std::thread::spawn(move || {
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    if line.trim() == ftc_shared::process::READY_LINE {
+                        let _ = tx.send(());
+                    }
+                }
+            });
+        }
+        let tail = Arc::new(Mutex::new(VecDeque::with_capacity(TAIL_LINES)));
+        if let Some(err) = child.stderr.take() {
+            let tail = Arc::clone(&tail);
+            std::thread::spawn(move || {
+                for line in BufReader::new(err).lines().map_while(Result::ok) {
+                    if echo {
+                        eprintln!("[{name}] {line}");
+                    }
+                    if let Ok(mut t) = tail.lock() {
+                        if t.len() == TAIL_LINES {
+                            t.pop_front();
+                        }
+                        t.push_back(line);
+                    }
+                }
+            });
+        }
+        Ok(Supervised { name, child, ready, tail, exited: None })
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The exit status once it has ended (reaps it).
+    pub fn poll(&mut self) -> Option<ExitStatus> {
+        if self.exited.is_none() {
+            self.exited = self.child.try_wait().ok().flatten();
+        }
+        self.exited
+    }
+
+    /// Waits for the `ready` line; an error names the child and how it ended.
+    pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), String> {
+        let start = Instant::now();
+        loop {
+            if self.ready.recv_timeout(Duration::from_millis(10)).is_ok() {
+                return Ok(());
+            }
+            if let Some(status) = self.poll() {
+                return Err(self.failure(&format!("ended before it was ready ({})", describe(&status))));
+            }
+            if start.elapsed() > timeout {
+                return Err(self.failure(&format!("was not ready within {} s", timeout.as_secs())));
+            }
+        }
+    }
+
+    /// "NAME STATE; its last stderr lines: …".
+    pub fn failure(&self, what: &str) -> String {
+        // Give the stderr reader a moment to take the dying process's last words.
+        std::thread::sleep(Duration::from_millis(50));
+        let tail: Vec<String> = self.tail.lock().map(|t| t.iter().cloned().collect()).unwrap_or_default();
+        if tail.is_empty() {
+            format!("{} (pid {}) {what}; it wrote nothing on stderr", self.name, self.pid())
+        } else {
+            format!(
+                "{} (pid {}) {what}; its last stderr lines:\n    {}",
+                self.name,
+                self.pid(),
+                tail.join("\n    ")
+            )
+        }
+    }
+
+    /// SIGTERM, then SIGKILL after `grace`; always reaps.
+    pub fn terminate(&mut self, grace: Duration) -> Option<ExitStatus> {
+        if self.poll().is_none() {
+            // SAFETY: kill(2) on our own child's pid, which we have not reaped yet.
+            unsafe { libc::kill(self.pid() as libc::pid_t, libc::SIGTERM) };
+            let start = Instant::now();
+            while self.poll().is_none() && start.elapsed() < grace {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if self.poll().is_none() {
+                let _ = self.child.kill();
+                self.exited = self.child.wait().ok();
+            }
+        }
+        self.exited
+    }
+}
+
+impl Drop for Supervised {
+    fn drop(&mut self) {
+        self.terminate(Duration::from_secs(2));
+    }
+}

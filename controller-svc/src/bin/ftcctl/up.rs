@@ -1,0 +1,139 @@
+//! `ftcctl up`: the three processes through iceoryx2. Starts plant-sim, then controller-svc, each
+//! ready before the next; opens the recorder; starts hw-bridge, the clock master. It supervises
+//! them: a child that fails stops the run, the others are stopped, and the failure is named with
+//! its exit status and last stderr lines. At the end it stops the services and writes the run
+//! folder from the telemetry — the same files as `ftcctl sim`.
+
+use crate::supervise::{describe, Supervised};
+use crate::{default_out, law, load, runtime, summary_line, usage, Failure, RunArgs};
+use clap::Args;
+use controller_svc::run_folder::{self, LawFigures};
+use controller_svc::telemetry::Recorder;
+use ftc_shared::config::Mode;
+use ftc_shared::process::StopFlag;
+use std::time::{Duration, Instant};
+
+#[derive(Args, Debug)]
+pub struct UpArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// `lockstep` (deterministic, as fast as the processes answer) or `realtime` (wall clock).
+    #[arg(long, value_parser = ["lockstep", "realtime"])]
+    pub mode: Option<String>,
+    /// Rig name (overrides [rig] name): services are ftc/<rig>/….
+    #[arg(long)]
+    pub rig: Option<String>,
+    /// Copy the children's log lines to stderr.
+    #[arg(long)]
+    pub verbose: bool,
+}
+
+const READY_TIMEOUT: Duration = Duration::from_secs(20);
+const DRAIN_TIMEOUT: Duration = Duration::from_secs(3);
+const STOP_GRACE: Duration = Duration::from_secs(3);
+
+pub fn run(args: &UpArgs) -> Result<(), Failure> {
+    let a = &args.run;
+    let mode = match args.mode.as_deref() {
+        Some("realtime") => Some(Mode::Realtime),
+        Some(_) => Some(Mode::Lockstep),
+        None => None,
+    };
+    let mut cfg = load(a, args.rig.as_deref(), mode)?;
+    if a.controller.as_deref() == Some("all") {
+        return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
+    }
+    let law = law(&cfg, a.controller.as_deref())?;
+    if let Some(ctl) = cfg.file.controller.as_mut() {
+        ctl.active = law;
+    }
+    if cfg.file.rig.mode == Mode::Realtime {
+        return Err(usage("realtime mode is not implemented yet; use --mode lockstep"));
+    }
+    let stop =
+        StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
+    let out = a.out.clone().unwrap_or_else(|| default_out(a, law.as_str()));
+    // The children read the resolved config from the run folder: all three see the same values.
+    let child_cfg = run_folder::write_config(&out, &cfg, law).map_err(runtime)?;
+    let child_cfg = child_cfg.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
+    let cycles = cfg.cycles();
+    let rig = cfg.file.rig.name.clone();
+    if !a.quiet {
+        eprintln!(
+            "ftcctl up: rig {rig}, {law}, {:?}, {} Hz for {} s → {}",
+            cfg.file.rig.mode,
+            cfg.file.rig.rate_hz,
+            cfg.file.rig.duration_s,
+            out.display()
+        );
+    }
+
+    let start = |name: &'static str| -> Result<Supervised, Failure> {
+        let mut child = Supervised::spawn(name, &["--config", &child_cfg], args.verbose).map_err(runtime)?;
+        child.wait_ready(READY_TIMEOUT).map_err(runtime)?;
+        if !a.quiet {
+            eprintln!("ftcctl up: {name} ready (pid {})", child.pid());
+        }
+        Ok(child)
+    };
+    let mut children = vec![start("plant-sim")?, start("controller-svc")?];
+    let (_node, mut recorder) = Recorder::new(&rig, cfg.file.rig.mode, cycles).map_err(runtime)?;
+    children.push(start("hw-bridge")?);
+
+    let t0 = Instant::now();
+    let mut last_progress = Instant::now();
+    let mut bridge_done: Option<Instant> = None;
+    loop {
+        let got = recorder.poll().map_err(runtime)?;
+        if stop.is_set() {
+            stop_all(&mut children);
+            return Err(Failure { code: 130, message: "interrupted; the rig was stopped".into() });
+        }
+        for child in children.iter_mut() {
+            if let Some(status) = child.poll() {
+                if child.name == "hw-bridge" && status.success() {
+                    bridge_done.get_or_insert_with(Instant::now);
+                    continue;
+                }
+                let what = format!("failed: {}", describe(&status));
+                let message = child.failure(&what);
+                stop_all(&mut children);
+                return Err(runtime(message));
+            }
+        }
+        let complete = recorder.complete_cycles();
+        if bridge_done.is_some_and(|t| complete == cycles || t.elapsed() > DRAIN_TIMEOUT) {
+            break;
+        }
+        if !a.quiet && last_progress.elapsed() > Duration::from_secs(2) {
+            eprintln!("ftcctl up: {complete} of {cycles} cycles recorded");
+            last_progress = Instant::now();
+        }
+        if got == 0 {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    stop_all(&mut children);
+
+    let (rows, gaps) = recorder.rows();
+    let rep = run_folder::write_run(&out, &cfg, law, "lockstep", &rows, cycles).map_err(runtime)?;
+    println!("{}", summary_line(&LawFigures::of(&rep)));
+    println!(
+        "{} cycles through three processes in {wall_s:.2} s ({:.0} cycles/s); telemetry gaps: {gaps}",
+        rows.len(),
+        rows.len() as f64 / wall_s
+    );
+    println!("report: {}", out.join("report.md").display());
+    if gaps > 0 {
+        return Err(runtime(format!("{gaps} cycles are missing from the telemetry (see the report)")));
+    }
+    Ok(())
+}
+
+/// Stops the children in reverse start order (bridge first, plant last), reaping each.
+fn stop_all(children: &mut [Supervised]) {
+    for child in children.iter_mut().rev() {
+        child.terminate(STOP_GRACE);
+    }
+}

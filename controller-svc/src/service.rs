@@ -1,0 +1,70 @@
+//! The controller as a service: it wakes on each `EncoderFrame{k}`, runs the control cycle and
+//! publishes `TorqueFrame{k}` and `TelemetryFrame{k}`. It makes no timing decisions.
+
+use crate::controller::{Controller, CycleInput};
+use crate::telemetry;
+use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::{ConfigError, RigConfig};
+use ftc_shared::dynamics::VecN;
+use ftc_shared::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
+use ftc_shared::ipc::{IpcError, RigNode, Stream};
+use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::JOINTS;
+use std::time::Duration;
+
+/// Why the controller service stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerServiceError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("cannot install the signal handlers: {0}")]
+    Signals(std::io::Error),
+}
+
+/// Runs until SIGTERM / SIGINT.
+pub fn serve(cfg: &RigConfig) -> Result<(), ControllerServiceError> {
+    let stop = StopFlag::install().map_err(ControllerServiceError::Signals)?;
+    let mut controller = Controller::<JOINTS>::from_config(cfg)?;
+    let rig = &cfg.file.rig.name;
+    let node = RigNode::new(rig, "controller", cfg.file.rig.mode)?;
+    let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
+    let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
+    let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
+    tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
+    announce_ready();
+    let mut cycles = 0u64;
+    while !stop.is_set() {
+        let Some(f) = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))? else {
+            continue;
+        };
+        if f.status & status::END != 0 {
+            tracing::info!(cycles, "the bridge ended the run");
+            continue;
+        }
+        let t0 = monotonic_ns();
+        let integrate = f.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP) == 0;
+        let input = CycleInput {
+            k: f.k,
+            encoder_counts: f.counts,
+            applied_prev_nm: VecN::from(f.applied_nm),
+            integrate,
+        };
+        let out = controller.cycle(&input);
+        let t1 = monotonic_ns();
+        torque_out.send(TorqueFrame {
+            k: f.k,
+            t_latch_ns: f.t_latch_ns,
+            t_sent_ns: t1,
+            compute_ns: t1 - t0,
+            tau_nm: out.tau_nm.into(),
+            controller_id: u32::from(out.law.id()),
+            _reserved: 0,
+        })?;
+        telemetry_out.send(telemetry::frame(&out, t1 - t0))?;
+        cycles += 1;
+    }
+    tracing::info!(cycles, "controller-svc stopping on signal");
+    Ok(())
+}

@@ -1,0 +1,203 @@
+//! The bridge as lockstep clock master (DESIGN.md, "Modes"): for each cycle k, publish
+//! `EncoderFrame{k}`, wait for `TorqueFrame{k}`, write the DAC, publish `DriveFrame{k}`, wait for
+//! `PlantFrame{k+1}`. No sleeping: the run is deterministic and as fast as the processes answer.
+//!
+//! The FPGA register map it emulates (one module in `shared::drive`, also used by `ftcctl sim`):
+//! | register | type | meaning |
+//! |---|---|---|
+//! | `ENC[i]` | i32, wrapping | motor quadrature counts of joint i (2048 lines ×4 × gear) |
+//! | `DAC[i]` | i16 | ±32767 ↔ ±10 V; N·m = code × nm_per_volt × 10 / 32767, clamped |
+//! | `ENABLE` | bit | drives enabled (cleared in safe stop) |
+//! | `BRAKE` | bit | holding brake applied (set in safe stop) |
+//! | `TICK` | u64 | loop-timer tick = cycle k |
+
+use crate::drive_state::{DriveState, SafeStopCause};
+use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::{ConfigError, RigConfig};
+use ftc_shared::dynamics::VecN;
+use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::ipc::{Inlet, IpcError, RigNode, Stream};
+use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::JOINTS;
+use std::time::{Duration, Instant};
+
+/// How long a peer may take to answer one lockstep cycle before the bridge gives up.
+const PEER_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long the bridge waits for its peers to come up.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Why a lockstep run stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("cannot install the signal handlers: {0}")]
+    Signals(std::io::Error),
+    #[error("{peer} did not come up within {waited_s} s (no publisher on {service})")]
+    PeerMissing { peer: &'static str, service: String, waited_s: u64 },
+    #[error("{peer} went away at cycle {cycle} (no publisher on {service})")]
+    PeerGone { peer: &'static str, service: String, cycle: u64 },
+    #[error("{peer} did not answer cycle {cycle} within {waited_s} s")]
+    PeerTimeout { peer: &'static str, cycle: u64, waited_s: u64 },
+    #[error("{peer} answered cycle {expected} with a frame for cycle {got}")]
+    FutureFrame { peer: &'static str, expected: u64, got: u64 },
+    #[error("stopped by signal at cycle {cycle}")]
+    Stopped { cycle: u64 },
+}
+
+/// What a run did.
+#[derive(Debug, Default)]
+pub struct RunSummary {
+    pub cycles: u64,
+    pub stale_frames: u64,
+    pub clamped_cycles: u64,
+    pub safe_stop: Option<(u64, String)>,
+}
+
+/// Waits for the frame of cycle `k`, discarding (and counting) older ones.
+fn wait_for<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+    inlet: &Inlet<T>,
+    peer: &'static str,
+    k: u64,
+    frame_k: impl Fn(&T) -> u64,
+    stale: &mut u64,
+    stop: &StopFlag,
+) -> Result<T, BridgeError> {
+    let start = Instant::now();
+    loop {
+        if stop.is_set() {
+            return Err(BridgeError::Stopped { cycle: k });
+        }
+        match inlet.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))? {
+            Some(f) if frame_k(&f) == k => return Ok(f),
+            Some(f) if frame_k(&f) < k => *stale += 1,
+            Some(f) => return Err(BridgeError::FutureFrame { peer, expected: k, got: frame_k(&f) }),
+            None if !inlet.has_publisher() => {
+                return Err(BridgeError::PeerGone { peer, service: inlet.service().to_owned(), cycle: k })
+            }
+            None if start.elapsed() > PEER_TIMEOUT => {
+                return Err(BridgeError::PeerTimeout { peer, cycle: k, waited_s: PEER_TIMEOUT.as_secs() })
+            }
+            None => {}
+        }
+    }
+}
+
+fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+    inlet: &Inlet<T>,
+    peer: &'static str,
+    stop: &StopFlag,
+) -> Result<(), BridgeError> {
+    let start = Instant::now();
+    let mut said = false;
+    while !inlet.has_publisher() {
+        if stop.is_set() {
+            return Err(BridgeError::Stopped { cycle: 0 });
+        }
+        if start.elapsed() > STARTUP_TIMEOUT {
+            return Err(BridgeError::PeerMissing {
+                peer,
+                service: inlet.service().to_owned(),
+                waited_s: STARTUP_TIMEOUT.as_secs(),
+            });
+        }
+        if !said {
+            tracing::info!("waiting for {peer} on {}", inlet.service());
+            said = true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(())
+}
+
+/// Runs the config's scenario in lockstep.
+pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
+    let stop = StopFlag::install().map_err(BridgeError::Signals)?;
+    let chain = cfg.chain::<JOINTS>()?;
+    let (encoder, dac) = cfg.drive(&chain)?;
+    let rig = &cfg.file.rig.name;
+    let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
+    let encoder_out = node.outlet::<EncoderFrame>(Stream::Encoder)?;
+    let drive_out = node.outlet::<DriveFrame>(Stream::Drive)?;
+    let torque_in = node.inlet::<TorqueFrame>(Stream::Torque)?;
+    let plant_in = node.inlet::<PlantFrame>(Stream::Plant)?;
+    announce_ready();
+    wait_for_publisher(&plant_in, "plant-sim", &stop)?;
+    wait_for_publisher(&torque_in, "controller-svc", &stop)?;
+    let period = cfg.period_s();
+    let cycles = cfg.cycles();
+    tracing::info!(rig = %rig, cycles, rate_hz = cfg.file.rig.rate_hz, "hw-bridge: lockstep run starts");
+
+    let mut summary = RunSummary::default();
+    let mut state = DriveState::Enabled;
+    let start_frame = DriveFrame {
+        k: 0,
+        t_sent_ns: monotonic_ns(),
+        period_s: period,
+        applied_nm: [0.0; JOINTS],
+        kind: drive_kind::START,
+        brake: 0,
+        clamped: 0,
+        status: 0,
+        dac_codes: [0; JOINTS],
+        _reserved: [0],
+    };
+    drive_out.send(start_frame)?;
+    let mut plant = wait_for(&plant_in, "plant-sim", 0, |f| f.k, &mut summary.stale_frames, &stop)?;
+    let (mut applied_prev, mut status_prev) = ([0.0; JOINTS], 0u32);
+    for k in 0..cycles {
+        if plant.fault != 0 {
+            state.trip(k, SafeStopCause::PlantFault);
+        }
+        let counts = encoder.latch(&VecN::from(plant.q));
+        let t_latch_ns = monotonic_ns();
+        encoder_out.send(EncoderFrame {
+            k,
+            t_latch_ns,
+            applied_nm: applied_prev,
+            counts,
+            status: status_prev,
+        })?;
+        let torque = wait_for(&torque_in, "controller-svc", k, |f| f.k, &mut summary.stale_frames, &stop)?;
+        let command = VecN::<JOINTS>::from(torque.tau_nm);
+        if let Some(joint) = command.iter().position(|t| !t.is_finite()) {
+            state.trip(k, SafeStopCause::NonFiniteTorque { joint: joint + 1 });
+        }
+        let out = state.output(&command);
+        let dac_out = dac.write(&out.tau_nm);
+        let clamped = dac_out.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
+        let mut st = if clamped != 0 { status::CLAMPED } else { 0 };
+        if let DriveState::SafeStop { .. } = state {
+            st |= status::SAFE_STOP | status::BRAKE;
+        }
+        summary.clamped_cycles += u64::from(clamped != 0);
+        drive_out.send(DriveFrame {
+            k,
+            t_sent_ns: monotonic_ns(),
+            period_s: period,
+            applied_nm: dac_out.applied_nm.into(),
+            kind: drive_kind::APPLY,
+            brake: u32::from(out.brake),
+            clamped,
+            status: st,
+            dac_codes: dac_out.codes,
+            _reserved: [0],
+        })?;
+        plant = wait_for(&plant_in, "plant-sim", k + 1, |f| f.k, &mut summary.stale_frames, &stop)?;
+        (applied_prev, status_prev) = (dac_out.applied_nm.into(), st);
+        summary.cycles = k + 1;
+    }
+    encoder_out.send(EncoderFrame {
+        k: cycles,
+        t_latch_ns: monotonic_ns(),
+        applied_nm: applied_prev,
+        counts: encoder.latch(&VecN::from(plant.q)),
+        status: status_prev | status::END,
+    })?;
+    if let DriveState::SafeStop { since_cycle, cause } = state {
+        summary.safe_stop = Some((since_cycle, cause.to_string()));
+    }
+    Ok(summary)
+}

@@ -1,0 +1,77 @@
+//! The plant as a service: it answers each `DriveFrame{k}` by integrating one period with that
+//! torque held (lockstep) and publishing `PlantFrame{k+1}`; `START` asks for the initial state.
+//! It also publishes the true lumped disturbance, for telemetry only.
+
+use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::{ConfigError, RigConfig};
+use ftc_shared::dynamics::VecN;
+use ftc_shared::frames::{drive_kind, DriveFrame, PlantFrame};
+use ftc_shared::ipc::{IpcError, RigNode, Stream};
+use ftc_shared::plant::{DriveInput, Plant, PlantError};
+use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::JOINTS;
+use std::time::Duration;
+
+/// Why the plant service stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantServiceError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("cannot install the signal handlers: {0}")]
+    Signals(std::io::Error),
+    #[error("drive frame {k}: {source}")]
+    Physics { k: u64, source: PlantError },
+}
+
+fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) -> PlantFrame {
+    let s = plant.state();
+    PlantFrame {
+        k,
+        t_sent_ns: monotonic_ns(),
+        t_s: s.t,
+        q: s.q.into(),
+        qd: s.qd.into(),
+        phi_prev: (*phi_prev).into(),
+        locked: u32::from(plant.is_locked()),
+        fault: u32::from(fault),
+    }
+}
+
+/// Runs until SIGTERM / SIGINT.
+pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
+    let stop = StopFlag::install().map_err(PlantServiceError::Signals)?;
+    let chain = cfg.chain::<JOINTS>()?;
+    let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
+    let rig = &cfg.file.rig.name;
+    let node = RigNode::new(rig, "plant", cfg.file.rig.mode)?;
+    let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
+    let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
+    tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
+    announce_ready();
+    let mut frames = 0u64;
+    while !stop.is_set() {
+        let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
+        match d.kind {
+            drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false))?,
+            drive_kind::APPLY => {
+                let drive = DriveInput { tau_nm: VecN::from(d.applied_nm), brake: d.brake != 0 };
+                let step = plant
+                    .true_disturbance(&drive)
+                    .and_then(|phi| plant.step(&drive, d.period_s).map(|()| phi));
+                match step {
+                    Ok(phi) => plant_out.send(frame(d.k + 1, &plant, &phi, false))?,
+                    Err(source) => {
+                        plant_out.send(frame(d.k + 1, &plant, &VecN::zeros(), true))?;
+                        return Err(PlantServiceError::Physics { k: d.k, source });
+                    }
+                }
+            }
+            other => tracing::warn!(kind = other, k = d.k, "ignoring a drive frame of unknown kind"),
+        }
+        frames += 1;
+    }
+    tracing::info!(frames, t_s = plant.state().t, "plant-sim stopping on signal");
+    Ok(())
+}

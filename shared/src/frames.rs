@@ -1,0 +1,119 @@
+//! The payloads exchanged through iceoryx2 (DESIGN.md, "Processes"): `#[repr(C)]`, fixed-size,
+//! `Copy`, with explicit versioned type names that every process agrees on. Every frame carries
+//! the cycle number `k` and CLOCK_MONOTONIC timestamps (ns). Fields are ordered to leave no padding.
+
+use crate::JOINTS;
+use iceoryx2::prelude::*;
+
+/// `EncoderFrame::status` and `TelemetryFrame::drive_status` bits: what the drive did in cycle k−1.
+pub mod status {
+    /// The drive held the previous torque (the controller's answer was late or missing).
+    pub const HOLD: u32 = 1;
+    /// At least one joint's command was clamped at its limit.
+    pub const CLAMPED: u32 = 2;
+    /// The drive is in safe stop (zero torque, brake).
+    pub const SAFE_STOP: u32 = 4;
+    /// The brake is applied.
+    pub const BRAKE: u32 = 8;
+    /// The run has ended; this frame carries no new measurement.
+    pub const END: u32 = 16;
+}
+
+/// Bridge → controller, cycle k: the encoder registers latched at t_k and, like a DAC read-back,
+/// the torque applied during cycle k−1.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ftc::EncoderFrame/v1")]
+pub struct EncoderFrame {
+    pub k: u64,
+    pub t_latch_ns: u64,
+    pub applied_nm: [f64; JOINTS],
+    pub counts: [i32; JOINTS],
+    pub status: u32,
+}
+
+/// Controller → bridge, cycle k.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ftc::TorqueFrame/v1")]
+pub struct TorqueFrame {
+    pub k: u64,
+    /// The encoder latch time of cycle k, echoed (encoder → torque latency).
+    pub t_latch_ns: u64,
+    pub t_sent_ns: u64,
+    /// Time the controller spent on the cycle.
+    pub compute_ns: u64,
+    pub tau_nm: [f64; JOINTS],
+    /// `LawName::id` of the law that produced the torque.
+    pub controller_id: u32,
+    pub _reserved: u32,
+}
+
+/// `DriveFrame::kind`.
+pub mod drive_kind {
+    /// Lockstep: send the initial state as PlantFrame{0}; nothing is integrated.
+    pub const START: u32 = 0;
+    /// Apply the torque for one period.
+    pub const APPLY: u32 = 1;
+}
+
+/// Bridge → plant, cycle k: the torque the drives apply (after DAC, clamp, hold or safe stop).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ftc::DriveFrame/v1")]
+pub struct DriveFrame {
+    pub k: u64,
+    pub t_sent_ns: u64,
+    pub period_s: f64,
+    pub applied_nm: [f64; JOINTS],
+    pub kind: u32,
+    /// Non-zero: the brake is applied.
+    pub brake: u32,
+    /// Bit i: joint i's command was clamped.
+    pub clamped: u32,
+    /// `status` bits of the drive for this cycle.
+    pub status: u32,
+    pub dac_codes: [i16; JOINTS],
+    pub _reserved: [i16; 1],
+}
+
+/// Plant → bridge (and telemetry readers): the true state at t_k. The true lumped disturbance
+/// of cycle k−1 (Eq. 7, at its start, under its drive) rides along for telemetry only; the
+/// controller never reads this service.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ftc::PlantFrame/v1")]
+pub struct PlantFrame {
+    pub k: u64,
+    pub t_sent_ns: u64,
+    pub t_s: f64,
+    pub q: [f64; JOINTS],
+    pub qd: [f64; JOINTS],
+    pub phi_prev: [f64; JOINTS],
+    /// Non-zero: the holding brake has the arm locked.
+    pub locked: u32,
+    /// Non-zero: the plant failed (diverged); the state is the last good one.
+    pub fault: u32,
+}
+
+/// Controller → readers, cycle k: everything the controller computed.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ftc::TelemetryFrame/v1")]
+pub struct TelemetryFrame {
+    pub k: u64,
+    pub t_s: f64,
+    pub compute_ns: u64,
+    pub q_des: [f64; JOINTS],
+    pub q: [f64; JOINTS],
+    pub qd: [f64; JOINTS],
+    pub e: [f64; JOINTS],
+    pub ed: [f64; JOINTS],
+    pub sync: [f64; JOINTS],
+    pub surface: [f64; JOINTS],
+    pub phi_hat: [f64; JOINTS],
+    pub tau_nm: [f64; JOINTS],
+    pub controller_id: u32,
+    /// Bit i: the ESO's fault flag on joint i.
+    pub fault_bits: u32,
+}

@@ -1,0 +1,263 @@
+//! The rig's iceoryx2 services (DESIGN.md, "Processes"): one publish-subscribe service per data
+//! stream, `ftc/<rig>/<stream>`, paired with an event service of the same name, because only
+//! listeners wake a waiting process. `Outlet` publishes and notifies; `Inlet` receives, and waits
+//! on the event when nothing is there.
+//!
+//! QoS, on purpose:
+//! - one publisher per stream (`max_publishers(1)`): a second controller, bridge or plant for the
+//!   same rig is refused with [`IpcError::SecondPublisher`];
+//! - lockstep: no safe overflow and `RetryUntilDelivered`, so no frame is ever lost (a slow reader
+//!   slows the rig, which lockstep tolerates); buffers of 256 frames;
+//! - realtime: safe overflow (the newest frame wins, nothing blocks the cycle), 8 frames for the
+//!   control streams and 4096 for the streams that recorders read; readers count gaps by `k`.
+
+use crate::config::Mode;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// The data streams of a rig.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stream {
+    Encoder,
+    Torque,
+    Drive,
+    Plant,
+    Telemetry,
+}
+
+impl Stream {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Stream::Encoder => "encoder",
+            Stream::Torque => "torque",
+            Stream::Drive => "drive",
+            Stream::Plant => "plant",
+            Stream::Telemetry => "telemetry",
+        }
+    }
+
+    /// `ftc/<rig>/<stream>`.
+    pub fn service_name(self, rig: &str) -> String {
+        format!("ftc/{rig}/{}", self.as_str())
+    }
+
+    fn recorded(self) -> bool {
+        matches!(self, Stream::Drive | Stream::Plant | Stream::Telemetry)
+    }
+
+    /// (subscriber buffer, safe overflow) for this stream in this mode.
+    fn qos(self, mode: Mode) -> (usize, bool) {
+        match mode {
+            Mode::Lockstep => (256, false),
+            Mode::Realtime if self.recorded() => (4096, true),
+            Mode::Realtime => (8, true),
+        }
+    }
+}
+
+/// What went wrong talking to iceoryx2.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IpcError {
+    #[error("cannot create the iceoryx2 node `{node}`: {reason}")]
+    Node { node: String, reason: String },
+    #[error("cannot open or create service {service}: {reason}")]
+    Service { service: String, reason: String },
+    #[error("{service} already has its publisher: another process of this role runs for this rig")]
+    SecondPublisher { service: String },
+    #[error("cannot create a port on {service}: {reason}")]
+    Port { service: String, reason: String },
+    #[error("cannot send on {service}: {reason}")]
+    Send { service: String, reason: String },
+    #[error("cannot receive on {service}: {reason}")]
+    Receive { service: String, reason: String },
+}
+
+/// A process's iceoryx2 node, for one rig.
+#[derive(Debug)]
+pub struct RigNode {
+    node: Node<ipc::Service>,
+    rig: String,
+    mode: Mode,
+}
+
+/// Publishes frames of one stream and wakes its readers.
+#[derive(Debug)]
+pub struct Outlet<T: Debug + Copy + ZeroCopySend + 'static> {
+    service: String,
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+/// Receives frames of one stream.
+#[derive(Debug)]
+pub struct Inlet<T: Debug + Copy + ZeroCopySend + 'static> {
+    service: String,
+    factory: PubSubFactory<ipc::Service, T, ()>,
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+impl RigNode {
+    /// A node named `ftc-<rig>-<role>`, with iceoryx2's signal handling off (ours decides).
+    pub fn new(rig: &str, role: &str, mode: Mode) -> Result<Self, IpcError> {
+        set_log_level_from_env_or(LogLevel::Warn);
+        let node_name = format!("ftc-{rig}-{role}");
+        let err = |reason: String| IpcError::Node { node: node_name.clone(), reason };
+        let name = NodeName::new(&node_name).map_err(|e| err(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&Config::default())
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok(RigNode { node, rig: rig.to_owned(), mode })
+    }
+
+    pub fn rig(&self) -> &str {
+        &self.rig
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    fn services<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        stream: Stream,
+    ) -> Result<
+        (
+            String,
+            PubSubFactory<ipc::Service, T, ()>,
+            iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+        ),
+        IpcError,
+    > {
+        let service = stream.service_name(&self.rig);
+        let err = |reason: String| IpcError::Service { service: service.clone(), reason };
+        let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;
+        let (buffer, overflow) = stream.qos(self.mode);
+        let data = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(4)
+            .history_size(0)
+            .subscriber_max_buffer_size(buffer)
+            .enable_safe_overflow(overflow)
+            .open_or_create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        let event = self
+            .node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(2)
+            .max_listeners(6)
+            .open_or_create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok((service, data, event))
+    }
+
+    /// The publishing end of `stream`; refused when the stream already has a publisher.
+    pub fn outlet<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        stream: Stream,
+    ) -> Result<Outlet<T>, IpcError> {
+        let (service, data, event) = self.services::<T>(stream)?;
+        let port = |reason: String| IpcError::Port { service: service.clone(), reason };
+        let backpressure = match self.mode {
+            Mode::Lockstep => BackpressureStrategy::RetryUntilDelivered,
+            Mode::Realtime => BackpressureStrategy::DiscardData,
+        };
+        let publisher =
+            match data.publisher_builder().max_loaned_samples(2).backpressure_strategy(backpressure).create()
+            {
+                Ok(p) => p,
+                Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                    return Err(IpcError::SecondPublisher { service: service.clone() })
+                }
+                Err(e) => return Err(port(format!("{e:?}"))),
+            };
+        let notifier = event.notifier_builder().create().map_err(|e| port(format!("{e:?}")))?;
+        Ok(Outlet { service, publisher, notifier })
+    }
+
+    /// A reading end of `stream`.
+    pub fn inlet<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        stream: Stream,
+    ) -> Result<Inlet<T>, IpcError> {
+        let (service, data, event) = self.services::<T>(stream)?;
+        let port = |reason: String| IpcError::Port { service: service.clone(), reason };
+        let subscriber = data.subscriber_builder().create().map_err(|e| port(format!("{e:?}")))?;
+        let listener = event.listener_builder().create().map_err(|e| port(format!("{e:?}")))?;
+        Ok(Inlet { service, factory: data, subscriber, listener })
+    }
+}
+
+impl<T: Debug + Copy + ZeroCopySend + 'static> Outlet<T> {
+    /// Publishes a copy of `frame` and wakes the readers (no allocation).
+    pub fn send(&self, frame: T) -> Result<(), IpcError> {
+        let err = |reason: String| IpcError::Send { service: self.service.clone(), reason };
+        self.publisher.send_copy(frame).map_err(|e| err(format!("{e:?}")))?;
+        self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
+        Ok(())
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
+    /// The oldest unread frame, if any.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(IpcError::Receive { service: self.service.clone(), reason: format!("{e:?}") }),
+        }
+    }
+
+    /// The oldest unread frame, waiting up to `timeout` for one (spinning for `spin` first).
+    pub fn recv_timeout(&self, timeout: Duration, spin: Duration) -> Result<Option<T>, IpcError> {
+        let start = Instant::now();
+        loop {
+            if let Some(frame) = self.try_recv()? {
+                return Ok(Some(frame));
+            }
+            let waited = start.elapsed();
+            if waited >= timeout {
+                return Ok(None);
+            }
+            if waited < spin {
+                std::hint::spin_loop();
+                continue;
+            }
+            // A notification that came after the receive above is still pending: no lost wake-up.
+            match self.listener.timed_wait(|_| {}, timeout - waited) {
+                Ok(_) => {}
+                // A signal woke us: let the caller look at its stop flag.
+                Err(ListenerWaitError::InterruptSignal) => return Ok(None),
+                Err(e) => {
+                    return Err(IpcError::Receive { service: self.service.clone(), reason: format!("{e:?}") })
+                }
+            }
+        }
+    }
+
+    /// True while the stream has its publisher (its producing process is up).
+    pub fn has_publisher(&self) -> bool {
+        self.factory.dynamic_config().number_of_publishers() > 0
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}

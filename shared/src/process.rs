@@ -1,0 +1,65 @@
+//! What every ftc process does around its work: announce readiness (a `ready` line on stdout,
+//! which `ftcctl up` waits for), and stop in order on SIGTERM / SIGINT (signal-hook sets a flag;
+//! the loops poll it between waits). iceoryx2's own handler is disabled so ours decides.
+
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Set when SIGTERM or SIGINT arrives.
+#[derive(Clone, Debug)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// Registers SIGTERM and SIGINT.
+    pub fn install() -> std::io::Result<Self> {
+        let flag = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&flag))?;
+        signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&flag))?;
+        Ok(StopFlag(flag))
+    }
+
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+
+    pub fn set(&self) {
+        self.0.store(true, Ordering::Relaxed)
+    }
+}
+
+/// The line a supervisor waits for.
+pub const READY_LINE: &str = "ready";
+
+/// Tells the supervisor (and later systemd) that this process's services are up.
+pub fn announce_ready() {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{READY_LINE}");
+    let _ = out.flush();
+}
+
+/// Logs to stderr through tracing; `RUST_LOG` overrides the default `info`.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(ansi)
+        .try_init();
+}
+
+/// Loads a config file and applies a `--rig` override, for a service's command line.
+pub fn load_config(
+    path: &std::path::Path,
+    rig: Option<&str>,
+) -> Result<crate::config::RigConfig, crate::config::ConfigError> {
+    let mut cfg = crate::config::RigConfig::load(path)?;
+    if let Some(rig) = rig {
+        cfg.file.rig.name = rig.to_owned();
+        cfg.validate()?;
+    }
+    Ok(cfg)
+}
