@@ -11,6 +11,7 @@ use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{DriveFrame, PlantFrame, TelemetryFrame};
 use ftc_shared::ipc::{Inlet, IpcError, RigNode, Stream};
 use ftc_shared::JOINTS;
+use std::collections::BTreeMap;
 
 /// The frame of one cycle.
 pub fn frame(out: &CycleOutput<JOINTS>, compute_ns: u64) -> TelemetryFrame {
@@ -54,15 +55,36 @@ pub fn row(t: &TelemetryFrame, d: &DriveFrame, p_k: &PlantFrame, p_next: &PlantF
     }
 }
 
-/// Collects a run's frames by cycle.
+/// The parts of one cycle seen so far.
+#[derive(Debug, Default, Clone, Copy)]
+struct Partial {
+    telemetry: Option<TelemetryFrame>,
+    drive: Option<DriveFrame>,
+    plant: Option<PlantFrame>,
+    plant_next: Option<PlantFrame>,
+}
+
+impl Partial {
+    fn row(&self) -> Option<TraceRow<JOINTS>> {
+        Some(row(
+            self.telemetry.as_ref()?,
+            self.drive.as_ref()?,
+            self.plant.as_ref()?,
+            self.plant_next.as_ref()?,
+        ))
+    }
+}
+
+/// Joins a run's frames by cycle as they come: a cycle becomes a row once its four parts are in,
+/// so memory holds the rows and only the few cycles still in flight.
 #[derive(Debug)]
 pub struct Recorder {
     telemetry_in: Inlet<TelemetryFrame>,
     drive_in: Inlet<DriveFrame>,
     plant_in: Inlet<PlantFrame>,
-    telemetry: Vec<Option<TelemetryFrame>>,
-    drive: Vec<Option<DriveFrame>>,
-    plant: Vec<Option<PlantFrame>>,
+    cycles: u64,
+    pending: BTreeMap<u64, Partial>,
+    rows: Vec<TraceRow<JOINTS>>,
     /// Frames for cycles outside the run.
     pub unexpected: u64,
 }
@@ -71,23 +93,29 @@ impl Recorder {
     /// A recorder for a run of `cycles` cycles on `rig`.
     pub fn new(rig: &str, mode: Mode, cycles: u64) -> Result<(RigNode, Recorder), IpcError> {
         let node = RigNode::new(rig, "recorder", mode)?;
-        let n = cycles as usize;
         let rec = Recorder {
             telemetry_in: node.inlet(Stream::Telemetry)?,
             drive_in: node.inlet(Stream::Drive)?,
             plant_in: node.inlet(Stream::Plant)?,
-            telemetry: vec![None; n],
-            drive: vec![None; n],
-            plant: vec![None; n + 1],
+            cycles,
+            pending: BTreeMap::new(),
+            rows: Vec::new(),
             unexpected: 0,
         };
         Ok((node, rec))
     }
 
-    fn store<T: Copy>(slots: &mut [Option<T>], k: u64, f: T, unexpected: &mut u64) {
-        match slots.get_mut(k as usize) {
-            Some(slot) => *slot = Some(f),
-            None => *unexpected += 1,
+    /// Applies `put` to cycle k's parts; moves the cycle to the rows once it is complete.
+    fn update(&mut self, k: u64, put: impl FnOnce(&mut Partial)) {
+        if k >= self.cycles {
+            self.unexpected += 1;
+            return;
+        }
+        let part = self.pending.entry(k).or_default();
+        put(part);
+        if let Some(row) = part.row() {
+            self.rows.push(row);
+            self.pending.remove(&k);
         }
     }
 
@@ -95,18 +123,24 @@ impl Recorder {
     pub fn poll(&mut self) -> Result<usize, IpcError> {
         let mut n = 0;
         while let Some(f) = self.telemetry_in.try_recv()? {
-            Self::store(&mut self.telemetry, f.k, f, &mut self.unexpected);
+            self.update(f.k, |p| p.telemetry = Some(f));
             n += 1;
         }
         while let Some(f) = self.drive_in.try_recv()? {
             // The lockstep START frame carries no cycle of its own.
             if f.kind == ftc_shared::frames::drive_kind::APPLY {
-                Self::store(&mut self.drive, f.k, f, &mut self.unexpected);
+                self.update(f.k, |p| p.drive = Some(f));
             }
             n += 1;
         }
         while let Some(f) = self.plant_in.try_recv()? {
-            Self::store(&mut self.plant, f.k, f, &mut self.unexpected);
+            // PlantFrame{k} is cycle k's true state and carries cycle k−1's true φ.
+            if f.k < self.cycles {
+                self.update(f.k, |p| p.plant = Some(f));
+            }
+            if let Some(prev) = f.k.checked_sub(1) {
+                self.update(prev, |p| p.plant_next = Some(f));
+            }
             n += 1;
         }
         Ok(n)
@@ -114,21 +148,13 @@ impl Recorder {
 
     /// Cycles with every part recorded.
     pub fn complete_cycles(&self) -> u64 {
-        (0..self.telemetry.len()).filter(|&k| self.parts(k).is_some()).count() as u64
+        self.rows.len() as u64
     }
 
-    fn parts(&self, k: usize) -> Option<TraceRow<JOINTS>> {
-        let t = self.telemetry[k].as_ref()?;
-        let d = self.drive[k].as_ref()?;
-        let p = self.plant[k].as_ref()?;
-        let pn = self.plant[k + 1].as_ref()?;
-        Some(row(t, d, p, pn))
-    }
-
-    /// The trace rows and the number of cycles missing a part (gaps).
-    pub fn rows(&self) -> (Vec<TraceRow<JOINTS>>, u64) {
-        let rows: Vec<TraceRow<JOINTS>> = (0..self.telemetry.len()).filter_map(|k| self.parts(k)).collect();
-        let gaps = self.telemetry.len() as u64 - rows.len() as u64;
-        (rows, gaps)
+    /// The trace rows in cycle order, and the number of cycles missing a part (gaps).
+    pub fn into_rows(mut self) -> (Vec<TraceRow<JOINTS>>, u64) {
+        self.rows.sort_by_key(|r| r.cycle);
+        let gaps = self.cycles - self.rows.len() as u64;
+        (self.rows, gaps)
     }
 }

@@ -17,6 +17,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
@@ -29,6 +30,8 @@ pub enum Stream {
     Drive,
     Plant,
     Telemetry,
+    /// Any other stream, with the control streams' QoS (benchmarks, tools).
+    Named(&'static str),
 }
 
 impl Stream {
@@ -39,6 +42,7 @@ impl Stream {
             Stream::Drive => "drive",
             Stream::Plant => "plant",
             Stream::Telemetry => "telemetry",
+            Stream::Named(name) => name,
         }
     }
 
@@ -77,6 +81,9 @@ pub enum IpcError {
     #[error("cannot receive on {service}: {reason}")]
     Receive { service: String, reason: String },
 }
+
+/// A stream's name, its data service and its event service.
+type StreamServices<T> = (String, PubSubFactory<ipc::Service, T, ()>, EventFactory<ipc::Service>);
 
 /// A process's iceoryx2 node, for one rig.
 #[derive(Debug)]
@@ -130,14 +137,7 @@ impl RigNode {
     fn services<T: Debug + Copy + ZeroCopySend + 'static>(
         &self,
         stream: Stream,
-    ) -> Result<
-        (
-            String,
-            PubSubFactory<ipc::Service, T, ()>,
-            iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-        ),
-        IpcError,
-    > {
+    ) -> Result<StreamServices<T>, IpcError> {
         let service = stream.service_name(&self.rig);
         let err = |reason: String| IpcError::Service { service: service.clone(), reason };
         let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;

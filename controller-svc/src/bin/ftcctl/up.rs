@@ -83,11 +83,10 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     let t0 = Instant::now();
     let mut last_progress = Instant::now();
     let mut bridge_done: Option<Instant> = None;
-    loop {
+    let interrupted = loop {
         let got = recorder.poll().map_err(runtime)?;
         if stop.is_set() {
-            stop_all(&mut children);
-            return Err(Failure { code: 130, message: "interrupted; the rig was stopped".into() });
+            break true;
         }
         for child in children.iter_mut() {
             if let Some(status) = child.poll() {
@@ -103,20 +102,29 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         }
         let complete = recorder.complete_cycles();
         if bridge_done.is_some_and(|t| complete == cycles || t.elapsed() > DRAIN_TIMEOUT) {
-            break;
+            break false;
         }
         if !a.quiet && last_progress.elapsed() > Duration::from_secs(2) {
-            eprintln!("ftcctl up: {complete} of {cycles} cycles recorded");
+            eprintln!(
+                "ftcctl up: {complete} of {cycles} cycles recorded ({:.1} %)",
+                complete as f64 * 100.0 / cycles as f64
+            );
             last_progress = Instant::now();
         }
         if got == 0 {
             std::thread::sleep(Duration::from_micros(200));
         }
-    }
+    };
     let wall_s = t0.elapsed().as_secs_f64();
     stop_all(&mut children);
 
-    let (rows, gaps) = recorder.rows();
+    let (rows, gaps) = recorder.into_rows();
+    if interrupted {
+        let done = rows.len() as u64;
+        run_folder::write_run(&out, &cfg, law, "lockstep", &rows, done).map_err(runtime)?;
+        let message = format!("interrupted after {done} of {cycles} cycles; the rig was stopped and the partial run written to {}", out.display());
+        return Err(Failure { code: 130, message });
+    }
     let rep = run_folder::write_run(&out, &cfg, law, "lockstep", &rows, cycles).map_err(runtime)?;
     println!("{}", summary_line(&LawFigures::of(&rep)));
     println!(

@@ -1,0 +1,154 @@
+//! Lockstep throughput, three figures measured side by side in one run:
+//! 1. `ftcctl sim`'s loop in process (no IPC at all),
+//! 2. `ftcctl up`: the three real processes through iceoryx2,
+//! 3. the floor: a bare iceoryx2 ping-pong with two peer processes doing the same four hops per
+//!    cycle (bridge → controller → bridge → plant → bridge) with a frame as large as our largest
+//!    (PlantFrame, 104 bytes) and the same wait policy, but no work.
+//!
+//! `cargo bench -p ftc-tests --bench lockstep_throughput`; the peers are this binary re-run with
+//! `--peer`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use controller_svc::sim::simulate;
+use ftc_shared::config::{Mode, RigConfig};
+use ftc_shared::control_config::LawName;
+use ftc_shared::ipc::{RigNode, Stream};
+use ftc_shared::process::{announce_ready, StopFlag};
+use iceoryx2::prelude::*;
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ftc::bench::PingFrame/v1")]
+struct PingFrame {
+    k: u64,
+    data: [f64; 12],
+}
+
+const SPIN: Duration = Duration::from_micros(20);
+const REPEATS: usize = 3;
+
+fn leak(s: String) -> &'static str {
+    Box::leak(s.into_boxed_str())
+}
+
+/// A peer: echo every ping on `ping-<id>` back on `pong-<id>`.
+fn peer(rig: &str, id: &str) {
+    let stop = StopFlag::install().unwrap();
+    let node = RigNode::new(rig, &format!("peer-{id}"), Mode::Lockstep).unwrap();
+    let ping = node.inlet::<PingFrame>(Stream::Named(leak(format!("ping-{id}")))).unwrap();
+    let pong = node.outlet::<PingFrame>(Stream::Named(leak(format!("pong-{id}")))).unwrap();
+    announce_ready();
+    while !stop.is_set() {
+        if let Some(f) = ping.recv_timeout(Duration::from_millis(100), SPIN).unwrap() {
+            pong.send(f).unwrap();
+        }
+    }
+}
+
+fn ping_pong(cycles: u64) -> f64 {
+    let rig = format!("bench-{}", std::process::id());
+    let me = std::env::current_exe().unwrap();
+    let mut peers = Vec::new();
+    for id in ["a", "b"] {
+        let mut child = Command::new(&me).args(["--peer", &rig, id]).stdout(Stdio::piped()).spawn().unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        assert_eq!(line.trim(), "ready");
+        peers.push(child);
+    }
+    let node = RigNode::new(&rig, "master", Mode::Lockstep).unwrap();
+    let ports: Vec<_> = ["a", "b"]
+        .iter()
+        .map(|id| {
+            let out = node.outlet::<PingFrame>(Stream::Named(leak(format!("ping-{id}")))).unwrap();
+            let inp = node.inlet::<PingFrame>(Stream::Named(leak(format!("pong-{id}")))).unwrap();
+            while !inp.has_publisher() {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            (out, inp)
+        })
+        .collect();
+    let mut frame = PingFrame { k: 0, data: [0.5; 12] };
+    let t0 = Instant::now();
+    for k in 0..cycles {
+        frame.k = k;
+        for (out, inp) in &ports {
+            out.send(frame).unwrap();
+            let back = inp.recv_timeout(Duration::from_secs(5), SPIN).unwrap().expect("peer answered");
+            assert_eq!(back.k, k);
+        }
+    }
+    let rate = cycles as f64 / t0.elapsed().as_secs_f64();
+    for mut p in peers {
+        let _ = Command::new("kill").arg(p.id().to_string()).status();
+        let _ = p.wait();
+    }
+    rate
+}
+
+fn in_process(cfg: &RigConfig) -> f64 {
+    let t0 = Instant::now();
+    let rows = simulate::<3>(cfg, LawName::STsmc2, &mut |_, _| {}).unwrap();
+    rows.len() as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn three_process(duration_s: &str, run: usize) -> f64 {
+    let out = ftc_tests::scratch(&format!("bench-up-{run}"));
+    let o = Command::new(ftc_tests::bin("ftcctl"))
+        .args(["up", "--config", ftc_tests::config("paper-sim.toml").to_str().unwrap(), "--quiet"])
+        .args(["--duration", duration_s, "--rig", &format!("bench-up-{}", std::process::id())])
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    // "N cycles through three processes in S s (R cycles/s)"
+    let line = stdout.lines().find(|l| l.contains("cycles/s")).expect("up prints its throughput");
+    let rate = line.split('(').nth(1).and_then(|s| s.split_whitespace().next()).expect("rate");
+    rate.parse().expect("a number")
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("--peer") {
+        return peer(&args[2], &args[3]);
+    }
+    if args.iter().any(|a| a == "--list") {
+        return; // `cargo bench -- --list` and `cargo test --benches` probe bench binaries.
+    }
+    let duration = "40"; // 20 000 cycles at 500 Hz
+    let cfg = {
+        let mut c = RigConfig::load(&ftc_tests::config("paper-sim.toml")).unwrap();
+        c.file.rig.duration_s = duration.parse().unwrap();
+        c
+    };
+    let cycles = cfg.cycles();
+    let _ = ftc_tests::bin("ftcctl"); // build before timing
+    let mut sim = Vec::new();
+    let mut up = Vec::new();
+    let mut floor = Vec::new();
+    for run in 0..REPEATS {
+        sim.push(in_process(&cfg));
+        up.push(three_process(duration, run));
+        floor.push(ping_pong(cycles));
+    }
+    let (sim, up, floor) = (median(sim), median(up), median(floor));
+    println!("lockstep throughput, {cycles} cycles, median of {REPEATS}:");
+    println!("  in-process ftcctl sim      {sim:>9.0} cycles/s");
+    println!("  three processes (ftcctl up){up:>9.0} cycles/s   = {:.1}× real time at 500 Hz", up / 500.0);
+    println!("  iceoryx2 ping-pong floor   {floor:>9.0} cycles/s   (4 hops, 104-byte frames, no work)");
+    println!(
+        "  ratios: up / floor = {:.2}, up / sim = {:.3}, sim / floor = {:.1}",
+        up / floor,
+        up / sim,
+        sim / floor
+    );
+}
