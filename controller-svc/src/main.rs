@@ -17,6 +17,9 @@ struct Cli {
     /// The law to start with: baseline, s-tsmc1 or s-tsmc2 (overrides [controller] active).
     #[arg(long)]
     controller: Option<LawName>,
+    /// Test rigs only: answer cycle CYCLE MS milliseconds late (repeatable), e.g. 2600:20.
+    #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
+    inject_delay: Vec<controller_svc::service::InjectedDelay>,
 }
 
 fn main() -> ExitCode {
@@ -32,7 +35,7 @@ fn main() -> ExitCode {
     if let (Some(law), Some(ctl)) = (cli.controller, cfg.file.controller.as_mut()) {
         ctl.active = law;
     }
-    match controller_svc::service::serve(&cfg) {
+    match controller_svc::service::serve(&cfg, &cli.inject_delay) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("controller-svc: {e}");

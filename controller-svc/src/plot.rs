@@ -169,3 +169,51 @@ pub fn comparison_plots<const N: usize>(
     draw(&dir.join("comparison_tracking_error.png"), "tracking error by law", &tracking)?;
     draw(&dir.join("comparison_sync_spread.png"), "synchronisation spread by law", &spread)
 }
+
+/// The encoder → torque latency distribution (log-spaced buckets, counts on a log axis).
+pub fn latency_histogram(path: &Path, d: &ftc_shared::stats::DeadlineReport) -> Result<(), PlotError> {
+    register_font();
+    let err = |e: String| PlotError { file: path.display().to_string(), reason: e };
+    let buckets: Vec<(f64, u64)> = d.latency_histogram_us.iter().copied().filter(|b| b.1 > 0).collect();
+    let x_max = buckets.iter().map(|b| b.0).fold(d.deadline_us, f64::max) * 1.1;
+    let y_max = buckets.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64 * 2.0;
+    let root = BitMapBackend::new(path, (1200, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("encoder → torque latency, {} cycles (deadline {:.0} µs)", d.cycles, d.deadline_us),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((1.0..x_max).log_scale(), (0.5..y_max).log_scale())
+        .map_err(|e| err(e.to_string()))?;
+    chart.configure_mesh().x_desc("latency (µs)").y_desc("cycles").draw().map_err(|e| err(e.to_string()))?;
+    let mut lower: f64 = 1.0;
+    let bars: Vec<Rectangle<(f64, f64)>> = buckets
+        .iter()
+        .map(|&(upper, count)| {
+            let r = Rectangle::new(
+                [(lower.max(1.0), 0.5), (upper.max(lower * 1.01), count as f64)],
+                BLUE.mix(0.6).filled(),
+            );
+            lower = upper;
+            r
+        })
+        .collect();
+    chart.draw_series(bars).map_err(|e| err(e.to_string()))?;
+    let deadline = d.deadline_us;
+    chart
+        .draw_series(LineSeries::new([(deadline, 0.5), (deadline, y_max)], RED.stroke_width(2)))
+        .map_err(|e| err(e.to_string()))?
+        .label("deadline")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.85))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))
+}

@@ -3,6 +3,7 @@
 
 use crate::trace::TraceRow;
 use ftc_shared::control_config::{Guard, LawName, VelocitySource};
+use ftc_shared::stats::{DeadlineReport, Percentiles};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -71,6 +72,9 @@ pub struct Report {
     pub drive: DriveSummary,
     pub fault_detection: FaultDetection,
     pub telemetry: TelemetrySummary,
+    /// The bridge's deadline report (realtime runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deadline: Option<DeadlineReport>,
 }
 
 fn phase<const N: usize>(name: &str, rows: &[&TraceRow<N>], t_start: f64, t_end: f64) -> Phase {
@@ -199,14 +203,69 @@ pub fn markdown(r: &Report) -> String {
         }
     }
     let _ = writeln!(s, "- trace rows: {}, gaps: {}", r.telemetry.rows, r.telemetry.gaps);
+    if let Some(d) = &r.deadline {
+        s.push_str(&deadline_markdown(d));
+    }
     let _ = writeln!(s, "\n## Plots\n");
     for (f, what) in [
         ("tracking_error.png", "tracking error per joint (paper Fig. 5)"),
         ("fault_estimate.png", "ESO estimate φ̂ against the true lumped disturbance φ (Fig. 4)"),
         ("sync_error.png", "synchronisation error ε = Te (Fig. 6)"),
         ("torque.png", "commanded torque"),
+        ("latency_histogram.png", "encoder → torque latency histogram (realtime runs)"),
     ] {
         let _ = writeln!(s, "- [{what}]({f})");
+    }
+    s
+}
+
+fn row(s: &mut String, name: &str, p: &Percentiles) {
+    let _ = writeln!(
+        s,
+        "| {name} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+        p.p50, p.p90, p.p99, p.p99_9, p.p99_99, p.max
+    );
+}
+
+/// The deadline table, for people (also printed by `ftcctl up`).
+pub fn deadline_markdown(d: &DeadlineReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "\n## Deadlines ({} Hz, deadline {:.0} µs)\n", d.rate_hz, d.deadline_us);
+    let _ = writeln!(s, "| cycles | on time | late | missed | miss ratio | longest miss streak | overruns | held | stale | safe stops | floor miss ratio |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| {} | {} | {} | {} | {:.2e} | {} | {} | {} | {} | {} | {:.2e} |",
+        d.cycles,
+        d.on_time,
+        d.late,
+        d.missed,
+        d.miss_ratio,
+        d.longest_miss_streak,
+        d.overruns,
+        d.hold_cycles,
+        d.stale_discarded,
+        d.safe_stops,
+        d.floor_miss_ratio
+    );
+    let _ = writeln!(s, "\n| µs | p50 | p90 | p99 | p99.9 | p99.99 | max |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    row(&mut s, "encoder → torque latency", &d.latency_us);
+    row(&mut s, "bridge wake-up jitter", &d.wake_jitter_us);
+    row(&mut s, "controller compute", &d.compute_us);
+    row(&mut s, &format!("floor: bare loop jitter ({} cycles)", d.floor_cycles), &d.floor_wake_jitter_us);
+    for (law, f) in &d.per_controller {
+        row(
+            &mut s,
+            &format!("{law}: latency ({} cycles, {} on time, {} missed)", f.cycles, f.on_time, f.missed),
+            &f.latency_us,
+        );
+    }
+    for e in &d.safe_stop_events {
+        let _ = writeln!(s, "\n- safe stop at cycle {} (t = {:.3} s): {}", e.cycle, e.t, e.cause);
+    }
+    if !d.realtime_refused.is_empty() {
+        let _ = writeln!(s, "\nReal-time settings refused by the OS: {}.", d.realtime_refused.join("; "));
     }
     s
 }

@@ -6,6 +6,7 @@ use crate::report::{self, Report};
 use crate::trace::{self, TraceRow};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::control_config::LawName;
+use ftc_shared::stats::DeadlineReport;
 use serde::Serialize;
 use std::path::Path;
 
@@ -54,6 +55,7 @@ pub fn report<const N: usize>(
         drive,
         fault_detection,
         telemetry,
+        deadline: None,
     })
 }
 
@@ -65,11 +67,16 @@ pub fn write_run<const N: usize>(
     mode: &'static str,
     rows: &[TraceRow<N>],
     expected_cycles: u64,
+    deadline: Option<DeadlineReport>,
 ) -> Result<Report, RunFolderError> {
     write_config(dir, cfg, law)?;
     let trace_path = dir.join("trace.csv");
     trace::write_csv(&trace_path, rows).map_err(io(&trace_path))?;
-    let rep = report(cfg, law, mode, rows, expected_cycles)?;
+    let mut rep = report(cfg, law, mode, rows, expected_cycles)?;
+    if let Some(d) = &deadline {
+        plot::latency_histogram(&dir.join("latency_histogram.png"), d)?;
+    }
+    rep.deadline = deadline;
     let json = serde_json::to_string_pretty(&rep)
         .map_err(|e| RunFolderError::Io { path: "report.json".into(), reason: e.to_string() })?;
     write(&dir.join("report.json"), &json)?;

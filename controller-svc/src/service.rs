@@ -23,8 +23,26 @@ pub enum ControllerServiceError {
     Signals(std::io::Error),
 }
 
+/// A test-rig fault injection: answer cycle `cycle` only after `delay`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InjectedDelay {
+    pub cycle: u64,
+    pub delay: Duration,
+}
+
+impl std::str::FromStr for InjectedDelay {
+    type Err = String;
+    /// `CYCLE:MS`, e.g. `2600:20`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (c, ms) = s.split_once(':').ok_or_else(|| format!("`{s}` is not CYCLE:MS"))?;
+        let cycle = c.parse().map_err(|_| format!("`{c}` is not a cycle number"))?;
+        let ms: u64 = ms.parse().map_err(|_| format!("`{ms}` is not a whole number of ms"))?;
+        Ok(InjectedDelay { cycle, delay: Duration::from_millis(ms) })
+    }
+}
+
 /// Runs until SIGTERM / SIGINT.
-pub fn serve(cfg: &RigConfig) -> Result<(), ControllerServiceError> {
+pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), ControllerServiceError> {
     let stop = StopFlag::install().map_err(ControllerServiceError::Signals)?;
     let mut controller = Controller::<JOINTS>::from_config(cfg)?;
     let rig = &cfg.file.rig.name;
@@ -43,6 +61,20 @@ pub fn serve(cfg: &RigConfig) -> Result<(), ControllerServiceError> {
             tracing::info!(cycles, "the bridge ended the run");
             continue;
         }
+        if f.status & status::WARMUP != 0 {
+            let now = monotonic_ns();
+            let zero = [0.0; JOINTS];
+            torque_out.send(TorqueFrame {
+                k: f.k,
+                t_latch_ns: f.t_latch_ns,
+                t_sent_ns: now,
+                compute_ns: 0,
+                tau_nm: zero,
+                controller_id: u32::from(controller.active().id()),
+                _reserved: 0,
+            })?;
+            continue;
+        }
         let t0 = monotonic_ns();
         let integrate = f.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP) == 0;
         let input = CycleInput {
@@ -52,6 +84,9 @@ pub fn serve(cfg: &RigConfig) -> Result<(), ControllerServiceError> {
             integrate,
         };
         let out = controller.cycle(&input);
+        if let Some(d) = delays.iter().find(|d| d.cycle == f.k) {
+            std::thread::sleep(d.delay);
+        }
         let t1 = monotonic_ns();
         torque_out.send(TorqueFrame {
             k: f.k,

@@ -65,6 +65,7 @@ struct Partial {
 }
 
 impl Partial {
+    /// Lockstep: all four parts.
     fn row(&self) -> Option<TraceRow<JOINTS>> {
         Some(row(
             self.telemetry.as_ref()?,
@@ -72,6 +73,13 @@ impl Partial {
             self.plant.as_ref()?,
             self.plant_next.as_ref()?,
         ))
+    }
+
+    /// Realtime: the controller's and the drive's frames; the plant integrates continuously, so
+    /// its newest state stands in for the true state and disturbance of the cycle.
+    fn row_realtime(&self, newest_plant: Option<&PlantFrame>) -> Option<TraceRow<JOINTS>> {
+        let p = self.plant.as_ref().or(newest_plant)?;
+        Some(row(self.telemetry.as_ref()?, self.drive.as_ref()?, p, p))
     }
 }
 
@@ -83,6 +91,8 @@ pub struct Recorder {
     drive_in: Inlet<DriveFrame>,
     plant_in: Inlet<PlantFrame>,
     cycles: u64,
+    mode: Mode,
+    newest_plant: Option<PlantFrame>,
     pending: BTreeMap<u64, Partial>,
     rows: Vec<TraceRow<JOINTS>>,
     /// Frames for cycles outside the run.
@@ -98,6 +108,8 @@ impl Recorder {
             drive_in: node.inlet(Stream::Drive)?,
             plant_in: node.inlet(Stream::Plant)?,
             cycles,
+            mode,
+            newest_plant: None,
             pending: BTreeMap::new(),
             rows: Vec::new(),
             unexpected: 0,
@@ -113,7 +125,11 @@ impl Recorder {
         }
         let part = self.pending.entry(k).or_default();
         put(part);
-        if let Some(row) = part.row() {
+        let row = match self.mode {
+            Mode::Lockstep => part.row(),
+            Mode::Realtime => part.row_realtime(self.newest_plant.as_ref()),
+        };
+        if let Some(row) = row {
             self.rows.push(row);
             self.pending.remove(&k);
         }
@@ -134,6 +150,11 @@ impl Recorder {
             n += 1;
         }
         while let Some(f) = self.plant_in.try_recv()? {
+            n += 1;
+            if self.mode == Mode::Realtime {
+                self.newest_plant = Some(f);
+                continue;
+            }
             // PlantFrame{k} is cycle k's true state and carries cycle k−1's true φ.
             if f.k < self.cycles {
                 self.update(f.k, |p| p.plant = Some(f));
@@ -141,7 +162,6 @@ impl Recorder {
             if let Some(prev) = f.k.checked_sub(1) {
                 self.update(prev, |p| p.plant_next = Some(f));
             }
-            n += 1;
         }
         Ok(n)
     }

@@ -11,7 +11,7 @@
 //! | `BRAKE` | bit | holding brake applied (set in safe stop) |
 //! | `TICK` | u64 | loop-timer tick = cycle k |
 
-use crate::drive_state::{DriveState, SafeStopCause};
+use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
@@ -45,6 +45,8 @@ pub enum BridgeError {
     FutureFrame { peer: &'static str, expected: u64, got: u64 },
     #[error("stopped by signal at cycle {cycle}")]
     Stopped { cycle: u64 },
+    #[error("the config requires real time and the OS refused: {refused}")]
+    RealtimeRefused { refused: String },
 }
 
 /// What a run did.
@@ -85,7 +87,7 @@ fn wait_for<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'stati
     }
 }
 
-fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+pub(crate) fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
     inlet: &Inlet<T>,
     peer: &'static str,
     stop: &StopFlag,
@@ -131,7 +133,8 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     tracing::info!(rig = %rig, cycles, rate_hz = cfg.file.rig.rate_hz, "hw-bridge: lockstep run starts");
 
     let mut summary = RunSummary::default();
-    let mut state = DriveState::Enabled;
+    // Lockstep never misses a deadline; the monitor still decides on faults.
+    let mut monitor = DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Manual });
     let start_frame = DriveFrame {
         k: 0,
         t_sent_ns: monotonic_ns(),
@@ -149,7 +152,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let (mut applied_prev, mut status_prev) = ([0.0; JOINTS], 0u32);
     for k in 0..cycles {
         if plant.fault != 0 {
-            state.trip(k, SafeStopCause::PlantFault);
+            monitor.trip(k, StopCause::PlantFault);
         }
         let counts = encoder.latch(&VecN::from(plant.q));
         let t_latch_ns = monotonic_ns();
@@ -162,14 +165,17 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
         })?;
         let torque = wait_for(&torque_in, "controller-svc", k, |f| f.k, &mut summary.stale_frames, &stop)?;
         let command = VecN::<JOINTS>::from(torque.tau_nm);
-        if let Some(joint) = command.iter().position(|t| !t.is_finite()) {
-            state.trip(k, SafeStopCause::NonFiniteTorque { joint: joint + 1 });
-        }
-        let out = state.output(&command);
-        let dac_out = dac.write(&out.tau_nm);
+        let finite = command.iter().all(|t| t.is_finite());
+        let action = monitor.on_deadline(k, Arrival::OnTime { finite });
+        let (tau, brake) = match action {
+            Action::Apply => (command, false),
+            Action::Hold => (VecN::from(applied_prev), false),
+            Action::SafeStop => (VecN::zeros(), true),
+        };
+        let dac_out = dac.write(&tau);
         let clamped = dac_out.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
         let mut st = if clamped != 0 { status::CLAMPED } else { 0 };
-        if let DriveState::SafeStop { .. } = state {
+        if brake {
             st |= status::SAFE_STOP | status::BRAKE;
         }
         summary.clamped_cycles += u64::from(clamped != 0);
@@ -179,7 +185,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             period_s: period,
             applied_nm: dac_out.applied_nm.into(),
             kind: drive_kind::APPLY,
-            brake: u32::from(out.brake),
+            brake: u32::from(brake),
             clamped,
             status: st,
             dac_codes: dac_out.codes,
@@ -196,8 +202,8 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
         counts: encoder.latch(&VecN::from(plant.q)),
         status: status_prev | status::END,
     })?;
-    if let DriveState::SafeStop { since_cycle, cause } = state {
-        summary.safe_stop = Some((since_cycle, cause.to_string()));
+    if let MonitorState::SafeStop { since, cause, .. } = monitor.state() {
+        summary.safe_stop = Some((since, cause.to_string()));
     }
     Ok(summary)
 }

@@ -1,8 +1,9 @@
 //! `hw-bridge`: the emulated NI PXI FPGA drive interface of an ftc rig — the cycle clock, the
 //! encoder and DAC registers, and the safe state.
 
-mod drive_state;
+mod deadline_monitor;
 mod lockstep;
+mod realtime;
 
 use clap::Parser;
 use ftc_shared::config::Mode;
@@ -18,6 +19,16 @@ struct Cli {
     /// Rig name (overrides [rig] name).
     #[arg(long)]
     rig: Option<String>,
+    /// Write the deadline report (JSON) here at the end of a realtime run.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+fn write_report(path: &std::path::Path, rep: &ftc_shared::stats::DeadlineReport) -> Result<(), String> {
+    let text =
+        serde_json::to_string_pretty(rep).map_err(|e| format!("cannot encode the deadline report: {e}"))?;
+    std::fs::write(path, text)
+        .map_err(|e| format!("cannot write the deadline report {}: {e}", path.display()))
 }
 
 fn main() -> ExitCode {
@@ -31,8 +42,31 @@ fn main() -> ExitCode {
         }
     };
     if cfg.file.rig.mode == Mode::Realtime {
-        tracing::error!("realtime mode is not implemented yet; run with mode = \"lockstep\"");
-        return ExitCode::from(2);
+        return match realtime::run(&cfg) {
+            Ok(rep) => {
+                tracing::info!(
+                    cycles = rep.cycles,
+                    on_time = rep.on_time,
+                    late = rep.late,
+                    missed = rep.missed,
+                    miss_ratio = rep.miss_ratio,
+                    safe_stops = rep.safe_stops,
+                    latency_p99_us = rep.latency_us.p99,
+                    "hw-bridge: realtime run complete"
+                );
+                match cli.report.as_deref().map(|path| write_report(path, &rep)) {
+                    Some(Err(e)) => {
+                        tracing::error!("{e}");
+                        ExitCode::FAILURE
+                    }
+                    _ => ExitCode::SUCCESS,
+                }
+            }
+            Err(e) => {
+                tracing::error!("hw-bridge: {e}");
+                ExitCode::FAILURE
+            }
+        };
     }
     match lockstep::run(&cfg) {
         Ok(s) => {

@@ -1,6 +1,8 @@
-//! The plant as a service: it answers each `DriveFrame{k}` by integrating one period with that
-//! torque held (lockstep) and publishing `PlantFrame{k+1}`; `START` asks for the initial state.
-//! It also publishes the true lumped disturbance, for telemetry only.
+//! The plant as a service. Lockstep: it answers each `DriveFrame{k}` by integrating one period
+//! with that torque held and publishing `PlantFrame{k+1}`; `START` asks for the initial state.
+//! Realtime: it integrates against the wall clock in sub-steps with the newest drive torque held
+//! (zero-order hold) and publishes its state twice per period. It also publishes the true lumped
+//! disturbance, for telemetry only.
 
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
@@ -49,6 +51,13 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
+    if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
+        for r in ftc_shared::rt::apply(&cfg.file.realtime) {
+            tracing::warn!("real-time setting {r}; carrying on without it");
+        }
+        announce_ready();
+        return realtime(cfg, &mut plant, &drive_in, &plant_out, &stop);
+    }
     announce_ready();
     let mut frames = 0u64;
     while !stop.is_set() {
@@ -73,5 +82,47 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
         frames += 1;
     }
     tracing::info!(frames, t_s = plant.state().t, "plant-sim stopping on signal");
+    Ok(())
+}
+
+/// The wall-clock plant: integrate from the last update to now with the held drive, switch to a
+/// new drive frame when one comes, publish every half period.
+fn realtime(
+    cfg: &RigConfig,
+    plant: &mut Plant<JOINTS>,
+    drive_in: &ftc_shared::ipc::Inlet<DriveFrame>,
+    plant_out: &ftc_shared::ipc::Outlet<PlantFrame>,
+    stop: &StopFlag,
+) -> Result<(), PlantServiceError> {
+    let publish_ns = (0.5e9 / cfg.file.rig.rate_hz) as u64;
+    let mut held = DriveInput { tau_nm: VecN::zeros(), brake: false };
+    let (mut k, mut phi) = (0u64, VecN::zeros());
+    let mut last = monotonic_ns();
+    let mut next_publish = last;
+    while !stop.is_set() {
+        let incoming = drive_in.recv_until(next_publish, Duration::from_micros(100))?;
+        let now = monotonic_ns();
+        let dt = (now - last) as f64 / 1e9;
+        if dt > 0.0 {
+            let step = plant.true_disturbance(&held).and_then(|p| plant.step(&held, dt).map(|()| p));
+            match step {
+                Ok(p) => phi = p,
+                Err(source) => {
+                    plant_out.send(frame(k, plant, &phi, true))?;
+                    return Err(PlantServiceError::Physics { k, source });
+                }
+            }
+            last = now;
+        }
+        if let Some(d) = incoming.filter(|d| d.kind == drive_kind::APPLY) {
+            held = DriveInput { tau_nm: VecN::from(d.applied_nm), brake: d.brake != 0 };
+            k = d.k + 1;
+        }
+        if now >= next_publish {
+            plant_out.send(frame(k, plant, &phi, false))?;
+            next_publish = (next_publish + publish_ns).max(now);
+        }
+    }
+    tracing::info!(t_s = plant.state().t, "plant-sim stopping on signal");
     Ok(())
 }

@@ -111,6 +111,60 @@ pub struct FaultSection {
     pub f_nm: Signal,
 }
 
+/// `[deadline]`: the bridge's deadline monitor (realtime mode).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeadlineSection {
+    /// The torque must arrive within this fraction of the period after the tick.
+    #[serde(default = "default_deadline_fraction")]
+    pub fraction: f64,
+    /// Unanswered cycles the drive holds the last torque before it safe-stops.
+    #[serde(default = "default_max_hold")]
+    pub max_hold_cycles: u32,
+    /// `manual` (explicit resume) or `auto` (after `auto_good_cycles` on-time answers).
+    #[serde(default)]
+    pub recovery: RecoveryMode,
+    #[serde(default = "default_auto_good")]
+    pub auto_good_cycles: u32,
+    /// Cycles of the bare floor loop timed before the run (0: none).
+    #[serde(default = "default_floor_cycles")]
+    pub floor_cycles: u32,
+}
+
+/// Leaving safe stop.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecoveryMode {
+    #[default]
+    Manual,
+    Auto,
+}
+
+impl Default for DeadlineSection {
+    fn default() -> Self {
+        DeadlineSection {
+            fraction: default_deadline_fraction(),
+            max_hold_cycles: default_max_hold(),
+            recovery: RecoveryMode::Manual,
+            auto_good_cycles: default_auto_good(),
+            floor_cycles: default_floor_cycles(),
+        }
+    }
+}
+
+fn default_deadline_fraction() -> f64 {
+    0.5
+}
+fn default_max_hold() -> u32 {
+    2
+}
+fn default_auto_good() -> u32 {
+    50
+}
+fn default_floor_cycles() -> u32 {
+    1000
+}
+
 /// `[drive]`: the emulated FPGA's encoders and DAC.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -172,6 +226,11 @@ pub struct RigFile {
     pub plant: PlantSection,
     #[serde(default)]
     pub drive: DriveSection,
+    #[serde(default)]
+    pub deadline: DeadlineSection,
+    /// Scheduling of the real-time threads (every process reads it).
+    #[serde(default)]
+    pub realtime: crate::rt::RealtimeSection,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<crate::control_config::ControllerSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -329,6 +388,26 @@ impl RigConfig {
         self.trajectory::<{ crate::JOINTS }>()?;
         self.initial_state::<{ crate::JOINTS }>()?;
         self.drive(&chain)?;
+        let d = &self.file.deadline;
+        c.require(
+            "deadline.fraction",
+            d.fraction,
+            d.fraction > 0.0 && d.fraction < 1.0,
+            "0 < fraction < 1 of the period",
+        )?;
+        if d.max_hold_cycles > 1000 {
+            return Err(c.invalid("deadline.max_hold_cycles", d.max_hold_cycles, "0 to 1000"));
+        }
+        if d.auto_good_cycles == 0 {
+            return Err(c.invalid("deadline.auto_good_cycles", 0, "at least 1"));
+        }
+        let rt = &self.file.realtime;
+        if rt.fifo_priority > 99 {
+            return Err(c.invalid("realtime.fifo_priority", rt.fifo_priority, "0 (SCHED_OTHER) or 1 to 99"));
+        }
+        if rt.spin_us > 1_000_000 / rig.rate_hz as u32 {
+            return Err(c.invalid("realtime.spin_us", rt.spin_us, "at most one period"));
+        }
         crate::control_config::validate(self)?;
         Ok(())
     }

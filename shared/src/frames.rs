@@ -17,6 +17,9 @@ pub mod status {
     pub const BRAKE: u32 = 8;
     /// The run has ended; this frame carries no new measurement.
     pub const END: u32 = 16;
+    /// Before the run: answer at once with zero torque and leave every state alone (it warms the
+    /// IPC path: iceoryx2 maps a publisher's memory on the first receive).
+    pub const WARMUP: u32 = 32;
 }
 
 /// Bridge → controller, cycle k: the encoder registers latched at t_k and, like a DAC read-back,

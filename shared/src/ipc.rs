@@ -252,6 +252,23 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
         }
     }
 
+    /// The oldest unread frame, waiting until `deadline_ns` (CLOCK_MONOTONIC) for one, looking
+    /// every `poll`. For waits that must end on time: the listener's own timeout rounds up to the
+    /// kernel's tick (4 ms here), while `clock_nanosleep` with 1 ns timer slack does not.
+    pub fn recv_until(&self, deadline_ns: u64, poll: Duration) -> Result<Option<T>, IpcError> {
+        let poll_ns = poll.as_nanos() as u64;
+        loop {
+            if let Some(frame) = self.try_recv()? {
+                return Ok(Some(frame));
+            }
+            let now = crate::clock::monotonic_ns();
+            if now >= deadline_ns {
+                return Ok(None);
+            }
+            crate::rt::sleep_until((now + poll_ns).min(deadline_ns), 0);
+        }
+    }
+
     /// True while the stream has its publisher (its producing process is up).
     pub fn has_publisher(&self) -> bool {
         self.factory.dynamic_config().number_of_publishers() > 0

@@ -12,7 +12,9 @@ pub mod ipc;
 pub mod plant;
 pub mod process;
 pub mod robot;
+pub mod rt;
 pub mod signal;
+pub mod stats;
 pub mod trajectory;
 
 /// Joints of the rig this build drives (the FARA-AT2 with joints 4–6 locked). The library code is

@@ -33,7 +33,7 @@ fn run_one(cfg: &RigConfig, law: LawName, dir: &Path, quiet: bool) -> Result<Run
         }
     };
     let rows = simulate::<JOINTS>(cfg, law, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
-    let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64)
+    let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64, None)
         .map_err(runtime)?;
     Ok((rep, rows))
 }

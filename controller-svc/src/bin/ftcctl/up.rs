@@ -26,6 +26,9 @@ pub struct UpArgs {
     /// Copy the children's log lines to stderr.
     #[arg(long)]
     pub verbose: bool,
+    /// Test rigs only: make the controller answer cycle CYCLE MS milliseconds late (repeatable).
+    #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
+    pub inject_delay: Vec<String>,
 }
 
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
@@ -47,9 +50,6 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     if let Some(ctl) = cfg.file.controller.as_mut() {
         ctl.active = law;
     }
-    if cfg.file.rig.mode == Mode::Realtime {
-        return Err(usage("realtime mode is not implemented yet; use --mode lockstep"));
-    }
     let stop =
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
     let out = a.out.clone().unwrap_or_else(|| default_out(a, law.as_str()));
@@ -68,8 +68,22 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         );
     }
 
+    let realtime = cfg.file.rig.mode == Mode::Realtime;
+    let deadline_path = out.join("deadline.json");
+    let deadline_arg =
+        deadline_path.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
     let start = |name: &'static str| -> Result<Supervised, Failure> {
-        let mut child = Supervised::spawn(name, &["--config", &child_cfg], args.verbose).map_err(runtime)?;
+        let mut argv = vec!["--config".to_owned(), child_cfg.clone()];
+        if name == "hw-bridge" && realtime {
+            argv.extend(["--report".to_owned(), deadline_arg.clone()]);
+        }
+        if name == "controller-svc" {
+            for d in &args.inject_delay {
+                argv.extend(["--inject-delay".to_owned(), d.clone()]);
+            }
+        }
+        let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
+        let mut child = Supervised::spawn(name, &argv, args.verbose).map_err(runtime)?;
         child.wait_ready(READY_TIMEOUT).map_err(runtime)?;
         if !a.quiet {
             eprintln!("ftcctl up: {name} ready (pid {})", child.pid());
@@ -111,32 +125,50 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
             );
             last_progress = Instant::now();
         }
+        // Lockstep waits on this reader; on the wall clock the buffers hold seconds of frames, so
+        // poll rarely and leave the CPUs to the loop.
         if got == 0 {
-            std::thread::sleep(Duration::from_micros(200));
+            std::thread::sleep(if realtime { Duration::from_millis(5) } else { Duration::from_micros(200) });
         }
     };
     let wall_s = t0.elapsed().as_secs_f64();
     stop_all(&mut children);
 
     let (rows, gaps) = recorder.into_rows();
+    let mode_name = if realtime { "realtime" } else { "lockstep" };
+    let deadline = if realtime { read_deadline(&deadline_path) } else { None };
     if interrupted {
         let done = rows.len() as u64;
-        run_folder::write_run(&out, &cfg, law, "lockstep", &rows, done).map_err(runtime)?;
+        run_folder::write_run(&out, &cfg, law, mode_name, &rows, done, deadline).map_err(runtime)?;
         let message = format!("interrupted after {done} of {cycles} cycles; the rig was stopped and the partial run written to {}", out.display());
         return Err(Failure { code: 130, message });
     }
-    let rep = run_folder::write_run(&out, &cfg, law, "lockstep", &rows, cycles).map_err(runtime)?;
+    if realtime && deadline.is_none() {
+        return Err(runtime(format!("hw-bridge wrote no deadline report ({})", deadline_path.display())));
+    }
+    let rep = run_folder::write_run(&out, &cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
     println!("{}", summary_line(&LawFigures::of(&rep)));
+    if let Some(d) = &rep.deadline {
+        print!("{}", controller_svc::report::deadline_markdown(d));
+    }
     println!(
         "{} cycles through three processes in {wall_s:.2} s ({:.0} cycles/s); telemetry gaps: {gaps}",
         rows.len(),
         rows.len() as f64 / wall_s
     );
     println!("report: {}", out.join("report.md").display());
-    if gaps > 0 {
+    // In lockstep a gap is lost telemetry; on the wall clock a cycle the controller never
+    // answered has no telemetry row, which the deadline report already counts.
+    if gaps > 0 && !realtime {
         return Err(runtime(format!("{gaps} cycles are missing from the telemetry (see the report)")));
     }
     Ok(())
+}
+
+/// The bridge's deadline report, if it wrote one.
+fn read_deadline(path: &std::path::Path) -> Option<ftc_shared::stats::DeadlineReport> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str(&text).ok()
 }
 
 /// Stops the children in reverse start order (bridge first, plant last), reaping each.

@@ -1,0 +1,370 @@
+//! The deadline monitor (DESIGN.md, "One cycle", step 4): a pure state machine fed with what
+//! happened at each cycle's deadline, so it is unit-tested on synthetic timelines without a clock.
+//!
+//! - *on time*: the torque came before the deadline and is applied;
+//! - *late*: it came after the deadline but before the next tick, and was not applied;
+//! - *missed*: it had not come by the next tick.
+//!
+//! Fallback: hold the last torque for up to `max_hold_cycles` consecutive unanswered cycles, then
+//! safe stop (zero torque and brake), latched. Recovery: `manual` (an explicit resume) or `auto`
+//! after N consecutive on-time answers. A frame for an older cycle is discarded and counted; a
+//! NaN or infinite torque is a fault and never applied.
+
+/// How the monitor reacts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Policy {
+    pub max_hold_cycles: u32,
+    pub recovery: Recovery,
+}
+
+/// Leaving safe stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Recovery {
+    /// Only an explicit resume request.
+    Manual,
+    /// By itself after this many consecutive on-time answers.
+    Auto { good_cycles: u32 },
+}
+
+/// What arrived for cycle k by its deadline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Arrival {
+    /// A frame for cycle k, before the deadline; `finite` is false for NaN or ±∞ torque.
+    OnTime { finite: bool },
+    /// Nothing yet.
+    NotYet,
+}
+
+/// What the drive does in cycle k.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Action {
+    Apply,
+    Hold,
+    SafeStop,
+}
+
+/// Why the drive went to safe stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopCause {
+    /// The controller's answers stopped coming; `first` is the first unanswered cycle.
+    Missed {
+        first: u64,
+    },
+    NonFiniteTorque,
+    /// The plant reported a physics fault.
+    PlantFault,
+}
+
+impl std::fmt::Display for StopCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopCause::Missed { first } => write!(f, "controller answers missing since cycle {first}"),
+            StopCause::NonFiniteTorque => f.write_str("non-finite torque"),
+            StopCause::PlantFault => f.write_str("plant fault"),
+        }
+    }
+}
+
+/// The monitor's state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MonitorState {
+    Running,
+    Holding { first: u64, held: u32 },
+    SafeStop { since: u64, cause: StopCause, good: u32 },
+}
+
+/// Counts over the run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub cycles: u64,
+    pub on_time: u64,
+    pub late: u64,
+    pub missed: u64,
+    pub non_finite: u64,
+    pub stale_discarded: u64,
+    pub hold_cycles: u64,
+    pub safe_stops: u64,
+    pub recoveries: u64,
+    pub longest_miss_streak: u64,
+    /// Periods the bridge itself skipped by waking more than a period late.
+    pub overruns: u64,
+}
+
+impl Counts {
+    /// (late + missed) / cycles.
+    pub fn miss_ratio(&self) -> f64 {
+        if self.cycles == 0 {
+            0.0
+        } else {
+            (self.late + self.missed) as f64 / self.cycles as f64
+        }
+    }
+}
+
+/// The state machine.
+#[derive(Clone, Debug)]
+pub struct DeadlineMonitor {
+    policy: Policy,
+    state: MonitorState,
+    counts: Counts,
+    streak: u64,
+    /// The last cycle that had no answer at its deadline (to reclassify it as late).
+    unanswered: Option<u64>,
+}
+
+/// A resume was asked for when there is nothing to resume.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("the drive is not in safe stop")]
+#[allow(dead_code)]
+pub struct NotInSafeStop;
+
+impl DeadlineMonitor {
+    pub fn new(policy: Policy) -> Self {
+        DeadlineMonitor {
+            policy,
+            state: MonitorState::Running,
+            counts: Counts::default(),
+            streak: 0,
+            unanswered: None,
+        }
+    }
+
+    pub fn state(&self) -> MonitorState {
+        self.state
+    }
+
+    pub fn counts(&self) -> &Counts {
+        &self.counts
+    }
+
+    fn safe_stop(&mut self, k: u64, cause: StopCause) -> Action {
+        if !matches!(self.state, MonitorState::SafeStop { .. }) {
+            self.counts.safe_stops += 1;
+        }
+        self.state = MonitorState::SafeStop { since: k, cause, good: 0 };
+        Action::SafeStop
+    }
+
+    /// Cycle k's deadline has come: classify it and decide.
+    pub fn on_deadline(&mut self, k: u64, arrival: Arrival) -> Action {
+        self.counts.cycles += 1;
+        match arrival {
+            Arrival::OnTime { finite: false } => {
+                self.counts.non_finite += 1;
+                self.streak = 0;
+                self.safe_stop(k, StopCause::NonFiniteTorque)
+            }
+            Arrival::OnTime { finite: true } => {
+                self.counts.on_time += 1;
+                self.streak = 0;
+                match self.state {
+                    MonitorState::Running | MonitorState::Holding { .. } => {
+                        self.state = MonitorState::Running;
+                        Action::Apply
+                    }
+                    MonitorState::SafeStop { since, cause, good } => {
+                        let good = good + 1;
+                        match self.policy.recovery {
+                            Recovery::Auto { good_cycles } if good >= good_cycles => {
+                                self.state = MonitorState::Running;
+                                self.counts.recoveries += 1;
+                                Action::Apply
+                            }
+                            _ => {
+                                self.state = MonitorState::SafeStop { since, cause, good };
+                                Action::SafeStop
+                            }
+                        }
+                    }
+                }
+            }
+            Arrival::NotYet => {
+                self.counts.missed += 1;
+                self.unanswered = Some(k);
+                self.streak += 1;
+                self.counts.longest_miss_streak = self.counts.longest_miss_streak.max(self.streak);
+                match self.state {
+                    MonitorState::Running if self.policy.max_hold_cycles > 0 => {
+                        self.state = MonitorState::Holding { first: k, held: 1 };
+                        self.counts.hold_cycles += 1;
+                        Action::Hold
+                    }
+                    MonitorState::Running => self.safe_stop(k, StopCause::Missed { first: k }),
+                    MonitorState::Holding { first, held } if held < self.policy.max_hold_cycles => {
+                        self.state = MonitorState::Holding { first, held: held + 1 };
+                        self.counts.hold_cycles += 1;
+                        Action::Hold
+                    }
+                    MonitorState::Holding { first, .. } => self.safe_stop(k, StopCause::Missed { first }),
+                    MonitorState::SafeStop { since, cause, .. } => {
+                        self.state = MonitorState::SafeStop { since, cause, good: 0 };
+                        Action::SafeStop
+                    }
+                }
+            }
+        }
+    }
+
+    /// A torque frame for cycle `frame_k` came while the bridge is at cycle `current_k`
+    /// (> frame_k): the previous cycle's answer after its deadline is *late*; anything else is
+    /// stale and discarded.
+    pub fn on_old_frame(&mut self, frame_k: u64, current_k: u64) {
+        if self.unanswered == Some(frame_k) && frame_k + 1 == current_k {
+            self.counts.missed -= 1;
+            self.counts.late += 1;
+            self.unanswered = None;
+        } else {
+            self.counts.stale_discarded += 1;
+        }
+    }
+
+    /// A frame for an older cycle came during cycle `current_k`'s wait: after its next tick, so
+    /// it is discarded.
+    pub fn on_stale_frame(&mut self) {
+        self.counts.stale_discarded += 1;
+    }
+
+    /// Safe stop for a cause outside the controller's answers (latched like the others).
+    pub fn trip(&mut self, k: u64, cause: StopCause) {
+        if !matches!(self.state, MonitorState::SafeStop { .. }) {
+            self.safe_stop(k, cause);
+        }
+    }
+
+    /// The bridge woke `skipped` periods late and skipped them, keeping phase.
+    pub fn on_overrun(&mut self, skipped: u64) {
+        self.counts.overruns += skipped;
+    }
+
+    /// An explicit resume (manual recovery).
+    #[allow(dead_code)] // called by the bridge request service (next commit)
+    pub fn resume(&mut self) -> Result<(), NotInSafeStop> {
+        match self.state {
+            MonitorState::SafeStop { .. } => {
+                self.state = MonitorState::Running;
+                self.streak = 0;
+                self.counts.recoveries += 1;
+                Ok(())
+            }
+            _ => Err(NotInSafeStop),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ON: Arrival = Arrival::OnTime { finite: true };
+    const NO: Arrival = Arrival::NotYet;
+
+    fn manual() -> DeadlineMonitor {
+        DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Manual })
+    }
+
+    /// Feeds a timeline from cycle 0; returns the actions.
+    fn run(m: &mut DeadlineMonitor, timeline: &[Arrival]) -> Vec<Action> {
+        timeline.iter().enumerate().map(|(k, a)| m.on_deadline(k as u64, *a)).collect()
+    }
+
+    #[test]
+    fn all_on_time_applies_every_cycle() {
+        let mut m = manual();
+        let acts = run(&mut m, &[ON; 100]);
+        assert!(acts.iter().all(|a| *a == Action::Apply));
+        assert_eq!((m.counts().cycles, m.counts().on_time, m.counts().miss_ratio()), (100, 100, 0.0));
+    }
+
+    #[test]
+    fn a_short_gap_is_held_and_bridged() {
+        let mut m = manual();
+        let acts = run(&mut m, &[ON, NO, NO, ON, ON]);
+        assert_eq!(acts, [Action::Apply, Action::Hold, Action::Hold, Action::Apply, Action::Apply]);
+        let c = m.counts();
+        assert_eq!((c.missed, c.hold_cycles, c.safe_stops, c.longest_miss_streak), (2, 2, 0, 2));
+        assert_eq!(m.state(), MonitorState::Running);
+    }
+
+    #[test]
+    fn hold_then_safe_stop_at_the_predicted_cycle_and_latched() {
+        let mut m = manual();
+        // First miss at cycle 10: hold 10 and 11, safe stop at 10 + max_hold = 12.
+        let mut timeline = vec![ON; 10];
+        timeline.extend([NO; 6]);
+        timeline.extend([ON; 20]);
+        let acts = run(&mut m, &timeline);
+        assert_eq!(&acts[10..12], &[Action::Hold, Action::Hold]);
+        assert!(acts[12..].iter().all(|a| *a == Action::SafeStop), "latched even when answers come back");
+        assert_eq!(
+            m.state(),
+            MonitorState::SafeStop { since: 12, cause: StopCause::Missed { first: 10 }, good: 20 }
+        );
+        let c = m.counts();
+        assert_eq!((c.missed, c.safe_stops, c.longest_miss_streak, c.cycles), (6, 1, 6, 36));
+        assert!((c.miss_ratio() - 6.0 / 36.0).abs() < 1e-15);
+        // Manual recovery.
+        m.resume().unwrap();
+        assert_eq!(m.on_deadline(36, ON), Action::Apply);
+        assert_eq!(m.counts().recoveries, 1);
+        assert_eq!(m.resume(), Err(NotInSafeStop));
+    }
+
+    #[test]
+    fn auto_recovery_after_n_good_cycles() {
+        let mut m =
+            DeadlineMonitor::new(Policy { max_hold_cycles: 1, recovery: Recovery::Auto { good_cycles: 3 } });
+        let acts = run(&mut m, &[ON, NO, NO, ON, ON, NO, ON, ON, ON, ON]);
+        assert_eq!(
+            acts,
+            [
+                Action::Apply,
+                Action::Hold,
+                Action::SafeStop,
+                Action::SafeStop,
+                Action::SafeStop,
+                Action::SafeStop, // a miss resets the good count
+                Action::SafeStop,
+                Action::SafeStop,
+                Action::Apply, // third good answer in a row
+                Action::Apply,
+            ]
+        );
+        assert_eq!((m.counts().safe_stops, m.counts().recoveries), (1, 1));
+    }
+
+    #[test]
+    fn late_versus_missed_and_stale_frames() {
+        let mut m = manual();
+        m.on_deadline(0, ON);
+        m.on_deadline(1, NO);
+        // Cycle 1's answer shows up before tick 2: late, not missed.
+        m.on_old_frame(1, 2);
+        m.on_deadline(2, NO);
+        // Cycle 2's answer shows up only at tick 4: it stays missed, the frame is stale.
+        m.on_deadline(3, ON);
+        m.on_old_frame(2, 4);
+        m.on_old_frame(0, 4);
+        let c = m.counts();
+        assert_eq!((c.on_time, c.late, c.missed, c.stale_discarded), (2, 1, 1, 2));
+        assert!((c.miss_ratio() - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn nan_torque_is_a_fault_never_applied() {
+        let mut m = manual();
+        assert_eq!(m.on_deadline(0, ON), Action::Apply);
+        assert_eq!(m.on_deadline(1, Arrival::OnTime { finite: false }), Action::SafeStop);
+        assert_eq!(
+            m.state(),
+            MonitorState::SafeStop { since: 1, cause: StopCause::NonFiniteTorque, good: 0 }
+        );
+        assert_eq!(m.counts().non_finite, 1);
+        assert_eq!(m.on_deadline(2, ON), Action::SafeStop);
+    }
+
+    #[test]
+    fn no_hold_allowed_means_safe_stop_at_the_first_miss() {
+        let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Manual });
+        assert_eq!(run(&mut m, &[ON, NO]), [Action::Apply, Action::SafeStop]);
+    }
+}

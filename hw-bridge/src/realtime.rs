@@ -1,0 +1,338 @@
+//! The bridge on the wall clock, like the FPGA's timed loop: cycle k starts at t0 + k·T
+//! (absolute deadlines, so the loop never drifts). At each tick it latches the encoders from the
+//! newest plant state, publishes `EncoderFrame{k}`, waits for `TorqueFrame{k}` until
+//! t_k + deadline, and lets the deadline monitor decide: apply, hold, or safe stop. When the
+//! bridge itself wakes more than a period late it skips those periods and keeps phase.
+//!
+//! Statistics are recorded into fixed-size histograms after the drive frame is out; a separate
+//! thread prints a summary line every few seconds from atomic counters.
+
+use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
+use crate::lockstep::{wait_for_publisher, BridgeError};
+use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::{RecoveryMode, RigConfig};
+use ftc_shared::control_config::LawName;
+use ftc_shared::dynamics::VecN;
+use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::ipc::{RigNode, Stream};
+use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent};
+use ftc_shared::{rt, JOINTS};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Counters the summary thread reads.
+#[derive(Debug, Default)]
+struct Live {
+    cycles: AtomicU64,
+    on_time: AtomicU64,
+    late_or_missed: AtomicU64,
+    safe_stops: AtomicU64,
+    max_latency_ns: AtomicU64,
+    done: AtomicBool,
+}
+
+fn summary_thread(live: Arc<Live>, every: Duration) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let mut waited = Duration::ZERO;
+        while !live.done.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(100));
+            waited += Duration::from_millis(100);
+            if waited >= every {
+                waited = Duration::ZERO;
+                tracing::info!(
+                    cycles = live.cycles.load(Ordering::Relaxed),
+                    on_time = live.on_time.load(Ordering::Relaxed),
+                    late_or_missed = live.late_or_missed.load(Ordering::Relaxed),
+                    safe_stops = live.safe_stops.load(Ordering::Relaxed),
+                    max_latency_us = live.max_latency_ns.swap(0, Ordering::Relaxed) as f64 / 1e3,
+                    "hw-bridge"
+                );
+            }
+        }
+    })
+}
+
+/// Per-law statistics (the torque frame says which law produced it).
+#[derive(Debug, Default)]
+struct LawStats {
+    figures: ControllerFigures,
+    latency: Durations,
+    compute: Durations,
+}
+
+/// Times a bare loop of the same period and scheduling: the machine's own floor.
+fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durations, f64) {
+    let mut jitter = Durations::new();
+    let mut late = 0u64;
+    let t0 = monotonic_ns() + period_ns;
+    for i in 0..u64::from(cycles) {
+        let target = t0 + i * period_ns;
+        let woke = rt::sleep_until(target, spin_ns);
+        jitter.record(woke - target);
+        late += u64::from(woke - target > deadline_ns);
+    }
+    let share = if cycles == 0 { 0.0 } else { late as f64 / f64::from(cycles) };
+    (jitter, share)
+}
+
+/// Round trips through the controller before the clock starts, so the first timed cycles do not
+/// pay for iceoryx2's lazy mapping of shared memory or cold caches.
+fn warm_up(
+    encoder_out: &ftc_shared::ipc::Outlet<EncoderFrame>,
+    torque_in: &ftc_shared::ipc::Inlet<TorqueFrame>,
+    stop: &StopFlag,
+) -> Result<(), BridgeError> {
+    const ROUND_TRIPS: u64 = 50;
+    for i in 0..ROUND_TRIPS {
+        let frame = EncoderFrame {
+            k: 0,
+            t_latch_ns: monotonic_ns(),
+            applied_nm: [0.0; JOINTS],
+            counts: [0; JOINTS],
+            status: status::WARMUP,
+        };
+        encoder_out.send(frame)?;
+        let start = std::time::Instant::now();
+        loop {
+            if stop.is_set() {
+                return Err(BridgeError::Stopped { cycle: 0 });
+            }
+            if torque_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)?.is_some() {
+                break;
+            }
+            if start.elapsed() > Duration::from_secs(10) {
+                return Err(BridgeError::PeerTimeout { peer: "controller-svc", cycle: i, waited_s: 10 });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs the config's scenario on the wall clock; returns the deadline report.
+pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
+    let stop = StopFlag::install().map_err(BridgeError::Signals)?;
+    let chain = cfg.chain::<JOINTS>()?;
+    let (encoder, dac) = cfg.drive(&chain)?;
+    let rig = &cfg.file.rig.name;
+    let d = &cfg.file.deadline;
+    let refused: Vec<String> = rt::apply(&cfg.file.realtime).iter().map(|r| r.to_string()).collect();
+    for r in &refused {
+        tracing::warn!("real-time setting {r}; carrying on without it");
+    }
+    if cfg.file.realtime.require && !refused.is_empty() {
+        return Err(BridgeError::RealtimeRefused { refused: refused.join("; ") });
+    }
+    let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
+    let encoder_out = node.outlet::<EncoderFrame>(Stream::Encoder)?;
+    let drive_out = node.outlet::<DriveFrame>(Stream::Drive)?;
+    let torque_in = node.inlet::<TorqueFrame>(Stream::Torque)?;
+    let plant_in = node.inlet::<PlantFrame>(Stream::Plant)?;
+    announce_ready();
+    wait_for_publisher(&plant_in, "plant-sim", &stop)?;
+    wait_for_publisher(&torque_in, "controller-svc", &stop)?;
+
+    warm_up(&encoder_out, &torque_in, &stop)?;
+    let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
+    let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
+    let spin_ns = u64::from(cfg.file.realtime.spin_us) * 1000;
+    let cycles = cfg.cycles();
+    let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);
+    tracing::info!(
+        rig = %rig, cycles, rate_hz = cfg.file.rig.rate_hz, deadline_us = deadline_ns as f64 / 1e3,
+        floor_p99_us = floor_jitter.percentiles_us().p99, floor_miss_ratio,
+        "hw-bridge: realtime run starts"
+    );
+
+    let recovery = match d.recovery {
+        RecoveryMode::Manual => Recovery::Manual,
+        RecoveryMode::Auto => Recovery::Auto { good_cycles: d.auto_good_cycles },
+    };
+    let mut monitor = DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery });
+    let (mut latency, mut jitter, mut compute) = (Durations::new(), Durations::new(), Durations::new());
+    let mut per_law: [LawStats; 3] = Default::default();
+    let mut events: Vec<SafeStopEvent> = Vec::with_capacity(64);
+    let live = Arc::new(Live::default());
+    let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5));
+
+    // The plant publishes continuously; take its newest state at each tick.
+    let mut plant: Option<PlantFrame> = None;
+    let (mut applied_prev, mut status_prev, mut clamped_cycles) = ([0.0; JOINTS], 0u32, 0u64);
+    let mut law_prev = cfg.control_params::<JOINTS>().map_or(LawName::Baseline, |p| p.active).id() as usize;
+    let t0 = monotonic_ns() + 2 * period_ns;
+    let mut k = 0u64;
+    while k < cycles && !stop.is_set() {
+        let mut target = t0 + k * period_ns;
+        let mut woke = rt::sleep_until(target, spin_ns);
+        if woke - target >= period_ns {
+            let skipped = (woke - target) / period_ns;
+            monitor.on_overrun(skipped);
+            k += skipped;
+            if k >= cycles {
+                break;
+            }
+            target = t0 + k * period_ns;
+            woke = woke.max(target);
+        }
+        jitter.record(woke - target);
+        // Answers that came after the last deadline, before this tick: late, or stale.
+        while let Some(f) = torque_in.try_recv()? {
+            monitor.on_old_frame(f.k, k);
+        }
+        while let Some(f) = plant_in.try_recv()? {
+            plant = Some(f);
+        }
+        let Some(p) = plant else {
+            return Err(BridgeError::PeerTimeout { peer: "plant-sim", cycle: k, waited_s: 0 });
+        };
+        if p.fault != 0 {
+            monitor.trip(k, StopCause::PlantFault);
+        }
+        let t_latch_ns = monotonic_ns();
+        let counts = encoder.latch(&VecN::from(p.q));
+        encoder_out.send(EncoderFrame {
+            k,
+            t_latch_ns,
+            applied_nm: applied_prev,
+            counts,
+            status: status_prev,
+        })?;
+
+        let deadline_abs = target + deadline_ns;
+        let mut answer: Option<TorqueFrame> = None;
+        while let Some(f) = torque_in.recv_until(deadline_abs, Duration::from_micros(10))? {
+            if f.k == k {
+                answer = Some(f);
+                break;
+            }
+            monitor.on_stale_frame();
+        }
+        let t_answer = monotonic_ns();
+        let arrival = match &answer {
+            Some(f) => Arrival::OnTime { finite: f.tau_nm.iter().all(|t| t.is_finite()) },
+            None => Arrival::NotYet,
+        };
+        let was_stopped = matches!(monitor.state(), MonitorState::SafeStop { .. });
+        let action = monitor.on_deadline(k, arrival);
+        let (tau, brake) = match (action, &answer) {
+            (Action::Apply, Some(f)) => (VecN::from(f.tau_nm), false),
+            (Action::Apply, None) | (Action::Hold, _) => (VecN::from(applied_prev), false),
+            (Action::SafeStop, _) => (VecN::zeros(), true),
+        };
+        let dac_out = dac.write(&tau);
+        let clamped = dac_out.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
+        let mut st = if clamped != 0 { status::CLAMPED } else { 0 };
+        if action == Action::Hold {
+            st |= status::HOLD;
+        }
+        if brake {
+            st |= status::SAFE_STOP | status::BRAKE;
+        }
+        drive_out.send(DriveFrame {
+            k,
+            t_sent_ns: monotonic_ns(),
+            period_s: period_ns as f64 / 1e9,
+            applied_nm: dac_out.applied_nm.into(),
+            kind: drive_kind::APPLY,
+            brake: u32::from(brake),
+            clamped,
+            status: st,
+            dac_codes: dac_out.codes,
+            _reserved: [0],
+        })?;
+
+        // Book-keeping, after the drive frame is out.
+        clamped_cycles += u64::from(clamped != 0);
+        let law = answer.map_or(law_prev, |f| (f.controller_id as usize).min(2));
+        let stats = &mut per_law[law];
+        stats.figures.cycles += 1;
+        if let Some(f) = &answer {
+            let l = t_answer.saturating_sub(f.t_latch_ns);
+            latency.record(l);
+            compute.record(f.compute_ns);
+            stats.latency.record(l);
+            stats.compute.record(f.compute_ns);
+            stats.figures.on_time += 1;
+            live.max_latency_ns.fetch_max(l, Ordering::Relaxed);
+        } else {
+            stats.figures.missed += 1;
+        }
+        if !was_stopped && action == Action::SafeStop && events.len() < events.capacity() {
+            if let MonitorState::SafeStop { cause, .. } = monitor.state() {
+                let t = k as f64 * period_ns as f64 / 1e9;
+                let first_missed = match cause {
+                    StopCause::Missed { first } => Some(first),
+                    _ => None,
+                };
+                events.push(SafeStopEvent {
+                    cycle: k,
+                    t,
+                    cause: cause.to_string(),
+                    first_missed,
+                    recovered_at: None,
+                });
+                tracing::warn!(cycle = k, "safe stop: {cause}");
+            }
+        }
+        if was_stopped && action != Action::SafeStop {
+            if let Some(e) = events.last_mut().filter(|e| e.recovered_at.is_none()) {
+                e.recovered_at = Some(k);
+                tracing::info!(cycle = k, "recovered from safe stop");
+            }
+        }
+        let c = monitor.counts();
+        live.cycles.store(c.cycles, Ordering::Relaxed);
+        live.on_time.store(c.on_time, Ordering::Relaxed);
+        live.late_or_missed.store(c.late + c.missed, Ordering::Relaxed);
+        live.safe_stops.store(c.safe_stops, Ordering::Relaxed);
+        (applied_prev, status_prev, law_prev) = (dac_out.applied_nm.into(), st, law);
+        k += 1;
+    }
+    encoder_out.send(EncoderFrame {
+        k,
+        t_latch_ns: monotonic_ns(),
+        applied_nm: applied_prev,
+        counts: plant.map_or([0; JOINTS], |p| encoder.latch(&VecN::from(p.q))),
+        status: status_prev | status::END,
+    })?;
+    live.done.store(true, Ordering::Relaxed);
+    let _ = summary.join();
+
+    let c = *monitor.counts();
+    let mut per_controller = std::collections::BTreeMap::new();
+    for (id, s) in per_law.iter_mut().enumerate() {
+        if s.figures.cycles > 0 {
+            s.figures.latency_us = s.latency.percentiles_us();
+            s.figures.compute_us = s.compute.percentiles_us();
+            let name = LawName::from_id(id as u8).map_or("unknown", LawName::as_str);
+            per_controller.insert(name.to_owned(), s.figures.clone());
+        }
+    }
+    Ok(DeadlineReport {
+        rate_hz: cfg.file.rig.rate_hz,
+        deadline_us: deadline_ns as f64 / 1e3,
+        cycles: c.cycles,
+        on_time: c.on_time,
+        late: c.late,
+        missed: c.missed,
+        miss_ratio: c.miss_ratio(),
+        longest_miss_streak: c.longest_miss_streak,
+        overruns: c.overruns,
+        hold_cycles: c.hold_cycles,
+        stale_discarded: c.stale_discarded,
+        non_finite: c.non_finite,
+        clamped_cycles,
+        safe_stops: c.safe_stops,
+        safe_stop_events: events,
+        floor_cycles: u64::from(d.floor_cycles),
+        floor_miss_ratio,
+        latency_us: latency.percentiles_us(),
+        wake_jitter_us: jitter.percentiles_us(),
+        compute_us: compute.percentiles_us(),
+        floor_wake_jitter_us: floor_jitter.percentiles_us(),
+        per_controller,
+        realtime_refused: refused,
+        latency_histogram_us: latency.buckets_us(),
+    })
+}

@@ -1,0 +1,98 @@
+//! Real time with the real processes: the controller is made to answer late on chosen cycles
+//! (20 ms against a 1 ms deadline, far above this machine's noise). The bridge must count those
+//! cycles, hold, safe-stop at the cycle the policy predicts from the first miss, and apply zero
+//! torque with the brake from then on until it recovers. This machine misses deadlines of its own
+//! now and then (hypervisor stalls): the test tolerates and reports them, and asserts counts and
+//! states, never times.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use ftc_tests::{bin, config, scratch};
+use std::process::Command;
+
+#[test]
+fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
+    let out = scratch("realtime-deadlines");
+    // Auto recovery, so a stall of the machine before an injection cannot latch the rig.
+    let text = std::fs::read_to_string(config("paper-sim.toml"))
+        .unwrap()
+        .replace("recovery = \"manual\"", "recovery = \"auto\"")
+        .replace("auto_good_cycles = 50", "auto_good_cycles = 25")
+        .replace("floor_cycles = 1000", "floor_cycles = 200")
+        .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")));
+    let cfg = out.join("rt.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let injected = [1000u64, 1600];
+    let mut cmd = Command::new(bin("ftcctl"));
+    cmd.args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "4", "--quiet"])
+        .args(["--rig", "test-deadlines", "--out", out.join("run").to_str().unwrap()]);
+    for k in injected {
+        cmd.args(["--inject-delay", &format!("{k}:20")]);
+    }
+    let o = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "up failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
+    println!("{stdout}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run/report.json")).unwrap()).unwrap();
+    let d = &rep["deadline"];
+    let n = |key: &str| d[key].as_u64().unwrap();
+    let events = d["safe_stop_events"].as_array().unwrap();
+    println!(
+        "machine and injected: late {} missed {} overruns {} safe stops {}",
+        n("late"),
+        n("missed"),
+        n("overruns"),
+        events.len()
+    );
+
+    // Counts add up.
+    assert_eq!(n("on_time") + n("late") + n("missed") + n("non_finite"), n("cycles"));
+    // Each 20 ms delay leaves at least 9 periods of 2 ms unanswered.
+    assert!(n("late") + n("missed") >= 2 * 9, "{d}");
+    // No stop on missing answers came before max_hold_cycles (2) held cycles. (Periods the
+    // bridge itself skipped — overruns, the machine's stalls — push a stop later, never earlier.)
+    for e in events {
+        if let Some(first) = e["first_missed"].as_u64() {
+            assert!(e["cycle"].as_u64().unwrap() >= first + 2, "held 2 cycles before the safe stop: {e}");
+        }
+    }
+    let overruns = n("overruns");
+    // Each injected cycle started (or joined) a streak that ended in a safe stop.
+    let trace = std::fs::read_to_string(out.join("run/trace.csv")).unwrap();
+    let header: Vec<&str> = trace.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (ci, t1, t2, t3) = (col("cycle"), col("tau_applied_1"), col("tau_applied_2"), col("tau_applied_3"));
+    for k in injected {
+        let e = events
+            .iter()
+            .find(|e| e["first_missed"].as_u64().is_some_and(|f| f <= k) && e["cycle"].as_u64().unwrap() >= k)
+            .unwrap_or_else(|| panic!("no safe stop for the delay injected at cycle {k}: {events:?}"));
+        let stop = e["cycle"].as_u64().unwrap();
+        let recovered = e["recovered_at"].as_u64().unwrap_or(u64::MAX);
+        // The policy's prediction from the injected miss: safe stop at k + max_hold_cycles; only
+        // the bridge's own skipped periods may delay it.
+        if stop != k + 2 {
+            println!(
+                "injection at {k}: safe stop at {stop} (the machine added misses or overruns: {overruns})"
+            );
+        }
+        assert!(stop >= k.min(e["first_missed"].as_u64().unwrap()) + 2 && stop <= k + 2 + overruns, "{e}");
+        // The torque reaching the plant is zero from the stop until the recovery.
+        let mut seen = 0;
+        for line in trace.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let c: u64 = f[ci].parse().unwrap();
+            if c >= stop && c < recovered {
+                for i in [t1, t2, t3] {
+                    assert_eq!(
+                        f[i].parse::<f64>().unwrap(),
+                        0.0,
+                        "cycle {c}: torque applied during safe stop"
+                    );
+                }
+                seen += 1;
+            }
+        }
+        assert!(seen > 0, "the trace shows cycles of the safe stop after cycle {stop}");
+    }
+}
