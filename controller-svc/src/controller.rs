@@ -15,7 +15,7 @@ use ftc_shared::control_config::{ControlParams, LawName, VelocitySource};
 use ftc_shared::drive::{Encoder, EncoderDecoder};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::robot::Chain;
-use ftc_shared::trajectory::{Desired, Trajectory};
+use ftc_shared::trajectory::{Desired, Rejoin, Trajectory};
 
 /// What the controller receives each cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,6 +65,8 @@ pub struct Controller<const N: usize> {
     velocity: VelocitySource,
     dt_s: f64,
     q_prev: Option<VecN<N>>,
+    rejoin: Option<Rejoin<N>>,
+    rejoin_s: f64,
 }
 
 /// The controller's nominal model: the URDF with every link's mass (and so its inertia) scaled.
@@ -111,6 +113,8 @@ impl<const N: usize> Controller<N> {
             velocity: params.velocity,
             dt_s: cfg.period_s(),
             q_prev: None,
+            rejoin: None,
+            rejoin_s: params.rejoin_s,
         })
     }
 
@@ -123,6 +127,56 @@ impl<const N: usize> Controller<N> {
         self.active = law;
     }
 
+    /// The reference at `t`: the trajectory, joined smoothly after a start or a resume.
+    fn reference(&self, t: f64) -> Desired<N> {
+        let d = self.trajectory.at(t);
+        match &self.rejoin {
+            Some(r) => r.apply(&d, t),
+            None => d,
+        }
+    }
+
+    /// While the drive is in safe stop: follow the measurement — the ESO and the laws start afresh
+    /// from it every cycle, and the rejoin to the trajectory starts here — and answer the gravity
+    /// torque, so a resume begins without a torque step (no allocation).
+    pub fn standby(&mut self, input: &CycleInput<N>) -> CycleOutput<N> {
+        let counts = self.decoder.update(&input.encoder_counts);
+        let q = self.encoder.angle(&counts);
+        let t_s = input.k as f64 * self.dt_s;
+        self.eso.reset(&q);
+        self.q_prev = Some(q);
+        self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, self.rejoin_s));
+        // Telemetry shows the error against the trajectory itself: the arm is not tracking.
+        let desired = self.trajectory.at(t_s);
+        let e = desired.q - q;
+        let rest = LawInput {
+            e,
+            ed: desired.qd,
+            qdd_des: desired.qdd,
+            phi_hat: VecN::zeros(),
+            dt_s: self.dt_s,
+            integrate: false,
+        };
+        for law in self.laws.iter_mut() {
+            law.init_from(&rest);
+        }
+        CycleOutput {
+            k: input.k,
+            t_s,
+            law: self.active,
+            q,
+            qd: VecN::zeros(),
+            desired,
+            e,
+            ed: desired.qd,
+            sync: self.telemetry_sync.apply(&e),
+            surface: VecN::zeros(),
+            phi_hat: VecN::zeros(),
+            tau_nm: self.model.gravity_torque(&q),
+            fault: [false; N],
+        }
+    }
+
     /// One control cycle (no allocation).
     pub fn cycle(&mut self, input: &CycleInput<N>) -> CycleOutput<N> {
         let counts = self.decoder.update(&input.encoder_counts);
@@ -131,6 +185,7 @@ impl<const N: usize> Controller<N> {
         let qd = match self.q_prev {
             None => {
                 self.eso.reset(&q);
+                self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, self.rejoin_s));
                 VecN::zeros()
             }
             Some(q_prev) => {
@@ -142,7 +197,7 @@ impl<const N: usize> Controller<N> {
             }
         };
         self.q_prev = Some(q);
-        let desired = self.trajectory.at(t_s);
+        let desired = self.reference(t_s);
         let e = desired.q - q;
         let ed = desired.qd - qd;
         let phi_hat = *self.eso.disturbance();

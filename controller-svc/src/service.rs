@@ -21,6 +21,8 @@ pub enum ControllerServiceError {
     Ipc(#[from] IpcError),
     #[error("cannot install the signal handlers: {0}")]
     Signals(std::io::Error),
+    #[error("{count} injected delays; at most 64")]
+    TooManyDelays { count: usize },
 }
 
 /// A test-rig fault injection: answer cycle `cycle` only after `delay`.
@@ -51,12 +53,32 @@ pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), Controller
     let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
     let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
     tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
+    let realtime = cfg.file.rig.mode == ftc_shared::config::Mode::Realtime;
+    if realtime {
+        for r in ftc_shared::rt::apply(&cfg.file.realtime) {
+            tracing::warn!("real-time setting {r}; carrying on without it");
+        }
+    }
+    if delays.len() > 64 {
+        return Err(ControllerServiceError::TooManyDelays { count: delays.len() });
+    }
+    if !delays.is_empty() {
+        tracing::warn!(?delays, "test rig: answers to these cycles will be delayed");
+    }
     announce_ready();
     let mut cycles = 0u64;
+    let mut fired = 0u64;
     while !stop.is_set() {
-        let Some(f) = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))? else {
+        let Some(mut f) = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?
+        else {
             continue;
         };
+        // On the wall clock only the newest measurement matters; lockstep takes every frame.
+        if realtime {
+            while let Some(newer) = encoder_in.try_recv()? {
+                f = newer;
+            }
+        }
         if f.status & status::END != 0 {
             tracing::info!(cycles, "the bridge ended the run");
             continue;
@@ -83,9 +105,19 @@ pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), Controller
             applied_prev_nm: VecN::from(f.applied_nm),
             integrate,
         };
-        let out = controller.cycle(&input);
-        if let Some(d) = delays.iter().find(|d| d.cycle == f.k) {
-            std::thread::sleep(d.delay);
+        // In safe stop the controller stands by; leaving it, the next cycle rejoins smoothly.
+        let out = if f.status & status::SAFE_STOP != 0 {
+            controller.standby(&input)
+        } else {
+            controller.cycle(&input)
+        };
+        // Each injected delay fires once, at the first cycle at or after its own that this
+        // controller handles (on the wall clock it may never see the exact one).
+        if let Some(i) = delays.iter().enumerate().position(|(i, d)| fired & (1 << i) == 0 && f.k >= d.cycle)
+        {
+            fired |= 1 << i;
+            tracing::warn!(cycle = f.k, "test rig: answering {:?} late", delays[i].delay);
+            std::thread::sleep(delays[i].delay);
         }
         let t1 = monotonic_ns();
         torque_out.send(TorqueFrame {

@@ -53,6 +53,20 @@ pub enum StopCause {
     NonFiniteTorque,
     /// The plant reported a physics fault.
     PlantFault,
+    /// |q_ref − q| beyond the configured limit on a joint (1-based).
+    FollowingError {
+        joint: usize,
+    },
+    /// A joint left its URDF position limits.
+    JointLimit {
+        joint: usize,
+    },
+    /// A joint moved faster than its URDF velocity limit.
+    VelocityLimit {
+        joint: usize,
+    },
+    /// The operator's stop (e-stop); only an explicit resume leaves it.
+    Operator,
 }
 
 impl std::fmt::Display for StopCause {
@@ -61,6 +75,12 @@ impl std::fmt::Display for StopCause {
             StopCause::Missed { first } => write!(f, "controller answers missing since cycle {first}"),
             StopCause::NonFiniteTorque => f.write_str("non-finite torque"),
             StopCause::PlantFault => f.write_str("plant fault"),
+            StopCause::FollowingError { joint } => {
+                write!(f, "following error beyond the limit on joint {joint}")
+            }
+            StopCause::JointLimit { joint } => write!(f, "joint {joint} outside its position limits"),
+            StopCause::VelocityLimit { joint } => write!(f, "joint {joint} faster than its velocity limit"),
+            StopCause::Operator => f.write_str("operator stop"),
         }
     }
 }
@@ -115,7 +135,6 @@ pub struct DeadlineMonitor {
 /// A resume was asked for when there is nothing to resume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("the drive is not in safe stop")]
-#[allow(dead_code)]
 pub struct NotInSafeStop;
 
 impl DeadlineMonitor {
@@ -165,7 +184,9 @@ impl DeadlineMonitor {
                     MonitorState::SafeStop { since, cause, good } => {
                         let good = good + 1;
                         match self.policy.recovery {
-                            Recovery::Auto { good_cycles } if good >= good_cycles => {
+                            Recovery::Auto { good_cycles }
+                                if good >= good_cycles && cause != StopCause::Operator =>
+                            {
                                 self.state = MonitorState::Running;
                                 self.counts.recoveries += 1;
                                 Action::Apply
@@ -237,7 +258,6 @@ impl DeadlineMonitor {
     }
 
     /// An explicit resume (manual recovery).
-    #[allow(dead_code)] // called by the bridge request service (next commit)
     pub fn resume(&mut self) -> Result<(), NotInSafeStop> {
         match self.state {
             MonitorState::SafeStop { .. } => {
@@ -360,6 +380,28 @@ mod tests {
         );
         assert_eq!(m.counts().non_finite, 1);
         assert_eq!(m.on_deadline(2, ON), Action::SafeStop);
+    }
+
+    #[test]
+    fn trips_latch_and_an_operator_stop_never_recovers_by_itself() {
+        let mut m =
+            DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Auto { good_cycles: 2 } });
+        m.on_deadline(0, ON);
+        m.trip(1, StopCause::FollowingError { joint: 2 });
+        assert_eq!(m.on_deadline(1, ON), Action::SafeStop);
+        assert_eq!(m.on_deadline(2, ON), Action::Apply, "auto recovery after 2 good answers");
+        m.trip(3, StopCause::Operator);
+        m.trip(3, StopCause::JointLimit { joint: 1 });
+        assert!(
+            matches!(m.state(), MonitorState::SafeStop { cause: StopCause::Operator, .. }),
+            "the first cause is kept"
+        );
+        for k in 3..20 {
+            assert_eq!(m.on_deadline(k, ON), Action::SafeStop);
+        }
+        m.resume().unwrap();
+        assert_eq!(m.on_deadline(20, ON), Action::Apply);
+        assert_eq!(m.counts().safe_stops, 2);
     }
 
     #[test]

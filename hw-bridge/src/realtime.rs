@@ -9,6 +9,7 @@
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::lockstep::{wait_for_publisher, BridgeError};
+use ftc_shared::bridge_channel::{code, drive_state, request, BridgeRequest, BridgeResponse, BridgeServer};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
@@ -17,6 +18,7 @@ use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFram
 use ftc_shared::ipc::{RigNode, Stream};
 use ftc_shared::process::{announce_ready, StopFlag};
 use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent};
+use ftc_shared::trajectory::{Rejoin, Trajectory};
 use ftc_shared::{rt, JOINTS};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -77,6 +79,87 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
     (jitter, share)
 }
 
+/// Answers one request from `ftcctl` (status, report, resume, stop).
+fn answer(
+    req: &BridgeRequest,
+    monitor: &mut DeadlineMonitor,
+    k: u64,
+    cycles: u64,
+    rate_hz: f64,
+    latency: &Durations,
+    jitter: &Durations,
+) -> BridgeResponse {
+    let mut r = match req.kind {
+        request::STATUS | request::REPORT => BridgeResponse::new(code::OK, ""),
+        request::RESUME => match monitor.resume() {
+            Ok(()) => {
+                BridgeResponse::new(code::OK, &format!("resumed at cycle {k}; rejoining the trajectory"))
+            }
+            Err(e) => BridgeResponse::new(code::REFUSED, &format!("resume refused: {e}")),
+        },
+        request::STOP => {
+            monitor.trip(k, StopCause::Operator);
+            BridgeResponse::new(code::OK, &format!("operator stop at cycle {k}: zero torque, brake applied"))
+        }
+        other => return BridgeResponse::new(code::UNKNOWN_REQUEST, &format!("unknown request kind {other}")),
+    };
+    let c = monitor.counts();
+    let (l, j) = (latency.percentiles_us(), jitter.percentiles_us());
+    r.cycle = k;
+    r.cycles_total = cycles;
+    (r.on_time, r.late, r.missed, r.hold_cycles, r.safe_stops, r.overruns) =
+        (c.on_time, c.late, c.missed, c.hold_cycles, c.safe_stops, c.overruns);
+    r.miss_ratio = c.miss_ratio();
+    (r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.wake_jitter_p99_us) =
+        (l.p50, l.p99, l.max, j.p99);
+    r.rate_hz = rate_hz;
+    r.state = match monitor.state() {
+        MonitorState::Running => drive_state::RUNNING,
+        MonitorState::Holding { .. } => drive_state::HOLDING,
+        MonitorState::SafeStop { .. } => drive_state::SAFE_STOP,
+    };
+    if r.message().is_empty() {
+        if let MonitorState::SafeStop { since, cause, .. } = monitor.state() {
+            r.set_message(&format!("safe stop since cycle {since}: {cause}"));
+        }
+    }
+    r
+}
+
+/// The trips of DESIGN.md ("Safe stop, trips and resume"): following error against the
+/// (rejoined) reference, URDF position limits, URDF velocity limits.
+#[allow(clippy::too_many_arguments)]
+fn check_trips(
+    chain: &ftc_shared::robot::Chain<JOINTS>,
+    safety: &ftc_shared::config::SafetySection,
+    trajectory: &Trajectory<JOINTS>,
+    rejoin: Option<&Rejoin<JOINTS>>,
+    t: f64,
+    q: &VecN<JOINTS>,
+    q_prev: Option<(u64, VecN<JOINTS>)>,
+    k: u64,
+    period_ns: u64,
+) -> Option<StopCause> {
+    let d = trajectory.at(t);
+    let reference = rejoin.map_or(d, |r| r.apply(&d, t));
+    for (i, b) in chain.bodies.iter().enumerate() {
+        let joint = i + 1;
+        if (reference.q[i] - q[i]).abs() > safety.following_error_rad {
+            return Some(StopCause::FollowingError { joint });
+        }
+        if safety.joint_limits && (q[i] < b.limits.lower_rad || q[i] > b.limits.upper_rad) {
+            return Some(StopCause::JointLimit { joint });
+        }
+        if let (true, Some((k_prev, qp))) = (safety.velocity_limits, q_prev) {
+            let dt = (k - k_prev) as f64 * period_ns as f64 / 1e9;
+            if dt > 0.0 && ((q[i] - qp[i]) / dt).abs() > b.limits.velocity_rad_s {
+                return Some(StopCause::VelocityLimit { joint });
+            }
+        }
+    }
+    None
+}
+
 /// Round trips through the controller before the clock starts, so the first timed cycles do not
 /// pay for iceoryx2's lazy mapping of shared memory or cold caches.
 fn warm_up(
@@ -125,6 +208,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         return Err(BridgeError::RealtimeRefused { refused: refused.join("; ") });
     }
     let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
+    let requests = BridgeServer::new(node.node(), rig)?;
     let encoder_out = node.outlet::<EncoderFrame>(Stream::Encoder)?;
     let drive_out = node.outlet::<DriveFrame>(Stream::Drive)?;
     let torque_in = node.inlet::<TorqueFrame>(Stream::Torque)?;
@@ -156,9 +240,15 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let live = Arc::new(Live::default());
     let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5));
 
+    let trajectory = cfg.trajectory::<JOINTS>()?;
+    let rejoin_s = cfg.control_params::<JOINTS>().map_or(2.0, |p| p.rejoin_s);
+    let safety = &cfg.file.safety;
+    let mut rejoin: Option<Rejoin<JOINTS>> = None;
+    let mut q_prev: Option<(u64, VecN<JOINTS>)> = None;
     // The plant publishes continuously; take its newest state at each tick.
     let mut plant: Option<PlantFrame> = None;
     let (mut applied_prev, mut status_prev, mut clamped_cycles) = ([0.0; JOINTS], 0u32, 0u64);
+    let (mut armed, mut startup_cycles) = (false, 0u64);
     let mut law_prev = cfg.control_params::<JOINTS>().map_or(LawName::Baseline, |p| p.active).id() as usize;
     let t0 = monotonic_ns() + 2 * period_ns;
     let mut k = 0u64;
@@ -176,6 +266,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             woke = woke.max(target);
         }
         jitter.record(woke - target);
+        let stops_before = monitor.counts().safe_stops;
+        requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter))?;
         // Answers that came after the last deadline, before this tick: late, or stale.
         while let Some(f) = torque_in.try_recv()? {
             monitor.on_old_frame(f.k, k);
@@ -191,6 +283,22 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         }
         let t_latch_ns = monotonic_ns();
         let counts = encoder.latch(&VecN::from(p.q));
+        // Trips, on what the drive measures: the encoder angle.
+        let q = encoder.angle(&counts.map(i64::from));
+        let t_k = k as f64 * period_ns as f64 / 1e9;
+        let stopped = matches!(monitor.state(), MonitorState::SafeStop { .. });
+        if stopped || rejoin.is_none() {
+            // The controller rejoins from here when the drive comes back (shared::trajectory).
+            rejoin = Some(Rejoin::start(&trajectory, t_k, &q, rejoin_s));
+        }
+        if !stopped && armed {
+            if let Some(trip) =
+                check_trips(&chain, safety, &trajectory, rejoin.as_ref(), t_k, &q, q_prev, k, period_ns)
+            {
+                monitor.trip(k, trip);
+            }
+        }
+        q_prev = Some((k, q));
         encoder_out.send(EncoderFrame {
             k,
             t_latch_ns,
@@ -213,8 +321,15 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             Some(f) => Arrival::OnTime { finite: f.tau_nm.iter().all(|t| t.is_finite()) },
             None => Arrival::NotYet,
         };
-        let was_stopped = matches!(monitor.state(), MonitorState::SafeStop { .. });
-        let action = monitor.on_deadline(k, arrival);
+        let was_stopped = stops_before == monitor.counts().safe_stops
+            && matches!(monitor.state(), MonitorState::SafeStop { .. });
+        // The drive arms on the controller's first answer; until then the brake stays on and the
+        // cycle is a start-up cycle, not a miss.
+        armed |= answer.is_some();
+        if !armed {
+            startup_cycles += 1;
+        }
+        let action = if armed { monitor.on_deadline(k, arrival) } else { Action::SafeStop };
         let (tau, brake) = match (action, &answer) {
             (Action::Apply, Some(f)) => (VecN::from(f.tau_nm), false),
             (Action::Apply, None) | (Action::Hold, _) => (VecN::from(applied_prev), false),
@@ -246,7 +361,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         clamped_cycles += u64::from(clamped != 0);
         let law = answer.map_or(law_prev, |f| (f.controller_id as usize).min(2));
         let stats = &mut per_law[law];
-        stats.figures.cycles += 1;
+        stats.figures.cycles += u64::from(armed);
         if let Some(f) = &answer {
             let l = t_answer.saturating_sub(f.t_latch_ns);
             latency.record(l);
@@ -255,10 +370,10 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             stats.compute.record(f.compute_ns);
             stats.figures.on_time += 1;
             live.max_latency_ns.fetch_max(l, Ordering::Relaxed);
-        } else {
+        } else if armed {
             stats.figures.missed += 1;
         }
-        if !was_stopped && action == Action::SafeStop && events.len() < events.capacity() {
+        if monitor.counts().safe_stops > stops_before && events.len() < events.capacity() {
             if let MonitorState::SafeStop { cause, .. } = monitor.state() {
                 let t = k as f64 * period_ns as f64 / 1e9;
                 let first_missed = match cause {
@@ -313,6 +428,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         rate_hz: cfg.file.rig.rate_hz,
         deadline_us: deadline_ns as f64 / 1e3,
         cycles: c.cycles,
+        startup_cycles,
         on_time: c.on_time,
         late: c.late,
         missed: c.missed,

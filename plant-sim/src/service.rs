@@ -95,7 +95,8 @@ fn realtime(
     stop: &StopFlag,
 ) -> Result<(), PlantServiceError> {
     let publish_ns = (0.5e9 / cfg.file.rig.rate_hz) as u64;
-    let mut held = DriveInput { tau_nm: VecN::zeros(), brake: false };
+    // Powered up with the brakes applied, like a real arm, until the bridge drives it.
+    let mut held = DriveInput { tau_nm: VecN::zeros(), brake: true };
     let (mut k, mut phi) = (0u64, VecN::zeros());
     let mut last = monotonic_ns();
     let mut next_publish = last;

@@ -131,6 +131,38 @@ pub struct DeadlineSection {
     pub floor_cycles: u32,
 }
 
+/// `[safety]`: the bridge's trips (realtime mode); joint and velocity limits come from the URDF.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySection {
+    /// Safe stop when |q_ref − q| exceeds this on any joint (rad).
+    #[serde(default = "default_following_error")]
+    pub following_error_rad: f64,
+    /// Trip on the URDF position limits.
+    #[serde(default = "yes")]
+    pub joint_limits: bool,
+    /// Trip on the URDF velocity limits.
+    #[serde(default = "yes")]
+    pub velocity_limits: bool,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        SafetySection {
+            following_error_rad: default_following_error(),
+            joint_limits: true,
+            velocity_limits: true,
+        }
+    }
+}
+
+fn default_following_error() -> f64 {
+    0.1
+}
+fn yes() -> bool {
+    true
+}
+
 /// Leaving safe stop.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -228,6 +260,8 @@ pub struct RigFile {
     pub drive: DriveSection,
     #[serde(default)]
     pub deadline: DeadlineSection,
+    #[serde(default)]
+    pub safety: SafetySection,
     /// Scheduling of the real-time threads (every process reads it).
     #[serde(default)]
     pub realtime: crate::rt::RealtimeSection,
@@ -401,6 +435,7 @@ impl RigConfig {
         if d.auto_good_cycles == 0 {
             return Err(c.invalid("deadline.auto_good_cycles", 0, "at least 1"));
         }
+        c.positive("safety.following_error_rad", self.file.safety.following_error_rad)?;
         let rt = &self.file.realtime;
         if rt.fifo_priority > 99 {
             return Err(c.invalid("realtime.fifo_priority", rt.fifo_priority, "0 (SCHED_OTHER) or 1 to 99"));

@@ -97,6 +97,13 @@ pub struct ControllerSection {
     /// URDF's times this (1 = exact model).
     #[serde(default = "one")]
     pub model_mass_scale: f64,
+    /// Start-up and resume join the trajectory over this long (quintic blend).
+    #[serde(default = "default_rejoin")]
+    pub rejoin_s: f64,
+}
+
+fn default_rejoin() -> f64 {
+    2.0
 }
 
 /// `[eso]` (Eq. 8, Eq. 44, Section 6.2).
@@ -217,6 +224,7 @@ pub struct ControlParams<const N: usize> {
     pub velocity: VelocitySource,
     pub boundary_layer: f64,
     pub model_mass_scale: f64,
+    pub rejoin_s: f64,
     pub eso: EsoParams<N>,
     pub baseline: BaselineParams<N>,
     pub s_tsmc1: STsmc1Params<N>,
@@ -243,6 +251,12 @@ impl RigConfig {
 
         c.positive("controller.boundary_layer", ctl.boundary_layer)?;
         c.positive("controller.model_mass_scale", ctl.model_mass_scale)?;
+        c.require(
+            "controller.rejoin_s",
+            ctl.rejoin_s,
+            ctl.rejoin_s > 0.0 && ctl.rejoin_s <= 60.0,
+            "0 < rejoin ≤ 60 s",
+        )?;
 
         let [a1, a2, a3] = eso.alpha;
         for (i, a) in eso.alpha.iter().enumerate() {
@@ -307,6 +321,7 @@ impl RigConfig {
             velocity: ctl.velocity,
             boundary_layer: ctl.boundary_layer,
             model_mass_scale: ctl.model_mass_scale,
+            rejoin_s: ctl.rejoin_s,
             eso: EsoParams {
                 alpha: eso.alpha,
                 epsilon: eso.epsilon,

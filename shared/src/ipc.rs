@@ -126,6 +126,11 @@ impl RigNode {
         Ok(RigNode { node, rig: rig.to_owned(), mode })
     }
 
+    /// The iceoryx2 node, for services beyond the streams.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
     pub fn rig(&self) -> &str {
         &self.rig
     }

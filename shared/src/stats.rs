@@ -111,7 +111,11 @@ pub struct ControllerFigures {
 pub struct DeadlineReport {
     pub rate_hz: f64,
     pub deadline_us: f64,
+    /// Monitored cycles (after the drive armed on the controller's first answer).
     pub cycles: u64,
+    /// Cycles before the controller's first answer: brake on, not counted as misses.
+    #[serde(default)]
+    pub startup_cycles: u64,
     pub on_time: u64,
     pub late: u64,
     pub missed: u64,

@@ -29,3 +29,78 @@ impl<const N: usize> Trajectory<N> {
         d
     }
 }
+
+/// Joining the trajectory from wherever the arm is (DESIGN.md, "Safe stop, trips and resume"):
+/// the reference is q_d(t) + (1 − s(τ))·Δ with Δ = q − q_d at the start, τ = (t − t_start)/T and
+/// the quintic s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, so position, velocity and acceleration are continuous at
+/// both ends and an arm already on the trajectory (Δ = 0) sees no change. Used by the controller
+/// and by the bridge's following-error trip, so both mean the same reference.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rejoin<const N: usize> {
+    pub t_start: f64,
+    pub offset: VecN<N>,
+    pub duration_s: f64,
+}
+
+impl<const N: usize> Rejoin<N> {
+    /// Starts at `t` from the measured `q`.
+    pub fn start(trajectory: &Trajectory<N>, t: f64, q: &VecN<N>, duration_s: f64) -> Self {
+        Rejoin { t_start: t, offset: q - trajectory.at(t).q, duration_s }
+    }
+
+    /// The blended reference at `t`.
+    pub fn apply(&self, d: &Desired<N>, t: f64) -> Desired<N> {
+        let tau = ((t - self.t_start) / self.duration_s).clamp(0.0, 1.0);
+        if tau >= 1.0 {
+            return *d;
+        }
+        let (t2, t3) = (tau * tau, tau * tau * tau);
+        let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
+        let sd = 30.0 * t2 * (1.0 - tau) * (1.0 - tau) / self.duration_s;
+        let sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (self.duration_s * self.duration_s);
+        Desired {
+            q: d.q + (1.0 - s) * self.offset,
+            qd: d.qd - sd * self.offset,
+            qdd: d.qdd - sdd * self.offset,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signal::{Num, Signal, Term};
+
+    fn traj() -> Trajectory<1> {
+        Trajectory {
+            joints: [Signal(vec![Term::Sin { amplitude: Num(0.5), omega: Num(1.0), phase: Num(0.0) }])],
+        }
+    }
+
+    #[test]
+    fn rejoin_starts_at_the_arm_and_ends_on_the_trajectory_smoothly() {
+        let tr = traj();
+        let q = VecN::<1>::new(0.3);
+        let r = Rejoin::start(&tr, 2.0, &q, 1.5);
+        let at = |t: f64| r.apply(&tr.at(t), t);
+        assert!((at(2.0).q[0] - 0.3).abs() < 1e-15, "starts where the arm is");
+        assert!((at(2.0).qd[0] - tr.at(2.0).qd[0]).abs() < 1e-12, "velocity of the trajectory at the start");
+        assert_eq!(at(3.5), tr.at(3.5), "on the trajectory at the end");
+        // The reference's derivatives are those of its position (finite differences).
+        let h = 1e-6;
+        for t in [2.3, 2.75, 3.2] {
+            let (a, b, c) = (at(t - h), at(t), at(t + h));
+            assert!(((c.q[0] - a.q[0]) / (2.0 * h) - b.qd[0]).abs() < 1e-6);
+            assert!(((c.qd[0] - a.qd[0]) / (2.0 * h) - b.qdd[0]).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn an_arm_on_the_trajectory_sees_no_change() {
+        let tr = traj();
+        let r = Rejoin::start(&tr, 1.0, &tr.at(1.0).q, 2.0);
+        for t in [1.0, 1.5, 2.9] {
+            assert_eq!(r.apply(&tr.at(t), t), tr.at(t));
+        }
+    }
+}

@@ -63,10 +63,15 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let (ci, t1, t2, t3) = (col("cycle"), col("tau_applied_1"), col("tau_applied_2"), col("tau_applied_3"));
     for k in injected {
+        // The delay fires at the first cycle ≥ k the controller handles; its safe stop is the
+        // first one after k whose streak began at most a few cycles later.
         let e = events
             .iter()
-            .find(|e| e["first_missed"].as_u64().is_some_and(|f| f <= k) && e["cycle"].as_u64().unwrap() >= k)
+            .find(|e| {
+                e["cycle"].as_u64().unwrap() >= k && e["first_missed"].as_u64().is_some_and(|f| f <= k + 20)
+            })
             .unwrap_or_else(|| panic!("no safe stop for the delay injected at cycle {k}: {events:?}"));
+        let k = e["first_missed"].as_u64().unwrap().max(k);
         let stop = e["cycle"].as_u64().unwrap();
         let recovered = e["recovered_at"].as_u64().unwrap_or(u64::MAX);
         // The policy's prediction from the injected miss: safe stop at k + max_hold_cycles; only

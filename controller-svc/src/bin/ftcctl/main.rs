@@ -3,6 +3,7 @@
 //! - `ftcctl up` starts the three processes (plant-sim, controller-svc, hw-bridge), runs the
 //!   scenario through iceoryx2 shared memory, and writes the same run folder from the telemetry.
 
+mod client;
 mod sim;
 mod supervise;
 mod up;
@@ -31,6 +32,14 @@ enum Command {
     /// Start plant-sim, controller-svc and hw-bridge, run the scenario through iceoryx2 shared
     /// memory, gather the telemetry into a run folder, and stop them.
     Up(up::UpArgs),
+    /// The running rig's state and deadline counts (asks its bridge).
+    Status(client::ClientArgs),
+    /// The running rig's live deadline report, with latency percentiles.
+    Report(client::ClientArgs),
+    /// Leave safe stop: the drive comes back and the controller rejoins the trajectory smoothly.
+    Resume(client::ClientArgs),
+    /// Operator stop (e-stop): zero torque and brake, latched until `resume`.
+    Stop(client::ClientArgs),
 }
 
 /// Options shared by `sim` and `up`; each overrides the config's value.
@@ -146,6 +155,10 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Up(args) => up::run(args),
+        Command::Status(args) => client::run(ftc_shared::bridge_channel::request::STATUS, args),
+        Command::Report(args) => client::run(ftc_shared::bridge_channel::request::REPORT, args),
+        Command::Resume(args) => client::run(ftc_shared::bridge_channel::request::RESUME, args),
+        Command::Stop(args) => client::run(ftc_shared::bridge_channel::request::STOP, args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
