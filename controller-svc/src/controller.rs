@@ -145,7 +145,7 @@ impl<const N: usize> Controller<N> {
         let t_s = input.k as f64 * self.dt_s;
         self.eso.reset(&q);
         self.q_prev = Some(q);
-        self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, self.rejoin_s));
+        self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, &VecN::zeros(), self.rejoin_s));
         // Telemetry shows the error against the trajectory itself: the arm is not tracking.
         let desired = self.trajectory.at(t_s);
         let e = desired.q - q;
@@ -185,7 +185,7 @@ impl<const N: usize> Controller<N> {
         let qd = match self.q_prev {
             None => {
                 self.eso.reset(&q);
-                self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, self.rejoin_s));
+                self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, &VecN::zeros(), self.rejoin_s));
                 VecN::zeros()
             }
             Some(q_prev) => {

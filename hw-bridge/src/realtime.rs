@@ -267,6 +267,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         }
         jitter.record(woke - target);
         let stops_before = monitor.counts().safe_stops;
+        let stopped_at_tick = matches!(monitor.state(), MonitorState::SafeStop { .. });
         requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter))?;
         // Answers that came after the last deadline, before this tick: late, or stale.
         while let Some(f) = torque_in.try_recv()? {
@@ -289,7 +290,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         let stopped = matches!(monitor.state(), MonitorState::SafeStop { .. });
         if stopped || rejoin.is_none() {
             // The controller rejoins from here when the drive comes back (shared::trajectory).
-            rejoin = Some(Rejoin::start(&trajectory, t_k, &q, rejoin_s));
+            rejoin = Some(Rejoin::start(&trajectory, t_k, &q, &VecN::zeros(), rejoin_s));
         }
         if !stopped && armed {
             if let Some(trip) =
@@ -321,8 +322,6 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             Some(f) => Arrival::OnTime { finite: f.tau_nm.iter().all(|t| t.is_finite()) },
             None => Arrival::NotYet,
         };
-        let was_stopped = stops_before == monitor.counts().safe_stops
-            && matches!(monitor.state(), MonitorState::SafeStop { .. });
         // The drive arms on the controller's first answer; until then the brake stays on and the
         // cycle is a start-up cycle, not a miss.
         armed |= answer.is_some();
@@ -390,7 +389,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
                 tracing::warn!(cycle = k, "safe stop: {cause}");
             }
         }
-        if was_stopped && action != Action::SafeStop {
+        if stopped_at_tick && action != Action::SafeStop {
             if let Some(e) = events.last_mut().filter(|e| e.recovered_at.is_none()) {
                 e.recovered_at = Some(k);
                 tracing::info!(cycle = k, "recovered from safe stop");

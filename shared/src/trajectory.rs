@@ -31,21 +31,25 @@ impl<const N: usize> Trajectory<N> {
 }
 
 /// Joining the trajectory from wherever the arm is (DESIGN.md, "Safe stop, trips and resume"):
-/// the reference is q_d(t) + (1 − s(τ))·Δ with Δ = q − q_d at the start, τ = (t − t_start)/T and
-/// the quintic s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, so position, velocity and acceleration are continuous at
-/// both ends and an arm already on the trajectory (Δ = 0) sees no change. Used by the controller
-/// and by the bridge's following-error trip, so both mean the same reference.
+/// the reference is q_d(t) + (1 − s(τ))·Δq + T·g(τ)·Δv, with Δq, Δv the arm's offsets from the
+/// trajectory at the start, τ = (t − t_start)/T, s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and
+/// g(τ) = τ − 6τ³ + 8τ⁴ − 3τ⁵ (g(0) = 0, g'(0) = 1, zero value, slope and curvature at τ = 1).
+/// So the reference starts at the arm's position and velocity, meets the trajectory with
+/// continuous acceleration, and an arm already on the trajectory sees no change. Used by the
+/// controller and by the bridge's following-error trip, so both mean the same reference.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rejoin<const N: usize> {
     pub t_start: f64,
     pub offset: VecN<N>,
+    pub velocity_offset: VecN<N>,
     pub duration_s: f64,
 }
 
 impl<const N: usize> Rejoin<N> {
-    /// Starts at `t` from the measured `q`.
-    pub fn start(trajectory: &Trajectory<N>, t: f64, q: &VecN<N>, duration_s: f64) -> Self {
-        Rejoin { t_start: t, offset: q - trajectory.at(t).q, duration_s }
+    /// Starts at `t` from the measured `q`, `qd`.
+    pub fn start(trajectory: &Trajectory<N>, t: f64, q: &VecN<N>, qd: &VecN<N>, duration_s: f64) -> Self {
+        let d = trajectory.at(t);
+        Rejoin { t_start: t, offset: q - d.q, velocity_offset: qd - d.qd, duration_s }
     }
 
     /// The blended reference at `t`.
@@ -54,14 +58,19 @@ impl<const N: usize> Rejoin<N> {
         if tau >= 1.0 {
             return *d;
         }
+        let big_t = self.duration_s;
         let (t2, t3) = (tau * tau, tau * tau * tau);
         let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
-        let sd = 30.0 * t2 * (1.0 - tau) * (1.0 - tau) / self.duration_s;
-        let sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (self.duration_s * self.duration_s);
+        let sd = 30.0 * t2 * (1.0 - tau) * (1.0 - tau) / big_t;
+        let sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (big_t * big_t);
+        let g = tau - 6.0 * t3 + 8.0 * t2 * t2 - 3.0 * t2 * t3;
+        let gd = 1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t2 * t2;
+        let gdd = (-36.0 * tau + 96.0 * t2 - 60.0 * t3) / big_t;
+        let (dq, dv) = (&self.offset, &self.velocity_offset);
         Desired {
-            q: d.q + (1.0 - s) * self.offset,
-            qd: d.qd - sd * self.offset,
-            qdd: d.qdd - sdd * self.offset,
+            q: d.q + (1.0 - s) * dq + (big_t * g) * dv,
+            qd: d.qd - sd * dq + gd * dv,
+            qdd: d.qdd - sdd * dq + gdd * dv,
         }
     }
 }
@@ -81,10 +90,11 @@ mod tests {
     fn rejoin_starts_at_the_arm_and_ends_on_the_trajectory_smoothly() {
         let tr = traj();
         let q = VecN::<1>::new(0.3);
-        let r = Rejoin::start(&tr, 2.0, &q, 1.5);
+        let r = Rejoin::start(&tr, 2.0, &q, &VecN::<1>::zeros(), 1.5);
         let at = |t: f64| r.apply(&tr.at(t), t);
         assert!((at(2.0).q[0] - 0.3).abs() < 1e-15, "starts where the arm is");
-        assert!((at(2.0).qd[0] - tr.at(2.0).qd[0]).abs() < 1e-12, "velocity of the trajectory at the start");
+        assert!(at(2.0).qd[0].abs() < 1e-12, "and as fast as the arm: at rest, got {}", at(2.0).qd[0]);
+        assert!((at(2.0).qdd[0] - tr.at(2.0).qdd[0]).abs() < 1e-12);
         assert_eq!(at(3.5), tr.at(3.5), "on the trajectory at the end");
         // The reference's derivatives are those of its position (finite differences).
         let h = 1e-6;
@@ -98,7 +108,8 @@ mod tests {
     #[test]
     fn an_arm_on_the_trajectory_sees_no_change() {
         let tr = traj();
-        let r = Rejoin::start(&tr, 1.0, &tr.at(1.0).q, 2.0);
+        let d = tr.at(1.0);
+        let r = Rejoin::start(&tr, 1.0, &d.q, &d.qd, 2.0);
         for t in [1.0, 1.5, 2.9] {
             assert_eq!(r.apply(&tr.at(t), t), tr.at(t));
         }

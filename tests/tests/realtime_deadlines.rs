@@ -101,3 +101,90 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
         assert!(seen > 0, "the trace shows cycles of the safe stop after cycle {stop}");
     }
 }
+
+fn status(rig: &str) -> Option<serde_json::Value> {
+    let o = Command::new(bin("ftcctl"))
+        .args(["status", "--rig", rig, "--json", "--timeout-ms", "500"])
+        .output()
+        .ok()?;
+    serde_json::from_slice(&o.stdout).ok()
+}
+
+#[test]
+fn resume_rejoins_the_trajectory_without_a_torque_step() {
+    let out = scratch("realtime-resume");
+    let text = std::fs::read_to_string(config("paper-sim.toml"))
+        .unwrap()
+        .replace("floor_cycles = 1000", "floor_cycles = 200")
+        .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")));
+    assert!(text.contains("recovery = \"manual\""), "manual recovery: only resume leaves safe stop");
+    let cfg = out.join("rt.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let rig = "test-resume";
+    let mut up = Command::new(bin("ftcctl"))
+        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "9", "--quiet"])
+        .args(["--rig", rig, "--out", out.join("run").to_str().unwrap(), "--inject-delay", "800:20"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The operator: whenever the rig is in safe stop, wait a moment and resume it.
+    let mut resumes = 0;
+    while up.try_wait().unwrap().is_none() {
+        if status(rig).is_some_and(|s| s["state"] == "safe stop") {
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            let o = Command::new(bin("ftcctl")).args(["resume", "--rig", rig]).output().unwrap();
+            if o.status.success() {
+                resumes += 1;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let o = up.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(resumes >= 1, "the injected delay must have stopped the rig");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run/report.json")).unwrap()).unwrap();
+    let events = rep["deadline"]["safe_stop_events"].as_array().unwrap().clone();
+    println!("{} safe stops, {resumes} resumes: {events:?}", events.len());
+
+    let trace = std::fs::read_to_string(out.join("run/trace.csv")).unwrap();
+    let header: Vec<&str> = trace.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<f64>> = trace
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',').enumerate().map(|(i, f)| if i == 2 { 0.0 } else { f.parse().unwrap() }).collect()
+        })
+        .collect();
+    let at = |k: u64| rows.iter().find(|r| r[0] as u64 == k);
+    let (tau, e) = ([col("tau_1"), col("tau_2"), col("tau_3")], [col("e_1"), col("e_2"), col("e_3")]);
+    let mut checked = 0;
+    for ev in events.iter().filter(|ev| ev["recovered_at"].is_u64()) {
+        let r = ev["recovered_at"].as_u64().unwrap();
+        // At cycle r the controller still answered from standby (gravity torque: the frame carried
+        // cycle r−1's safe stop); r+1 is the law's first cycle, which must continue from it.
+        if let (Some(before), Some(after)) = (at(r), at(r + 1)) {
+            let step = tau.iter().map(|&i| (after[i] - before[i]).abs()).fold(0.0, f64::max);
+            println!("resume at cycle {r}: commanded torque step {step:.2} N·m");
+            // Against ~200–460 N·m of holding torque, and cycle-to-cycle steps of up to ~140 N·m
+            // in S-TSMC2's own tracking: a resume adds no step of its own.
+            assert!(step < 60.0, "torque step at resume: {step} N·m");
+            checked += 1;
+        }
+        // After the 2 s rejoin (1000 cycles) the arm tracks again, unless the machine stopped it.
+        let next_stop =
+            events.iter().filter_map(|x| x["cycle"].as_u64()).find(|&c| c > r).unwrap_or(u64::MAX);
+        let window: Vec<&Vec<f64>> = rows
+            .iter()
+            .filter(|x| (x[0] as u64) >= r + 1000 && (x[0] as u64) < (r + 1250).min(next_stop).min(2500))
+            .collect();
+        if !window.is_empty() {
+            let worst = window.iter().flat_map(|x| e.iter().map(move |&i| x[i].abs())).fold(0.0, f64::max);
+            println!("resume at cycle {r}: max |e| {worst:.5} rad once rejoined");
+            assert!(worst < 0.01, "back on the trajectory: {worst} rad");
+        }
+    }
+    assert!(checked >= 1, "a resume with both neighbouring cycles in the trace");
+}
