@@ -175,6 +175,7 @@ pub fn latency_histogram(path: &Path, d: &ftc_shared::stats::DeadlineReport) -> 
     register_font();
     let err = |e: String| PlotError { file: path.display().to_string(), reason: e };
     let buckets: Vec<(f64, u64)> = d.latency_histogram_us.iter().copied().filter(|b| b.1 > 0).collect();
+    // (The axis ranges come from the non-empty buckets.)
     let x_max = buckets.iter().map(|b| b.0).fold(d.deadline_us, f64::max) * 1.1;
     let y_max = buckets.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64 * 2.0;
     let root = BitMapBackend::new(path, (1200, 600)).into_drawing_area();
@@ -190,18 +191,18 @@ pub fn latency_histogram(path: &Path, d: &ftc_shared::stats::DeadlineReport) -> 
         .build_cartesian_2d((1.0..x_max).log_scale(), (0.5..y_max).log_scale())
         .map_err(|e| err(e.to_string()))?;
     chart.configure_mesh().x_desc("latency (µs)").y_desc("cycles").draw().map_err(|e| err(e.to_string()))?;
+    // Each bucket spans from the previous bucket's upper edge; empty ones are not drawn.
     let mut lower: f64 = 1.0;
-    let bars: Vec<Rectangle<(f64, f64)>> = buckets
-        .iter()
-        .map(|&(upper, count)| {
-            let r = Rectangle::new(
+    let mut bars: Vec<Rectangle<(f64, f64)>> = Vec::new();
+    for &(upper, count) in &d.latency_histogram_us {
+        if count > 0 {
+            bars.push(Rectangle::new(
                 [(lower.max(1.0), 0.5), (upper.max(lower * 1.01), count as f64)],
                 BLUE.mix(0.6).filled(),
-            );
-            lower = upper;
-            r
-        })
-        .collect();
+            ));
+        }
+        lower = upper;
+    }
     chart.draw_series(bars).map_err(|e| err(e.to_string()))?;
     let deadline = d.deadline_us;
     chart

@@ -231,12 +231,13 @@ fn row(s: &mut String, name: &str, p: &Percentiles) {
 pub fn deadline_markdown(d: &DeadlineReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "\n## Deadlines ({} Hz, deadline {:.0} µs)\n", d.rate_hz, d.deadline_us);
-    let _ = writeln!(s, "| cycles | on time | late | missed | miss ratio | longest miss streak | overruns | held | stale | safe stops | floor miss ratio |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| cycles | start-up | on time | late | missed | miss ratio | longest miss streak | overruns | held | stale | safe stops | floor miss ratio |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     let _ = writeln!(
         s,
-        "| {} | {} | {} | {} | {:.2e} | {} | {} | {} | {} | {} | {:.2e} |",
+        "| {} | {} | {} | {} | {} | {:.2e} | {} | {} | {} | {} | {} | {:.2e} |",
         d.cycles,
+        d.startup_cycles,
         d.on_time,
         d.late,
         d.missed,
