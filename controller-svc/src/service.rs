@@ -21,6 +21,8 @@ pub enum ControllerServiceError {
     Ipc(#[from] IpcError),
     #[error("cannot install the signal handlers: {0}")]
     Signals(std::io::Error),
+    #[error("the config requires real time and the OS refused: {refused}")]
+    RealtimeRefused { refused: String },
     #[error("{count} injected delays; at most 64")]
     TooManyDelays { count: usize },
 }
@@ -55,9 +57,8 @@ pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), Controller
     tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
     let realtime = cfg.file.rig.mode == ftc_shared::config::Mode::Realtime;
     if realtime {
-        for r in ftc_shared::rt::apply(&cfg.file.realtime) {
-            tracing::warn!("real-time setting {r}; carrying on without it");
-        }
+        ftc_shared::rt::apply_logged(&cfg.file.realtime)
+            .map_err(|refused| ControllerServiceError::RealtimeRefused { refused })?;
     }
     if delays.len() > 64 {
         return Err(ControllerServiceError::TooManyDelays { count: delays.len() });

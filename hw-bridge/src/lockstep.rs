@@ -12,11 +12,12 @@
 //! | `TICK` | u64 | loop-timer tick = cycle k |
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
+use crate::ports::{drive_frame, Ports};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
-use ftc_shared::ipc::{Inlet, IpcError, RigNode, Stream};
+use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame};
+use ftc_shared::ipc::{Inlet, IpcError, RigNode};
 use ftc_shared::process::{announce_ready, StopFlag};
 use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
@@ -121,13 +122,10 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
     let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
-    let encoder_out = node.outlet::<EncoderFrame>(Stream::Encoder)?;
-    let drive_out = node.outlet::<DriveFrame>(Stream::Drive)?;
-    let torque_in = node.inlet::<TorqueFrame>(Stream::Torque)?;
-    let plant_in = node.inlet::<PlantFrame>(Stream::Plant)?;
+    let ports = Ports::open(&node)?;
+    let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
-    wait_for_publisher(&plant_in, "plant-sim", &stop)?;
-    wait_for_publisher(&torque_in, "controller-svc", &stop)?;
+    ports.wait_for_peers(&stop)?;
     let period = cfg.period_s();
     let cycles = cfg.cycles();
     tracing::info!(rig = %rig, cycles, rate_hz = cfg.file.rig.rate_hz, "hw-bridge: lockstep run starts");
@@ -148,7 +146,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
         _reserved: [0],
     };
     drive_out.send(start_frame)?;
-    let mut plant = wait_for(&plant_in, "plant-sim", 0, |f| f.k, &mut summary.stale_frames, &stop)?;
+    let mut plant = wait_for(plant_in, "plant-sim", 0, |f| f.k, &mut summary.stale_frames, &stop)?;
     let (mut applied_prev, mut status_prev) = ([0.0; JOINTS], 0u32);
     for k in 0..cycles {
         if plant.fault != 0 {
@@ -163,7 +161,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             counts,
             status: status_prev,
         })?;
-        let torque = wait_for(&torque_in, "controller-svc", k, |f| f.k, &mut summary.stale_frames, &stop)?;
+        let torque = wait_for(torque_in, "controller-svc", k, |f| f.k, &mut summary.stale_frames, &stop)?;
         let command = VecN::<JOINTS>::from(torque.tau_nm);
         let finite = command.iter().all(|t| t.is_finite());
         let action = monitor.on_deadline(k, Arrival::OnTime { finite });
@@ -173,25 +171,11 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             Action::SafeStop => (VecN::zeros(), true),
         };
         let dac_out = dac.write(&tau);
-        let clamped = dac_out.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
-        let mut st = if clamped != 0 { status::CLAMPED } else { 0 };
-        if brake {
-            st |= status::SAFE_STOP | status::BRAKE;
-        }
-        summary.clamped_cycles += u64::from(clamped != 0);
-        drive_out.send(DriveFrame {
-            k,
-            t_sent_ns: monotonic_ns(),
-            period_s: period,
-            applied_nm: dac_out.applied_nm.into(),
-            kind: drive_kind::APPLY,
-            brake: u32::from(brake),
-            clamped,
-            status: st,
-            dac_codes: dac_out.codes,
-            _reserved: [0],
-        })?;
-        plant = wait_for(&plant_in, "plant-sim", k + 1, |f| f.k, &mut summary.stale_frames, &stop)?;
+        let frame = drive_frame(k, period, &dac_out, brake, 0);
+        let st = frame.status;
+        summary.clamped_cycles += u64::from(frame.clamped != 0);
+        drive_out.send(frame)?;
+        plant = wait_for(plant_in, "plant-sim", k + 1, |f| f.k, &mut summary.stale_frames, &stop)?;
         (applied_prev, status_prev) = (dac_out.applied_nm.into(), st);
         summary.cycles = k + 1;
     }

@@ -3,6 +3,7 @@
 
 mod deadline_monitor;
 mod lockstep;
+mod ports;
 mod realtime;
 
 use clap::Parser;

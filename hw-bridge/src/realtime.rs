@@ -8,14 +8,15 @@
 //! thread prints a summary line every few seconds from atomic counters.
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
-use crate::lockstep::{wait_for_publisher, BridgeError};
+use crate::lockstep::BridgeError;
+use crate::ports::{drive_frame, Ports};
 use ftc_shared::bridge_channel::{code, drive_state, request, BridgeRequest, BridgeResponse, BridgeServer};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
 use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
-use ftc_shared::ipc::{RigNode, Stream};
+use ftc_shared::frames::{status, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::ipc::RigNode;
 use ftc_shared::process::{announce_ready, StopFlag};
 use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent};
 use ftc_shared::trajectory::{Rejoin, Trajectory};
@@ -200,24 +201,16 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
-    let refused: Vec<String> = rt::apply(&cfg.file.realtime).iter().map(|r| r.to_string()).collect();
-    for r in &refused {
-        tracing::warn!("real-time setting {r}; carrying on without it");
-    }
-    if cfg.file.realtime.require && !refused.is_empty() {
-        return Err(BridgeError::RealtimeRefused { refused: refused.join("; ") });
-    }
+    let refused =
+        rt::apply_logged(&cfg.file.realtime).map_err(|refused| BridgeError::RealtimeRefused { refused })?;
     let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
     let requests = BridgeServer::new(node.node(), rig)?;
-    let encoder_out = node.outlet::<EncoderFrame>(Stream::Encoder)?;
-    let drive_out = node.outlet::<DriveFrame>(Stream::Drive)?;
-    let torque_in = node.inlet::<TorqueFrame>(Stream::Torque)?;
-    let plant_in = node.inlet::<PlantFrame>(Stream::Plant)?;
+    let ports = Ports::open(&node)?;
+    let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
-    wait_for_publisher(&plant_in, "plant-sim", &stop)?;
-    wait_for_publisher(&torque_in, "controller-svc", &stop)?;
+    ports.wait_for_peers(&stop)?;
 
-    warm_up(&encoder_out, &torque_in, &stop)?;
+    warm_up(encoder_out, torque_in, &stop)?;
     let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file.realtime.spin_us) * 1000;
@@ -335,26 +328,15 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             (Action::SafeStop, _) => (VecN::zeros(), true),
         };
         let dac_out = dac.write(&tau);
-        let clamped = dac_out.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
-        let mut st = if clamped != 0 { status::CLAMPED } else { 0 };
-        if action == Action::Hold {
-            st |= status::HOLD;
-        }
-        if brake {
-            st |= status::SAFE_STOP | status::BRAKE;
-        }
-        drive_out.send(DriveFrame {
+        let frame = drive_frame(
             k,
-            t_sent_ns: monotonic_ns(),
-            period_s: period_ns as f64 / 1e9,
-            applied_nm: dac_out.applied_nm.into(),
-            kind: drive_kind::APPLY,
-            brake: u32::from(brake),
-            clamped,
-            status: st,
-            dac_codes: dac_out.codes,
-            _reserved: [0],
-        })?;
+            period_ns as f64 / 1e9,
+            &dac_out,
+            brake,
+            if action == Action::Hold { status::HOLD } else { 0 },
+        );
+        let (st, clamped) = (frame.status, frame.clamped);
+        drive_out.send(frame)?;
 
         // Book-keeping, after the drive frame is out.
         clamped_cycles += u64::from(clamped != 0);

@@ -23,6 +23,8 @@ pub enum PlantServiceError {
     Ipc(#[from] IpcError),
     #[error("cannot install the signal handlers: {0}")]
     Signals(std::io::Error),
+    #[error("the config requires real time and the OS refused: {refused}")]
+    RealtimeRefused { refused: String },
     #[error("drive frame {k}: {source}")]
     Physics { k: u64, source: PlantError },
 }
@@ -52,9 +54,8 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
-        for r in ftc_shared::rt::apply(&cfg.file.realtime) {
-            tracing::warn!("real-time setting {r}; carrying on without it");
-        }
+        ftc_shared::rt::apply_logged(&cfg.file.realtime)
+            .map_err(|refused| PlantServiceError::RealtimeRefused { refused })?;
         announce_ready();
         return realtime(cfg, &mut plant, &drive_in, &plant_out, &stop);
     }

@@ -82,6 +82,19 @@ pub fn apply(section: &RealtimeSection) -> Vec<Refused> {
     refused
 }
 
+/// Applies the section and warns once for each refusal; with `require`, a refusal is an error
+/// (the joined reasons). Returns the refusals, for the report.
+pub fn apply_logged(section: &RealtimeSection) -> Result<Vec<String>, String> {
+    let refused: Vec<String> = apply(section).iter().map(Refused::to_string).collect();
+    for r in &refused {
+        tracing::warn!("real-time setting {r}; carrying on without it");
+    }
+    if section.require && !refused.is_empty() {
+        return Err(refused.join("; "));
+    }
+    Ok(refused)
+}
+
 /// Sleeps until `deadline_ns` on CLOCK_MONOTONIC (absolute, so errors never accumulate), the
 /// last `spin_ns` spinning. Returns the wake-up time.
 pub fn sleep_until(deadline_ns: u64, spin_ns: u64) -> u64 {
