@@ -12,13 +12,15 @@
 //! | `TICK` | u64 | loop-timer tick = cycle k |
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
-use crate::ports::{drive_frame, Ports};
+use crate::ports::{answer, drive_frame, Ports};
+use ftc_shared::bridge_channel::BridgeServer;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame};
 use ftc_shared::ipc::{Inlet, IpcError, RigNode};
 use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::stats::Durations;
 use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
 
@@ -123,6 +125,8 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let rig = &cfg.file.rig.name;
     let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
     let ports = Ports::open(&node)?;
+    let requests = BridgeServer::new(node.node(), rig)?;
+    let (no_latency, no_jitter) = (Durations::new(), Durations::new());
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
     ports.wait_for_peers(&stop)?;
@@ -149,6 +153,10 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let mut plant = wait_for(plant_in, "plant-sim", 0, |f| f.k, &mut summary.stale_frames, &stop)?;
     let (mut applied_prev, mut status_prev) = ([0.0; JOINTS], 0u32);
     for k in 0..cycles {
+        // `ftcctl status` works in lockstep too; a stop or resume takes effect at this boundary.
+        requests.poll(|req| {
+            answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &no_latency, &no_jitter)
+        })?;
         if plant.fault != 0 {
             monitor.trip(k, StopCause::PlantFault);
         }

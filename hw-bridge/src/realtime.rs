@@ -9,8 +9,8 @@
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::lockstep::BridgeError;
-use crate::ports::{drive_frame, Ports};
-use ftc_shared::bridge_channel::{code, drive_state, request, BridgeRequest, BridgeResponse, BridgeServer};
+use crate::ports::{answer, drive_frame, Ports};
+use ftc_shared::bridge_channel::BridgeServer;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
@@ -78,53 +78,6 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
     }
     let share = if cycles == 0 { 0.0 } else { late as f64 / f64::from(cycles) };
     (jitter, share)
-}
-
-/// Answers one request from `ftcctl` (status, report, resume, stop).
-fn answer(
-    req: &BridgeRequest,
-    monitor: &mut DeadlineMonitor,
-    k: u64,
-    cycles: u64,
-    rate_hz: f64,
-    latency: &Durations,
-    jitter: &Durations,
-) -> BridgeResponse {
-    let mut r = match req.kind {
-        request::STATUS | request::REPORT => BridgeResponse::new(code::OK, ""),
-        request::RESUME => match monitor.resume() {
-            Ok(()) => {
-                BridgeResponse::new(code::OK, &format!("resumed at cycle {k}; rejoining the trajectory"))
-            }
-            Err(e) => BridgeResponse::new(code::REFUSED, &format!("resume refused: {e}")),
-        },
-        request::STOP => {
-            monitor.trip(k, StopCause::Operator);
-            BridgeResponse::new(code::OK, &format!("operator stop at cycle {k}: zero torque, brake applied"))
-        }
-        other => return BridgeResponse::new(code::UNKNOWN_REQUEST, &format!("unknown request kind {other}")),
-    };
-    let c = monitor.counts();
-    let (l, j) = (latency.percentiles_us(), jitter.percentiles_us());
-    r.cycle = k;
-    r.cycles_total = cycles;
-    (r.on_time, r.late, r.missed, r.hold_cycles, r.safe_stops, r.overruns) =
-        (c.on_time, c.late, c.missed, c.hold_cycles, c.safe_stops, c.overruns);
-    r.miss_ratio = c.miss_ratio();
-    (r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.wake_jitter_p99_us) =
-        (l.p50, l.p99, l.max, j.p99);
-    r.rate_hz = rate_hz;
-    r.state = match monitor.state() {
-        MonitorState::Running => drive_state::RUNNING,
-        MonitorState::Holding { .. } => drive_state::HOLDING,
-        MonitorState::SafeStop { .. } => drive_state::SAFE_STOP,
-    };
-    if r.message().is_empty() {
-        if let MonitorState::SafeStop { since, cause, .. } = monitor.state() {
-            r.set_message(&format!("safe stop since cycle {since}: {cause}"));
-        }
-    }
-    r
 }
 
 /// The trips of DESIGN.md ("Safe stop, trips and resume"): following error against the
