@@ -58,3 +58,33 @@ fn the_product_guard_also_stays_finite() {
         assert!(f.post_fault_peak_rad < 0.05, "{law}: {f:?}");
     }
 }
+
+#[test]
+fn a_singular_sync_matrix_and_an_unstable_eso_rate_are_refused() {
+    use controller_svc::controller::Controller;
+    use ftc_shared::config::{ConfigError, PerJoint};
+    let mut cfg = paper();
+    cfg.file.law.as_mut().unwrap().s_tsmc2.psi = PerJoint::All(1.0);
+    match Controller::<3>::from_config(&cfg).unwrap_err() {
+        ConfigError::Invalid { key, allowed, .. } => {
+            assert_eq!(key, "law.s-tsmc2.psi");
+            assert!(allowed.contains("singular"), "{allowed}");
+        }
+        other => panic!("{other}"),
+    }
+    let mut cfg = paper();
+    cfg.file.rig.rate_hz = 300.0;
+    assert!(
+        matches!(Controller::<3>::from_config(&cfg).unwrap_err(), ConfigError::Invalid { key, .. } if key == "eso")
+    );
+}
+
+#[test]
+fn the_experiment_config_runs() {
+    let mut cfg =
+        RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-experiment.toml"))
+            .unwrap();
+    cfg.file.rig.duration_s = 6.0;
+    let f = figures(&cfg, LawName::STsmc2);
+    assert!(f.post_fault_peak_rad < 0.05, "{f:?}");
+}

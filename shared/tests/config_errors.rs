@@ -63,6 +63,18 @@ fn table_of_malformed_configs() {
         ("joint = 2", "joint = 0", "plant.fault[0].joint"),
         ("onset_s = 5.0", "onset_s = -5.0", "plant.fault[0].onset_s"),
         ("amplitude = 0.4", "amplitude = 1.0", "plant.fault (joint 2)"),
+        // The observer and the laws (MODEL.md, "Extended state observer", "Parameter sets").
+        ("alpha = [8.0, 28.0, 7.0]", "alpha = [1.0, 2.0, 7.0]", "eso.alpha"),
+        ("alpha = [8.0, 28.0, 7.0]", "alpha = [8.0, -28.0, 7.0]", "eso.alpha[1]"),
+        ("epsilon = 0.01", "epsilon = 1.5", "eso.epsilon"),
+        ("epsilon = 0.01", "epsilon = 0.0", "eso.epsilon"),
+        ("lpf_v = 1.0 ", "lpf_v = 0.0 ", "eso.lpf_v"),
+        ("lambda = 0.58", "lambda = 1.2", "law.baseline.lambda[0]"),
+        ("lambda = 0.58", "lambda = 0.0", "law.baseline.lambda[0]"),
+        ("u_s = 20.0\nlambda = 0.58", "u_s = -1.0\nlambda = 0.58", "law.baseline.u_s"),
+        ("boundary_layer = 1.7", "boundary_layer = 0.0", "controller.boundary_layer"),
+        ("fraction = 0.5", "fraction = 1.5", "deadline.fraction"),
+        ("fifo_priority = 70", "fifo_priority = 120", "realtime.fifo_priority"),
     ];
     for (from, to, key) in cases {
         let err = edited(from, to).expect_err(&format!("`{to}` must be refused"));
@@ -70,6 +82,16 @@ fn table_of_malformed_configs() {
         assert_eq!(invalid_key(err), *key, "for `{to}`: {msg}");
         assert!(msg.contains("is not allowed"), "{msg}");
     }
+}
+
+#[test]
+fn an_unknown_law_in_the_config_is_refused_with_the_valid_names() {
+    let err = edited("active = \"s-tsmc2\"", "active = \"pid\"").unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        matches!(err, ConfigError::Parse { .. }) && msg.contains("pid") && msg.contains("s-tsmc1"),
+        "{msg}"
+    );
 }
 
 #[test]
