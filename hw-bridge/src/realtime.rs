@@ -217,7 +217,14 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter))?;
         // Answers that came after the last deadline, before this tick: late, or stale.
         while let Some(f) = torque_in.try_recv()? {
+            let late_before = monitor.counts().late;
             monitor.on_old_frame(f.k, k);
+            if monitor.counts().late > late_before {
+                // The law's figures too: that cycle was late, not missed.
+                let figures = &mut per_law[(f.controller_id as usize).min(2)].figures;
+                figures.missed = figures.missed.saturating_sub(1);
+                figures.late += 1;
+            }
         }
         while let Some(f) = plant_in.try_recv()? {
             plant = Some(f);
