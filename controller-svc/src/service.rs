@@ -7,8 +7,8 @@ use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
-use ftc_shared::ipc::{IpcError, RigNode, Stream};
-use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::ipc::{IpcError, Stream};
+use ftc_shared::process::{announce_ready, start, StartError, Started};
 use ftc_shared::JOINTS;
 use std::time::Duration;
 
@@ -19,10 +19,8 @@ pub enum ControllerServiceError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("cannot install the signal handlers: {0}")]
-    Signals(std::io::Error),
-    #[error("the config requires real time and the OS refused: {refused}")]
-    RealtimeRefused { refused: String },
+    #[error(transparent)]
+    Start(#[from] StartError),
     #[error("{count} injected delays; at most 64")]
     TooManyDelays { count: usize },
 }
@@ -47,19 +45,14 @@ impl std::str::FromStr for InjectedDelay {
 
 /// Runs until SIGTERM / SIGINT.
 pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), ControllerServiceError> {
-    let stop = StopFlag::install().map_err(ControllerServiceError::Signals)?;
     let mut controller = Controller::<JOINTS>::from_config(cfg)?;
     let rig = &cfg.file.rig.name;
-    let node = RigNode::new(rig, "controller", cfg.file.rig.mode)?;
+    let Started { stop, node, .. } = start(cfg, "controller")?;
     let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
     let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
     let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
     tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
     let realtime = cfg.file.rig.mode == ftc_shared::config::Mode::Realtime;
-    if realtime {
-        ftc_shared::rt::apply_logged(&cfg.file.realtime)
-            .map_err(|refused| ControllerServiceError::RealtimeRefused { refused })?;
-    }
     if delays.len() > 64 {
         return Err(ControllerServiceError::TooManyDelays { count: delays.len() });
     }

@@ -18,8 +18,8 @@ use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame};
-use ftc_shared::ipc::{Inlet, IpcError, RigNode};
-use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::ipc::{Inlet, IpcError};
+use ftc_shared::process::{announce_ready, start, StartError, Started, StopFlag};
 use ftc_shared::stats::Durations;
 use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
@@ -36,8 +36,8 @@ pub enum BridgeError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("cannot install the signal handlers: {0}")]
-    Signals(std::io::Error),
+    #[error(transparent)]
+    Start(#[from] StartError),
     #[error("{peer} did not come up within {waited_s} s (no publisher on {service})")]
     PeerMissing { peer: &'static str, service: String, waited_s: u64 },
     #[error("{peer} went away at cycle {cycle} (no publisher on {service})")]
@@ -48,8 +48,6 @@ pub enum BridgeError {
     FutureFrame { peer: &'static str, expected: u64, got: u64 },
     #[error("stopped by signal at cycle {cycle}")]
     Stopped { cycle: u64 },
-    #[error("the config requires real time and the OS refused: {refused}")]
-    RealtimeRefused { refused: String },
 }
 
 /// What a run did.
@@ -119,11 +117,10 @@ pub(crate) fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::
 
 /// Runs the config's scenario in lockstep.
 pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
-    let stop = StopFlag::install().map_err(BridgeError::Signals)?;
     let chain = cfg.chain::<JOINTS>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
-    let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
+    let Started { stop, node, .. } = start(cfg, "bridge")?;
     let ports = Ports::open(&node)?;
     let requests = BridgeServer::new(node.node(), rig)?;
     let (no_latency, no_jitter) = (Durations::new(), Durations::new());

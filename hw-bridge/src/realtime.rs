@@ -16,8 +16,7 @@ use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{status, EncoderFrame, PlantFrame, TorqueFrame};
-use ftc_shared::ipc::RigNode;
-use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::process::{announce_ready, start, Started, StopFlag};
 use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent};
 use ftc_shared::trajectory::{Rejoin, Trajectory};
 use ftc_shared::{rt, JOINTS};
@@ -149,14 +148,11 @@ fn warm_up(
 
 /// Runs the config's scenario on the wall clock; returns the deadline report.
 pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
-    let stop = StopFlag::install().map_err(BridgeError::Signals)?;
     let chain = cfg.chain::<JOINTS>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
-    let refused =
-        rt::apply_logged(&cfg.file.realtime).map_err(|refused| BridgeError::RealtimeRefused { refused })?;
-    let node = RigNode::new(rig, "bridge", cfg.file.rig.mode)?;
+    let Started { stop, node, refused } = start(cfg, "bridge")?;
     let requests = BridgeServer::new(node.node(), rig)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;

@@ -8,9 +8,9 @@ use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, DriveFrame, PlantFrame};
-use ftc_shared::ipc::{IpcError, RigNode, Stream};
+use ftc_shared::ipc::{IpcError, Stream};
 use ftc_shared::plant::{DriveInput, Plant, PlantError};
-use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::process::{announce_ready, start, StartError, Started, StopFlag};
 use ftc_shared::JOINTS;
 use std::time::Duration;
 
@@ -21,10 +21,8 @@ pub enum PlantServiceError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("cannot install the signal handlers: {0}")]
-    Signals(std::io::Error),
-    #[error("the config requires real time and the OS refused: {refused}")]
-    RealtimeRefused { refused: String },
+    #[error(transparent)]
+    Start(#[from] StartError),
     #[error("drive frame {k}: {source}")]
     Physics { k: u64, source: PlantError },
 }
@@ -45,17 +43,14 @@ fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) ->
 
 /// Runs until SIGTERM / SIGINT.
 pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
-    let stop = StopFlag::install().map_err(PlantServiceError::Signals)?;
     let chain = cfg.chain::<JOINTS>()?;
     let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
     let rig = &cfg.file.rig.name;
-    let node = RigNode::new(rig, "plant", cfg.file.rig.mode)?;
+    let Started { stop, node, .. } = start(cfg, "plant")?;
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
-        ftc_shared::rt::apply_logged(&cfg.file.realtime)
-            .map_err(|refused| PlantServiceError::RealtimeRefused { refused })?;
         announce_ready();
         return realtime(cfg, &mut plant, &drive_in, &plant_out, &stop);
     }

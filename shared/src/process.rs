@@ -63,3 +63,36 @@ pub fn load_config(
     }
     Ok(cfg)
 }
+
+/// Why a service could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error("cannot install the signal handlers: {0}")]
+    Signals(std::io::Error),
+    #[error("the config requires real time and the OS refused: {refused}")]
+    RealtimeRefused { refused: String },
+    #[error(transparent)]
+    Ipc(#[from] crate::ipc::IpcError),
+}
+
+/// What every ftc service has once it has started.
+#[derive(Debug)]
+pub struct Started {
+    pub stop: StopFlag,
+    pub node: crate::ipc::RigNode,
+    /// Real-time settings the OS refused (realtime mode), for the report.
+    pub refused: Vec<String>,
+}
+
+/// The start-up every service shares: the stop flag, the real-time settings of the calling
+/// (cycle) thread in realtime mode, and the iceoryx2 node `ftc-<rig>-<role>`.
+pub fn start(cfg: &crate::config::RigConfig, role: &str) -> Result<Started, StartError> {
+    let stop = StopFlag::install().map_err(StartError::Signals)?;
+    let refused = match cfg.file.rig.mode {
+        crate::config::Mode::Realtime => crate::rt::apply_logged(&cfg.file.realtime)
+            .map_err(|refused| StartError::RealtimeRefused { refused })?,
+        crate::config::Mode::Lockstep => Vec::new(),
+    };
+    let node = crate::ipc::RigNode::new(&cfg.file.rig.name, role, cfg.file.rig.mode)?;
+    Ok(Started { stop, node, refused })
+}
