@@ -1,6 +1,7 @@
 //! ftc's bottom layer: what more than one ftc process needs — the robot model and its dynamics,
 //! the plant physics, the expression vocabulary of trajectories and faults, and the config.
 
+pub mod alloc_count;
 pub mod bridge_channel;
 pub mod clock;
 pub mod config;

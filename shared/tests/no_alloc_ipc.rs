@@ -8,38 +8,15 @@
 //! hops fails it; removing the library's own is an open issue.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use ftc_shared::alloc_count::{count, CountingAllocator};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::Mode;
 use ftc_shared::frames::EncoderFrame;
 use ftc_shared::ipc::{RigNode, Stream};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
-struct Counting;
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn receiving_allocates_nothing_and_sending_only_what_iceoryx2_itself_does() {
@@ -56,28 +33,25 @@ fn receiving_allocates_nothing_and_sending_only_what_iceoryx2_itself_does() {
             out.send(frame).unwrap();
             assert!(inp.recv_timeout(Duration::from_secs(1), Duration::ZERO).unwrap().is_some());
         }
-        COUNTING.store(true, Ordering::Relaxed);
         let (mut received, mut on_send, mut on_receive) = (0, 0, 0);
         for k in 10..2010 {
             frame.k = k;
-            let a = ALLOCATIONS.load(Ordering::Relaxed);
-            out.send(frame).unwrap();
-            let b = ALLOCATIONS.load(Ordering::Relaxed);
-            if k % 2 == 0 {
-                received += u64::from(inp.try_recv().unwrap().is_some());
-            } else {
-                received += u64::from(
-                    inp.recv_until(monotonic_ns() + 1_000_000, Duration::from_micros(10)).unwrap().is_some(),
-                );
-            }
-            on_send += b - a;
-            on_receive += ALLOCATIONS.load(Ordering::Relaxed) - b;
+            let ((), n) = count(|| out.send(frame).unwrap());
+            on_send += n;
+            let (got, n) = count(|| {
+                if k % 2 == 0 {
+                    inp.try_recv().unwrap()
+                } else {
+                    inp.recv_until(monotonic_ns() + 1_000_000, Duration::from_micros(10)).unwrap()
+                }
+            });
+            on_receive += n;
+            received += u64::from(got.is_some());
         }
         // A wait that ends at its deadline with nothing there.
-        let a = ALLOCATIONS.load(Ordering::Relaxed);
-        let none = inp.recv_until(monotonic_ns() + 200_000, Duration::from_micros(10)).unwrap();
-        on_receive += ALLOCATIONS.load(Ordering::Relaxed) - a;
-        COUNTING.store(false, Ordering::Relaxed);
+        let (none, n) =
+            count(|| inp.recv_until(monotonic_ns() + 200_000, Duration::from_micros(10)).unwrap());
+        on_receive += n;
         assert_eq!(received, 2000);
         assert!(none.is_none());
         assert_eq!(on_receive, 0, "{mode:?}: receiving allocated");
