@@ -32,15 +32,48 @@ struct Live {
     late_or_missed: AtomicU64,
     safe_stops: AtomicU64,
     max_latency_ns: AtomicU64,
+    last_stop_cycle: AtomicU64,
     done: AtomicBool,
+}
+
+/// A safe stop as the cycle records it: `Copy`, no allocation.
+#[derive(Clone, Copy, Debug)]
+struct StopRecord {
+    cycle: u64,
+    cause: StopCause,
+    recovered_at: Option<u64>,
+}
+
+impl StopRecord {
+    fn event(&self, period_ns: u64) -> SafeStopEvent {
+        SafeStopEvent {
+            cycle: self.cycle,
+            t: self.cycle as f64 * period_ns as f64 / 1e9,
+            cause: self.cause.to_string(),
+            first_missed: match self.cause {
+                StopCause::Missed { first } => Some(first),
+                _ => None,
+            },
+            recovered_at: self.recovered_at,
+        }
+    }
 }
 
 fn summary_thread(live: Arc<Live>, every: Duration) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
-        let mut waited = Duration::ZERO;
+        let (mut waited, mut stops) = (Duration::ZERO, 0);
         while !live.done.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(100));
             waited += Duration::from_millis(100);
+            let now = live.safe_stops.load(Ordering::Relaxed);
+            if now > stops {
+                stops = now;
+                tracing::warn!(
+                    safe_stops = now,
+                    cycle = live.last_stop_cycle.load(Ordering::Relaxed),
+                    "hw-bridge: safe stop"
+                );
+            }
             if waited >= every {
                 waited = Duration::ZERO;
                 tracing::info!(
@@ -178,7 +211,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let mut monitor = DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery });
     let (mut latency, mut jitter, mut compute) = (Durations::new(), Durations::new(), Durations::new());
     let mut per_law: [LawStats; 3] = Default::default();
-    let mut events: Vec<SafeStopEvent> = Vec::with_capacity(64);
+    let mut events: Vec<StopRecord> = Vec::with_capacity(64);
     let live = Arc::new(Live::default());
     let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5));
 
@@ -310,27 +343,16 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         } else if armed {
             stats.figures.missed += 1;
         }
+        // Copy records into preallocated room; they are formatted and logged off the cycle.
         if monitor.counts().safe_stops > stops_before && events.len() < events.capacity() {
             if let MonitorState::SafeStop { cause, .. } = monitor.state() {
-                let t = k as f64 * period_ns as f64 / 1e9;
-                let first_missed = match cause {
-                    StopCause::Missed { first } => Some(first),
-                    _ => None,
-                };
-                events.push(SafeStopEvent {
-                    cycle: k,
-                    t,
-                    cause: cause.to_string(),
-                    first_missed,
-                    recovered_at: None,
-                });
-                tracing::warn!(cycle = k, "safe stop: {cause}");
+                events.push(StopRecord { cycle: k, cause, recovered_at: None });
+                live.last_stop_cycle.store(k, Ordering::Relaxed);
             }
         }
         if stopped_at_tick && action != Action::SafeStop {
             if let Some(e) = events.last_mut().filter(|e| e.recovered_at.is_none()) {
                 e.recovered_at = Some(k);
-                tracing::info!(cycle = k, "recovered from safe stop");
             }
         }
         let c = monitor.counts();
@@ -377,7 +399,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         non_finite: c.non_finite,
         clamped_cycles,
         safe_stops: c.safe_stops,
-        safe_stop_events: events,
+        safe_stop_events: events.iter().map(|e| e.event(period_ns)).collect(),
         floor_cycles: u64::from(d.floor_cycles),
         floor_miss_ratio,
         latency_us: latency.percentiles_us(),
