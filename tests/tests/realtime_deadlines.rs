@@ -166,13 +166,31 @@ fn resume_rejoins_the_trajectory_without_a_torque_step() {
     for ev in events.iter().filter(|ev| ev["recovered_at"].is_u64()) {
         let r = ev["recovered_at"].as_u64().unwrap();
         // At cycle r the controller still answered from standby (gravity torque: the frame carried
-        // cycle r−1's safe stop); r+1 is the law's first cycle, which must continue from it.
+        // cycle r−1's safe stop); r+1 is the law's first cycle, which must continue from it: the
+        // step there is no larger than twice the law's own largest step over the next second,
+        // plus 5 N·m (the bumpless criterion of hot swap). An absolute bound would not do:
+        // S-TSMC2's own cycle-to-cycle steps reach ~140 N·m near e = 0.
+        let step_between =
+            |a: &Vec<f64>, b: &Vec<f64>| tau.iter().map(|&i| (b[i] - a[i]).abs()).fold(0.0, f64::max);
         if let (Some(before), Some(after)) = (at(r), at(r + 1)) {
-            let step = tau.iter().map(|&i| (after[i] - before[i]).abs()).fold(0.0, f64::max);
-            println!("resume at cycle {r}: commanded torque step {step:.2} N·m");
-            // Against ~200–460 N·m of holding torque, and cycle-to-cycle steps of up to ~140 N·m
-            // in S-TSMC2's own tracking: a resume adds no step of its own.
-            assert!(step < 60.0, "torque step at resume: {step} N·m");
+            let step = step_between(before, after);
+            let next_stop =
+                events.iter().filter_map(|x| x["cycle"].as_u64()).find(|&c| c > r).unwrap_or(u64::MAX);
+            let own: Vec<f64> = (r + 2..(r + 502).min(next_stop))
+                .filter_map(|c| Some(step_between(at(c - 1)?, at(c)?)))
+                .collect();
+            if own.len() < 50 {
+                println!(
+                    "resume at cycle {r}: step {step:.2} N·m, too few running cycles after it to compare"
+                );
+                continue;
+            }
+            let largest = own.iter().copied().fold(0.0, f64::max);
+            println!("resume at cycle {r}: commanded torque step {step:.2} N·m, the law's own largest {largest:.2} N·m");
+            assert!(
+                step <= 2.0 * largest + 5.0,
+                "torque step at resume {step} N·m against the law's own {largest} N·m"
+            );
             checked += 1;
         }
         // After the 2 s rejoin (1000 cycles) the arm tracks again, unless the machine stopped it.
