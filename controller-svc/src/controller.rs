@@ -8,10 +8,11 @@
 //! `cycle` allocates nothing, locks nothing and logs nothing.
 
 use crate::eso::Eso;
+use crate::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
 use crate::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
 use crate::sync_error::SyncMatrix;
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::control_config::{ControlParams, LawName, VelocitySource};
+use ftc_shared::control_config::{ControlParams, LawName, VelocitySource, MAX_BLEND_CYCLES};
 use ftc_shared::drive::{Encoder, EncoderDecoder};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::robot::Chain;
@@ -49,6 +50,10 @@ pub struct CycleOutput<const N: usize> {
     pub tau_nm: VecN<N>,
     /// ESO fault-detection flags.
     pub fault: [bool; N],
+    /// Weight of the active law's torque: 1, or i / n in cycle i of an n-cycle blend.
+    pub blend: f64,
+    /// Set on the first cycle under a new law.
+    pub switch: Option<SwitchMark>,
 }
 
 /// The controller's whole state.
@@ -67,6 +72,12 @@ pub struct Controller<const N: usize> {
     q_prev: Option<VecN<N>>,
     rejoin: Option<Rejoin<N>>,
     rejoin_s: f64,
+    params: ControlParams<N>,
+    /// A switch asked for, to take effect at the start of the next cycle.
+    pending: Option<SwitchRequest>,
+    blend: Option<Blend>,
+    standing_by: bool,
+    last_k: Option<u64>,
 }
 
 /// The controller's nominal model: the URDF with every link's mass (and so its inertia) scaled.
@@ -115,6 +126,11 @@ impl<const N: usize> Controller<N> {
             q_prev: None,
             rejoin: None,
             rejoin_s: params.rejoin_s,
+            params,
+            pending: None,
+            blend: None,
+            standing_by: false,
+            last_k: None,
         })
     }
 
@@ -122,9 +138,91 @@ impl<const N: usize> Controller<N> {
         self.active
     }
 
-    /// Chooses the law before the run starts (a running switch is the hot-swap's business).
+    /// Chooses the law before the run starts (a running switch is [`Controller::request_switch`]).
     pub fn set_active(&mut self, law: LawName) {
         self.active = law;
+    }
+
+    /// The parameters the laws run with.
+    pub fn params(&self) -> &ControlParams<N> {
+        &self.params
+    }
+
+    /// The blend in progress, if any.
+    pub fn blend(&self) -> Option<Blend> {
+        self.blend
+    }
+
+    /// The switch waiting for the next cycle, if any.
+    pub fn pending(&self) -> Option<SwitchRequest> {
+        self.pending
+    }
+
+    /// True while the drive is in safe stop (the last cycle was a standby).
+    pub fn is_standing_by(&self) -> bool {
+        self.standing_by
+    }
+
+    /// The last cycle computed.
+    pub fn last_cycle(&self) -> Option<u64> {
+        self.last_k
+    }
+
+    /// φ̂ now.
+    pub fn disturbance_estimate(&self) -> VecN<N> {
+        *self.eso.disturbance()
+    }
+
+    /// Asks for a switch at the next cycle boundary. Refused — and nothing changes — during safe
+    /// stop, while another switch waits or blends, or for a blend length out of range; a switch
+    /// to the active law is a no-op. `blend_cycles` 0 means the config's `blend_cycles`.
+    pub fn request_switch(&mut self, mut req: SwitchRequest) -> Result<SwitchAccepted, SwitchRefusal> {
+        if self.standing_by {
+            return Err(SwitchRefusal::SafeStop);
+        }
+        if let Some(p) = self.pending {
+            return Err(SwitchRefusal::Pending { to: p.to });
+        }
+        if let Some(b) = self.blend {
+            return Err(SwitchRefusal::Blending {
+                from: b.from,
+                to: self.active,
+                done: b.done,
+                cycles: b.cycles,
+            });
+        }
+        if req.blend_cycles == 0 {
+            req.blend_cycles = self.params.blend_cycles;
+        }
+        if req.blend_cycles > MAX_BLEND_CYCLES {
+            return Err(SwitchRefusal::BlendLength { cycles: req.blend_cycles });
+        }
+        if req.to == self.active {
+            return Ok(SwitchAccepted::AlreadyActive);
+        }
+        self.pending = Some(req);
+        Ok(SwitchAccepted::Scheduled)
+    }
+
+    /// Withdraws a switch still waiting for its cycle.
+    pub fn cancel_pending(&mut self) {
+        self.pending = None;
+    }
+
+    /// Starts the pending switch at this cycle. Bumpless: the incoming law starts from the present
+    /// state. Hard: it takes over as it is (S-TSMC1 with whatever integral it last had).
+    fn begin_switch(&mut self, req: SwitchRequest, input: &LawInput<N>) -> SwitchMark {
+        if req.transfer == Transfer::Bumpless {
+            self.laws[req.to.id() as usize].init_from(input);
+        }
+        let from = self.active;
+        self.active = req.to;
+        let blend_cycles = match req.transfer {
+            Transfer::Bumpless => req.blend_cycles,
+            Transfer::Hard => 0,
+        };
+        self.blend = (blend_cycles > 0).then_some(Blend { from, cycles: blend_cycles, done: 0 });
+        SwitchMark { from, transfer: req.transfer, blend_cycles, requested_ns: req.requested_ns }
     }
 
     /// The reference at `t`: the trajectory, joined smoothly after a start or a resume.
@@ -143,6 +241,11 @@ impl<const N: usize> Controller<N> {
         let counts = self.decoder.update(&input.encoder_counts);
         let q = self.encoder.angle(&counts);
         let t_s = input.k as f64 * self.dt_s;
+        // A safe stop ends a blend at the incoming law and drops a switch still waiting.
+        self.standing_by = true;
+        self.pending = None;
+        self.blend = None;
+        self.last_k = Some(input.k);
         self.eso.reset(&q);
         self.q_prev = Some(q);
         self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, &VecN::zeros(), self.rejoin_s));
@@ -174,6 +277,8 @@ impl<const N: usize> Controller<N> {
             phi_hat: VecN::zeros(),
             tau_nm: self.model.gravity_torque(&q),
             fault: [false; N],
+            blend: 1.0,
+            switch: None,
         }
     }
 
@@ -204,8 +309,22 @@ impl<const N: usize> Controller<N> {
         let (m, h) = self.model.mass_and_bias(&q, &qd);
         let law_input =
             LawInput { e, ed, qdd_des: desired.qdd, phi_hat, dt_s: self.dt_s, integrate: input.integrate };
-        let law = &mut self.laws[self.active.id() as usize];
-        let out = law.step(&law_input, &ModelTerms { m, h });
+        self.standing_by = false;
+        self.last_k = Some(input.k);
+        let switch = self.pending.take().map(|req| self.begin_switch(req, &law_input));
+        let terms = ModelTerms { m, h };
+        let out = self.laws[self.active.id() as usize].step(&law_input, &terms);
+        // During a blend both laws compute; the torque moves from the outgoing to the incoming one.
+        let (tau_nm, blend) = match self.blend {
+            None => (out.tau_nm, 1.0),
+            Some(mut b) => {
+                b.done += 1;
+                let w = f64::from(b.done) / f64::from(b.cycles);
+                let outgoing = self.laws[b.from.id() as usize].step(&law_input, &terms);
+                self.blend = (b.done < b.cycles).then_some(b);
+                (outgoing.tau_nm * (1.0 - w) + out.tau_nm * w, w)
+            }
+        };
         CycleOutput {
             k: input.k,
             t_s,
@@ -218,8 +337,10 @@ impl<const N: usize> Controller<N> {
             sync: self.telemetry_sync.apply(&e),
             surface: out.surface,
             phi_hat,
-            tau_nm: out.tau_nm,
+            tau_nm,
             fault: self.eso.fault_flags(),
+            blend,
+            switch,
         }
     }
 }

@@ -2,8 +2,10 @@
 //! three sliding-mode laws of Le & Kang 2020, the control cycle that ties them together, and the
 //! in-process lockstep simulation with its reports.
 
+pub mod control_port;
 pub mod controller;
 pub mod eso;
+pub mod hot_swap;
 pub mod law;
 pub mod plot;
 pub mod report;

@@ -20,6 +20,9 @@ struct Cli {
     /// Test rigs only: answer cycle CYCLE MS milliseconds late (repeatable), e.g. 2600:20.
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
     inject_delay: Vec<controller_svc::service::InjectedDelay>,
+    /// Switch law at cycle CYCLE (the first cycle under LAW), bumpless unless `:hard` (repeatable).
+    #[arg(long = "switch-at", value_name = "CYCLE:LAW[:hard]")]
+    switch_at: Vec<controller_svc::hot_swap::ScriptedSwitch>,
 }
 
 fn main() -> ExitCode {
@@ -35,7 +38,8 @@ fn main() -> ExitCode {
     if let (Some(law), Some(ctl)) = (cli.controller, cfg.file.controller.as_mut()) {
         ctl.active = law;
     }
-    match controller_svc::service::serve(&cfg, &cli.inject_delay) {
+    let options = controller_svc::service::ServiceOptions { delays: cli.inject_delay, script: cli.switch_at };
+    match controller_svc::service::serve(&cfg, &options) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("controller-svc: {e}");

@@ -1,6 +1,7 @@
 //! `report.json` and `report.md`: tracking figures over the whole run and per phase (before and
 //! after the first fault), computed from the trace. `report.json` has stable keys and a `schema`.
 
+use crate::hot_swap::Transfer;
 use crate::trace::TraceRow;
 use ftc_shared::control_config::{Guard, LawName, VelocitySource};
 use ftc_shared::stats::{DeadlineReport, Percentiles};
@@ -55,6 +56,61 @@ pub struct TelemetrySummary {
     pub gaps: u64,
 }
 
+/// One switch of law (hot swap).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SwitchRecord {
+    /// The first cycle under the new law.
+    pub cycle: u64,
+    pub t: f64,
+    pub from: LawName,
+    pub to: LawName,
+    pub transfer: Transfer,
+    /// 0 for a hard switch.
+    pub blend_cycles: u32,
+    /// Operator's switches: request sent → first torque under the new law. Scripted: null.
+    pub latency_us: Option<f64>,
+    /// Largest commanded-torque step (max over joints of |τ_k − τ_(k−1)|, N·m) over the switch's
+    /// window: its blend, or for a hard switch as many cycles as the config's blend.
+    pub max_torque_step: f64,
+    /// The same over the second before the switch, for comparison.
+    pub prior_max_torque_step: f64,
+    /// The same over the second after the window: the incoming law's own steps.
+    pub next_max_torque_step: f64,
+}
+
+/// Largest step max_i |τ_k − τ_(k−1)| over consecutive rows with `lo ≤ k < hi`.
+pub fn max_torque_step<const N: usize>(rows: &[TraceRow<N>], lo: u64, hi: u64) -> f64 {
+    rows.windows(2)
+        .filter(|w| w[1].cycle == w[0].cycle + 1 && w[1].cycle >= lo && w[1].cycle < hi)
+        .map(|w| (w[1].tau_nm - w[0].tau_nm).abs().max())
+        .fold(0.0, f64::max)
+}
+
+/// Every switch in the trace, with its torque steps; `rows` in cycle order, `blend_cycles` the
+/// config's (the window of a hard switch).
+pub fn switches<const N: usize>(rows: &[TraceRow<N>], rate_hz: f64, blend_cycles: u32) -> Vec<SwitchRecord> {
+    let second = rate_hz.round() as u64;
+    rows.iter()
+        .filter_map(|r| {
+            let m = r.switch?;
+            let c = r.cycle;
+            let end = c + u64::from(if m.blend_cycles > 0 { m.blend_cycles } else { blend_cycles });
+            Some(SwitchRecord {
+                cycle: c,
+                t: r.t_s,
+                from: m.from,
+                to: r.law,
+                transfer: m.transfer,
+                blend_cycles: m.blend_cycles,
+                latency_us: r.switch_latency_us,
+                max_torque_step: max_torque_step(rows, c, end),
+                prior_max_torque_step: max_torque_step(rows, c.saturating_sub(second), c),
+                next_max_torque_step: max_torque_step(rows, end, end + second),
+            })
+        })
+        .collect()
+}
+
 /// `report.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Report {
@@ -72,6 +128,8 @@ pub struct Report {
     pub drive: DriveSummary,
     pub fault_detection: FaultDetection,
     pub telemetry: TelemetrySummary,
+    /// Every switch of law during the run, in order.
+    pub switches: Vec<SwitchRecord>,
     /// The bridge's deadline report (realtime runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deadline: Option<DeadlineReport>,
@@ -203,6 +261,28 @@ pub fn markdown(r: &Report) -> String {
         }
     }
     let _ = writeln!(s, "- trace rows: {}, gaps: {}", r.telemetry.rows, r.telemetry.gaps);
+    if !r.switches.is_empty() {
+        let _ = writeln!(s, "\n## Switches of law\n");
+        let _ = writeln!(s, "Torque steps are max over joints of |τ_k − τ_(k−1)| (commanded, N·m): in the switch's window (its blend; for a hard switch as many cycles), and in the second before and after it.\n");
+        let _ = writeln!(s, "| cycle | t (s) | from | to | transfer | blend (cycles) | latency (µs) | max step in window | second before | second after |");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+        for w in &r.switches {
+            let latency = w.latency_us.map_or("scripted".to_owned(), |l| format!("{l:.0}"));
+            let _ = writeln!(
+                s,
+                "| {} | {:.3} | {} | {} | {} | {} | {latency} | {:.1} | {:.1} | {:.1} |",
+                w.cycle,
+                w.t,
+                w.from,
+                w.to,
+                w.transfer,
+                w.blend_cycles,
+                w.max_torque_step,
+                w.prior_max_torque_step,
+                w.next_max_torque_step
+            );
+        }
+    }
     if let Some(d) = &r.deadline {
         s.push_str(&deadline_markdown(d));
     }

@@ -55,6 +55,7 @@ pub fn report<const N: usize>(
         drive,
         fault_detection,
         telemetry,
+        switches: report::switches(rows, cfg.file.rig.rate_hz, params.blend_cycles),
         deadline: None,
     })
 }

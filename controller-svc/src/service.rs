@@ -1,16 +1,30 @@
 //! The controller as a service: it wakes on each `EncoderFrame{k}`, runs the control cycle and
-//! publishes `TorqueFrame{k}` and `TelemetryFrame{k}`. It makes no timing decisions.
+//! publishes `TorqueFrame{k}` and `TelemetryFrame{k}`. It makes no timing decisions. Between
+//! cycles — after the torque is sent — it hands switches to and from the control thread
+//! (`control_port`), which serves `ftc/<rig>/control`.
 
+use crate::control_port;
 use crate::controller::{Controller, CycleInput};
+use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
 use crate::telemetry;
 use ftc_shared::clock::monotonic_ns;
-use ftc_shared::config::{ConfigError, RigConfig};
+use ftc_shared::config::{ConfigError, Mode, RigConfig};
+use ftc_shared::control_config::{ControlParams, LawName};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::{IpcError, Stream};
 use ftc_shared::process::{announce_ready, start, StartError, Started};
 use ftc_shared::JOINTS;
 use std::time::Duration;
+
+/// What the command line adds to the config.
+#[derive(Clone, Debug, Default)]
+pub struct ServiceOptions {
+    /// Test rigs: answers delayed on purpose.
+    pub delays: Vec<InjectedDelay>,
+    /// Scripted switches (exact in lockstep).
+    pub script: Vec<ScriptedSwitch>,
+}
 
 /// Why the controller service stopped.
 #[derive(Debug, thiserror::Error)]
@@ -23,6 +37,10 @@ pub enum ControllerServiceError {
     Start(#[from] StartError),
     #[error("{count} injected delays; at most 64")]
     TooManyDelays { count: usize },
+    #[error("--switch-at: {0}")]
+    Script(String),
+    #[error("cannot start the control thread: {0}")]
+    ControlThread(std::io::Error),
 }
 
 /// A test-rig fault injection: answer cycle `cycle` only after `delay`.
@@ -44,27 +62,35 @@ impl std::str::FromStr for InjectedDelay {
 }
 
 /// Runs until SIGTERM / SIGINT.
-pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), ControllerServiceError> {
+pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), ControllerServiceError> {
     let mut controller = Controller::<JOINTS>::from_config(cfg)?;
+    let mut script = SwitchScript::new(options.script.clone()).map_err(ControllerServiceError::Script)?;
+    let delays = &options.delays;
+    if delays.len() > 64 {
+        return Err(ControllerServiceError::TooManyDelays { count: delays.len() });
+    }
     let rig = &cfg.file.rig.name;
+    let dt_s = cfg.period_s();
     let Started { stop, node, .. } = start(cfg, "controller")?;
     let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
     let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
     let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
+    let (control_thread, mut port) =
+        control_port::spawn(cfg, &controller, stop.clone()).map_err(ControllerServiceError::ControlThread)?;
     tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
-    let realtime = cfg.file.rig.mode == ftc_shared::config::Mode::Realtime;
-    if delays.len() > 64 {
-        return Err(ControllerServiceError::TooManyDelays { count: delays.len() });
-    }
+    let realtime = cfg.file.rig.mode == Mode::Realtime;
     if !delays.is_empty() {
         tracing::warn!(?delays, "test rig: answers to these cycles will be delayed");
     }
     announce_ready();
     let mut cycles = 0u64;
     let mut fired = 0u64;
+    let mut ended = false;
     while !stop.is_set() {
-        let Some(mut f) = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?
-        else {
+        let frame = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?;
+        let Some(mut f) = frame else {
+            port.take_commands(&mut controller);
+            port.idle(&mut controller, ended, dt_s);
             continue;
         };
         // On the wall clock only the newest measurement matters; lockstep takes every frame.
@@ -74,9 +100,14 @@ pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), Controller
             }
         }
         if f.status & status::END != 0 {
-            tracing::info!(cycles, "the bridge ended the run");
+            if !ended {
+                tracing::info!(cycles, "the bridge ended the run");
+            }
+            ended = true;
+            port.idle(&mut controller, true, dt_s);
             continue;
         }
+        ended = false;
         if f.status & status::WARMUP != 0 {
             let now = monotonic_ns();
             let zero = [0.0; JOINTS];
@@ -99,6 +130,10 @@ pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), Controller
             applied_prev_nm: VecN::from(f.applied_nm),
             integrate,
         };
+        let scripted = script.due(f.k).map(|s| {
+            let req = SwitchRequest { to: s.to, transfer: s.transfer, blend_cycles: 0, requested_ns: None };
+            (s, controller.request_switch(req))
+        });
         // In safe stop the controller stands by; leaving it, the next cycle rejoins smoothly.
         let out = if f.status & status::SAFE_STOP != 0 {
             controller.standby(&input)
@@ -123,9 +158,46 @@ pub fn serve(cfg: &RigConfig, delays: &[InjectedDelay]) -> Result<(), Controller
             controller_id: u32::from(out.law.id()),
             _reserved: 0,
         })?;
-        telemetry_out.send(telemetry::frame(&out, t1 - t0))?;
+        let latency_ns = out.switch.and_then(|m| m.requested_ns).map(|t| t1.saturating_sub(t));
+        telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;
         cycles += 1;
+        // Between cycles: the switch's outcome to the control thread, its commands to the next cycle.
+        port.after_cycle(&controller, &out, latency_ns, dt_s);
+        port.take_commands(&mut controller);
+        if let Some((s, Err(reason))) = scripted {
+            tracing::warn!(cycle = f.k, "scripted switch {s} refused: {reason}");
+        }
+        if let Some(m) = out.switch {
+            tracing::info!(cycle = f.k, from = %m.from, to = %out.law, transfer = %m.transfer, blend_cycles = m.blend_cycles, latency_us = latency_ns.map(|l| l as f64 / 1e3), "switched law");
+        }
     }
     tracing::info!(cycles, "controller-svc stopping on signal");
+    if control_thread.join().is_err() {
+        tracing::error!("the control thread panicked");
+    }
     Ok(())
+}
+
+/// `[v, v, v]` as `v` when the joints agree.
+fn per_joint(v: &VecN<JOINTS>) -> String {
+    if v.iter().all(|x| *x == v[0]) {
+        format!("{}", v[0])
+    } else {
+        format!("[{}]", v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "))
+    }
+}
+
+/// The laws and their parameters, one line each (the `list` answer).
+pub fn law_list(p: &ControlParams<JOINTS>, active: LawName) -> String {
+    let b = &p.baseline;
+    let s1 = &p.s_tsmc1;
+    let s2 = &p.s_tsmc2;
+    let mark = |l: LawName| if l == active { " (active)" } else { "" };
+    format!(
+        "baseline{}: c {} k1 {} u_s {} Λ {}\ns-tsmc1{}: ψ {} α {} β {} Λ {} u_s {} Γ {} k1 {}\ns-tsmc2{}: ψ {} Λ {} c {} u_s {} k1 {}\nall: guard {:?}, boundary layer {}, velocity {:?}, blend {} cycles",
+        mark(LawName::Baseline), per_joint(&b.c), per_joint(&b.k1), b.u_s, per_joint(&b.lambda),
+        mark(LawName::STsmc1), per_joint(&s1.psi), per_joint(&s1.alpha), per_joint(&s1.beta), per_joint(&s1.lambda), s1.u_s, per_joint(&s1.gamma), per_joint(&s1.k1),
+        mark(LawName::STsmc2), per_joint(&s2.psi), per_joint(&s2.lambda), per_joint(&s2.c), s2.u_s, per_joint(&s2.k1),
+        p.guard, p.boundary_layer, p.velocity, p.blend_cycles,
+    )
 }

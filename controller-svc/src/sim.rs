@@ -3,6 +3,7 @@
 //! (MODEL.md, "One control cycle").
 
 use crate::controller::{Controller, CycleInput};
+use crate::hot_swap::{ScriptedSwitch, SwitchRefusal, SwitchRequest, SwitchScript};
 use crate::trace::TraceRow;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::control_config::LawName;
@@ -20,14 +21,21 @@ pub enum SimError {
         "cycle {cycle}: {law} commanded a non-finite torque on joint {joint}; the drive would refuse it"
     )]
     NonFiniteTorque { cycle: u64, law: LawName, joint: usize },
+    #[error("the scripted switch {switch} was refused: {reason}")]
+    Switch { switch: ScriptedSwitch, reason: SwitchRefusal },
+    #[error("{0}")]
+    Script(String),
 }
 
-/// Runs the config's scenario with `law`; `progress(k, cycles)` is called every 1000 cycles.
+/// Runs the config's scenario starting with `law`, switching as `script` says;
+/// `progress(k, cycles)` is called every 1000 cycles.
 pub fn simulate<const N: usize>(
     cfg: &RigConfig,
     law: LawName,
+    script: &[ScriptedSwitch],
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Vec<TraceRow<N>>, SimError> {
+    let mut script = SwitchScript::new(script.to_vec()).map_err(SimError::Script)?;
     let chain = cfg.chain::<N>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
@@ -41,9 +49,18 @@ pub fn simulate<const N: usize>(
         let counts = encoder.latch(&plant.state().q);
         let input =
             CycleInput { k, encoder_counts: counts, applied_prev_nm: applied_prev, integrate: !clamped_prev };
+        if let Some(switch) = script.due(k) {
+            let req = SwitchRequest {
+                to: switch.to,
+                transfer: switch.transfer,
+                blend_cycles: 0,
+                requested_ns: None,
+            };
+            controller.request_switch(req).map_err(|reason| SimError::Switch { switch, reason })?;
+        }
         let out = controller.cycle(&input);
         if let Some(joint) = out.tau_nm.iter().position(|t| !t.is_finite()) {
-            return Err(SimError::NonFiniteTorque { cycle: k, law, joint: joint + 1 });
+            return Err(SimError::NonFiniteTorque { cycle: k, law: out.law, joint: joint + 1 });
         }
         let dac_out = dac.write(&out.tau_nm);
         let drive = DriveInput { tau_nm: dac_out.applied_nm, brake: false };

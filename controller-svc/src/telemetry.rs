@@ -4,21 +4,28 @@
 //! Frames carry their cycle; a cycle with a missing part is counted as a gap, never invented.
 
 use crate::controller::CycleOutput;
+use crate::hot_swap::{SwitchMark, Transfer};
 use crate::trace::TraceRow;
 use ftc_shared::config::Mode;
 use ftc_shared::control_config::LawName;
 use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{DriveFrame, PlantFrame, TelemetryFrame};
+use ftc_shared::frames::{DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH};
 use ftc_shared::ipc::{Inlet, IpcError, RigNode, Stream};
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;
 
-/// The frame of one cycle.
-pub fn frame(out: &CycleOutput<JOINTS>, compute_ns: u64) -> TelemetryFrame {
+/// The frame of one cycle; `switch_latency_ns` for an operator's switch on its first cycle.
+pub fn frame(out: &CycleOutput<JOINTS>, compute_ns: u64, switch_latency_ns: Option<u64>) -> TelemetryFrame {
+    let (switch_from, switch_transfer, blend_cycles) = match out.switch {
+        Some(m) => (u32::from(m.from.id()), u32::from(m.transfer == Transfer::Hard), m.blend_cycles),
+        None => (NO_SWITCH, 0, 0),
+    };
     TelemetryFrame {
         k: out.k,
         t_s: out.t_s,
         compute_ns,
+        blend: out.blend,
+        switch_latency_ns: switch_latency_ns.unwrap_or(u64::MAX),
         q_des: out.desired.q.into(),
         q: out.q.into(),
         qd: out.qd.into(),
@@ -30,11 +37,27 @@ pub fn frame(out: &CycleOutput<JOINTS>, compute_ns: u64) -> TelemetryFrame {
         tau_nm: out.tau_nm.into(),
         controller_id: u32::from(out.law.id()),
         fault_bits: out.fault.iter().enumerate().fold(0, |m, (i, f)| m | (u32::from(*f) << i)),
+        switch_from,
+        switch_transfer,
+        blend_cycles,
+        _reserved: 0,
     }
+}
+
+/// The switch a frame marks, and its latency (µs) if an operator asked for it.
+fn switch_of(t: &TelemetryFrame) -> (Option<SwitchMark>, Option<f64>) {
+    let Some(from) = u8::try_from(t.switch_from).ok().and_then(LawName::from_id) else {
+        return (None, None);
+    };
+    let transfer = if t.switch_transfer == 1 { Transfer::Hard } else { Transfer::Bumpless };
+    let latency = (t.switch_latency_ns != u64::MAX).then(|| t.switch_latency_ns as f64 / 1e3);
+    let mark = SwitchMark { from, transfer, blend_cycles: t.blend_cycles, requested_ns: None };
+    (Some(mark), latency)
 }
 
 /// A trace row from the three processes' frames of cycle k.
 pub fn row(t: &TelemetryFrame, d: &DriveFrame, p_k: &PlantFrame, p_next: &PlantFrame) -> TraceRow<JOINTS> {
+    let (switch, switch_latency_us) = switch_of(t);
     TraceRow {
         cycle: t.k,
         t_s: t.t_s,
@@ -52,6 +75,9 @@ pub fn row(t: &TelemetryFrame, d: &DriveFrame, p_k: &PlantFrame, p_next: &PlantF
         q_true: VecN::from(p_k.q),
         clamped: d.clamped != 0,
         fault_detected: t.fault_bits != 0,
+        blend: t.blend,
+        switch,
+        switch_latency_us,
     }
 }
 

@@ -2,6 +2,7 @@
 //! so they read back to the same bits.
 
 use crate::controller::CycleOutput;
+use crate::hot_swap::SwitchMark;
 use ftc_shared::control_config::LawName;
 use ftc_shared::dynamics::VecN;
 use std::io::{self, Write};
@@ -32,6 +33,12 @@ pub struct TraceRow<const N: usize> {
     pub q_true: VecN<N>,
     pub clamped: bool,
     pub fault_detected: bool,
+    /// Weight of the active law's torque (1 outside a blend).
+    pub blend: f64,
+    /// Set on the first cycle under a new law.
+    pub switch: Option<SwitchMark>,
+    /// For an operator's switch: request sent → first torque under the new law (µs).
+    pub switch_latency_us: Option<f64>,
 }
 
 impl<const N: usize> TraceRow<N> {
@@ -60,6 +67,9 @@ impl<const N: usize> TraceRow<N> {
             q_true: *q_true,
             clamped,
             fault_detected: out.fault.iter().any(|f| *f),
+            blend: out.blend,
+            switch: out.switch,
+            switch_latency_us: None,
         }
     }
 }
@@ -76,7 +86,7 @@ pub fn header(n: usize) -> String {
             h.push_str(&format!(",{g}_{i}"));
         }
     }
-    h.push_str(",clamped,fault_detected");
+    h.push_str(",clamped,fault_detected,blend");
     h
 }
 
@@ -103,7 +113,7 @@ pub fn write_csv<const N: usize>(path: &Path, rows: &[TraceRow<N>]) -> io::Resul
                 write!(w, ",{x:?}")?;
             }
         }
-        writeln!(w, ",{},{}", u8::from(r.clamped), u8::from(r.fault_detected))?;
+        writeln!(w, ",{},{},{:?}", u8::from(r.clamped), u8::from(r.fault_detected), r.blend)?;
     }
     w.flush()
 }
@@ -118,7 +128,7 @@ mod tests {
         assert!(h.starts_with(
             "cycle,t,controller,q_des_1,q_des_2,q_des_3,q_1,q_2,q_3,e_1,e_2,e_3,tau_1,tau_2,tau_3,phi_hat_1"
         ));
-        assert!(h.contains("phi_true_3,sync_1") && h.ends_with("q_true_3,clamped,fault_detected"));
+        assert!(h.contains("phi_true_3,sync_1") && h.ends_with("q_true_3,clamped,fault_detected,blend"));
     }
 
     #[test]

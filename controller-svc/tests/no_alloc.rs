@@ -1,10 +1,13 @@
 //! The cycle path allocates nothing: encoder latch → control cycle (ESO, law, M and h) → DAC,
-//! and the plant's integration step, counted by a global allocator.
+//! and the plant's integration step, counted by a global allocator — with hot swaps handed over
+//! from the control thread's end and blends in progress.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use controller_svc::control_port::{self, Submitted};
 use controller_svc::controller::{Controller, CycleInput};
 use ftc_shared::alloc_count::{count, CountingAllocator};
 use ftc_shared::config::RigConfig;
+use ftc_shared::control_channel::ControlRequest;
 use ftc_shared::control_config::{Guard, LawName, VelocitySource};
 use ftc_shared::plant::{DriveInput, Plant};
 use std::path::Path;
@@ -24,6 +27,8 @@ fn a_control_cycle_allocates_nothing() {
         let (encoder, dac) = cfg.drive(&chain).unwrap();
         let mut plant = Plant::new(cfg.plant_params(&chain).unwrap(), cfg.initial_state().unwrap());
         let mut controller = Controller::<3>::from_config(&cfg).unwrap();
+        let (mut end, mut side) = control_port::ring(&cfg, &controller);
+        let mut switched = 0;
         for law in LawName::ALL {
             controller.set_active(law);
             let mut applied = nalgebra::Vector3::zeros();
@@ -31,7 +36,14 @@ fn a_control_cycle_allocates_nothing() {
             // goes through the safe-stop standby as well.
             let mut allocations = 0;
             for k in 0..3000 {
+                // Every 300 cycles the operator asks for the next law, bumpless or hard.
+                if k % 300 == 150 {
+                    let to = LawName::ALL[(k as usize / 300 + 1) % 3];
+                    let sw = ControlRequest::switch(to.as_str(), k % 600 == 150, 0);
+                    assert!(matches!(end.submit(&sw), Submitted::InFlight(_)));
+                }
                 let ((tau, dac_applied), n) = count(|| {
+                    side.take_commands(&mut controller);
                     let counts = encoder.latch(&plant.state().q);
                     let input =
                         CycleInput { k, encoder_counts: counts, applied_prev_nm: applied, integrate: true };
@@ -40,14 +52,17 @@ fn a_control_cycle_allocates_nothing() {
                     let dac_out = dac.write(&out.tau_nm);
                     let drive = DriveInput { tau_nm: dac_out.applied_nm, brake: false };
                     plant.step(&drive, cfg.period_s()).unwrap();
+                    side.after_cycle(&controller, &out, out.switch.map(|_| 1), cfg.period_s());
                     (out.tau_nm, dac_out.applied_nm)
                 });
+                switched += end.outcomes().iter().filter(|(_, r)| r.code == 0).count();
                 allocations += n;
                 applied = dac_applied;
                 assert!(tau.iter().all(|t| t.is_finite()));
             }
             assert_eq!(allocations, 0, "{law} with {guard:?}/{velocity:?} allocated");
         }
+        assert!(switched >= 25, "the switches ran ({switched} of 30)");
     }
     // The counter itself works: an allocation while counting is seen.
     let (v, n) = count(|| std::hint::black_box(vec![1u8; 64]));

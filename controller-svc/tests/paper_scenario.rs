@@ -12,7 +12,7 @@ fn paper() -> RigConfig {
 }
 
 fn figures(cfg: &RigConfig, law: LawName) -> LawFigures {
-    let rows = simulate::<3>(cfg, law, &mut |_, _| {}).unwrap();
+    let rows = simulate::<3>(cfg, law, &[], &mut |_, _| {}).unwrap();
     assert_eq!(rows.len() as u64, cfg.cycles());
     for r in &rows {
         assert!(

@@ -13,7 +13,6 @@
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::ports::{answer, drive_frame, Ports};
-use ftc_shared::bridge_channel::BridgeServer;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
@@ -122,7 +121,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let rig = &cfg.file.rig.name;
     let Started { stop, node, .. } = start(cfg, "bridge")?;
     let ports = Ports::open(&node)?;
-    let requests = BridgeServer::new(node.node(), rig)?;
+    let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
     let (no_latency, no_jitter) = (Durations::new(), Durations::new());
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();

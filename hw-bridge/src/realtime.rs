@@ -10,7 +10,6 @@
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::lockstep::BridgeError;
 use crate::ports::{answer, drive_frame, Ports};
-use ftc_shared::bridge_channel::BridgeServer;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
@@ -186,7 +185,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
     let Started { stop, node, refused } = start(cfg, "bridge")?;
-    let requests = BridgeServer::new(node.node(), rig)?;
+    let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();

@@ -10,6 +10,7 @@ use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, DriveFrame, PlantFrame};
 use ftc_shared::ipc::{IpcError, Stream};
 use ftc_shared::plant::{DriveInput, Plant, PlantError};
+use ftc_shared::plant_channel::{self, code, request, PlantRequest, PlantResponse, PlantServer};
 use ftc_shared::process::{announce_ready, start, StartError, Started, StopFlag};
 use ftc_shared::JOINTS;
 use std::time::Duration;
@@ -41,6 +42,62 @@ fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) ->
     }
 }
 
+/// One fault request (test rigs): inject from now on, clear, or list.
+fn answer(cfg: &RigConfig, plant: &mut Plant<JOINTS>, req: &PlantRequest) -> PlantResponse {
+    let t = plant.state().t;
+    let respond = |plant: &Plant<JOINTS>, code: u32, message: &str| {
+        PlantResponse::new(code, t, plant.params().faults.faults.len(), message)
+    };
+    match req.kind {
+        request::INJECT => match plant_channel::inject(cfg, &plant.params().faults, req, t) {
+            Ok(schedule) => {
+                *plant.faults_mut() = schedule;
+                tracing::warn!(joint = req.joint, t_s = t, "test rig: fault injected");
+                respond(plant, code::OK, &format!("fault on joint {} from t = {t:.3} s", req.joint))
+            }
+            Err(e) => respond(plant, code::REFUSED, &format!("fault refused: {e}")),
+        },
+        request::CLEAR => {
+            let joint = req.joint as usize;
+            if joint > JOINTS {
+                let m = format!("joint {joint}: 1 to {JOINTS}, or 0 for every joint");
+                return respond(plant, code::REFUSED, &m);
+            }
+            let faults = &mut plant.faults_mut().faults;
+            let before = faults.len();
+            faults.retain(|f| joint != 0 && f.joint + 1 != joint);
+            let cleared = before - faults.len();
+            tracing::warn!(joint, cleared, t_s = t, "test rig: faults cleared");
+            let on = if joint == 0 { "every joint".to_owned() } else { format!("joint {joint}") };
+            respond(plant, code::OK, &format!("cleared {cleared} faults on {on}"))
+        }
+        request::LIST => {
+            let list: Vec<String> = plant
+                .params()
+                .faults
+                .faults
+                .iter()
+                .map(|f| {
+                    format!(
+                        "joint {} from {} s: ρ {:?}, f {:?}",
+                        f.joint + 1,
+                        f.onset_s,
+                        f.rho.0,
+                        f.bias_nm.0
+                    )
+                })
+                .collect();
+            let text = if list.is_empty() { "no faults".to_owned() } else { list.join("; ") };
+            respond(plant, code::OK, &text)
+        }
+        other => respond(
+            plant,
+            code::UNKNOWN_REQUEST,
+            &format!("unknown request kind {other}; known: 1 inject, 2 clear, 3 list"),
+        ),
+    }
+}
+
 /// Runs until SIGTERM / SIGINT.
 pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
     let chain = cfg.chain::<JOINTS>()?;
@@ -49,14 +106,17 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
     let Started { stop, node, .. } = start(cfg, "plant")?;
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
+    let requests = plant_channel::serve(node.node(), rig)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
         announce_ready();
-        return realtime(cfg, &mut plant, &drive_in, &plant_out, &stop);
+        return realtime(cfg, &mut plant, &drive_in, &plant_out, &requests, &stop);
     }
     announce_ready();
     let mut frames = 0u64;
     while !stop.is_set() {
+        // Requests are taken between drive frames; in lockstep they land at a cycle boundary.
+        requests.poll(|r| answer(cfg, &mut plant, r))?;
         let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
         match d.kind {
             drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false))?,
@@ -88,6 +148,7 @@ fn realtime(
     plant: &mut Plant<JOINTS>,
     drive_in: &ftc_shared::ipc::Inlet<DriveFrame>,
     plant_out: &ftc_shared::ipc::Outlet<PlantFrame>,
+    requests: &PlantServer,
     stop: &StopFlag,
 ) -> Result<(), PlantServiceError> {
     let publish_ns = (0.5e9 / cfg.file.rig.rate_hz) as u64;
@@ -118,6 +179,7 @@ fn realtime(
         if now >= next_publish {
             plant_out.send(frame(k, plant, &phi, false))?;
             next_publish = (next_publish + publish_ns).max(now);
+            requests.poll(|r| answer(cfg, plant, r))?;
         }
     }
     tracing::info!(t_s = plant.state().t, "plant-sim stopping on signal");

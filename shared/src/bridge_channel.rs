@@ -2,10 +2,10 @@
 //! status, report, resume, stop. Fixed-size `#[repr(C)]` requests and responses with a status
 //! code and a human-readable message. The bridge answers between cycles, without blocking.
 
+use crate::channel::{self, CallError, ChannelServer};
 use crate::ipc::IpcError;
-use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `BridgeRequest::kind`.
 pub mod request {
@@ -103,113 +103,17 @@ impl BridgeResponse {
     }
 }
 
-fn service_name(rig: &str) -> Result<ServiceName, IpcError> {
-    let name = format!("ftc/{rig}/bridge");
-    ServiceName::new(&name).map_err(|e| IpcError::Service { service: name, reason: format!("{e:?}") })
-}
+/// The bridge's end of `ftc/<rig>/bridge`.
+pub type BridgeServer = ChannelServer<BridgeRequest, BridgeResponse>;
 
-/// The bridge's end.
-#[derive(Debug)]
-pub struct BridgeServer {
-    server: Server<ipc::Service, BridgeRequest, (), BridgeResponse, ()>,
-}
-
-impl BridgeServer {
-    pub fn new(node: &Node<ipc::Service>, rig: &str) -> Result<Self, IpcError> {
-        let name = service_name(rig)?;
-        let service = format!("ftc/{rig}/bridge");
-        let err = |reason: String| IpcError::Service { service: service.clone(), reason };
-        let rr = node
-            .service_builder(&name)
-            .request_response::<BridgeRequest, BridgeResponse>()
-            .max_servers(1)
-            .max_clients(8)
-            .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
-        let server = rr.server_builder().create().map_err(|e| err(format!("{e:?}")))?;
-        Ok(BridgeServer { server })
-    }
-
-    /// Answers every waiting request with `handle` (non-blocking).
-    pub fn poll(&self, mut handle: impl FnMut(&BridgeRequest) -> BridgeResponse) -> Result<usize, IpcError> {
-        let err = |reason: String| IpcError::Receive { service: "bridge".into(), reason };
-        let mut n = 0;
-        while let Some(active) = self.server.receive().map_err(|e| err(format!("{e:?}")))? {
-            let resp = handle(active.payload());
-            active.send_copy(resp).map_err(|e| err(format!("{e:?}")))?;
-            n += 1;
-        }
-        Ok(n)
-    }
-}
-
-/// What a client call can end in.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum BridgeCallError {
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    #[error("no bridge answered on ftc/{rig}/bridge within {waited_ms} ms")]
-    NoAnswer { rig: String, waited_ms: u64 },
-    #[error("no rig is running on this host (no ftc/<rig>/bridge service)")]
-    NoRig,
-    #[error("several rigs are running ({rigs}); choose one with --rig")]
-    SeveralRigs { rigs: String },
+/// Serves `ftc/<rig>/bridge`.
+pub fn serve(node: &Node<ipc::Service>, rig: &str) -> Result<BridgeServer, IpcError> {
+    ChannelServer::new(node, rig, "bridge")
 }
 
 /// Sends one request to the rig's bridge and waits up to `timeout` for its answer.
-pub fn call(rig: &str, kind: u32, timeout: Duration) -> Result<BridgeResponse, BridgeCallError> {
-    set_log_level_from_env_or(LogLevel::Error);
-    let service = format!("ftc/{rig}/bridge");
-    let err = |reason: String| IpcError::Service { service: service.clone(), reason };
-    let node = NodeBuilder::new()
-        .config(&Config::default())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| err(format!("{e:?}")))?;
-    let rr = node
-        .service_builder(&service_name(rig)?)
-        .request_response::<BridgeRequest, BridgeResponse>()
-        .open()
-        .map_err(|_| BridgeCallError::NoAnswer { rig: rig.to_owned(), waited_ms: 0 })?;
-    let client = rr.client_builder().create().map_err(|e| err(format!("{e:?}")))?;
-    let pending =
-        client.send_copy(BridgeRequest { kind, _reserved: 0 }).map_err(|e| err(format!("{e:?}")))?;
-    let start = Instant::now();
-    while start.elapsed() < timeout {
-        if let Some(resp) = pending.receive().map_err(|e| err(format!("{e:?}")))? {
-            return Ok(*resp);
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    Err(BridgeCallError::NoAnswer { rig: rig.to_owned(), waited_ms: timeout.as_millis() as u64 })
-}
-
-/// The rigs with a bridge service on this host.
-pub fn running_rigs() -> Result<Vec<String>, IpcError> {
-    let mut rigs = Vec::new();
-    ipc::Service::list(&Config::default(), |s| {
-        let name = s.static_details.name().as_str();
-        if let Some(rig) = name.strip_prefix("ftc/").and_then(|r| r.strip_suffix("/bridge")) {
-            rigs.push(rig.to_owned());
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| IpcError::Service { service: "ftc/*/bridge".into(), reason: format!("{e:?}") })?;
-    rigs.sort();
-    rigs.dedup();
-    Ok(rigs)
-}
-
-/// `--rig` if given, else the one rig running.
-pub fn choose_rig(rig: Option<&str>) -> Result<String, BridgeCallError> {
-    if let Some(r) = rig {
-        return Ok(r.to_owned());
-    }
-    match running_rigs()?.as_slice() {
-        [] => Err(BridgeCallError::NoRig),
-        [one] => Ok(one.clone()),
-        many => Err(BridgeCallError::SeveralRigs { rigs: many.join(", ") }),
-    }
+pub fn call(rig: &str, kind: u32, timeout: Duration) -> Result<BridgeResponse, CallError> {
+    channel::call(rig, "bridge", BridgeRequest { kind, _reserved: 0 }, timeout)
 }
 
 #[cfg(test)]

@@ -100,7 +100,18 @@ pub struct ControllerSection {
     /// Start-up and resume join the trajectory over this long (quintic blend).
     #[serde(default = "default_rejoin")]
     pub rejoin_s: f64,
+    /// A bumpless switch blends the torque from the outgoing to the incoming law over this many
+    /// cycles (hot swap).
+    #[serde(default = "default_blend_cycles")]
+    pub blend_cycles: u32,
 }
+
+fn default_blend_cycles() -> u32 {
+    25
+}
+
+/// The longest blend a switch may ask for.
+pub const MAX_BLEND_CYCLES: u32 = 10_000;
 
 fn default_rejoin() -> f64 {
     2.0
@@ -225,6 +236,7 @@ pub struct ControlParams<const N: usize> {
     pub boundary_layer: f64,
     pub model_mass_scale: f64,
     pub rejoin_s: f64,
+    pub blend_cycles: u32,
     pub eso: EsoParams<N>,
     pub baseline: BaselineParams<N>,
     pub s_tsmc1: STsmc1Params<N>,
@@ -256,6 +268,12 @@ impl RigConfig {
             ctl.rejoin_s,
             ctl.rejoin_s > 0.0 && ctl.rejoin_s <= 60.0,
             "0 < rejoin ≤ 60 s",
+        )?;
+        c.require(
+            "controller.blend_cycles",
+            f64::from(ctl.blend_cycles),
+            (1..=MAX_BLEND_CYCLES).contains(&ctl.blend_cycles),
+            "1 ≤ blend_cycles ≤ 10000",
         )?;
 
         let [a1, a2, a3] = eso.alpha;
@@ -322,6 +340,7 @@ impl RigConfig {
             boundary_layer: ctl.boundary_layer,
             model_mass_scale: ctl.model_mass_scale,
             rejoin_s: ctl.rejoin_s,
+            blend_cycles: ctl.blend_cycles,
             eso: EsoParams {
                 alpha: eso.alpha,
                 epsilon: eso.epsilon,

@@ -99,14 +99,22 @@ pub struct PlantFrame {
     pub fault: u32,
 }
 
+/// `TelemetryFrame::switch_from` when the cycle is not the first under a new law.
+pub const NO_SWITCH: u32 = u32::MAX;
+
 /// Controller → readers, cycle k: everything the controller computed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ftc::TelemetryFrame/v1")]
+#[type_name("ftc::TelemetryFrame/v2")]
 pub struct TelemetryFrame {
     pub k: u64,
     pub t_s: f64,
     pub compute_ns: u64,
+    /// Weight of the active law's torque (1 outside a blend).
+    pub blend: f64,
+    /// On a switch's first cycle: operator request sent → this cycle's torque sent, ns;
+    /// `u64::MAX` for a scripted switch or no switch.
+    pub switch_latency_ns: u64,
     pub q_des: [f64; JOINTS],
     pub q: [f64; JOINTS],
     pub qd: [f64; JOINTS],
@@ -119,4 +127,11 @@ pub struct TelemetryFrame {
     pub controller_id: u32,
     /// Bit i: the ESO's fault flag on joint i.
     pub fault_bits: u32,
+    /// On a switch's first cycle: `LawName::id` of the outgoing law; else [`NO_SWITCH`].
+    pub switch_from: u32,
+    /// 0 bumpless, 1 hard.
+    pub switch_transfer: u32,
+    /// The switch's blend length (0 for hard).
+    pub blend_cycles: u32,
+    pub _reserved: u32,
 }

@@ -3,8 +3,10 @@
 
 pub mod alloc_count;
 pub mod bridge_channel;
+pub mod channel;
 pub mod clock;
 pub mod config;
+pub mod control_channel;
 pub mod control_config;
 pub mod drive;
 pub mod dynamics;
@@ -12,6 +14,7 @@ pub mod fault;
 pub mod frames;
 pub mod ipc;
 pub mod plant;
+pub mod plant_channel;
 pub mod process;
 pub mod robot;
 pub mod rt;

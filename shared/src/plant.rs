@@ -98,6 +98,11 @@ impl<const N: usize> Plant<N> {
         &self.params
     }
 
+    /// The faults in force; a test rig changes them while the arm moves (live injection).
+    pub fn faults_mut(&mut self) -> &mut FaultSchedule {
+        &mut self.params.faults
+    }
+
     /// True while the holding brake has the arm locked.
     pub fn is_locked(&self) -> bool {
         self.locked

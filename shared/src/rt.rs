@@ -95,6 +95,14 @@ pub fn apply_logged(section: &RealtimeSection) -> Result<Vec<String>, String> {
     Ok(refused)
 }
 
+/// Puts the calling thread back on SCHED_OTHER: a helper thread spawned by a real-time thread
+/// inherits SCHED_FIFO, and must not compete with the loop. Returns false if the OS refused.
+pub fn make_ordinary() -> bool {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread on Linux; a valid sched_param for SCHED_OTHER.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) == 0 }
+}
+
 /// Sleeps until `deadline_ns` on CLOCK_MONOTONIC (absolute, so errors never accumulate), the
 /// last `spin_ns` spinning. Returns the wake-up time.
 pub fn sleep_until(deadline_ns: u64, spin_ns: u64) -> u64 {

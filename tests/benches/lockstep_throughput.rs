@@ -91,7 +91,7 @@ fn ping_pong(cycles: u64) -> f64 {
 
 fn in_process(cfg: &RigConfig) -> f64 {
     let t0 = Instant::now();
-    let rows = simulate::<3>(cfg, LawName::STsmc2, &mut |_, _| {}).unwrap();
+    let rows = simulate::<3>(cfg, LawName::STsmc2, &[], &mut |_, _| {}).unwrap();
     rows.len() as f64 / t0.elapsed().as_secs_f64()
 }
 

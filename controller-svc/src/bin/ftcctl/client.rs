@@ -1,9 +1,16 @@
-//! `ftcctl status | report | resume | stop`: requests to the running rig's bridge
-//! (`ftc/<rig>/bridge`). Without `--rig` they talk to the one rig running on this host.
+//! The client verbs: requests to a running rig, each routed to the process that owns it —
+//! `status | report | resume | stop` to the bridge (`ftc/<rig>/bridge`), `list | switch` to the
+//! controller (`ftc/<rig>/control`), `fault` to the plant (`ftc/<rig>/plant`); `status` merges the
+//! bridge's answer with the controller's. Without `--rig` they talk to the one rig running on
+//! this host. A refusal or a missing answer exits non-zero with the reason.
 
 use crate::{runtime, Failure};
-use clap::Args;
-use ftc_shared::bridge_channel::{call, choose_rig, code, drive_state, request, BridgeResponse};
+use clap::{Args, Subcommand};
+use ftc_shared::bridge_channel::{self, drive_state, request, BridgeResponse};
+use ftc_shared::channel::choose_rig;
+use ftc_shared::control_channel::{self, ControlRequest, ControlResponse};
+use ftc_shared::control_config::LawName;
+use ftc_shared::plant_channel::{self, PlantRequest};
 use std::time::Duration;
 
 #[derive(Args, Debug)]
@@ -14,9 +21,60 @@ pub struct ClientArgs {
     /// Print the answer as JSON.
     #[arg(long)]
     pub json: bool,
-    /// How long to wait for the bridge (ms).
+    /// How long to wait for the answer (ms).
     #[arg(long, default_value_t = 2000)]
     pub timeout_ms: u64,
+}
+
+impl ClientArgs {
+    fn timeout(&self) -> Duration {
+        Duration::from_millis(self.timeout_ms)
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct SwitchArgs {
+    /// The law to switch to: baseline, s-tsmc1 or s-tsmc2.
+    pub law: String,
+    /// No blend: the new law's torque from its first cycle.
+    #[arg(long)]
+    pub hard: bool,
+    /// Blend over N cycles (default: the config's [controller] blend_cycles).
+    #[arg(long, value_name = "N")]
+    pub blend: Option<u32>,
+    #[command(flatten)]
+    pub client: ClientArgs,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum FaultCommand {
+    /// Add an actuator fault on a joint, from now on: the joint receives (1 − ρ)τ + f.
+    Inject {
+        /// Joint, 1-based.
+        #[arg(long)]
+        joint: u32,
+        /// Loss of effectiveness ρ(t): a number, or signal terms as in [[plant.fault]],
+        /// e.g. '{kind = "sin", amplitude = 0.4, omega = "pi"}'.
+        #[arg(long, allow_hyphen_values = true)]
+        rho: Option<String>,
+        /// Additive fault f(t) in N·m: a number or signal terms, e.g. -40.
+        #[arg(long = "f-nm", allow_hyphen_values = true)]
+        f_nm: Option<String>,
+        #[command(flatten)]
+        client: ClientArgs,
+    },
+    /// Remove the faults on a joint (every joint without --joint), scheduled ones too.
+    Clear {
+        #[arg(long)]
+        joint: Option<u32>,
+        #[command(flatten)]
+        client: ClientArgs,
+    },
+    /// The faults in force.
+    List {
+        #[command(flatten)]
+        client: ClientArgs,
+    },
 }
 
 fn state_name(s: u32) -> &'static str {
@@ -28,10 +86,24 @@ fn state_name(s: u32) -> &'static str {
     }
 }
 
-fn json(rig: &str, r: &BridgeResponse) -> String {
-    let v = serde_json::json!({
-        "rig": rig,
-        "ok": r.code == code::OK,
+fn control_state_name(s: u32) -> &'static str {
+    use ftc_shared::control_channel::state;
+    match s {
+        state::IDLE => "idle",
+        state::RUNNING => "running",
+        state::BLENDING => "blending",
+        state::STANDBY => "standby",
+        _ => "unknown",
+    }
+}
+
+fn law_name(id: u32) -> &'static str {
+    u8::try_from(id).ok().and_then(LawName::from_id).map_or("unknown", LawName::as_str)
+}
+
+fn bridge_json(r: &BridgeResponse) -> serde_json::Value {
+    serde_json::json!({
+        "ok": r.code == bridge_channel::code::OK,
         "code": r.code,
         "message": r.message(),
         "state": state_name(r.state),
@@ -44,11 +116,29 @@ fn json(rig: &str, r: &BridgeResponse) -> String {
             "latency_us": { "p50": r.latency_p50_us, "p99": r.latency_p99_us, "max": r.latency_max_us },
             "wake_jitter_us": { "p99": r.wake_jitter_p99_us },
         },
-    });
-    serde_json::to_string_pretty(&v).unwrap_or_default()
+    })
 }
 
-fn human(rig: &str, r: &BridgeResponse, detail: bool) -> String {
+fn control_json(r: &ControlResponse) -> serde_json::Value {
+    let ok = matches!(r.code, control_channel::code::OK | control_channel::code::NO_CHANGE);
+    serde_json::json!({
+        "ok": ok,
+        "code": r.code,
+        "message": r.message(),
+        "state": control_state_name(r.state),
+        "active": law_name(r.active),
+        "mode": if r.mode == 1 { "realtime" } else { "lockstep" },
+        "cycle": r.cycle,
+        "t_s": r.t_s,
+        "phi_hat": r.phi_hat,
+        "blend": r.blend,
+        "from": law_name(r.from),
+        "blend_cycles": r.blend_cycles,
+        "latency_us": r.latency_ns as f64 / 1e3,
+    })
+}
+
+fn bridge_human(rig: &str, r: &BridgeResponse, detail: bool) -> String {
     let mut s = format!(
         "rig {rig}: {} · cycle {} of {} at {} Hz",
         state_name(r.state),
@@ -72,17 +162,144 @@ fn human(rig: &str, r: &BridgeResponse, detail: bool) -> String {
     s
 }
 
-/// Runs one client verb.
-pub fn run(kind: u32, args: &ClientArgs) -> Result<(), Failure> {
+fn control_human(r: &ControlResponse) -> String {
+    let phi: Vec<String> = r.phi_hat.iter().map(|p| format!("{p:.3}")).collect();
+    format!(
+        "  controller: {} {} at cycle {} (t = {:.3} s) · ESO φ̂ = [{}] rad/s²\n  {}",
+        law_name(r.active),
+        control_state_name(r.state),
+        r.cycle,
+        r.t_s,
+        phi.join(", "),
+        r.message()
+    )
+}
+
+fn print_json(rig: &str, key: &str, v: serde_json::Value) {
+    let out = serde_json::json!({ "rig": rig, key: v });
+    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+}
+
+/// One bridge verb: status (merged with the controller's), report, resume, stop.
+pub fn bridge(kind: u32, args: &ClientArgs) -> Result<(), Failure> {
     let rig = choose_rig(args.rig.as_deref()).map_err(runtime)?;
-    let r = call(&rig, kind, Duration::from_millis(args.timeout_ms)).map_err(runtime)?;
+    let r = bridge_channel::call(&rig, kind, args.timeout()).map_err(runtime)?;
+    // The controller's view, for `status`; a rig whose controller is down still reports.
+    let ctl = (kind == request::STATUS).then(|| {
+        control_channel::call(&rig, ControlRequest::new(control_channel::request::STATUS), args.timeout())
+    });
     if args.json {
-        println!("{}", json(&rig, &r));
+        // The bridge's keys at the top, as `status --json` has always had them; the controller's
+        // view under "controller".
+        let mut v = bridge_json(&r);
+        v["rig"] = serde_json::json!(rig);
+        match &ctl {
+            Some(Ok(c)) => v["controller"] = control_json(c),
+            Some(Err(e)) => v["controller"] = serde_json::json!({ "ok": false, "message": e.to_string() }),
+            None => {}
+        }
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
     } else {
-        println!("{}", human(&rig, &r, kind == request::REPORT));
+        println!("{}", bridge_human(&rig, &r, kind == request::REPORT));
+        match &ctl {
+            Some(Ok(c)) => println!("{}", control_human(c)),
+            Some(Err(e)) => println!("  controller: no answer ({e})"),
+            None => {}
+        }
     }
     match r.code {
-        code::OK => Ok(()),
+        bridge_channel::code::OK => Ok(()),
         _ => Err(runtime(r.message())),
+    }
+}
+
+fn control(
+    args: &ClientArgs,
+    req: ControlRequest,
+    print: impl Fn(&str, &ControlResponse),
+) -> Result<(), Failure> {
+    let rig = choose_rig(args.rig.as_deref()).map_err(runtime)?;
+    let r = control_channel::call(&rig, req, args.timeout()).map_err(runtime)?;
+    if args.json {
+        print_json(&rig, "controller", control_json(&r));
+    } else {
+        print(&rig, &r);
+    }
+    match r.code {
+        control_channel::code::OK | control_channel::code::NO_CHANGE => Ok(()),
+        _ => Err(runtime(r.message())),
+    }
+}
+
+/// `ftcctl list`.
+pub fn list(args: &ClientArgs) -> Result<(), Failure> {
+    control(args, ControlRequest::new(control_channel::request::LIST), |rig, r| {
+        println!("rig {rig}: the laws ({} active)\n{}", law_name(r.active), r.message());
+    })
+}
+
+/// `ftcctl switch LAW`.
+pub fn switch(args: &SwitchArgs) -> Result<(), Failure> {
+    // The name goes as typed: the controller refuses an unknown one and names the valid laws.
+    let req = ControlRequest::switch(&args.law, args.hard, args.blend.unwrap_or(0));
+    if args.law.len() > control_channel::LAW_BYTES {
+        return Err(runtime(format!("unknown law `{}`; the laws are baseline, s-tsmc1, s-tsmc2", args.law)));
+    }
+    control(&args.client, req, |rig, r| println!("rig {rig}: {}", r.message()))
+}
+
+/// A command-line signal: a number is a constant; otherwise terms in the config's vocabulary.
+fn signal_toml(key: &str, value: &str) -> String {
+    let v = value.trim();
+    if v.parse::<f64>().is_ok() {
+        format!("{key} = [{{ kind = \"constant\", value = {v} }}]\n")
+    } else if v.starts_with('[') {
+        format!("{key} = {v}\n")
+    } else {
+        format!("{key} = [{v}]\n")
+    }
+}
+
+/// `ftcctl fault …`.
+pub fn fault(cmd: &FaultCommand) -> Result<(), Failure> {
+    let (req, args) = match cmd {
+        FaultCommand::Inject { joint, rho, f_nm, client } => {
+            let mut text = String::new();
+            if let Some(r) = rho {
+                text.push_str(&signal_toml("rho", r));
+            }
+            if let Some(f) = f_nm {
+                text.push_str(&signal_toml("f_nm", f));
+            }
+            if text.is_empty() {
+                return Err(crate::usage("fault inject: give --rho, --f-nm or both"));
+            }
+            if text.len() > plant_channel::TEXT_BYTES {
+                return Err(crate::usage(format!(
+                    "fault inject: the fault is {} bytes as TOML; at most {}",
+                    text.len(),
+                    plant_channel::TEXT_BYTES
+                )));
+            }
+            (PlantRequest::new(plant_channel::request::INJECT, *joint, &text), client)
+        }
+        FaultCommand::Clear { joint, client } => {
+            (PlantRequest::new(plant_channel::request::CLEAR, joint.unwrap_or(0), ""), client)
+        }
+        FaultCommand::List { client } => (PlantRequest::new(plant_channel::request::LIST, 0, ""), client),
+    };
+    let rig = choose_rig(args.rig.as_deref()).map_err(runtime)?;
+    let r = plant_channel::call(&rig, req, args.timeout()).map_err(runtime)?;
+    let ok = r.code == plant_channel::code::OK;
+    if args.json {
+        let v = serde_json::json!({ "ok": ok, "code": r.code, "t_s": r.t_s, "faults": r.faults, "message": r.message() });
+        print_json(&rig, "plant", v);
+    } else {
+        println!("rig {rig} (plant t = {:.3} s, {} faults in force): {}", r.t_s, r.faults, r.message());
+    }
+    if ok {
+        Ok(())
+    } else {
+        Err(runtime(r.message()))
     }
 }

@@ -10,7 +10,9 @@ mod up;
 
 use clap::{Args, Parser, Subcommand};
 use controller_svc::controller::Controller;
+use controller_svc::hot_swap::{ScriptedSwitch, SwitchScript, Transfer};
 use controller_svc::run_folder::LawFigures;
+use ftc_shared::bridge_channel::request;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::control_config::{Guard, LawName, VelocitySource};
 use ftc_shared::JOINTS;
@@ -32,7 +34,7 @@ enum Command {
     /// Start plant-sim, controller-svc and hw-bridge, run the scenario through iceoryx2 shared
     /// memory, gather the telemetry into a run folder, and stop them.
     Up(up::UpArgs),
-    /// The running rig's state and deadline counts (asks its bridge).
+    /// The running rig's state and deadline counts (its bridge), with the controller's state.
     Status(client::ClientArgs),
     /// The running rig's live deadline report, with latency percentiles.
     Report(client::ClientArgs),
@@ -40,6 +42,13 @@ enum Command {
     Resume(client::ClientArgs),
     /// Operator stop (e-stop): zero torque and brake, latched until `resume`.
     Stop(client::ClientArgs),
+    /// The laws and their parameters (asks the controller).
+    List(client::ClientArgs),
+    /// Switch law while the arm moves: at the next cycle boundary, bumpless unless --hard.
+    Switch(client::SwitchArgs),
+    /// Test rigs: inject, clear or list actuator faults in the running plant.
+    #[command(subcommand)]
+    Fault(client::FaultCommand),
 }
 
 /// Options shared by `sim` and `up`; each overrides the config's value.
@@ -66,6 +75,10 @@ pub struct RunArgs {
     /// Run folder. Default: runs/<config>-<controller>-<UTC time>.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Switch law at cycle CYCLE (the first cycle under LAW), bumpless unless `:hard`
+    /// (repeatable), e.g. `--switch-at 2500:s-tsmc1 --switch-at 6000:s-tsmc2:hard`.
+    #[arg(long = "switch-at", value_name = "CYCLE:LAW[:hard]")]
+    pub switch_at: Vec<ScriptedSwitch>,
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
@@ -128,6 +141,35 @@ pub fn law(cfg: &RigConfig, name: Option<&str>) -> Result<LawName, Failure> {
     }
 }
 
+/// The scripted switches, checked against the run: inside it, in order, and each bumpless one
+/// done blending before the next (so none is refused while the rig runs).
+pub fn switch_script(
+    args: &RunArgs,
+    cfg: &RigConfig,
+    first: LawName,
+) -> Result<Vec<ScriptedSwitch>, Failure> {
+    let script = SwitchScript::new(args.switch_at.clone()).map_err(usage)?;
+    let blend = u64::from(cfg.control_params::<JOINTS>().map_err(usage)?.blend_cycles);
+    let mut law = first;
+    let mut free_from = 0u64;
+    for s in script.entries() {
+        if s.cycle == 0 || s.cycle >= cfg.cycles() {
+            return Err(usage(format!("--switch-at {s}: the run has cycles 1 to {}", cfg.cycles() - 1)));
+        }
+        if s.cycle < free_from {
+            return Err(usage(format!(
+                "--switch-at {s}: the switch before it still blends until cycle {free_from} ([controller] blend_cycles = {blend})"
+            )));
+        }
+        if s.to == law {
+            return Err(usage(format!("--switch-at {s}: {law} is already active then")));
+        }
+        law = s.to;
+        free_from = s.cycle + if s.transfer == Transfer::Bumpless { blend } else { 0 };
+    }
+    Ok(script.entries().to_vec())
+}
+
 /// runs/<config>-<label>-<UTC time>.
 pub fn default_out(args: &RunArgs, label: &str) -> PathBuf {
     let stem = args.config.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
@@ -155,10 +197,13 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Up(args) => up::run(args),
-        Command::Status(args) => client::run(ftc_shared::bridge_channel::request::STATUS, args),
-        Command::Report(args) => client::run(ftc_shared::bridge_channel::request::REPORT, args),
-        Command::Resume(args) => client::run(ftc_shared::bridge_channel::request::RESUME, args),
-        Command::Stop(args) => client::run(ftc_shared::bridge_channel::request::STOP, args),
+        Command::Status(args) => client::bridge(request::STATUS, args),
+        Command::Report(args) => client::bridge(request::REPORT, args),
+        Command::Resume(args) => client::bridge(request::RESUME, args),
+        Command::Stop(args) => client::bridge(request::STOP, args),
+        Command::List(args) => client::list(args),
+        Command::Switch(args) => client::switch(args),
+        Command::Fault(cmd) => client::fault(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

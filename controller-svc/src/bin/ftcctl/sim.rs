@@ -2,6 +2,7 @@
 
 use crate::{default_out, law, load, runtime, summary_line, usage, Failure, RunArgs};
 use clap::Args;
+use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::report::Report;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::sim::simulate;
@@ -19,7 +20,13 @@ pub struct SimArgs {
 
 type Run = (Report, Vec<TraceRow<JOINTS>>);
 
-fn run_one(cfg: &RigConfig, law: LawName, dir: &Path, quiet: bool) -> Result<Run, Failure> {
+fn run_one(
+    cfg: &RigConfig,
+    law: LawName,
+    script: &[ScriptedSwitch],
+    dir: &Path,
+    quiet: bool,
+) -> Result<Run, Failure> {
     let mut next_pct = 10;
     let mut progress = |k: u64, n: u64| {
         let pct = k * 100 / n.max(1);
@@ -32,7 +39,8 @@ fn run_one(cfg: &RigConfig, law: LawName, dir: &Path, quiet: bool) -> Result<Run
             );
         }
     };
-    let rows = simulate::<JOINTS>(cfg, law, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
+    let rows =
+        simulate::<JOINTS>(cfg, law, script, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
     let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64, None)
         .map_err(runtime)?;
     Ok((rep, rows))
@@ -45,6 +53,10 @@ pub fn run(args: &SimArgs) -> Result<(), Failure> {
         Some("all") => LawName::ALL.to_vec(),
         name => vec![law(&cfg, name).map_err(|f| usage(format!("{}, or all", f.message)))?],
     };
+    if laws.len() > 1 && !a.switch_at.is_empty() {
+        return Err(usage("--switch-at runs one scenario; choose the starting law with --controller"));
+    }
+    let script = crate::switch_script(a, &cfg, laws[0])?;
     let label = if laws.len() > 1 { "all".to_owned() } else { laws[0].to_string() };
     let out = a.out.clone().unwrap_or_else(|| default_out(a, &label));
     if !a.quiet {
@@ -56,14 +68,14 @@ pub fn run(args: &SimArgs) -> Result<(), Failure> {
         );
     }
     let results: Vec<Result<Run, Failure>> = if laws.len() == 1 {
-        vec![run_one(&cfg, laws[0], &out, a.quiet)]
+        vec![run_one(&cfg, laws[0], &script, &out, a.quiet)]
     } else {
         std::thread::scope(|s| {
             let handles: Vec<_> = laws
                 .iter()
                 .map(|&law| {
                     let (cfg, dir) = (&cfg, out.join(law.as_str()));
-                    s.spawn(move || run_one(cfg, law, &dir, a.quiet))
+                    s.spawn(move || run_one(cfg, law, &[], &dir, a.quiet))
                 })
                 .collect();
             handles

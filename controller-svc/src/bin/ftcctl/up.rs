@@ -47,6 +47,7 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
     }
     let law = law(&cfg, a.controller.as_deref())?;
+    let script = crate::switch_script(a, &cfg, law)?;
     if let Some(ctl) = cfg.file.controller.as_mut() {
         ctl.active = law;
     }
@@ -80,6 +81,9 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         if name == "controller-svc" {
             for d in &args.inject_delay {
                 argv.extend(["--inject-delay".to_owned(), d.clone()]);
+            }
+            for s in &script {
+                argv.extend(["--switch-at".to_owned(), s.to_string()]);
             }
         }
         let argv: Vec<&str> = argv.iter().map(String::as_str).collect();

@@ -1,0 +1,398 @@
+//! `ftc/<rig>/control` served from its own thread, so a request never costs the cycle anything
+//! but two wait-free ring-buffer operations (`rtrb`): iceoryx2 sets up a client's connection
+//! inside `receive` — mapping its memory, 0.1–1.3 ms measured here — and that must not happen on
+//! the cycle thread. The control thread owns the server and answers list and status from the
+//! newest snapshot the cycle thread left; a switch goes to the cycle thread as a command, and its
+//! answer comes back once the first cycle under the new law has run (or the switch is refused).
+
+use crate::controller::{Controller, CycleOutput};
+use crate::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
+use crate::service::law_list;
+use ftc_shared::channel::ChannelServer;
+use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::{Mode, RigConfig};
+use ftc_shared::control_channel::{self, code, request, state, transfer, ControlRequest, ControlResponse};
+use ftc_shared::control_config::{ControlParams, LawName};
+use ftc_shared::ipc::{IpcError, RigNode};
+use ftc_shared::process::StopFlag;
+use ftc_shared::JOINTS;
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// A switch with no cycle to take effect in for this long is withdrawn.
+const SWITCH_WAIT_NS: u64 = 500_000_000;
+/// How often the control thread looks for requests.
+const POLL: Duration = Duration::from_millis(1);
+const RING: usize = 64;
+
+/// Control thread → cycle thread.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Command {
+    Switch { id: u64, request: SwitchRequest },
+}
+
+/// Why a scheduled switch never ran.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Withdrawn {
+    SafeStop,
+    NoCycle,
+    RunEnded,
+}
+
+/// What became of a switch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Outcome {
+    Refused(SwitchRefusal),
+    AlreadyActive(LawName),
+    Applied { from: LawName, to: LawName, transfer: Transfer, blend_cycles: u32, latency_ns: u64 },
+    Withdrawn(Withdrawn),
+}
+
+/// The controller's state, as the cycle thread last left it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Snapshot {
+    cycle: Option<u64>,
+    t_s: f64,
+    active: LawName,
+    state: u32,
+    blend: f64,
+    blend_from: LawName,
+    blend_cycles: u32,
+    phi_hat: [f64; JOINTS],
+}
+
+/// Cycle thread → control thread.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Event {
+    Status(Snapshot),
+    Switch { id: u64, cycle: u64, outcome: Outcome },
+}
+
+/// The cycle thread's end: wait-free, allocation-free.
+#[derive(Debug)]
+pub struct CycleSide {
+    commands: rtrb::Consumer<Command>,
+    events: rtrb::Producer<Event>,
+    /// The operator's switch scheduled in the controller: its id and when it was taken.
+    scheduled: Option<(u64, u64)>,
+    ended: bool,
+}
+
+fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64) -> Snapshot {
+    let blend = controller.blend();
+    let state = match (controller.last_cycle(), controller.is_standing_by(), blend) {
+        (None, _, _) => state::IDLE,
+        _ if ended => state::IDLE,
+        (_, true, _) => state::STANDBY,
+        (_, _, Some(_)) => state::BLENDING,
+        _ => state::RUNNING,
+    };
+    Snapshot {
+        cycle: controller.last_cycle(),
+        t_s: controller.last_cycle().map_or(0.0, |k| k as f64 * dt_s),
+        active: controller.active(),
+        state,
+        blend: blend.map_or(1.0, |b| f64::from(b.done) / f64::from(b.cycles)),
+        blend_from: blend.map_or(controller.active(), |b| b.from),
+        blend_cycles: blend.map_or(0, |b| b.cycles),
+        phi_hat: controller.disturbance_estimate().into(),
+    }
+}
+
+impl CycleSide {
+    fn send(&mut self, event: Event) {
+        // A full ring means the control thread is behind; a status can be dropped, and a switch's
+        // outcome cannot be lost with at most one switch in flight in a ring of 64.
+        let _ = self.events.push(event);
+    }
+
+    fn finish(&mut self, cycle: u64, outcome: Outcome) {
+        if let Some((id, _)) = self.scheduled.take() {
+            self.send(Event::Switch { id, cycle, outcome });
+        }
+    }
+
+    /// Between cycles: takes the operator's commands to the controller.
+    pub fn take_commands(&mut self, controller: &mut Controller<JOINTS>) {
+        while let Ok(Command::Switch { id, request }) = self.commands.pop() {
+            let cycle = controller.last_cycle().unwrap_or(0);
+            match controller.request_switch(request) {
+                Ok(SwitchAccepted::Scheduled) => self.scheduled = Some((id, monotonic_ns())),
+                Ok(SwitchAccepted::AlreadyActive) => {
+                    self.send(Event::Switch { id, cycle, outcome: Outcome::AlreadyActive(request.to) })
+                }
+                Err(reason) => self.send(Event::Switch { id, cycle, outcome: Outcome::Refused(reason) }),
+            }
+        }
+    }
+
+    /// After a cycle: what became of the scheduled switch, and the status.
+    pub fn after_cycle(
+        &mut self,
+        controller: &Controller<JOINTS>,
+        out: &CycleOutput<JOINTS>,
+        latency_ns: Option<u64>,
+        dt_s: f64,
+    ) {
+        self.ended = false;
+        if self.scheduled.is_some() {
+            match (out.switch, latency_ns) {
+                (Some(m), Some(latency_ns)) => self.finish(
+                    out.k,
+                    Outcome::Applied {
+                        from: m.from,
+                        to: out.law,
+                        transfer: m.transfer,
+                        blend_cycles: m.blend_cycles,
+                        latency_ns,
+                    },
+                ),
+                _ if controller.pending().is_none() => {
+                    self.finish(out.k, Outcome::Withdrawn(Withdrawn::SafeStop))
+                }
+                _ => {}
+            }
+        }
+        let s = snapshot(controller, false, dt_s);
+        self.send(Event::Status(s));
+    }
+
+    /// When no cycle came: a scheduled switch waits at most `SWITCH_WAIT_NS`.
+    pub fn idle(&mut self, controller: &mut Controller<JOINTS>, ended: bool, dt_s: f64) {
+        self.ended |= ended;
+        if let Some((_, since)) = self.scheduled {
+            if monotonic_ns().saturating_sub(since) > SWITCH_WAIT_NS || self.ended {
+                controller.cancel_pending();
+                let why = if self.ended { Withdrawn::RunEnded } else { Withdrawn::NoCycle };
+                self.finish(controller.last_cycle().unwrap_or(0), Outcome::Withdrawn(why));
+            }
+        }
+        let s = snapshot(controller, self.ended, dt_s);
+        self.send(Event::Status(s));
+    }
+}
+
+/// The two ends of the hand-over, not yet on their threads.
+pub fn ring(cfg: &RigConfig, controller: &Controller<JOINTS>) -> (ControlEnd, CycleSide) {
+    let (command_tx, command_rx) = rtrb::RingBuffer::new(RING);
+    let (event_tx, event_rx) = rtrb::RingBuffer::new(RING);
+    let end = ControlEnd {
+        mode: cfg.file.rig.mode,
+        params: controller.params().clone(),
+        commands: command_tx,
+        events: event_rx,
+        status: snapshot(controller, false, cfg.period_s()),
+        next_id: 1,
+        in_flight: BTreeMap::new(),
+    };
+    (end, CycleSide { commands: command_rx, events: event_tx, scheduled: None, ended: false })
+}
+
+/// Spawns the control thread serving `ftc/<rig>/control` until `stop` is set; the cycle thread
+/// keeps the returned end.
+pub fn spawn(
+    cfg: &RigConfig,
+    controller: &Controller<JOINTS>,
+    stop: StopFlag,
+) -> std::io::Result<(std::thread::JoinHandle<()>, CycleSide)> {
+    let (mut end, side) = ring(cfg, controller);
+    let rig = cfg.file.rig.name.clone();
+    let handle = std::thread::Builder::new().name("control".into()).spawn(move || {
+        ftc_shared::rt::make_ordinary();
+        if let Err(e) = serve(&mut end, &rig, &stop) {
+            tracing::error!(
+                "the control channel failed: {e}; the cycle goes on, but switches are unavailable"
+            );
+        }
+    })?;
+    Ok((handle, side))
+}
+
+/// The control thread's loop: requests in, answers out, every `POLL`.
+fn serve(end: &mut ControlEnd, rig: &str, stop: &StopFlag) -> Result<(), IpcError> {
+    let node = RigNode::new(rig, "controller-control", end.mode)?;
+    let server: ChannelServer<ControlRequest, ControlResponse> = control_channel::serve(node.node(), rig)?;
+    tracing::info!("serving ftc/{rig}/control (list, status, switch)");
+    let mut waiting: BTreeMap<u64, control_channel::Pending> = BTreeMap::new();
+    while !stop.is_set() {
+        for (id, response) in end.outcomes() {
+            if let Some(req) = waiting.remove(&id) {
+                server.answer(req, response)?;
+            }
+        }
+        while let Some(req) = server.receive()? {
+            match end.submit(req.payload()) {
+                Submitted::Answer(response) => server.answer(req, response)?,
+                Submitted::InFlight(id) => {
+                    waiting.insert(id, req);
+                }
+            }
+        }
+        std::thread::sleep(POLL);
+    }
+    for (_, req) in waiting {
+        server.answer(req, end.response(code::REFUSED, "switch withdrawn: controller-svc is stopping"))?;
+    }
+    Ok(())
+}
+
+/// What became of a request handed to the control end. (Answers stay on the stack: the response
+/// is copied into shared memory right away.)
+#[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
+pub enum Submitted {
+    /// Answer it now.
+    Answer(ControlResponse),
+    /// A switch on its way to the cycle; its answer comes from [`ControlEnd::outcomes`].
+    InFlight(u64),
+}
+
+/// The control thread's end: answers from the newest snapshot, switches to the cycle.
+#[derive(Debug)]
+pub struct ControlEnd {
+    mode: Mode,
+    params: ControlParams<JOINTS>,
+    commands: rtrb::Producer<Command>,
+    events: rtrb::Consumer<Event>,
+    status: Snapshot,
+    next_id: u64,
+    /// Switches on their way to the cycle, and the controller's cycle when each arrived.
+    in_flight: BTreeMap<u64, u64>,
+}
+
+impl ControlEnd {
+    /// Takes what the cycle thread reported; returns the answers of switches that are done.
+    pub fn outcomes(&mut self) -> Vec<(u64, ControlResponse)> {
+        let mut done = Vec::new();
+        while let Ok(event) = self.events.pop() {
+            match event {
+                Event::Status(s) => self.status = s,
+                Event::Switch { id, cycle, outcome } => {
+                    let Some(received) = self.in_flight.remove(&id) else { continue };
+                    let mut r = self.answer_switch(outcome);
+                    r.cycle = cycle;
+                    r.received_cycle = received;
+                    done.push((id, r));
+                }
+            }
+        }
+        done
+    }
+
+    /// Handles one request.
+    pub fn submit(&mut self, r: &ControlRequest) -> Submitted {
+        match self.handle(r) {
+            Some(response) => Submitted::Answer(response),
+            None => {
+                let id = self.next_id - 1;
+                self.in_flight.insert(id, self.status.cycle.unwrap_or(0));
+                Submitted::InFlight(id)
+            }
+        }
+    }
+
+    fn response(&self, code: u32, message: &str) -> ControlResponse {
+        let s = &self.status;
+        let mut r = ControlResponse::new(code, message);
+        r.cycle = s.cycle.unwrap_or(0);
+        r.t_s = s.t_s;
+        r.phi_hat = s.phi_hat;
+        r.blend = s.blend;
+        r.active = u32::from(s.active.id());
+        r.from = u32::from(s.blend_from.id());
+        r.blend_cycles = s.blend_cycles;
+        r.state = s.state;
+        r.mode = u32::from(self.mode == Mode::Realtime);
+        r
+    }
+
+    fn answer_switch(&mut self, outcome: Outcome) -> ControlResponse {
+        match outcome {
+            Outcome::Applied { from, to, transfer, blend_cycles, latency_ns } => {
+                self.status.active = to;
+                let mut r = self.response(code::OK, "");
+                r.active = u32::from(to.id());
+                r.from = u32::from(from.id());
+                r.blend_cycles = blend_cycles;
+                r.latency_ns = latency_ns;
+                let blend =
+                    if blend_cycles > 0 { format!(", blend {blend_cycles} cycles") } else { String::new() };
+                r.set_message(&format!(
+                    "switched {from} → {to} ({transfer}{blend}), {:.0} µs after the request",
+                    latency_ns as f64 / 1e3
+                ));
+                r
+            }
+            Outcome::AlreadyActive(law) => {
+                self.response(code::NO_CHANGE, &format!("{law} is already active: nothing changed"))
+            }
+            Outcome::Refused(reason) => self.response(code::REFUSED, &format!("switch refused: {reason}")),
+            Outcome::Withdrawn(why) => {
+                let why = match why {
+                    Withdrawn::SafeStop => "the drive went to safe stop before the switch took effect",
+                    Withdrawn::NoCycle => "no cycle ran within 500 ms (is hw-bridge running?)",
+                    Withdrawn::RunEnded => "the run has ended",
+                };
+                self.response(code::REFUSED, &format!("switch withdrawn: {why}"))
+            }
+        }
+    }
+
+    /// The answer, or `None` when a switch went to the cycle thread and waits for its outcome.
+    fn handle(&mut self, r: &ControlRequest) -> Option<ControlResponse> {
+        match r.kind {
+            request::LIST => Some(self.response(code::OK, &law_list(&self.params, self.status.active))),
+            request::STATUS => {
+                let what = match self.status.state {
+                    state::IDLE => "idle: no cycle is running",
+                    state::STANDBY => "standing by: the drive is in safe stop",
+                    state::BLENDING => "blending after a switch",
+                    _ => "running",
+                };
+                Some(self.response(code::OK, &format!("{} {what}", self.status.active)))
+            }
+            request::SWITCH => {
+                let sw = match switch_request(r) {
+                    Err(why) => return Some(self.response(code::MALFORMED, &why)),
+                    Ok(Err(unknown)) => return Some(self.response(code::REFUSED, &unknown)),
+                    Ok(Ok(sw)) => sw,
+                };
+                if !self.in_flight.is_empty() {
+                    let to = sw.to;
+                    return Some(self.response(
+                        code::REFUSED,
+                        &format!("switch to {to} refused: another switch is on its way to the cycle"),
+                    ));
+                }
+                let id = self.next_id;
+                match self.commands.push(Command::Switch { id, request: sw }) {
+                    Ok(()) => {
+                        self.next_id += 1;
+                        None
+                    }
+                    Err(_) => Some(self.response(code::REFUSED, "the cycle thread is not taking commands")),
+                }
+            }
+            other => Some(self.response(
+                code::UNKNOWN_REQUEST,
+                &format!("unknown request kind {other}; known: 1 list, 2 status, 3 switch"),
+            )),
+        }
+    }
+}
+
+/// A switch request read: `Err` if malformed, `Ok(Err)` for an unknown law (naming the valid ones).
+fn switch_request(r: &ControlRequest) -> Result<Result<SwitchRequest, String>, String> {
+    let name = r.law().ok_or("malformed switch: the law's name is not UTF-8 text")?;
+    let transfer = match r.transfer {
+        transfer::BUMPLESS => Transfer::Bumpless,
+        transfer::HARD => Transfer::Hard,
+        other => return Err(format!("malformed switch: transfer {other}; 0 bumpless or 1 hard")),
+    };
+    Ok(name.parse::<LawName>().map(|to| SwitchRequest {
+        to,
+        transfer,
+        blend_cycles: r.blend_cycles,
+        requested_ns: Some(r.t_sent_ns),
+    }))
+}

@@ -1,0 +1,214 @@
+//! The request-response services each process serves beside its streams (DESIGN.md,
+//! "Processes"): `ftc/<rig>/bridge`, `ftc/<rig>/control` and `ftc/<rig>/plant`. Requests and
+//! responses are fixed-size `#[repr(C)]` types; servers take requests between cycles without
+//! blocking; clients wait a bounded time for the answer. The payload types live in
+//! `bridge_channel`, `control_channel` and `plant_channel`.
+
+use crate::ipc::IpcError;
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// Room in a response for its human-readable message.
+pub const MESSAGE_BYTES: usize = 480;
+
+/// A fixed-size, NUL-padded UTF-8 text field.
+pub fn write_text<const B: usize>(field: &mut [u8; B], text: &str) {
+    let mut end = text.len().min(B);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    *field = [0; B];
+    field[..end].copy_from_slice(&text.as_bytes()[..end]);
+}
+
+/// The text of a field written by [`write_text`]; `None` if it is not UTF-8.
+pub fn read_text<const B: usize>(field: &[u8; B]) -> Option<&str> {
+    let end = field.iter().position(|b| *b == 0).unwrap_or(B);
+    std::str::from_utf8(&field[..end]).ok()
+}
+
+/// `ftc/<rig>/<channel>`.
+pub fn service_name(rig: &str, channel: &str) -> Result<ServiceName, IpcError> {
+    let name = format!("ftc/{rig}/{channel}");
+    ServiceName::new(&name).map_err(|e| IpcError::Service { service: name, reason: format!("{e:?}") })
+}
+
+/// A request waiting for its answer; it may be kept and answered on a later cycle.
+pub type Pending<Req, Resp> = ActiveRequest<ipc::Service, Req, (), Resp, ()>;
+
+/// The serving end of one channel.
+#[derive(Debug)]
+pub struct ChannelServer<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> {
+    server: Server<ipc::Service, Req, (), Resp, ()>,
+    service: String,
+}
+
+impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> ChannelServer<Req, Resp> {
+    /// Serves `ftc/<rig>/<channel>` (one server, up to 8 clients at once).
+    pub fn new(node: &Node<ipc::Service>, rig: &str, channel: &str) -> Result<Self, IpcError> {
+        let service = format!("ftc/{rig}/{channel}");
+        let err = |reason: String| IpcError::Service { service: service.clone(), reason };
+        let rr = node
+            .service_builder(&service_name(rig, channel)?)
+            .request_response::<Req, Resp>()
+            .max_servers(1)
+            .max_clients(8)
+            .open_or_create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        let server = rr.server_builder().create().map_err(|e| err(format!("{e:?}")))?;
+        Ok(ChannelServer { server, service })
+    }
+
+    /// The next waiting request, if any (non-blocking).
+    pub fn receive(&self) -> Result<Option<Pending<Req, Resp>>, IpcError> {
+        self.server
+            .receive()
+            .map_err(|e| IpcError::Receive { service: self.service.clone(), reason: format!("{e:?}") })
+    }
+
+    /// Answers `request`. A client that gave up meanwhile is not an error of the server.
+    pub fn answer(&self, request: Pending<Req, Resp>, response: Resp) -> Result<(), IpcError> {
+        if !request.is_connected() {
+            return Ok(());
+        }
+        request
+            .send_copy(response)
+            .map_err(|e| IpcError::Send { service: self.service.clone(), reason: format!("{e:?}") })
+    }
+
+    /// Answers every waiting request with `handle` (non-blocking); returns how many.
+    pub fn poll(&self, mut handle: impl FnMut(&Req) -> Resp) -> Result<usize, IpcError> {
+        let mut n = 0;
+        while let Some(request) = self.receive()? {
+            let response = handle(request.payload());
+            self.answer(request, response)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+/// What a client call can end in.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CallError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("nothing serves {service}: is the rig running, and is {role} up?")]
+    NotServed { service: String, role: &'static str },
+    #[error("no answer on {service} within {waited_ms} ms")]
+    NoAnswer { service: String, waited_ms: u64 },
+    #[error("no rig is running on this host (no ftc/<rig>/bridge service)")]
+    NoRig,
+    #[error("several rigs are running ({rigs}); choose one with --rig")]
+    SeveralRigs { rigs: String },
+}
+
+/// The process that serves each channel, for error messages.
+fn role(channel: &str) -> &'static str {
+    match channel {
+        "bridge" => "hw-bridge",
+        "control" => "controller-svc",
+        "plant" => "plant-sim",
+        _ => "its service",
+    }
+}
+
+/// Sends one request on `ftc/<rig>/<channel>` and waits up to `timeout` for the answer.
+pub fn call<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy>(
+    rig: &str,
+    channel: &str,
+    request: Req,
+    timeout: Duration,
+) -> Result<Resp, CallError> {
+    call_stamped(rig, channel, request, timeout, |_| {})
+}
+
+/// [`call`], with `stamp` applied to the request just before it is sent (once the connection is
+/// up), for requests that carry their send time.
+pub fn call_stamped<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy>(
+    rig: &str,
+    channel: &str,
+    mut request: Req,
+    timeout: Duration,
+    stamp: impl FnOnce(&mut Req),
+) -> Result<Resp, CallError> {
+    set_log_level_from_env_or(LogLevel::Error);
+    let service = format!("ftc/{rig}/{channel}");
+    let err = |reason: String| IpcError::Service { service: service.clone(), reason };
+    let node = NodeBuilder::new()
+        .config(&Config::default())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err(format!("{e:?}")))?;
+    let not_served = || CallError::NotServed { service: service.clone(), role: role(channel) };
+    let rr = node
+        .service_builder(&service_name(rig, channel)?)
+        .request_response::<Req, Resp>()
+        .open()
+        .map_err(|_| not_served())?;
+    let client = rr.client_builder().create().map_err(|e| err(format!("{e:?}")))?;
+    let start = Instant::now();
+    // A server that is gone leaves the service behind for a moment; wait for one to be there.
+    while rr.dynamic_config().number_of_servers() == 0 {
+        if start.elapsed() >= timeout {
+            return Err(not_served());
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    stamp(&mut request);
+    let pending = client.send_copy(request).map_err(|e| err(format!("{e:?}")))?;
+    while start.elapsed() < timeout {
+        if let Some(resp) = pending.receive().map_err(|e| err(format!("{e:?}")))? {
+            return Ok(*resp);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Err(CallError::NoAnswer { service, waited_ms: timeout.as_millis() as u64 })
+}
+
+/// The rigs with a bridge service on this host.
+pub fn running_rigs() -> Result<Vec<String>, IpcError> {
+    let mut rigs = Vec::new();
+    ipc::Service::list(&Config::default(), |s| {
+        let name = s.static_details.name().as_str();
+        if let Some(rig) = name.strip_prefix("ftc/").and_then(|r| r.strip_suffix("/bridge")) {
+            rigs.push(rig.to_owned());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service { service: "ftc/*/bridge".into(), reason: format!("{e:?}") })?;
+    rigs.sort();
+    rigs.dedup();
+    Ok(rigs)
+}
+
+/// `--rig` if given, else the one rig running.
+pub fn choose_rig(rig: Option<&str>) -> Result<String, CallError> {
+    if let Some(r) = rig {
+        return Ok(r.to_owned());
+    }
+    match running_rigs()?.as_slice() {
+        [] => Err(CallError::NoRig),
+        [one] => Ok(one.clone()),
+        many => Err(CallError::SeveralRigs { rigs: many.join(", ") }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_is_cut_at_character_boundaries() {
+        let mut f = [0u8; 16];
+        write_text(&mut f, &"é".repeat(20));
+        assert_eq!(read_text(&f), Some("éééééééé"));
+        write_text(&mut f, "ok");
+        assert_eq!(read_text(&f), Some("ok"));
+        f[0] = 0xff;
+        assert_eq!(read_text(&f), None, "garbage is refused, not read");
+    }
+}
