@@ -24,6 +24,8 @@ const SWITCH_WAIT_NS: u64 = 500_000_000;
 /// How often the control thread looks for requests.
 const POLL: Duration = Duration::from_millis(1);
 const RING: usize = 64;
+/// Slots statuses leave free for switch outcomes.
+const RESERVED: usize = 8;
 
 /// Control thread → cycle thread.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,9 +103,15 @@ fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64) -> Snapshot
 
 impl CycleSide {
     fn send(&mut self, event: Event) {
-        // A full ring means the control thread is behind; a status can be dropped, and a switch's
-        // outcome cannot be lost with at most one switch in flight in a ring of 64.
-        let _ = self.events.push(event);
+        // A switch's outcome always has room: statuses leave the last slots free for it (one
+        // switch is in flight at a time), so a control thread that falls behind loses statuses only.
+        let room = match event {
+            Event::Status(_) => self.events.slots() > RESERVED,
+            Event::Switch { .. } => true,
+        };
+        if room {
+            let _ = self.events.push(event);
+        }
     }
 
     fn finish(&mut self, cycle: u64, outcome: Outcome) {

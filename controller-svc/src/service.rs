@@ -130,6 +130,8 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
             applied_prev_nm: VecN::from(f.applied_nm),
             integrate,
         };
+        // The operator's switch, if one has come, starts at this cycle boundary (a wait-free pop).
+        port.take_commands(&mut controller);
         let scripted = script.due(f.k).map(|s| {
             let req = SwitchRequest { to: s.to, transfer: s.transfer, blend_cycles: 0, requested_ns: None };
             (s, controller.request_switch(req))

@@ -135,6 +135,7 @@ fn control_json(r: &ControlResponse) -> serde_json::Value {
         "from": law_name(r.from),
         "blend_cycles": r.blend_cycles,
         "latency_us": r.latency_ns as f64 / 1e3,
+        "received_cycle": r.received_cycle,
     })
 }
 
