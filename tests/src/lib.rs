@@ -45,3 +45,22 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir
 }
+
+/// The paper config for a real-time test rig, written into `dir` as `rt.toml`: auto recovery after
+/// 25 good cycles (so the machine's own stalls cannot latch the rig) and a short floor
+/// measurement; `edits` are further (from, to) replacements. Returns its path.
+pub fn realtime_config(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(config("paper-sim.toml"))
+        .expect("paper config")
+        .replace("recovery = \"manual\"", "recovery = \"auto\"")
+        .replace("auto_good_cycles = 50", "auto_good_cycles = 25")
+        .replace("floor_cycles = 1000", "floor_cycles = 200")
+        .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")));
+    for (from, to) in edits {
+        assert!(text.contains(from), "the paper config has no `{from}`");
+        text = text.replace(from, to);
+    }
+    let path = dir.join("rt.toml");
+    std::fs::write(&path, text).expect("write rt.toml");
+    path
+}

@@ -124,14 +124,7 @@ fn scripted_switches_in_lockstep_are_exact_and_bumpless() {
 /// A real-time rig for `seconds`, with auto recovery so the machine's own stalls do not latch it.
 fn realtime_rig(rig: &str, seconds: u32) -> (std::process::Child, std::path::PathBuf) {
     let out = scratch(&format!("hot-swap-{rig}"));
-    let text = std::fs::read_to_string(config("paper-sim.toml"))
-        .unwrap()
-        .replace("recovery = \"manual\"", "recovery = \"auto\"")
-        .replace("auto_good_cycles = 50", "auto_good_cycles = 25")
-        .replace("floor_cycles = 1000", "floor_cycles = 200")
-        .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")));
-    let cfg = out.join("rt.toml");
-    std::fs::write(&cfg, text).unwrap();
+    let cfg = ftc_tests::realtime_config(&out, &[]);
     let child = Command::new(bin("ftcctl"))
         .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--quiet"])
         .args(["--duration", &seconds.to_string(), "--rig", rig, "--out", out.join("run").to_str().unwrap()])

@@ -14,14 +14,7 @@ use std::process::Command;
 fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
     let out = scratch("realtime-deadlines");
     // Auto recovery, so a stall of the machine before an injection cannot latch the rig.
-    let text = std::fs::read_to_string(config("paper-sim.toml"))
-        .unwrap()
-        .replace("recovery = \"manual\"", "recovery = \"auto\"")
-        .replace("auto_good_cycles = 50", "auto_good_cycles = 25")
-        .replace("floor_cycles = 1000", "floor_cycles = 200")
-        .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")));
-    let cfg = out.join("rt.toml");
-    std::fs::write(&cfg, text).unwrap();
+    let cfg = ftc_tests::realtime_config(&out, &[]);
     let injected = [800u64, 1300, 1800];
     let mut cmd = Command::new(bin("ftcctl"));
     cmd.args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "4", "--quiet"])
