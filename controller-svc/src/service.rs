@@ -61,6 +61,9 @@ impl std::str::FromStr for InjectedDelay {
     }
 }
 
+/// No encoder frame for this long while the run has not ended: the bridge is lost.
+const BRIDGE_LOST: Duration = Duration::from_secs(1);
+
 /// Runs until SIGTERM / SIGINT.
 pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), ControllerServiceError> {
     let mut controller = Controller::<JOINTS>::from_config(cfg)?;
@@ -71,7 +74,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     }
     let rig = &cfg.file.rig.name;
     let dt_s = cfg.period_s();
-    let Started { stop, node, .. } = start(cfg, "controller")?;
+    let Started { stop, node, heartbeat, .. } = start(cfg, "controller")?;
     let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
     let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
     let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
@@ -86,13 +89,29 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     let mut cycles = 0u64;
     let mut fired = 0u64;
     let mut ended = false;
+    // When the last encoder frame came, and whether the lost bridge has been reported.
+    let (mut last_frame, mut lost_reported) = (std::time::Instant::now(), false);
     while !stop.is_set() {
+        heartbeat.beat(controller.last_cycle().unwrap_or(0));
         let frame = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?;
         let Some(mut f) = frame else {
+            let lost = cycles > 0 && !ended && last_frame.elapsed() > BRIDGE_LOST;
+            if lost && !lost_reported {
+                lost_reported = true;
+                tracing::warn!(
+                    cycles,
+                    "lost the bridge: no encoder frame for {BRIDGE_LOST:?}; standing by until it comes back"
+                );
+            }
             port.take_commands(&mut controller);
-            port.idle(&mut controller, ended, dt_s);
+            port.idle(&mut controller, ended || lost, dt_s);
             continue;
         };
+        last_frame = std::time::Instant::now();
+        if lost_reported {
+            lost_reported = false;
+            tracing::info!(k = f.k, "the bridge is back");
+        }
         // On the wall clock only the newest measurement matters; lockstep takes every frame.
         if realtime {
             while let Some(newer) = encoder_in.try_recv()? {
@@ -174,6 +193,14 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         }
     }
     tracing::info!(cycles, "controller-svc stopping on signal");
+    // A planned stop: the bridge brings the drives to the safe state, reported as planned.
+    if cycles > 0 && !ended {
+        let request = ftc_shared::bridge_channel::request::PLANNED_STOP;
+        match ftc_shared::bridge_channel::call(rig, request, Duration::from_millis(500)) {
+            Ok(r) => tracing::info!("told the bridge: {}", r.message()),
+            Err(e) => tracing::warn!("could not tell the bridge of the planned stop: {e}"),
+        }
+    }
     if control_thread.join().is_err() {
         tracing::error!("the control thread panicked");
     }

@@ -67,6 +67,11 @@ pub enum StopCause {
     },
     /// The operator's stop (e-stop); only an explicit resume leaves it.
     Operator,
+    /// The plant's frames stopped coming (plant-sim died or hangs): the bridge cannot measure.
+    PlantLost,
+    /// The controller told the bridge it is stopping (planned, not a fault): its missing answers
+    /// are not counted as misses.
+    Planned,
 }
 
 impl std::fmt::Display for StopCause {
@@ -81,6 +86,8 @@ impl std::fmt::Display for StopCause {
             StopCause::JointLimit { joint } => write!(f, "joint {joint} outside its position limits"),
             StopCause::VelocityLimit { joint } => write!(f, "joint {joint} faster than its velocity limit"),
             StopCause::Operator => f.write_str("operator stop"),
+            StopCause::PlantLost => f.write_str("plant lost: no fresh plant frame"),
+            StopCause::Planned => f.write_str("planned: the controller stopped in order"),
         }
     }
 }
@@ -108,6 +115,8 @@ pub struct Counts {
     pub longest_miss_streak: u64,
     /// Periods the bridge itself skipped by waking more than a period late.
     pub overruns: u64,
+    /// Cycles without a controller after its planned stop (not counted in `cycles`).
+    pub planned_idle: u64,
 }
 
 impl Counts {
@@ -130,6 +139,8 @@ pub struct DeadlineMonitor {
     streak: u64,
     /// The last cycle that had no answer at its deadline (to reclassify it as late).
     unanswered: Option<u64>,
+    /// The controller announced its planned stop and has not answered since.
+    planned: bool,
 }
 
 /// A resume was asked for when there is nothing to resume.
@@ -145,6 +156,7 @@ impl DeadlineMonitor {
             counts: Counts::default(),
             streak: 0,
             unanswered: None,
+            planned: false,
         }
     }
 
@@ -166,6 +178,13 @@ impl DeadlineMonitor {
 
     /// Cycle k's deadline has come: classify it and decide.
     pub fn on_deadline(&mut self, k: u64, arrival: Arrival) -> Action {
+        if arrival == Arrival::NotYet && self.planned {
+            // No controller after its planned stop: nothing is missed.
+            self.counts.planned_idle += 1;
+            return Action::SafeStop;
+        }
+        // A controller answers again: the planned stop is over (its safe stop stays latched).
+        self.planned = false;
         self.counts.cycles += 1;
         match arrival {
             Arrival::OnTime { finite: false } => {
@@ -246,9 +265,17 @@ impl DeadlineMonitor {
     }
 
     /// Safe stop for a cause outside the controller's answers (latched like the others).
+    /// A cause that persists (a lost plant) trips every cycle: in safe stop already, it restarts
+    /// the count of good cycles, so auto recovery waits until the cause is gone.
     pub fn trip(&mut self, k: u64, cause: StopCause) {
-        if !matches!(self.state, MonitorState::SafeStop { .. }) {
-            self.safe_stop(k, cause);
+        self.planned |= cause == StopCause::Planned;
+        match self.state {
+            MonitorState::SafeStop { since, cause: first, .. } => {
+                self.state = MonitorState::SafeStop { since, cause: first, good: 0 }
+            }
+            _ => {
+                self.safe_stop(k, cause);
+            }
         }
     }
 
@@ -408,5 +435,35 @@ mod tests {
     fn no_hold_allowed_means_safe_stop_at_the_first_miss() {
         let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Manual });
         assert_eq!(run(&mut m, &[ON, NO]), [Action::Apply, Action::SafeStop]);
+    }
+
+    #[test]
+    fn a_persisting_cause_holds_off_auto_recovery() {
+        let mut m =
+            DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Auto { good_cycles: 3 } });
+        m.on_deadline(0, ON);
+        for k in 1..10 {
+            m.trip(k, StopCause::PlantLost);
+            assert_eq!(m.on_deadline(k, ON), Action::SafeStop, "cycle {k}: the plant is still lost");
+        }
+        let after: Vec<Action> = (10..13).map(|k| m.on_deadline(k, ON)).collect();
+        assert_eq!(
+            after,
+            [Action::SafeStop, Action::SafeStop, Action::Apply],
+            "3 good cycles once it is back"
+        );
+        assert_eq!(m.counts().safe_stops, 1);
+    }
+
+    #[test]
+    fn a_planned_stop_counts_no_misses() {
+        let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Manual });
+        m.on_deadline(0, ON);
+        m.trip(1, StopCause::Planned);
+        for k in 1..50 {
+            assert_eq!(m.on_deadline(k, NO), Action::SafeStop);
+        }
+        let c = *m.counts();
+        assert_eq!((c.cycles, c.missed, c.hold_cycles, c.planned_idle, c.safe_stops), (1, 0, 0, 49, 1));
     }
 }

@@ -119,7 +119,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let chain = cfg.chain::<JOINTS>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
-    let Started { stop, node, .. } = start(cfg, "bridge")?;
+    let Started { stop, node, heartbeat, .. } = start(cfg, "bridge")?;
     let ports = Ports::open(&node)?;
     let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
     let (no_latency, no_jitter) = (Durations::new(), Durations::new());
@@ -149,6 +149,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let mut plant = wait_for(plant_in, "plant-sim", 0, |f| f.k, &mut summary.stale_frames, &stop)?;
     let (mut applied_prev, mut status_prev) = ([0.0; JOINTS], 0u32);
     for k in 0..cycles {
+        heartbeat.beat(k);
         // `ftcctl status` works in lockstep too; a stop or resume takes effect at this boundary.
         requests.poll(|req| {
             answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &no_latency, &no_jitter)

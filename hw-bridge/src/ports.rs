@@ -85,6 +85,10 @@ pub fn answer(
             monitor.trip(k, StopCause::Operator);
             BridgeResponse::new(code::OK, &format!("operator stop at cycle {k}: zero torque, brake applied"))
         }
+        request::PLANNED_STOP => {
+            monitor.trip(k, StopCause::Planned);
+            BridgeResponse::new(code::OK, &format!("planned stop at cycle {k}: zero torque, brake applied"))
+        }
         other => return BridgeResponse::new(code::UNKNOWN_REQUEST, &format!("unknown request kind {other}")),
     };
     let c = monitor.counts();

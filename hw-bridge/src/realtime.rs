@@ -178,13 +178,16 @@ fn warm_up(
     Ok(())
 }
 
+/// Periods without a fresh plant frame after which the plant counts as lost.
+const PLANT_LOST_PERIODS: u64 = 10;
+
 /// Runs the config's scenario on the wall clock; returns the deadline report.
 pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let chain = cfg.chain::<JOINTS>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
-    let Started { stop, node, refused } = start(cfg, "bridge")?;
+    let Started { stop, node, refused, heartbeat } = start(cfg, "bridge")?;
     let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
@@ -227,6 +230,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let t0 = monotonic_ns() + 2 * period_ns;
     let mut k = 0u64;
     while k < cycles && !stop.is_set() {
+        heartbeat.beat(k);
         let mut target = t0 + k * period_ns;
         let mut woke = rt::sleep_until(target, spin_ns);
         if woke - target >= period_ns {
@@ -262,6 +266,10 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         };
         if p.fault != 0 {
             monitor.trip(k, StopCause::PlantFault);
+        }
+        // The plant publishes every half period: ten periods without a frame is a lost plant.
+        if monotonic_ns().saturating_sub(p.t_sent_ns) > PLANT_LOST_PERIODS * period_ns {
+            monitor.trip(k, StopCause::PlantLost);
         }
         let t_latch_ns = monotonic_ns();
         let counts = encoder.latch(&VecN::from(p.q));
@@ -395,6 +403,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         overruns: c.overruns,
         hold_cycles: c.hold_cycles,
         stale_discarded: c.stale_discarded,
+        planned_idle_cycles: c.planned_idle,
         non_finite: c.non_finite,
         clamped_cycles,
         safe_stops: c.safe_stops,

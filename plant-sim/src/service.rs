@@ -42,6 +42,9 @@ fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) ->
     }
 }
 
+/// Periods without a drive frame after which the drive brakes by itself.
+const DRIVE_WATCHDOG_PERIODS: u64 = 10;
+
 /// One fault request (test rigs): inject from now on, clear, or list.
 fn answer(cfg: &RigConfig, plant: &mut Plant<JOINTS>, req: &PlantRequest) -> PlantResponse {
     let t = plant.state().t;
@@ -103,18 +106,19 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
     let chain = cfg.chain::<JOINTS>()?;
     let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
     let rig = &cfg.file.rig.name;
-    let Started { stop, node, .. } = start(cfg, "plant")?;
+    let Started { stop, node, heartbeat, .. } = start(cfg, "plant")?;
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
     let requests = plant_channel::serve(node.node(), rig)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
         announce_ready();
-        return realtime(cfg, &mut plant, &drive_in, &plant_out, &requests, &stop);
+        return realtime(cfg, &mut plant, &drive_in, &plant_out, &requests, &stop, &heartbeat);
     }
     announce_ready();
     let mut frames = 0u64;
     while !stop.is_set() {
+        heartbeat.beat(frames);
         // Requests are taken between drive frames; in lockstep they land at a cycle boundary.
         requests.poll(|r| answer(cfg, &mut plant, r))?;
         let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
@@ -150,6 +154,7 @@ fn realtime(
     plant_out: &ftc_shared::ipc::Outlet<PlantFrame>,
     requests: &PlantServer,
     stop: &StopFlag,
+    heartbeat: &ftc_shared::notify::Heartbeat,
 ) -> Result<(), PlantServiceError> {
     let publish_ns = (0.5e9 / cfg.file.rig.rate_hz) as u64;
     // Powered up with the brakes applied, like a real arm, until the bridge drives it.
@@ -157,7 +162,11 @@ fn realtime(
     let (mut k, mut phi) = (0u64, VecN::zeros());
     let mut last = monotonic_ns();
     let mut next_publish = last;
+    // The drive's own watchdog: when drive frames stop (the bridge died), brake.
+    let watchdog_ns = DRIVE_WATCHDOG_PERIODS * (1e9 / cfg.file.rig.rate_hz) as u64;
+    let (mut last_drive, mut watchdog_tripped) = (None::<u64>, false);
     while !stop.is_set() {
+        heartbeat.beat(k);
         let incoming = drive_in.recv_until(next_publish, Duration::from_micros(100))?;
         let now = monotonic_ns();
         let dt = (now - last) as f64 / 1e9;
@@ -175,6 +184,19 @@ fn realtime(
         if let Some(d) = incoming.filter(|d| d.kind == drive_kind::APPLY) {
             held = DriveInput { tau_nm: VecN::from(d.applied_nm), brake: d.brake != 0 };
             k = d.k + 1;
+            last_drive = Some(now);
+            if watchdog_tripped {
+                watchdog_tripped = false;
+                tracing::info!(k = d.k, "drive frames again: the bridge drives the arm");
+            }
+        } else if last_drive.is_some_and(|t| now.saturating_sub(t) > watchdog_ns) && !watchdog_tripped {
+            watchdog_tripped = true;
+            held = DriveInput { tau_nm: VecN::zeros(), brake: true };
+            tracing::warn!(
+                last_k = k,
+                "no drive frame for {} ms: brake applied, torque zero (drive watchdog; is hw-bridge alive?)",
+                watchdog_ns / 1_000_000
+            );
         }
         if now >= next_publish {
             plant_out.send(frame(k, plant, &phi, false))?;

@@ -13,6 +13,8 @@ pub mod request {
     pub const REPORT: u32 = 2;
     pub const RESUME: u32 = 3;
     pub const STOP: u32 = 4;
+    /// The controller is stopping in order: a planned safe stop, reported as planned.
+    pub const PLANNED_STOP: u32 = 5;
 }
 
 /// `BridgeResponse::code`.

@@ -13,6 +13,7 @@ pub mod dynamics;
 pub mod fault;
 pub mod frames;
 pub mod ipc;
+pub mod notify;
 pub mod plant;
 pub mod plant_channel;
 pub mod process;

@@ -31,11 +31,20 @@ impl StopFlag {
 /// The line a supervisor waits for.
 pub const READY_LINE: &str = "ready";
 
-/// Tells the supervisor (and later systemd) that this process's services are up.
+/// Tells the supervisor (`ftcctl up`: a `ready` line; systemd: `READY=1`) that this process's
+/// services are up.
 pub fn announce_ready() {
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "{READY_LINE}");
     let _ = out.flush();
+    match crate::notify::Notifier::from_env() {
+        Ok(n) => {
+            if let Err(e) = n.send("READY=1\nSTATUS=services up") {
+                tracing::warn!("sd_notify READY: {e}");
+            }
+        }
+        Err(e) => tracing::warn!("NOTIFY_SOCKET is unusable: {e}"),
+    }
 }
 
 /// Logs to stderr through tracing; `RUST_LOG` overrides the default `info`.
@@ -73,6 +82,8 @@ pub enum StartError {
     RealtimeRefused { refused: String },
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
+    #[error("systemd notification socket: {0}")]
+    Notify(std::io::Error),
 }
 
 /// What every ftc service has once it has started.
@@ -82,6 +93,8 @@ pub struct Started {
     pub node: crate::ipc::RigNode,
     /// Real-time settings the OS refused (realtime mode), for the report.
     pub refused: Vec<String>,
+    /// The service's loop beats it every iteration; the systemd watchdog is fed from it.
+    pub heartbeat: crate::notify::Heartbeat,
 }
 
 /// The start-up every service shares: the stop flag, the real-time settings of the calling
@@ -94,5 +107,19 @@ pub fn start(cfg: &crate::config::RigConfig, role: &str) -> Result<Started, Star
         crate::config::Mode::Lockstep => Vec::new(),
     };
     let node = crate::ipc::RigNode::new(&cfg.file.rig.name, role, cfg.file.rig.mode)?;
-    Ok(Started { stop, node, refused })
+    let heartbeat = crate::notify::Heartbeat::default();
+    if let Some(interval) = crate::notify::watchdog_interval() {
+        let notifier = std::sync::Arc::new(crate::notify::Notifier::from_env().map_err(StartError::Notify)?);
+        let role = if role == "bridge" {
+            "hw-bridge"
+        } else if role == "plant" {
+            "plant-sim"
+        } else {
+            "controller-svc"
+        };
+        crate::notify::supervise(notifier, heartbeat.clone(), role, interval, stop.clone())
+            .map_err(StartError::Notify)?;
+        tracing::info!("feeding the systemd watchdog every {:?} while the loop runs", interval / 2);
+    }
+    Ok(Started { stop, node, refused, heartbeat })
 }

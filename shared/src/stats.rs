@@ -124,6 +124,9 @@ pub struct DeadlineReport {
     pub overruns: u64,
     pub hold_cycles: u64,
     pub stale_discarded: u64,
+    /// Cycles after the controller's planned stop (not counted in `cycles`).
+    #[serde(default)]
+    pub planned_idle_cycles: u64,
     pub non_finite: u64,
     pub clamped_cycles: u64,
     pub safe_stops: u64,

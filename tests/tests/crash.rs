@@ -1,0 +1,234 @@
+//! Crashes in real time, with the three services started on their own (as systemd would) and
+//! killed with SIGKILL by pid:
+//! - controller-svc dies → the bridge holds, then safe-stops `max_hold_cycles` (2) cycles after
+//!   the first unanswered one; the drive applies zero torque with the brake; a new controller
+//!   (started on the dead one's stale shared memory) brings the rig back by auto recovery;
+//! - plant-sim dies → the bridge sees no fresh plant frames and holds the safe state;
+//! - hw-bridge dies → plant-sim's drive watchdog brakes and controller-svc reports the lost
+//!   bridge; a new bridge starts on the stale files.
+//!
+//! States and the cycles they happen at are asserted, with the tolerance this VM's stalls need;
+//! never a time. Nothing is left behind: every process is reaped, and no node of the rig remains.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use ftc_shared::config::Mode;
+use ftc_shared::frames::DriveFrame;
+use ftc_shared::ipc::{RigNode, Stream};
+use ftc_tests::{bin, scratch};
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Service {
+    name: &'static str,
+    child: Child,
+    log: PathBuf,
+}
+
+/// Starts one service and waits for its `ready` line; its log goes to a file.
+fn start(
+    name: &'static str,
+    cfg: &Path,
+    rig: &str,
+    dir: &Path,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> Service {
+    let log =
+        dir.join(format!("{name}-{}.log", Instant::now().elapsed().as_nanos() ^ std::process::id() as u128));
+    let mut child = Command::new(bin(name))
+        .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
+        .args(extra)
+        .envs(env.iter().copied())
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().map(|l| l.unwrap()), Some("ready".to_owned()), "{name} did not start");
+    Service { name, child, log }
+}
+
+/// A failing test leaves no process behind.
+impl Drop for Service {
+    fn drop(&mut self) {
+        self.kill9();
+    }
+}
+
+impl Service {
+    fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    fn terminate(&mut self) {
+        let _ = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status();
+        let start = Instant::now();
+        while self.child.try_wait().unwrap().is_none() {
+            if start.elapsed() > Duration::from_secs(5) {
+                self.kill9();
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+fn status(rig: &str) -> Option<serde_json::Value> {
+    let o = Command::new(bin("ftcctl"))
+        .args(["status", "--rig", rig, "--json", "--timeout-ms", "500"])
+        .output()
+        .unwrap();
+    serde_json::from_slice(&o.stdout).ok()
+}
+
+/// Waits until the bridge's state satisfies `want`; returns the status.
+fn wait_state(rig: &str, what: &str, want: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = status(rig) {
+            if want(&s) {
+                return s;
+            }
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "rig {rig} never reached: {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn running(s: &serde_json::Value) -> bool {
+    s["state"] == "running"
+}
+
+fn safe_stop(s: &serde_json::Value) -> bool {
+    s["state"] == "safe stop"
+}
+
+#[test]
+fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
+    let rig = "test-crash";
+    let dir = scratch("crash");
+    let cfg =
+        ftc_tests::realtime_config(&dir, &[("duration_s = 20.0", "duration_s = 600.0\nmode = \"realtime\"")]);
+    let report = dir.join("deadline.json");
+    let mut plant = start("plant-sim", &cfg, rig, &dir, &[], &[]);
+    let mut controller = start("controller-svc", &cfg, rig, &dir, &[], &[]);
+    let node = RigNode::new(rig, "crash-test", Mode::Realtime).unwrap();
+    let drive = node.inlet::<DriveFrame>(Stream::Drive).unwrap();
+    let mut bridge = start("hw-bridge", &cfg, rig, &dir, &["--report", report.to_str().unwrap()], &[]);
+    wait_state(rig, "running", running);
+
+    // 1. controller-svc killed.
+    let before = status(rig).unwrap()["cycle"].as_u64().unwrap();
+    controller.kill9();
+    let stopped = wait_state(rig, "safe stop after the controller died", |s| {
+        safe_stop(s) && s["message"].as_str().is_some_and(|m| m.contains("controller answers missing"))
+    });
+    let message = stopped["message"].as_str().unwrap().to_owned();
+    // "safe stop since cycle S: controller answers missing since cycle F"
+    let nums: Vec<u64> =
+        message.split(|c: char| !c.is_ascii_digit()).filter_map(|t| t.parse().ok()).collect();
+    let (since, first) = (nums[0], nums[1]);
+    println!("controller killed after cycle {before}: {message}");
+    assert!(first >= before, "the first miss comes after the kill");
+    // Held max_hold_cycles (2), stopped at the next: since = first + 2, unless the bridge itself
+    // skipped periods in a stall of this VM, which only delays the stop.
+    assert!(since >= first + 2 && since <= first + 2 + 50, "{message}");
+    // From the stop on, the drive applies zero torque with the brake.
+    while drive.try_recv().unwrap().is_some() {}
+    std::thread::sleep(Duration::from_millis(200));
+    let mut seen = 0;
+    while let Some(f) = drive.try_recv().unwrap() {
+        if f.k > since {
+            seen += 1;
+            assert!(f.brake != 0 && f.applied_nm == [0.0; 3], "cycle {}: {f:?}", f.k);
+        }
+    }
+    assert!(seen >= 20, "the drive frames went on ({seen})");
+    // A new controller on the dead one's stale shared memory: auto recovery brings the rig back.
+    controller = start("controller-svc", &cfg, rig, &dir, &[], &[]);
+    let back = wait_state(rig, "running after a new controller came", running);
+    println!("a new controller: running again at cycle {}", back["cycle"]);
+
+    // 2. plant-sim killed: no fresh plant frames, the safe state holds while it is gone.
+    plant.kill9();
+    let lost = wait_state(rig, "plant lost", |s| {
+        safe_stop(s) && s["message"].as_str().is_some_and(|m| m.contains("plant lost"))
+    });
+    println!("plant killed: {}", lost["message"]);
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(safe_stop(&status(rig).unwrap()), "no auto recovery while the plant is gone");
+    plant = start("plant-sim", &cfg, rig, &dir, &[], &[]);
+    wait_state(rig, "running after a new plant came", running);
+
+    // 3. hw-bridge killed: the plant brakes by itself, the controller reports the lost bridge.
+    bridge.kill9();
+    let start_wait = Instant::now();
+    while !(plant.log().contains("drive watchdog") && controller.log().contains("lost the bridge")) {
+        assert!(
+            start_wait.elapsed() < Duration::from_secs(10),
+            "plant:\n{}\ncontroller:\n{}",
+            plant.log(),
+            controller.log()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(status(rig).is_none(), "no bridge answers");
+    bridge = start("hw-bridge", &cfg, rig, &dir, &["--report", report.to_str().unwrap()], &[]);
+    wait_state(rig, "running with a new bridge", running);
+    assert!(plant.log().contains("drive frames again"), "{}", plant.log());
+
+    // Stop in the order systemd would (controller, bridge, plant): a planned stop, then the
+    // bridge's report on exit.
+    controller.terminate();
+    // The safe state; its cause is "planned" unless this VM's stall had the rig stopped already.
+    let planned = wait_state(rig, "safe stop after the planned stop", safe_stop);
+    println!("controller stopped in order: {}", planned["message"]);
+    let missed_before = planned["deadline"]["missed"].as_u64().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let later = status(rig).unwrap();
+    assert_eq!(
+        later["deadline"]["missed"].as_u64().unwrap(),
+        missed_before,
+        "a planned stop counts no misses"
+    );
+    for s in [&mut bridge, &mut plant] {
+        s.terminate();
+        assert!(s.child.try_wait().unwrap().is_some(), "{} is gone", s.name);
+    }
+    let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let causes: Vec<&str> =
+        rep["safe_stop_events"].as_array().unwrap().iter().filter_map(|e| e["cause"].as_str()).collect();
+    println!("safe stops: {causes:?}");
+    assert!(
+        rep["planned_idle_cycles"].as_u64().unwrap() > 0,
+        "the cycles after the planned stop are counted as such"
+    );
+    drop(drive);
+    drop(node);
+
+    // Nothing of the rig is left: every node is gone (dead ones cleaned by this listing's node).
+    let _cleaner = NodeBuilder::new().config(&Config::default()).create::<ipc::Service>().unwrap();
+    let mut left = Vec::new();
+    Node::<ipc::Service>::list(&Config::default(), |n| {
+        let details = match &n {
+            NodeState::Alive(v) => v.details().clone(),
+            NodeState::Dead(v) => v.details().clone(),
+            _ => None,
+        };
+        if let Some(name) = details.map(|d| d.name().as_str().to_owned()).filter(|n| n.contains(rig)) {
+            left.push(name);
+        }
+        CallbackProgression::Continue
+    })
+    .unwrap();
+    assert!(left.is_empty(), "nodes left behind: {left:?}");
+}
