@@ -141,6 +141,8 @@ pub struct DeadlineMonitor {
     unanswered: Option<u64>,
     /// The controller announced its planned stop and has not answered since.
     planned: bool,
+    /// The cycle of the latest trip: its answer does not count as a good cycle.
+    tripped_at: Option<u64>,
 }
 
 /// A resume was asked for when there is nothing to resume.
@@ -157,6 +159,7 @@ impl DeadlineMonitor {
             streak: 0,
             unanswered: None,
             planned: false,
+            tripped_at: None,
         }
     }
 
@@ -201,7 +204,8 @@ impl DeadlineMonitor {
                         Action::Apply
                     }
                     MonitorState::SafeStop { since, cause, good } => {
-                        let good = good + 1;
+                        // A cycle in which a trip's cause was present is not a good one.
+                        let good = if self.tripped_at == Some(k) { 0 } else { good + 1 };
                         match self.policy.recovery {
                             Recovery::Auto { good_cycles }
                                 if good >= good_cycles && cause != StopCause::Operator =>
@@ -269,6 +273,7 @@ impl DeadlineMonitor {
     /// the count of good cycles, so auto recovery waits until the cause is gone.
     pub fn trip(&mut self, k: u64, cause: StopCause) {
         self.planned |= cause == StopCause::Planned;
+        self.tripped_at = Some(k);
         match self.state {
             MonitorState::SafeStop { since, cause: first, .. } => {
                 self.state = MonitorState::SafeStop { since, cause: first, good: 0 }
@@ -415,15 +420,16 @@ mod tests {
             DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Auto { good_cycles: 2 } });
         m.on_deadline(0, ON);
         m.trip(1, StopCause::FollowingError { joint: 2 });
-        assert_eq!(m.on_deadline(1, ON), Action::SafeStop);
-        assert_eq!(m.on_deadline(2, ON), Action::Apply, "auto recovery after 2 good answers");
-        m.trip(3, StopCause::Operator);
-        m.trip(3, StopCause::JointLimit { joint: 1 });
+        assert_eq!(m.on_deadline(1, ON), Action::SafeStop, "the trip's own cycle is not good");
+        assert_eq!(m.on_deadline(2, ON), Action::SafeStop);
+        assert_eq!(m.on_deadline(3, ON), Action::Apply, "auto recovery after 2 good answers");
+        m.trip(4, StopCause::Operator);
+        m.trip(4, StopCause::JointLimit { joint: 1 });
         assert!(
             matches!(m.state(), MonitorState::SafeStop { cause: StopCause::Operator, .. }),
             "the first cause is kept"
         );
-        for k in 3..20 {
+        for k in 4..20 {
             assert_eq!(m.on_deadline(k, ON), Action::SafeStop);
         }
         m.resume().unwrap();
