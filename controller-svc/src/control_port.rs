@@ -5,7 +5,7 @@
 //! newest snapshot the cycle thread left; a switch goes to the cycle thread as a command, and its
 //! answer comes back once the first cycle under the new law has run (or the switch is refused).
 
-use crate::controller::{Controller, CycleOutput};
+use crate::controller::{Controller, CycleOutput, LawSet};
 use crate::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
 use crate::service::law_list;
 use ftc_shared::channel::ChannelServer;
@@ -17,6 +17,8 @@ use ftc_shared::ipc::{IpcError, RigNode};
 use ftc_shared::process::StopFlag;
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 /// A switch with no cycle to take effect in for this long is withdrawn.
@@ -28,9 +30,14 @@ const RING: usize = 64;
 const RESERVED: usize = 8;
 
 /// Control thread → cycle thread.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Debug)]
 enum Command {
-    Switch { id: u64, request: SwitchRequest },
+    Switch {
+        id: u64,
+        request: SwitchRequest,
+    },
+    /// Reloaded laws, built and checked on the control thread.
+    Reload(Box<LawSet<JOINTS>>),
 }
 
 /// Why a scheduled switch never ran.
@@ -64,10 +71,20 @@ struct Snapshot {
 }
 
 /// Cycle thread → control thread.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Debug)]
 enum Event {
     Status(Snapshot),
-    Switch { id: u64, cycle: u64, outcome: Outcome },
+    Switch {
+        id: u64,
+        cycle: u64,
+        outcome: Outcome,
+    },
+    /// Reloaded laws took over at this cycle.
+    Reloaded {
+        cycle: u64,
+    },
+    /// The laws a reload replaced: dropped here, off the cycle thread.
+    Retired(Box<LawSet<JOINTS>>),
 }
 
 /// The cycle thread's end: wait-free, allocation-free.
@@ -107,7 +124,7 @@ impl CycleSide {
         // switch is in flight at a time), so a control thread that falls behind loses statuses only.
         let room = match event {
             Event::Status(_) => self.events.slots() > RESERVED,
-            Event::Switch { .. } => true,
+            _ => true,
         };
         if room {
             let _ = self.events.push(event);
@@ -122,7 +139,16 @@ impl CycleSide {
 
     /// Between cycles: takes the operator's commands to the controller.
     pub fn take_commands(&mut self, controller: &mut Controller<JOINTS>) {
-        while let Ok(Command::Switch { id, request }) = self.commands.pop() {
+        while let Ok(command) = self.commands.pop() {
+            let (id, request) = match command {
+                Command::Switch { id, request } => (id, request),
+                Command::Reload(set) => {
+                    if let Some(unused) = controller.stage_reload(set) {
+                        self.send(Event::Retired(unused));
+                    }
+                    continue;
+                }
+            };
             let cycle = controller.last_cycle().unwrap_or(0);
             match controller.request_switch(request) {
                 Ok(SwitchAccepted::Scheduled) => self.scheduled = Some((id, monotonic_ns())),
@@ -137,12 +163,18 @@ impl CycleSide {
     /// After a cycle: what became of the scheduled switch, and the status.
     pub fn after_cycle(
         &mut self,
-        controller: &Controller<JOINTS>,
+        controller: &mut Controller<JOINTS>,
         out: &CycleOutput<JOINTS>,
         latency_ns: Option<u64>,
         dt_s: f64,
     ) {
         self.ended = false;
+        if out.reloaded {
+            self.send(Event::Reloaded { cycle: out.k });
+        }
+        if let Some(old) = controller.take_retired() {
+            self.send(Event::Retired(old));
+        }
         if self.scheduled.is_some() {
             match (out.switch, latency_ns) {
                 (Some(m), Some(latency_ns)) => self.finish(
@@ -185,6 +217,7 @@ pub fn ring(cfg: &RigConfig, controller: &Controller<JOINTS>) -> (ControlEnd, Cy
     let (command_tx, command_rx) = rtrb::RingBuffer::new(RING);
     let (event_tx, event_rx) = rtrb::RingBuffer::new(RING);
     let end = ControlEnd {
+        cfg: cfg.clone(),
         mode: cfg.file.rig.mode,
         params: controller.params().clone(),
         commands: command_tx,
@@ -202,12 +235,13 @@ pub fn spawn(
     cfg: &RigConfig,
     controller: &Controller<JOINTS>,
     stop: StopFlag,
+    hangup: Arc<AtomicBool>,
 ) -> std::io::Result<(std::thread::JoinHandle<()>, CycleSide)> {
     let (mut end, side) = ring(cfg, controller);
     let rig = cfg.file.rig.name.clone();
     let handle = std::thread::Builder::new().name("control".into()).spawn(move || {
         ftc_shared::rt::make_ordinary();
-        if let Err(e) = serve(&mut end, &rig, &stop) {
+        if let Err(e) = serve(&mut end, &rig, &stop, &hangup) {
             tracing::error!(
                 "the control channel failed: {e}; the cycle goes on, but switches are unavailable"
             );
@@ -217,12 +251,18 @@ pub fn spawn(
 }
 
 /// The control thread's loop: requests in, answers out, every `POLL`.
-fn serve(end: &mut ControlEnd, rig: &str, stop: &StopFlag) -> Result<(), IpcError> {
+fn serve(end: &mut ControlEnd, rig: &str, stop: &StopFlag, hangup: &AtomicBool) -> Result<(), IpcError> {
     let node = RigNode::new(rig, "controller-control", end.mode)?;
     let server: ChannelServer<ControlRequest, ControlResponse> = control_channel::serve(node.node(), rig)?;
     tracing::info!("serving ftc/{rig}/control (list, status, switch)");
     let mut waiting: BTreeMap<u64, control_channel::Pending> = BTreeMap::new();
     while !stop.is_set() {
+        if hangup.swap(false, Ordering::Relaxed) {
+            match end.reload() {
+                Ok(m) => tracing::info!("SIGHUP: {m}"),
+                Err(e) => tracing::error!("SIGHUP: {e}"),
+            }
+        }
         for (id, response) in end.outcomes() {
             if let Some(req) = waiting.remove(&id) {
                 server.answer(req, response)?;
@@ -258,6 +298,8 @@ pub enum Submitted {
 /// The control thread's end: answers from the newest snapshot, switches to the cycle.
 #[derive(Debug)]
 pub struct ControlEnd {
+    /// The running config: a reload reads its file again.
+    cfg: RigConfig,
     mode: Mode,
     params: ControlParams<JOINTS>,
     commands: rtrb::Producer<Command>,
@@ -275,6 +317,8 @@ impl ControlEnd {
         while let Ok(event) = self.events.pop() {
             match event {
                 Event::Status(s) => self.status = s,
+                Event::Reloaded { cycle } => tracing::info!(cycle, "reloaded law parameters in force"),
+                Event::Retired(old) => drop(old),
                 Event::Switch { id, cycle, outcome } => {
                     let Some(received) = self.in_flight.remove(&id) else { continue };
                     let mut r = self.answer_switch(outcome);
@@ -285,6 +329,26 @@ impl ControlEnd {
             }
         }
         done
+    }
+
+    /// Reads the config file again and hands its laws to the cycle (SIGHUP, `ftcctl reload`).
+    /// An invalid file is refused and the running parameters stay.
+    pub fn reload(&mut self) -> Result<String, String> {
+        let path = self.cfg.path.clone();
+        let refused = |e: &dyn std::fmt::Display| format!("reload refused, the running parameters stay: {e}");
+        let mut cfg = RigConfig::load(&path).map_err(|e| refused(&e))?;
+        // The rig itself (name, rate, mode) is the running one's; only the laws change.
+        cfg.file.rig = self.cfg.file.rig.clone();
+        cfg.validate().map_err(|e| refused(&e))?;
+        let mut set = LawSet::<JOINTS>::from_config(&cfg).map_err(|e| refused(&e))?;
+        set.keep_unreloaded(&self.params);
+        let params = set.params().clone();
+        self.commands
+            .push(Command::Reload(set))
+            .map_err(|_| refused(&"the cycle thread is not taking commands"))?;
+        self.params = params;
+        self.cfg = cfg;
+        Ok(format!("reloaded law parameters from {} (in force from the next cycle)", path.display()))
     }
 
     /// Handles one request.
@@ -350,6 +414,16 @@ impl ControlEnd {
     fn handle(&mut self, r: &ControlRequest) -> Option<ControlResponse> {
         match r.kind {
             request::LIST => Some(self.response(code::OK, &law_list(&self.params, self.status.active))),
+            request::RELOAD => Some(match self.reload() {
+                Ok(m) => {
+                    tracing::info!("reload asked on the control channel: {m}");
+                    self.response(code::OK, &m)
+                }
+                Err(e) => {
+                    tracing::error!("reload asked on the control channel: {e}");
+                    self.response(code::REFUSED, &e)
+                }
+            }),
             request::STATUS => {
                 let what = match self.status.state {
                     state::IDLE => "idle: no cycle is running",
@@ -383,7 +457,7 @@ impl ControlEnd {
             }
             other => Some(self.response(
                 code::UNKNOWN_REQUEST,
-                &format!("unknown request kind {other}; known: 1 list, 2 status, 3 switch"),
+                &format!("unknown request kind {other}; known: 1 list, 2 status, 3 switch, 4 reload"),
             )),
         }
     }

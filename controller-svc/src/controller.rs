@@ -54,6 +54,8 @@ pub struct CycleOutput<const N: usize> {
     pub blend: f64,
     /// Set on the first cycle under a new law.
     pub switch: Option<SwitchMark>,
+    /// Reloaded law parameters took over at this cycle.
+    pub reloaded: bool,
 }
 
 /// The controller's whole state.
@@ -64,15 +66,17 @@ pub struct Controller<const N: usize> {
     encoder: Encoder<N>,
     decoder: EncoderDecoder<N>,
     eso: Eso<N>,
-    telemetry_sync: SyncMatrix<N>,
-    laws: [Box<dyn ControlLaw<N>>; 3],
+    set: Box<LawSet<N>>,
+    /// A reloaded set, to take over at the next cycle boundary; the set it replaced, to be
+    /// dropped off the cycle thread.
+    staged: Option<Box<LawSet<N>>>,
+    retired: Option<Box<LawSet<N>>>,
     active: LawName,
     velocity: VelocitySource,
     dt_s: f64,
     q_prev: Option<VecN<N>>,
     rejoin: Option<Rejoin<N>>,
     rejoin_s: f64,
-    params: ControlParams<N>,
     /// A switch asked for, to take effect at the start of the next cycle.
     pending: Option<SwitchRequest>,
     blend: Option<Blend>,
@@ -90,17 +94,20 @@ fn nominal_model<const N: usize>(chain: &Chain<N>, mass_scale: f64) -> Chain<N> 
     model
 }
 
-impl<const N: usize> Controller<N> {
-    /// Builds the controller from a checked config, at the config's rate.
-    pub fn from_config(cfg: &RigConfig) -> Result<Self, ConfigError> {
+/// The three laws and the parameters they were built from: what a reload (SIGHUP) replaces.
+#[derive(Debug)]
+pub struct LawSet<const N: usize> {
+    laws: [Box<dyn ControlLaw<N>>; 3],
+    params: ControlParams<N>,
+    /// S-TSMC2's T, for the telemetry's ε.
+    telemetry_sync: SyncMatrix<N>,
+}
+
+impl<const N: usize> LawSet<N> {
+    /// The laws of a config, checked (a singular T is refused).
+    pub fn from_config(cfg: &RigConfig) -> Result<Box<Self>, ConfigError> {
         let params: ControlParams<N> = cfg.control_params()?;
-        let chain = cfg.chain::<N>()?;
-        let (encoder, _) = cfg.drive(&chain)?;
         let c = cfg.checker();
-        let rate = cfg.file.rig.rate_hz;
-        let eso = Eso::new(&params.eso, rate).map_err(|e| {
-            c.invalid("eso", format!("α = {:?}, ε = {}", params.eso.alpha, params.eso.epsilon), e)
-        })?;
         let sync = |key: &str, psi: &VecN<N>| {
             SyncMatrix::new(psi).map_err(|e| c.invalid(key, format!("{:?}", psi.as_slice()), e))
         };
@@ -112,21 +119,54 @@ impl<const N: usize> Controller<N> {
             Box::new(STsmc1 { p: params.s_tsmc1, shaping, sync: s1, integral: VecN::zeros() }),
             Box::new(STsmc2 { p: params.s_tsmc2, shaping, sync: s2 }),
         ];
+        Ok(Box::new(LawSet { laws, params, telemetry_sync: s2 }))
+    }
+
+    pub fn params(&self) -> &ControlParams<N> {
+        &self.params
+    }
+
+    /// Keeps `running`'s parameters that a reload does not change: the observer, the velocity
+    /// source, the nominal model, the rejoin time and the active law.
+    pub fn keep_unreloaded(&mut self, running: &ControlParams<N>) {
+        let p = &mut self.params;
+        (p.eso, p.velocity, p.model_mass_scale, p.rejoin_s, p.active) = (
+            running.eso.clone(),
+            running.velocity,
+            running.model_mass_scale,
+            running.rejoin_s,
+            running.active,
+        );
+    }
+}
+
+impl<const N: usize> Controller<N> {
+    /// Builds the controller from a checked config, at the config's rate.
+    pub fn from_config(cfg: &RigConfig) -> Result<Self, ConfigError> {
+        let set = LawSet::<N>::from_config(cfg)?;
+        let params = set.params.clone();
+        let chain = cfg.chain::<N>()?;
+        let (encoder, _) = cfg.drive(&chain)?;
+        let c = cfg.checker();
+        let rate = cfg.file.rig.rate_hz;
+        let eso = Eso::new(&params.eso, rate).map_err(|e| {
+            c.invalid("eso", format!("α = {:?}, ε = {}", params.eso.alpha, params.eso.epsilon), e)
+        })?;
         Ok(Controller {
             model: nominal_model(&chain, params.model_mass_scale),
             trajectory: cfg.trajectory()?,
             encoder,
             decoder: EncoderDecoder::default(),
             eso,
-            telemetry_sync: s2,
-            laws,
+            set,
+            staged: None,
+            retired: None,
             active: params.active,
             velocity: params.velocity,
             dt_s: cfg.period_s(),
             q_prev: None,
             rejoin: None,
             rejoin_s: params.rejoin_s,
-            params,
             pending: None,
             blend: None,
             standing_by: false,
@@ -145,7 +185,29 @@ impl<const N: usize> Controller<N> {
 
     /// The parameters the laws run with.
     pub fn params(&self) -> &ControlParams<N> {
-        &self.params
+        &self.set.params
+    }
+
+    /// Stages reloaded laws: they take over at the next cycle boundary, each starting from the
+    /// present state like a bumpless switch. Returns a set staged before and not yet taken.
+    pub fn stage_reload(&mut self, set: Box<LawSet<N>>) -> Option<Box<LawSet<N>>> {
+        self.staged.replace(set)
+    }
+
+    /// The set a reload replaced, for the caller to drop off the cycle thread.
+    pub fn take_retired(&mut self) -> Option<Box<LawSet<N>>> {
+        self.retired.take()
+    }
+
+    /// At a cycle boundary: a staged set takes over from the present state (no allocation; the
+    /// old set is kept for [`Controller::take_retired`]).
+    fn apply_staged(&mut self, input: &LawInput<N>) -> bool {
+        let Some(mut set) = self.staged.take() else { return false };
+        for law in set.laws.iter_mut() {
+            law.init_from(input);
+        }
+        self.retired = Some(std::mem::replace(&mut self.set, set));
+        true
     }
 
     /// The blend in progress, if any.
@@ -192,7 +254,7 @@ impl<const N: usize> Controller<N> {
             });
         }
         if req.blend_cycles == 0 {
-            req.blend_cycles = self.params.blend_cycles;
+            req.blend_cycles = self.set.params.blend_cycles;
         }
         if req.blend_cycles > MAX_BLEND_CYCLES {
             return Err(SwitchRefusal::BlendLength { cycles: req.blend_cycles });
@@ -213,7 +275,7 @@ impl<const N: usize> Controller<N> {
     /// state. Hard: it takes over as it is (S-TSMC1 with whatever integral it last had).
     fn begin_switch(&mut self, req: SwitchRequest, input: &LawInput<N>) -> SwitchMark {
         if req.transfer == Transfer::Bumpless {
-            self.laws[req.to.id() as usize].init_from(input);
+            self.set.laws[req.to.id() as usize].init_from(input);
         }
         let from = self.active;
         self.active = req.to;
@@ -260,7 +322,8 @@ impl<const N: usize> Controller<N> {
             dt_s: self.dt_s,
             integrate: false,
         };
-        for law in self.laws.iter_mut() {
+        let reloaded = self.apply_staged(&rest);
+        for law in self.set.laws.iter_mut() {
             law.init_from(&rest);
         }
         CycleOutput {
@@ -272,13 +335,14 @@ impl<const N: usize> Controller<N> {
             desired,
             e,
             ed: desired.qd,
-            sync: self.telemetry_sync.apply(&e),
+            sync: self.set.telemetry_sync.apply(&e),
             surface: VecN::zeros(),
             phi_hat: VecN::zeros(),
             tau_nm: self.model.gravity_torque(&q),
             fault: [false; N],
             blend: 1.0,
             switch: None,
+            reloaded,
         }
     }
 
@@ -311,16 +375,17 @@ impl<const N: usize> Controller<N> {
             LawInput { e, ed, qdd_des: desired.qdd, phi_hat, dt_s: self.dt_s, integrate: input.integrate };
         self.standing_by = false;
         self.last_k = Some(input.k);
+        let reloaded = self.apply_staged(&law_input);
         let switch = self.pending.take().map(|req| self.begin_switch(req, &law_input));
         let terms = ModelTerms { m, h };
-        let out = self.laws[self.active.id() as usize].step(&law_input, &terms);
+        let out = self.set.laws[self.active.id() as usize].step(&law_input, &terms);
         // During a blend both laws compute; the torque moves from the outgoing to the incoming one.
         let (tau_nm, blend) = match self.blend {
             None => (out.tau_nm, 1.0),
             Some(mut b) => {
                 b.done += 1;
                 let w = f64::from(b.done) / f64::from(b.cycles);
-                let outgoing = self.laws[b.from.id() as usize].step(&law_input, &terms);
+                let outgoing = self.set.laws[b.from.id() as usize].step(&law_input, &terms);
                 self.blend = (b.done < b.cycles).then_some(b);
                 (outgoing.tau_nm * (1.0 - w) + out.tau_nm * w, w)
             }
@@ -334,13 +399,14 @@ impl<const N: usize> Controller<N> {
             desired,
             e,
             ed,
-            sync: self.telemetry_sync.apply(&e),
+            sync: self.set.telemetry_sync.apply(&e),
             surface: out.surface,
             phi_hat,
             tau_nm,
             fault: self.eso.fault_flags(),
             blend,
             switch,
+            reloaded,
         }
     }
 }

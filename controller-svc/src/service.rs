@@ -74,12 +74,12 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     }
     let rig = &cfg.file.rig.name;
     let dt_s = cfg.period_s();
-    let Started { stop, node, heartbeat, .. } = start(cfg, "controller")?;
+    let Started { stop, node, heartbeat, hangup, .. } = start(cfg, "controller")?;
     let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
     let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
     let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
-    let (control_thread, mut port) =
-        control_port::spawn(cfg, &controller, stop.clone()).map_err(ControllerServiceError::ControlThread)?;
+    let (control_thread, mut port) = control_port::spawn(cfg, &controller, stop.clone(), hangup)
+        .map_err(ControllerServiceError::ControlThread)?;
     tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
     let realtime = cfg.file.rig.mode == Mode::Realtime;
     if !delays.is_empty() {
@@ -183,7 +183,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;
         cycles += 1;
         // Between cycles: the switch's outcome to the control thread, its commands to the next cycle.
-        port.after_cycle(&controller, &out, latency_ns, dt_s);
+        port.after_cycle(&mut controller, &out, latency_ns, dt_s);
         port.take_commands(&mut controller);
         if let Some((s, Err(reason))) = scripted {
             tracing::warn!(cycle = f.k, "scripted switch {s} refused: {reason}");

@@ -151,7 +151,7 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
     let dt = cfg.period_s();
     for i in &inputs[..50] {
         let out = c.cycle(i);
-        side.after_cycle(&c, &out, None, dt);
+        side.after_cycle(&mut c, &out, None, dt);
     }
     end.outcomes();
     let Submitted::Answer(status) =
@@ -185,7 +185,7 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
         side.take_commands(&mut c);
         let out = c.cycle(i);
         let latency = out.switch.and_then(|m| m.requested_ns).map(|t| ftc_shared::clock::monotonic_ns() - t);
-        side.after_cycle(&c, &out, latency, dt);
+        side.after_cycle(&mut c, &out, latency, dt);
         if let Some((got, r)) = end.outcomes().pop() {
             answered = Some((n, got, r));
             break;

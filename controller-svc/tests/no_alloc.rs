@@ -42,6 +42,10 @@ fn a_control_cycle_allocates_nothing() {
                     let sw = ControlRequest::switch(to.as_str(), k % 600 == 150, 0);
                     assert!(matches!(end.submit(&sw), Submitted::InFlight(_)));
                 }
+                // A reload (SIGHUP) takes over at a cycle boundary; the old laws go back to be dropped.
+                if k == 1000 {
+                    end.reload().unwrap();
+                }
                 let ((tau, dac_applied), n) = count(|| {
                     side.take_commands(&mut controller);
                     let counts = encoder.latch(&plant.state().q);
@@ -52,7 +56,7 @@ fn a_control_cycle_allocates_nothing() {
                     let dac_out = dac.write(&out.tau_nm);
                     let drive = DriveInput { tau_nm: dac_out.applied_nm, brake: false };
                     plant.step(&drive, cfg.period_s()).unwrap();
-                    side.after_cycle(&controller, &out, out.switch.map(|_| 1), cfg.period_s());
+                    side.after_cycle(&mut controller, &out, out.switch.map(|_| 1), cfg.period_s());
                     (out.tau_nm, dac_out.applied_nm)
                 });
                 switched += end.outcomes().iter().filter(|(_, r)| r.code == 0).count();

@@ -187,7 +187,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
-    let Started { stop, node, refused, heartbeat } = start(cfg, "bridge")?;
+    let Started { stop, node, refused, heartbeat, .. } = start(cfg, "bridge")?;
     let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;

@@ -95,12 +95,17 @@ pub struct Started {
     pub refused: Vec<String>,
     /// The service's loop beats it every iteration; the systemd watchdog is fed from it.
     pub heartbeat: crate::notify::Heartbeat,
+    /// Set by SIGHUP (which would otherwise end the process): controller-svc reloads its laws.
+    pub hangup: Arc<AtomicBool>,
 }
 
 /// The start-up every service shares: the stop flag, the real-time settings of the calling
 /// (cycle) thread in realtime mode, and the iceoryx2 node `ftc-<rig>-<role>`.
 pub fn start(cfg: &crate::config::RigConfig, role: &str) -> Result<Started, StartError> {
     let stop = StopFlag::install().map_err(StartError::Signals)?;
+    let hangup = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
+        .map_err(StartError::Signals)?;
     let refused = match cfg.file.rig.mode {
         crate::config::Mode::Realtime => crate::rt::apply_logged(&cfg.file.realtime)
             .map_err(|refused| StartError::RealtimeRefused { refused })?,
@@ -121,5 +126,5 @@ pub fn start(cfg: &crate::config::RigConfig, role: &str) -> Result<Started, Star
             .map_err(StartError::Notify)?;
         tracing::info!("feeding the systemd watchdog every {:?} while the loop runs", interval / 2);
     }
-    Ok(Started { stop, node, refused, heartbeat })
+    Ok(Started { stop, node, refused, heartbeat, hangup })
 }

@@ -239,6 +239,13 @@ pub fn list(args: &ClientArgs) -> Result<(), Failure> {
     })
 }
 
+/// `ftcctl reload`.
+pub fn reload(args: &ClientArgs) -> Result<(), Failure> {
+    control(args, ControlRequest::new(control_channel::request::RELOAD), |rig, r| {
+        println!("rig {rig}: {}", r.message())
+    })
+}
+
 /// `ftcctl switch LAW`.
 pub fn switch(args: &SwitchArgs) -> Result<(), Failure> {
     // The name goes as typed: the controller refuses an unknown one and names the valid laws.

@@ -46,6 +46,9 @@ enum Command {
     List(client::ClientArgs),
     /// Switch law while the arm moves: at the next cycle boundary, bumpless unless --hard.
     Switch(client::SwitchArgs),
+    /// Reload the law parameters from the controller's config file (as SIGHUP does); an invalid
+    /// file is refused and the running parameters stay.
+    Reload(client::ClientArgs),
     /// Test rigs: inject, clear or list actuator faults in the running plant.
     #[command(subcommand)]
     Fault(client::FaultCommand),
@@ -203,6 +206,7 @@ fn main() -> ExitCode {
         Command::Stop(args) => client::bridge(request::STOP, args),
         Command::List(args) => client::list(args),
         Command::Switch(args) => client::switch(args),
+        Command::Reload(args) => client::reload(args),
         Command::Fault(cmd) => client::fault(cmd),
     };
     match result {
