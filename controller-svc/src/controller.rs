@@ -130,13 +130,8 @@ impl<const N: usize> LawSet<N> {
     /// source, the nominal model, the rejoin time and the active law.
     pub fn keep_unreloaded(&mut self, running: &ControlParams<N>) {
         let p = &mut self.params;
-        (p.eso, p.velocity, p.model_mass_scale, p.rejoin_s, p.active) = (
-            running.eso.clone(),
-            running.velocity,
-            running.model_mass_scale,
-            running.rejoin_s,
-            running.active,
-        );
+        (p.eso, p.velocity, p.model_mass_scale, p.rejoin_s, p.active) =
+            (running.eso, running.velocity, running.model_mass_scale, running.rejoin_s, running.active);
     }
 }
 
