@@ -95,10 +95,15 @@ fn main() -> ExitCode {
         }
         (None, Some(config)) => {
             ftc_shared::process::init_logging();
-            return match ftc_shared::process::load_config(config, cli.rig.as_deref())
-                .map_err(|e| e.to_string())
-                .and_then(|cfg| service::serve(&cfg).map_err(|e| e.to_string()))
-            {
+            // A bad config exits 2, like the other services; a failure while running exits 1.
+            let cfg = match ftc_shared::process::load_config(config, cli.rig.as_deref()) {
+                Ok(cfg) => cfg,
+                Err(e) => {
+                    tracing::error!("plant-sim: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            return match service::serve(&cfg) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     tracing::error!("plant-sim: {e}");
