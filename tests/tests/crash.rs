@@ -232,3 +232,39 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
     .unwrap();
     assert!(left.is_empty(), "nodes left behind: {left:?}");
 }
+
+#[test]
+fn up_restarts_a_crashed_controller_on_failure_and_the_run_completes() {
+    let rig = "test-restart";
+    let dir = scratch("restart");
+    let cfg = ftc_tests::realtime_config(&dir, &[]);
+    let out = dir.join("run");
+    let up = Command::new(bin("ftcctl"))
+        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "10", "--quiet"])
+        .args(["--rig", rig, "--out", out.to_str().unwrap(), "--restart", "on-failure"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_state(rig, "running", running);
+    let pattern = format!("controller-svc --config {}", out.join("config.toml").display());
+    let pids = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
+    let pid = String::from_utf8_lossy(&pids.stdout).lines().next().expect("the controller's pid").to_owned();
+    assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+    let stopped = wait_state(rig, "safe stop", |s| {
+        safe_stop(s) && s["message"].as_str().is_some_and(|m| m.contains("controller answers missing"))
+    });
+    println!("after the kill: {}", stopped["message"]);
+    let back = wait_state(rig, "running with the restarted controller", running);
+    println!("running again at cycle {}", back["cycle"]);
+    let o = up.wait_with_output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("controller-svc failed: killed by SIGKILL; restarting it (1 of at most 5)"),
+        "{stderr}"
+    );
+    assert!(stdout.contains("restarted 1 crashed children"), "{stdout}");
+    let left = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
+    assert!(left.stdout.is_empty(), "no controller left: {}", String::from_utf8_lossy(&left.stdout));
+}

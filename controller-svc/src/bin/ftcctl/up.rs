@@ -29,7 +29,15 @@ pub struct UpArgs {
     /// Test rigs only: make the controller answer cycle CYCLE MS milliseconds late (repeatable).
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
     pub inject_delay: Vec<String>,
+    /// `on-failure`: restart plant-sim or controller-svc when it dies, as systemd's
+    /// `Restart=on-failure` would (at most 5 restarts); the bridge holds and safe-stops meanwhile.
+    /// `no` (default): a dead child ends the run.
+    #[arg(long, value_parser = ["no", "on-failure"], default_value = "no")]
+    pub restart: String,
 }
+
+/// Restarts `--restart on-failure` allows in one run.
+const MAX_RESTARTS: u32 = 5;
 
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(3);
@@ -99,6 +107,7 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     children.push(start("hw-bridge")?);
 
     let t0 = Instant::now();
+    let mut restarts = 0u32;
     let mut last_progress = Instant::now();
     let mut bridge_done: Option<Instant> = None;
     let interrupted = loop {
@@ -106,13 +115,34 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         if stop.is_set() {
             break true;
         }
-        for child in children.iter_mut() {
+        for i in 0..children.len() {
+            let child = &mut children[i];
             if let Some(status) = child.poll() {
                 if child.name == "hw-bridge" && status.success() {
                     bridge_done.get_or_insert_with(Instant::now);
                     continue;
                 }
                 let what = format!("failed: {}", describe(&status));
+                // hw-bridge is the run's clock: a new one would start a new run, so it is not
+                // restarted here.
+                if args.restart == "on-failure" && child.name != "hw-bridge" && restarts < MAX_RESTARTS {
+                    restarts += 1;
+                    eprintln!(
+                        "ftcctl up: {} {what}; restarting it ({restarts} of at most {MAX_RESTARTS})",
+                        child.name
+                    );
+                    match start(child.name) {
+                        Ok(new) => {
+                            *child = new;
+                            continue;
+                        }
+                        Err(f) => {
+                            let message = format!("restarting {} failed: {}", child.name, f.message);
+                            stop_all(&mut children);
+                            return Err(runtime(message));
+                        }
+                    }
+                }
                 let message = child.failure(&what);
                 stop_all(&mut children);
                 return Err(runtime(message));
@@ -160,6 +190,9 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         rows.len(),
         rows.len() as f64 / wall_s
     );
+    if restarts > 0 {
+        println!("restarted {restarts} crashed children (--restart on-failure)");
+    }
     println!("report: {}", out.join("report.md").display());
     // In lockstep a gap is lost telemetry; on the wall clock a cycle the controller never
     // answered has no telemetry row, which the deadline report already counts.
