@@ -23,6 +23,10 @@ struct Cli {
     /// Switch law at cycle CYCLE (the first cycle under LAW), bumpless unless `:hard` (repeatable).
     #[arg(long = "switch-at", value_name = "CYCLE:LAW[:hard]")]
     switch_at: Vec<controller_svc::hot_swap::ScriptedSwitch>,
+    /// Write this service's part of the report (controller.json) into DIR on exit.
+    /// Default under systemd: `$STATE_DIRECTORY`.
+    #[arg(long, value_name = "DIR")]
+    report_dir: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -38,7 +42,12 @@ fn main() -> ExitCode {
     if let (Some(law), Some(ctl)) = (cli.controller, cfg.file.controller.as_mut()) {
         ctl.active = law;
     }
-    let options = controller_svc::service::ServiceOptions { delays: cli.inject_delay, script: cli.switch_at };
+    let report = match &cli.report_dir {
+        Some(dir) => Some(dir.join("controller.json")),
+        None => ftc_shared::process::state_file("controller.json"),
+    };
+    let options =
+        controller_svc::service::ServiceOptions { delays: cli.inject_delay, script: cli.switch_at, report };
     match controller_svc::service::serve(&cfg, &options) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

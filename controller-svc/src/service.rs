@@ -24,6 +24,8 @@ pub struct ServiceOptions {
     pub delays: Vec<InjectedDelay>,
     /// Scripted switches (exact in lockstep).
     pub script: Vec<ScriptedSwitch>,
+    /// Where to write this service's part of the report on exit (`controller.json`).
+    pub report: Option<std::path::PathBuf>,
 }
 
 /// Why the controller service stopped.
@@ -91,6 +93,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     let mut ended = false;
     // When the last encoder frame came, and whether the lost bridge has been reported.
     let (mut last_frame, mut lost_reported) = (std::time::Instant::now(), false);
+    let (mut switches, mut reloads, mut bridge_lost, mut standby_cycles) = (0u64, 0u64, 0u64, 0u64);
     while !stop.is_set() {
         heartbeat.beat(controller.last_cycle().unwrap_or(0));
         let frame = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?;
@@ -98,6 +101,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
             let lost = cycles > 0 && !ended && last_frame.elapsed() > BRIDGE_LOST;
             if lost && !lost_reported {
                 lost_reported = true;
+                bridge_lost += 1;
                 tracing::warn!(
                     cycles,
                     "lost the bridge: no encoder frame for {BRIDGE_LOST:?}; standing by until it comes back"
@@ -182,6 +186,9 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         let latency_ns = out.switch.and_then(|m| m.requested_ns).map(|t| t1.saturating_sub(t));
         telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;
         cycles += 1;
+        switches += u64::from(out.switch.is_some());
+        reloads += u64::from(out.reloaded);
+        standby_cycles += u64::from(f.status & status::SAFE_STOP != 0);
         // Between cycles: the switch's outcome to the control thread, its commands to the next cycle.
         port.after_cycle(&mut controller, &out, latency_ns, dt_s);
         port.take_commands(&mut controller);
@@ -193,6 +200,19 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         }
     }
     tracing::info!(cycles, "controller-svc stopping on signal");
+    if let Some(path) = &options.report {
+        let part = serde_json::json!({
+            "rig": rig,
+            "cycles": cycles,
+            "standby_cycles": standby_cycles,
+            "last_cycle": controller.last_cycle(),
+            "final_law": controller.active(),
+            "switches": switches,
+            "reloads": reloads,
+            "bridge_lost": bridge_lost,
+        });
+        ftc_shared::process::write_part(path, &part);
+    }
     // A planned stop: the bridge brings the drives to the safe state, reported as planned.
     if cycles > 0 && !ended {
         let request = ftc_shared::bridge_channel::request::PLANNED_STOP;

@@ -20,7 +20,8 @@ struct Cli {
     /// Rig name (overrides [rig] name).
     #[arg(long)]
     rig: Option<String>,
-    /// Write the deadline report (JSON) here at the end of a realtime run.
+    /// Write the deadline report (JSON) here at the end of a realtime run. Default under
+    /// systemd: `$STATE_DIRECTORY/deadline.json`.
     #[arg(long)]
     report: Option<PathBuf>,
 }
@@ -55,7 +56,8 @@ fn main() -> ExitCode {
                     latency_p99_us = rep.latency_us.p99,
                     "hw-bridge: realtime run complete"
                 );
-                match cli.report.as_deref().map(|path| write_report(path, &rep)) {
+                let path = cli.report.clone().or_else(|| ftc_shared::process::state_file("deadline.json"));
+                match path.as_deref().map(|path| write_report(path, &rep)) {
                     Some(Err(e)) => {
                         tracing::error!("{e}");
                         ExitCode::FAILURE

@@ -21,6 +21,10 @@ struct Cli {
     /// Rig name (overrides [rig] name).
     #[arg(long)]
     rig: Option<String>,
+    /// Write this service's part of the report (plant.json) into DIR on exit.
+    /// Default under systemd: `$STATE_DIRECTORY`.
+    #[arg(long, value_name = "DIR")]
+    report_dir: Option<PathBuf>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -103,7 +107,11 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            return match service::serve(&cfg) {
+            let report = match &cli.report_dir {
+                Some(dir) => Some(dir.join("plant.json")),
+                None => ftc_shared::process::state_file("plant.json"),
+            };
+            return match service::serve(&cfg, report.as_deref()) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     tracing::error!("plant-sim: {e}");

@@ -46,7 +46,12 @@ fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) ->
 const DRIVE_WATCHDOG_PERIODS: u64 = 10;
 
 /// One fault request (test rigs): inject from now on, clear, or list.
-fn answer(cfg: &RigConfig, plant: &mut Plant<JOINTS>, req: &PlantRequest) -> PlantResponse {
+fn answer(
+    cfg: &RigConfig,
+    plant: &mut Plant<JOINTS>,
+    req: &PlantRequest,
+    tally: &mut Tally,
+) -> PlantResponse {
     let t = plant.state().t;
     let respond = |plant: &Plant<JOINTS>, code: u32, message: &str| {
         PlantResponse::new(code, t, plant.params().faults.faults.len(), message)
@@ -55,6 +60,7 @@ fn answer(cfg: &RigConfig, plant: &mut Plant<JOINTS>, req: &PlantRequest) -> Pla
         request::INJECT => match plant_channel::inject(cfg, &plant.params().faults, req, t) {
             Ok(schedule) => {
                 *plant.faults_mut() = schedule;
+                tally.faults_injected += 1;
                 tracing::warn!(joint = req.joint, t_s = t, "test rig: fault injected");
                 respond(plant, code::OK, &format!("fault on joint {} from t = {t:.3} s", req.joint))
             }
@@ -70,6 +76,7 @@ fn answer(cfg: &RigConfig, plant: &mut Plant<JOINTS>, req: &PlantRequest) -> Pla
             let before = faults.len();
             faults.retain(|f| joint != 0 && f.joint + 1 != joint);
             let cleared = before - faults.len();
+            tally.faults_cleared += cleared as u64;
             tracing::warn!(joint, cleared, t_s = t, "test rig: faults cleared");
             let on = if joint == 0 { "every joint".to_owned() } else { format!("joint {joint}") };
             respond(plant, code::OK, &format!("cleared {cleared} faults on {on}"))
@@ -101,8 +108,34 @@ fn answer(cfg: &RigConfig, plant: &mut Plant<JOINTS>, req: &PlantRequest) -> Pla
     }
 }
 
-/// Runs until SIGTERM / SIGINT.
-pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
+/// What the plant did, for its part of the report.
+#[derive(Debug, Default)]
+struct Tally {
+    frames: u64,
+    faults_injected: u64,
+    faults_cleared: u64,
+    watchdog_trips: u64,
+}
+
+/// Runs until SIGTERM / SIGINT; writes its part of the report (`plant.json`) to `report` on exit.
+pub fn serve(cfg: &RigConfig, report: Option<&std::path::Path>) -> Result<(), PlantServiceError> {
+    let mut tally = Tally::default();
+    let result = run(cfg, &mut tally);
+    if let Some(path) = report {
+        let part = serde_json::json!({
+            "rig": cfg.file.rig.name,
+            "frames": tally.frames,
+            "faults_injected": tally.faults_injected,
+            "faults_cleared": tally.faults_cleared,
+            "drive_watchdog_trips": tally.watchdog_trips,
+            "error": result.as_ref().err().map(|e| e.to_string()),
+        });
+        ftc_shared::process::write_part(path, &part);
+    }
+    result
+}
+
+fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
     let chain = cfg.chain::<JOINTS>()?;
     let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
     let rig = &cfg.file.rig.name;
@@ -113,14 +146,21 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
         announce_ready();
-        return realtime(cfg, &mut plant, &drive_in, &plant_out, &requests, &stop, &heartbeat);
+        let io = Io {
+            drive_in: &drive_in,
+            plant_out: &plant_out,
+            requests: &requests,
+            stop: &stop,
+            heartbeat: &heartbeat,
+        };
+        return realtime(cfg, &mut plant, io, tally);
     }
     announce_ready();
     let mut frames = 0u64;
     while !stop.is_set() {
         heartbeat.beat(frames);
         // Requests are taken between drive frames; in lockstep they land at a cycle boundary.
-        requests.poll(|r| answer(cfg, &mut plant, r))?;
+        requests.poll(|r| answer(cfg, &mut plant, r, tally))?;
         let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
         match d.kind {
             drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false))?,
@@ -140,9 +180,19 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
             other => tracing::warn!(kind = other, k = d.k, "ignoring a drive frame of unknown kind"),
         }
         frames += 1;
+        tally.frames = frames;
     }
     tracing::info!(frames, t_s = plant.state().t, "plant-sim stopping on signal");
     Ok(())
+}
+
+/// The plant's ports, its stop flag and its heartbeat.
+struct Io<'a> {
+    drive_in: &'a ftc_shared::ipc::Inlet<DriveFrame>,
+    plant_out: &'a ftc_shared::ipc::Outlet<PlantFrame>,
+    requests: &'a PlantServer,
+    stop: &'a StopFlag,
+    heartbeat: &'a ftc_shared::notify::Heartbeat,
 }
 
 /// The wall-clock plant: integrate from the last update to now with the held drive, switch to a
@@ -150,12 +200,10 @@ pub fn serve(cfg: &RigConfig) -> Result<(), PlantServiceError> {
 fn realtime(
     cfg: &RigConfig,
     plant: &mut Plant<JOINTS>,
-    drive_in: &ftc_shared::ipc::Inlet<DriveFrame>,
-    plant_out: &ftc_shared::ipc::Outlet<PlantFrame>,
-    requests: &PlantServer,
-    stop: &StopFlag,
-    heartbeat: &ftc_shared::notify::Heartbeat,
+    io: Io<'_>,
+    tally: &mut Tally,
 ) -> Result<(), PlantServiceError> {
+    let Io { drive_in, plant_out, requests, stop, heartbeat } = io;
     let publish_ns = (0.5e9 / cfg.file.rig.rate_hz) as u64;
     // Powered up with the brakes applied, like a real arm, until the bridge drives it.
     let mut held = DriveInput { tau_nm: VecN::zeros(), brake: true };
@@ -191,6 +239,7 @@ fn realtime(
             }
         } else if last_drive.is_some_and(|t| now.saturating_sub(t) > watchdog_ns) && !watchdog_tripped {
             watchdog_tripped = true;
+            tally.watchdog_trips += 1;
             held = DriveInput { tau_nm: VecN::zeros(), brake: true };
             tracing::warn!(
                 last_k = k,
@@ -201,7 +250,8 @@ fn realtime(
         if now >= next_publish {
             plant_out.send(frame(k, plant, &phi, false))?;
             next_publish = (next_publish + publish_ns).max(now);
-            requests.poll(|r| answer(cfg, plant, r))?;
+            requests.poll(|r| answer(cfg, plant, r, tally))?;
+            tally.frames += 1;
         }
     }
     tracing::info!(t_s = plant.state().t, "plant-sim stopping on signal");

@@ -137,7 +137,13 @@ pub fn call_stamped<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend
 ) -> Result<Resp, CallError> {
     set_log_level_from_env_or(LogLevel::Error);
     let service = format!("ftc/{rig}/{channel}");
-    let err = |reason: String| IpcError::Service { service: service.clone(), reason };
+    // iceoryx2's files are owner-only: another user's rig shows up as an internal error.
+    let err = |reason: String| IpcError::Service {
+        service: service.clone(),
+        reason: format!(
+            "{reason} (a rig's shared memory is owner-only: run as the user the rig's services run as)"
+        ),
+    };
     let node = NodeBuilder::new()
         .config(&Config::default())
         .signal_handling_mode(SignalHandlingMode::Disabled)

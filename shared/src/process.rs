@@ -47,6 +47,23 @@ pub fn announce_ready() {
     }
 }
 
+/// `$STATE_DIRECTORY/<name>`: where a service under systemd leaves its part of the report.
+pub fn state_file(name: &str) -> Option<std::path::PathBuf> {
+    let dir = std::env::var_os("STATE_DIRECTORY")?;
+    // systemd may list several, separated by ':'; the first is this unit's own.
+    let first = dir.to_str()?.split(':').next()?.to_owned();
+    (!first.is_empty()).then(|| std::path::Path::new(&first).join(name))
+}
+
+/// Writes a service's part of the report (JSON) to `path`, logging what happened.
+pub fn write_part(path: &std::path::Path, part: &serde_json::Value) {
+    let text = serde_json::to_string_pretty(part).unwrap_or_default();
+    match std::fs::write(path, text) {
+        Ok(()) => tracing::info!("wrote {}", path.display()),
+        Err(e) => tracing::error!("cannot write {}: {e}", path.display()),
+    }
+}
+
 /// Logs to stderr through tracing; `RUST_LOG` overrides the default `info`.
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()

@@ -81,10 +81,14 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     let deadline_path = out.join("deadline.json");
     let deadline_arg =
         deadline_path.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
+    let out_arg = out.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
     let start = |name: &'static str| -> Result<Supervised, Failure> {
         let mut argv = vec!["--config".to_owned(), child_cfg.clone()];
         if name == "hw-bridge" && realtime {
             argv.extend(["--report".to_owned(), deadline_arg.clone()]);
+        }
+        if name != "hw-bridge" {
+            argv.extend(["--report-dir".to_owned(), out_arg.clone()]);
         }
         if name == "controller-svc" {
             for d in &args.inject_delay {
@@ -181,6 +185,7 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         return Err(runtime(format!("hw-bridge wrote no deadline report ({})", deadline_path.display())));
     }
     let rep = run_folder::write_run(&out, &cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
+    merge_parts(&out);
     println!("{}", summary_line(&LawFigures::of(&rep)));
     if let Some(d) = &rep.deadline {
         print!("{}", controller_svc::report::deadline_markdown(d));
@@ -200,6 +205,27 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         return Err(runtime(format!("{gaps} cycles are missing from the telemetry (see the report)")));
     }
     Ok(())
+}
+
+/// Adds the services' own parts (controller.json, plant.json, written on their exit) to
+/// report.json under `services`.
+fn merge_parts(out: &std::path::Path) {
+    let path = out.join("report.json");
+    let Ok(Ok(mut rep)) =
+        std::fs::read_to_string(&path).map(|t| serde_json::from_str::<serde_json::Value>(&t))
+    else {
+        return;
+    };
+    let mut services = serde_json::Map::new();
+    for (key, file) in [("controller", "controller.json"), ("plant", "plant.json")] {
+        if let Ok(Ok(v)) = std::fs::read_to_string(out.join(file)).map(|t| serde_json::from_str(&t)) {
+            services.insert(key.to_owned(), v);
+        }
+    }
+    rep["services"] = serde_json::Value::Object(services);
+    if let Ok(text) = serde_json::to_string_pretty(&rep) {
+        let _ = std::fs::write(&path, text);
+    }
 }
 
 /// The bridge's deadline report, if it wrote one.
