@@ -93,3 +93,38 @@ fn systemd_accepts_the_units() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success() && err.trim().is_empty(), "systemd-analyze verify: {err}");
 }
+
+#[test]
+fn the_services_speak_sd_notify_on_a_real_socket() {
+    use std::os::unix::net::UnixDatagram;
+    use std::time::{Duration, Instant};
+    let dir = scratch("sd-notify");
+    for (binary, rig) in [("plant-sim", "test-notify-p"), ("controller-svc", "test-notify-c")] {
+        let path = dir.join(format!("{binary}.sock"));
+        let _ = std::fs::remove_file(&path);
+        let socket = UnixDatagram::bind(&path).unwrap();
+        socket.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+        let cfg = ftc_tests::config("paper-sim.toml");
+        let mut child = Command::new(bin(binary))
+            .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
+            .env("NOTIFY_SOCKET", &path)
+            .env("WATCHDOG_USEC", "400000")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let (start, mut got, mut buf) = (Instant::now(), Vec::new(), [0u8; 256]);
+        while start.elapsed() < Duration::from_secs(3)
+            && got.iter().filter(|m: &&String| m.contains("WATCHDOG=1")).count() < 3
+        {
+            if let Ok(n) = socket.recv(&mut buf) {
+                got.push(String::from_utf8_lossy(&buf[..n]).into_owned());
+            }
+        }
+        let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+        assert!(child.wait().unwrap().success(), "{binary} stops cleanly");
+        assert!(got.first().is_some_and(|m| m.starts_with("READY=1")), "{binary}: {got:?}");
+        assert!(got.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 3, "{binary}: {got:?}");
+        assert!(got.iter().any(|m| m.contains(&format!("STATUS={binary}: cycle"))), "{binary}: {got:?}");
+    }
+}
