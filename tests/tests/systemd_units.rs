@@ -95,7 +95,7 @@ fn systemd_accepts_the_units() {
 }
 
 #[test]
-fn the_services_speak_sd_notify_on_a_real_socket() {
+fn the_services_speak_sd_notify_on_a_real_socket_and_leave_their_report_part() {
     use std::os::unix::net::UnixDatagram;
     use std::time::{Duration, Instant};
     let dir = scratch("sd-notify");
@@ -109,6 +109,7 @@ fn the_services_speak_sd_notify_on_a_real_socket() {
             .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
             .env("NOTIFY_SOCKET", &path)
             .env("WATCHDOG_USEC", "400000")
+            .env("STATE_DIRECTORY", &dir)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
@@ -126,5 +127,10 @@ fn the_services_speak_sd_notify_on_a_real_socket() {
         assert!(got.first().is_some_and(|m| m.starts_with("READY=1")), "{binary}: {got:?}");
         assert!(got.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 3, "{binary}: {got:?}");
         assert!(got.iter().any(|m| m.contains(&format!("STATUS={binary}: cycle"))), "{binary}: {got:?}");
+        // Its part of the report, in the state directory, written on exit.
+        let part = if binary == "plant-sim" { "plant.json" } else { "controller.json" };
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(part)).unwrap()).unwrap();
+        assert_eq!(v["rig"], rig, "{v}");
     }
 }
