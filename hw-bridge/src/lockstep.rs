@@ -47,6 +47,8 @@ pub enum BridgeError {
     FutureFrame { peer: &'static str, expected: u64, got: u64 },
     #[error("stopped by signal at cycle {cycle}")]
     Stopped { cycle: u64 },
+    #[error("cannot start the thread serving ftc/<rig>/bridge: {0}")]
+    Relay(std::io::Error),
 }
 
 /// What a run did.
@@ -121,7 +123,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let rig = &cfg.file.rig.name;
     let Started { stop, node, heartbeat, .. } = start(cfg, "bridge")?;
     let ports = Ports::open(&node)?;
-    let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
+    let mut requests = ftc_shared::bridge_channel::relay(rig, stop.clone()).map_err(BridgeError::Relay)?;
     let (no_latency, no_jitter) = (Durations::new(), Durations::new());
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
@@ -151,9 +153,8 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     for k in 0..cycles {
         heartbeat.beat(k);
         // `ftcctl status` works in lockstep too; a stop or resume takes effect at this boundary.
-        requests.poll(|req| {
-            answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &no_latency, &no_jitter)
-        })?;
+        requests
+            .poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &no_latency, &no_jitter));
         if plant.fault != 0 {
             monitor.trip(k, StopCause::PlantFault);
         }

@@ -188,7 +188,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
     let Started { stop, node, refused, heartbeat, .. } = start(cfg, "bridge")?;
-    let requests = ftc_shared::bridge_channel::serve(node.node(), rig)?;
+    let mut requests = ftc_shared::bridge_channel::relay(rig, stop.clone()).map_err(BridgeError::Relay)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
@@ -246,7 +246,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         jitter.record(woke - target);
         let stops_before = monitor.counts().safe_stops;
         let stopped_at_tick = matches!(monitor.state(), MonitorState::SafeStop { .. });
-        requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter))?;
+        requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter));
         // Answers that came after the last deadline, before this tick: late, or stale.
         while let Some(f) = torque_in.try_recv()? {
             let late_before = monitor.counts().late;

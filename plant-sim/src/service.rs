@@ -4,13 +4,14 @@
 //! (zero-order hold) and publishes its state twice per period. It also publishes the true lumped
 //! disturbance, for telemetry only.
 
+use ftc_shared::channel::Relay;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, DriveFrame, PlantFrame};
 use ftc_shared::ipc::{IpcError, Stream};
 use ftc_shared::plant::{DriveInput, Plant, PlantError};
-use ftc_shared::plant_channel::{self, code, request, PlantRequest, PlantResponse, PlantServer};
+use ftc_shared::plant_channel::{self, code, request, PlantRequest, PlantResponse};
 use ftc_shared::process::{announce_ready, start, StartError, Started, StopFlag};
 use ftc_shared::JOINTS;
 use std::time::Duration;
@@ -24,6 +25,8 @@ pub enum PlantServiceError {
     Ipc(#[from] IpcError),
     #[error(transparent)]
     Start(#[from] StartError),
+    #[error("cannot start the thread serving ftc/<rig>/plant: {0}")]
+    Relay(std::io::Error),
     #[error("drive frame {k}: {source}")]
     Physics { k: u64, source: PlantError },
 }
@@ -142,14 +145,14 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
     let Started { stop, node, heartbeat, .. } = start(cfg, "plant")?;
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
-    let requests = plant_channel::serve(node.node(), rig)?;
+    let mut requests = plant_channel::relay(rig, stop.clone()).map_err(PlantServiceError::Relay)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
         announce_ready();
         let io = Io {
             drive_in: &drive_in,
             plant_out: &plant_out,
-            requests: &requests,
+            requests: &mut requests,
             stop: &stop,
             heartbeat: &heartbeat,
         };
@@ -160,7 +163,7 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
     while !stop.is_set() {
         heartbeat.beat(frames);
         // Requests are taken between drive frames; in lockstep they land at a cycle boundary.
-        requests.poll(|r| answer(cfg, &mut plant, r, tally))?;
+        requests.poll(|r| answer(cfg, &mut plant, r, tally));
         let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
         match d.kind {
             drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false))?,
@@ -190,7 +193,7 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
 struct Io<'a> {
     drive_in: &'a ftc_shared::ipc::Inlet<DriveFrame>,
     plant_out: &'a ftc_shared::ipc::Outlet<PlantFrame>,
-    requests: &'a PlantServer,
+    requests: &'a mut Relay<PlantRequest, PlantResponse>,
     stop: &'a StopFlag,
     heartbeat: &'a ftc_shared::notify::Heartbeat,
 }
@@ -250,7 +253,7 @@ fn realtime(
         if now >= next_publish {
             plant_out.send(frame(k, plant, &phi, false))?;
             next_publish = (next_publish + publish_ns).max(now);
-            requests.poll(|r| answer(cfg, plant, r, tally))?;
+            requests.poll(|r| answer(cfg, plant, r, tally));
             tally.frames += 1;
         }
     }

@@ -2,8 +2,7 @@
 //! status, report, resume, stop. Fixed-size `#[repr(C)]` requests and responses with a status
 //! code and a human-readable message. The bridge answers between cycles, without blocking.
 
-use crate::channel::{self, CallError, ChannelServer};
-use crate::ipc::IpcError;
+use crate::channel::{self, CallError, Relay};
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
@@ -105,12 +104,14 @@ impl BridgeResponse {
     }
 }
 
-/// The bridge's end of `ftc/<rig>/bridge`.
-pub type BridgeServer = ChannelServer<BridgeRequest, BridgeResponse>;
-
-/// Serves `ftc/<rig>/bridge`.
-pub fn serve(node: &Node<ipc::Service>, rig: &str) -> Result<BridgeServer, IpcError> {
-    ChannelServer::new(node, rig, "bridge")
+/// Serves `ftc/<rig>/bridge` from its own thread; the bridge's loop answers with `Relay::poll`.
+pub fn relay(
+    rig: &str,
+    stop: crate::process::StopFlag,
+) -> std::io::Result<Relay<BridgeRequest, BridgeResponse>> {
+    Relay::spawn(rig, "bridge", "bridge", stop, || {
+        BridgeResponse::new(code::REFUSED, "the bridge is busy; ask again")
+    })
 }
 
 /// Sends one request to the rig's bridge and waits up to `timeout` for its answer.

@@ -203,6 +203,115 @@ pub fn choose_rig(rig: Option<&str>) -> Result<String, CallError> {
     }
 }
 
+/// A channel served from its own thread for a real-time loop: iceoryx2 sets up a client's
+/// connection inside `receive` (mapping its memory: 0.1–1.3 ms measured here), which must not
+/// happen on the cycle thread. The relay thread owns the server and hands requests to the loop
+/// through a wait-free ring (`rtrb`); the loop answers them between cycles with [`Relay::poll`].
+#[derive(Debug)]
+pub struct Relay<Req: Send + 'static, Resp: Send + 'static> {
+    requests: rtrb::Consumer<(u64, Req)>,
+    responses: rtrb::Producer<(u64, Resp)>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    /// Set when the loop is done with the relay (or on SIGTERM through the process's flag).
+    done: crate::process::StopFlag,
+}
+
+/// Requests the relay holds for the loop at once; more are refused with `busy`.
+const RELAY_RING: usize = 16;
+
+impl<Req, Resp> Relay<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + Send + 'static,
+    Resp: Debug + ZeroCopySend + Copy + Send + 'static,
+{
+    /// Serves `ftc/<rig>/<channel>` from a new thread (node `ftc-<rig>-<role>-<channel>`) until
+    /// `stop` is set; `busy` answers a request the loop has no room for.
+    pub fn spawn(
+        rig: &str,
+        role: &str,
+        channel: &'static str,
+        stop: crate::process::StopFlag,
+        busy: fn() -> Resp,
+    ) -> std::io::Result<Self> {
+        let (request_tx, requests) = rtrb::RingBuffer::new(RELAY_RING);
+        let (responses, response_rx) = rtrb::RingBuffer::new(RELAY_RING);
+        let (rig, node_role) = (rig.to_owned(), format!("{role}-{channel}"));
+        let done = crate::process::StopFlag::new();
+        let finished = done.clone();
+        let thread = std::thread::Builder::new().name(format!("{channel}-relay")).spawn(move || {
+            crate::rt::make_ordinary();
+            let stops = [&stop, &finished];
+            if let Err(e) =
+                relay::<Req, Resp>(&rig, &node_role, channel, &stops, request_tx, response_rx, busy)
+            {
+                tracing::error!("ftc/{rig}/{channel} is unavailable: {e}; the loop goes on");
+            }
+        })?;
+        Ok(Relay { requests, responses, thread: Some(thread), done })
+    }
+
+    /// On the loop's thread: answers every request waiting with `handle` (wait-free, no
+    /// allocation here); returns how many.
+    pub fn poll(&mut self, mut handle: impl FnMut(&Req) -> Resp) -> usize {
+        let mut n = 0;
+        while self.responses.slots() > 0 {
+            let Ok((id, req)) = self.requests.pop() else { break };
+            let _ = self.responses.push((id, handle(&req)));
+            n += 1;
+        }
+        n
+    }
+}
+
+impl<Req: Send + 'static, Resp: Send + 'static> Drop for Relay<Req, Resp> {
+    /// Ends the relay thread and waits for it, so its node is gone before the process exits.
+    fn drop(&mut self) {
+        self.done.set();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The relay thread's loop.
+fn relay<Req, Resp>(
+    rig: &str,
+    role: &str,
+    channel: &str,
+    stops: &[&crate::process::StopFlag],
+    mut to_loop: rtrb::Producer<(u64, Req)>,
+    mut from_loop: rtrb::Consumer<(u64, Resp)>,
+    busy: fn() -> Resp,
+) -> Result<(), IpcError>
+where
+    Req: Debug + ZeroCopySend + Copy,
+    Resp: Debug + ZeroCopySend + Copy,
+{
+    let mode = crate::config::Mode::Realtime;
+    let node = crate::ipc::RigNode::new(rig, role, mode)?;
+    let server = ChannelServer::<Req, Resp>::new(node.node(), rig, channel)?;
+    let mut waiting = std::collections::BTreeMap::new();
+    let mut next = 0u64;
+    while !stops.iter().any(|s| s.is_set()) {
+        while let Ok((id, resp)) = from_loop.pop() {
+            if let Some(req) = waiting.remove(&id) {
+                server.answer(req, resp)?;
+            }
+        }
+        while let Some(req) = server.receive()? {
+            next += 1;
+            match to_loop.push((next, *req.payload())) {
+                Ok(()) => {
+                    waiting.insert(next, req);
+                }
+                Err(_) => server.answer(req, busy())?,
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,10 +4,9 @@
 //! `rho = [{ kind = "constant", value = 0.3 }]`, `f_nm = [...]`) and starts when it arrives; the
 //! plant checks it with the config's own checks, so it is refused with the same messages.
 
-use crate::channel::{self, read_text, write_text, CallError, ChannelServer, MESSAGE_BYTES};
+use crate::channel::{self, read_text, write_text, CallError, Relay, MESSAGE_BYTES};
 use crate::config::{ConfigError, FaultSection, RigConfig};
 use crate::fault::FaultSchedule;
-use crate::ipc::IpcError;
 use crate::signal::Signal;
 use iceoryx2::prelude::*;
 use serde::Deserialize;
@@ -134,12 +133,14 @@ pub fn inject(
     Ok(probe.faults::<{ crate::JOINTS }>()?)
 }
 
-/// The plant's end.
-pub type PlantServer = ChannelServer<PlantRequest, PlantResponse>;
-
-/// Serves requests on `ftc/<rig>/plant`.
-pub fn serve(node: &Node<ipc::Service>, rig: &str) -> Result<PlantServer, IpcError> {
-    ChannelServer::new(node, rig, "plant")
+/// Serves `ftc/<rig>/plant` from its own thread; the plant's loop answers with `Relay::poll`.
+pub fn relay(
+    rig: &str,
+    stop: crate::process::StopFlag,
+) -> std::io::Result<Relay<PlantRequest, PlantResponse>> {
+    Relay::spawn(rig, "plant", "plant", stop, || {
+        PlantResponse::new(code::REFUSED, 0.0, 0, "the plant is busy; ask again")
+    })
 }
 
 /// Sends one request to the rig's plant and waits up to `timeout` for its answer.

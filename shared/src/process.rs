@@ -7,10 +7,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// Set when SIGTERM or SIGINT arrives.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct StopFlag(Arc<AtomicBool>);
 
 impl StopFlag {
+    /// A flag no signal sets (a thread's own stop).
+    pub fn new() -> Self {
+        StopFlag(Arc::new(AtomicBool::new(false)))
+    }
+
     /// Registers SIGTERM and SIGINT.
     pub fn install() -> std::io::Result<Self> {
         let flag = Arc::new(AtomicBool::new(false));
