@@ -201,6 +201,16 @@ fn ftcctl_switches_a_real_time_rig_within_two_cycles() {
     assert!(applied.len() >= 3, "only {} of {answers} switches took effect", applied.len());
     assert!(within_two * 2 > applied.len(), "{within_two} of {} within two cycles", applied.len());
 
+    // A live fault on the plant's channel: injected, listed, a bad one refused, cleared.
+    let o = run("fault", &["inject", "--joint", "3", "--f-nm", "-30", "--rig", rig]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let listed = String::from_utf8_lossy(&run("fault", &["list", "--rig", rig]).stdout).into_owned();
+    assert!(listed.contains("joint 3 from") && listed.contains("-30"), "{listed}");
+    let o = run("fault", &["inject", "--joint", "2", "--rho", "1.5", "--rig", rig]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("ρ(t) < 1"));
+    let o = run("fault", &["clear", "--joint", "3", "--rig", rig]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("cleared 1 faults on joint 3"));
+
     // Two clients at once: both get an answer (one switch, or refusals with a reason).
     wait_running(rig);
     let a = Command::new(bin("ftcctl"))
