@@ -342,6 +342,9 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
             &f.latency_us,
         );
     }
+    if (d.safe_stop_events.len() as u64) < d.safe_stops {
+        let _ = writeln!(s, "\nThe first {} of {} safe stops:", d.safe_stop_events.len(), d.safe_stops);
+    }
     for e in &d.safe_stop_events {
         let _ = writeln!(s, "\n- safe stop at cycle {} (t = {:.3} s): {}", e.cycle, e.t, e.cause);
     }

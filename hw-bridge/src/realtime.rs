@@ -178,6 +178,9 @@ fn warm_up(
     Ok(())
 }
 
+/// Safe stops recorded one by one in the report (all are counted).
+const MAX_RECORDED_STOPS: usize = 1024;
+
 /// Periods without a fresh plant frame after which the plant counts as lost.
 const PLANT_LOST_PERIODS: u64 = 10;
 
@@ -213,7 +216,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let mut monitor = DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery });
     let (mut latency, mut jitter, mut compute) = (Durations::new(), Durations::new(), Durations::new());
     let mut per_law: [LawStats; 3] = Default::default();
-    let mut events: Vec<StopRecord> = Vec::with_capacity(64);
+    // Room for the first safe stops, allocated here, not on the cycle; later ones are counted only.
+    let mut events: Vec<StopRecord> = Vec::with_capacity(MAX_RECORDED_STOPS);
     let live = Arc::new(Live::default());
     let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5));
 
