@@ -374,6 +374,10 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         (applied_prev, status_prev, law_prev) = (dac_out.applied_nm.into(), st, law);
         k += 1;
     }
+    // The run is over or a signal came: the drives go to the safe state first (zero torque,
+    // brake), then the controller hears that the run ended.
+    let safe = dac.write(&VecN::zeros());
+    drive_out.send(drive_frame(k, period_ns as f64 / 1e9, &safe, true, status::SAFE_STOP | status::END))?;
     encoder_out.send(EncoderFrame {
         k,
         t_latch_ns: monotonic_ns(),

@@ -200,6 +200,16 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
         missed_before,
         "a planned stop counts no misses"
     );
+    // SIGTERM to the bridge: its last drive frame is the safe state, marked as the end.
+    while drive.try_recv().unwrap().is_some() {}
+    bridge.terminate();
+    let mut last = None;
+    while let Some(f) = drive.try_recv().unwrap() {
+        last = Some(f);
+    }
+    let last = last.expect("the bridge's last drive frame");
+    assert!(last.brake != 0 && last.applied_nm == [0.0; 3], "{last:?}");
+    assert!(last.status & ftc_shared::frames::status::END != 0, "{last:?}");
     for s in [&mut bridge, &mut plant] {
         s.terminate();
         assert!(s.child.try_wait().unwrap().is_some(), "{} is gone", s.name);
