@@ -181,9 +181,6 @@ fn warm_up(
 /// Safe stops recorded one by one in the report (all are counted).
 const MAX_RECORDED_STOPS: usize = 1024;
 
-/// Periods without a fresh plant frame after which the plant counts as lost.
-const PLANT_LOST_PERIODS: u64 = 10;
-
 /// Runs the config's scenario on the wall clock; returns the deadline report.
 pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let chain = cfg.chain::<JOINTS>()?;
@@ -201,6 +198,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file.realtime.spin_us) * 1000;
+    // The plant publishes every half period; this long without a fresh frame, it is lost.
+    let plant_lost_ns = u64::from(d.plant_lost_cycles) * period_ns;
     let cycles = cfg.cycles();
     let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);
     tracing::info!(
@@ -272,7 +271,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             monitor.trip(k, StopCause::PlantFault);
         }
         // The plant publishes every half period: ten periods without a frame is a lost plant.
-        if monotonic_ns().saturating_sub(p.t_sent_ns) > PLANT_LOST_PERIODS * period_ns {
+        if monotonic_ns().saturating_sub(p.t_sent_ns) > plant_lost_ns {
             monitor.trip(k, StopCause::PlantLost);
         }
         let t_latch_ns = monotonic_ns();

@@ -45,9 +45,6 @@ fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) ->
     }
 }
 
-/// Periods without a drive frame after which the drive brakes by itself.
-const DRIVE_WATCHDOG_PERIODS: u64 = 10;
-
 /// One fault request (test rigs): inject from now on, clear, or list.
 fn answer(
     cfg: &RigConfig,
@@ -214,7 +211,7 @@ fn realtime(
     let mut last = monotonic_ns();
     let mut next_publish = last;
     // The drive's own watchdog: when drive frames stop (the bridge died), brake.
-    let watchdog_ns = DRIVE_WATCHDOG_PERIODS * (1e9 / cfg.file.rig.rate_hz) as u64;
+    let watchdog_ns = u64::from(cfg.file.drive.watchdog_cycles) * (1e9 / cfg.file.rig.rate_hz) as u64;
     let (mut last_drive, mut watchdog_tripped) = (None::<u64>, false);
     while !stop.is_set() {
         heartbeat.beat(k);

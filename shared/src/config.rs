@@ -129,6 +129,14 @@ pub struct DeadlineSection {
     /// Cycles of the bare floor loop timed before the run (0: none).
     #[serde(default = "default_floor_cycles")]
     pub floor_cycles: u32,
+    /// Periods without a fresh plant frame after which the plant counts as lost (safe stop).
+    #[serde(default = "default_lost_cycles")]
+    pub plant_lost_cycles: u32,
+}
+
+/// 50 periods, 100 ms at 500 Hz: above this VM's common stalls, well below a human's reaction.
+fn default_lost_cycles() -> u32 {
+    50
 }
 
 /// `[safety]`: the bridge's trips (realtime mode); joint and velocity limits come from the URDF.
@@ -180,6 +188,7 @@ impl Default for DeadlineSection {
             recovery: RecoveryMode::Manual,
             auto_good_cycles: default_auto_good(),
             floor_cycles: default_floor_cycles(),
+            plant_lost_cycles: default_lost_cycles(),
         }
     }
 }
@@ -213,6 +222,9 @@ pub struct DriveSection {
     /// Drive gain per joint (N·m per V); when omitted, the URDF effort limit is the full scale.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nm_per_volt: Option<PerJoint>,
+    /// The drives' own watchdog (realtime): periods without a drive frame after which they brake.
+    #[serde(default = "default_lost_cycles")]
+    pub watchdog_cycles: u32,
 }
 
 impl Default for DriveSection {
@@ -222,6 +234,7 @@ impl Default for DriveSection {
             gear_ratio: default_gears(),
             volts_full_scale: default_volts(),
             nm_per_volt: None,
+            watchdog_cycles: default_lost_cycles(),
         }
     }
 }
@@ -434,6 +447,13 @@ impl RigConfig {
         }
         if d.auto_good_cycles == 0 {
             return Err(c.invalid("deadline.auto_good_cycles", 0, "at least 1"));
+        }
+        for (key, v) in
+            [("deadline.plant_lost_cycles", d.plant_lost_cycles), ("drive.watchdog_cycles", self.file.drive.watchdog_cycles)]
+        {
+            if !(2..=100_000).contains(&v) {
+                return Err(c.invalid(key, v, "2 to 100000 periods"));
+            }
         }
         c.positive("safety.following_error_rad", self.file.safety.following_error_rad)?;
         let rt = &self.file.realtime;
