@@ -19,6 +19,8 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     ("total loss of effectiveness", "amplitude = 0.4", "amplitude = 1.4", "ρ(t) < 1"),
     ("encoder lines", "encoder_lines = 2048", "encoder_lines = 0", "drive.encoder_lines"),
     ("deadline fraction", "fraction = 0.5", "fraction = 1.5", "deadline.fraction"),
+    ("plant-lost threshold", "fraction = 0.5", "fraction = 0.5\nplant_lost_cycles = 1", "deadline.plant_lost_cycles"),
+    ("drive watchdog", "encoder_lines = 2048", "encoder_lines = 2048\nwatchdog_cycles = 0", "drive.watchdog_cycles"),
     ("unknown recovery", "recovery = \"manual\"", "recovery = \"maybe\"", "unknown variant `maybe`"),
     ("FIFO priority", "fifo_priority = 70", "fifo_priority = 120", "realtime.fifo_priority"),
     ("unknown law", "active = \"s-tsmc2\"", "active = \"pid\"", "unknown variant `pid`"),
