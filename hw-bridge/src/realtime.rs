@@ -132,7 +132,11 @@ fn check_trips(
         if (reference.q[i] - q[i]).abs() > safety.following_error_rad {
             return Some(StopCause::FollowingError { joint });
         }
-        if safety.joint_limits && (q[i] < b.limits.lower_rad || q[i] > b.limits.upper_rad) {
+        // A joint outside its range trips unless it is moving back into it: after a recovery the
+        // controller must be able to bring it back, or auto recovery would trip again forever.
+        let (above, below) = (q[i] > b.limits.upper_rad, q[i] < b.limits.lower_rad);
+        let outward = q_prev.is_none_or(|(_, qp)| (above && q[i] > qp[i]) || (below && q[i] < qp[i]));
+        if safety.joint_limits && (above || below) && outward {
             return Some(StopCause::JointLimit { joint });
         }
         if let (true, Some((k_prev, qp))) = (safety.velocity_limits, q_prev) {
@@ -425,4 +429,39 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         realtime_refused: refused,
         latency_histogram_us: latency.buckets_us(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ftc_shared::config::RigConfig;
+
+    #[test]
+    fn a_joint_outside_its_range_trips_unless_it_moves_back() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml");
+        let cfg = RigConfig::load(&path).unwrap();
+        let chain = cfg.chain::<JOINTS>().unwrap();
+        let mut safety = cfg.file.safety.clone();
+        (safety.following_error_rad, safety.velocity_limits) = (100.0, false);
+        let traj = cfg.trajectory::<JOINTS>().unwrap();
+        let upper = chain.bodies[1].limits.upper_rad;
+        let q = |x: f64| VecN::<JOINTS>::new(0.0, x, 0.0);
+        let trip = |now: f64, before: Option<f64>| {
+            check_trips(&chain, &safety, &traj, None, 0.0, &q(now), before.map(|b| (0, q(b))), 1, 2_000_000)
+        };
+        assert_eq!(
+            trip(upper + 0.01, Some(upper - 0.01)),
+            Some(StopCause::JointLimit { joint: 2 }),
+            "leaving"
+        );
+        assert_eq!(
+            trip(upper + 0.02, Some(upper + 0.01)),
+            Some(StopCause::JointLimit { joint: 2 }),
+            "going on out"
+        );
+        assert_eq!(trip(upper + 0.01, Some(upper + 0.02)), None, "coming back");
+        assert_eq!(trip(upper + 0.01, Some(upper + 0.01)), None, "at rest outside, as after a recovery");
+        assert_eq!(trip(upper + 0.01, None), Some(StopCause::JointLimit { joint: 2 }), "no history: trip");
+        assert_eq!(trip(upper - 0.01, Some(upper + 0.01)), None);
+    }
 }

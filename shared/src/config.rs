@@ -448,9 +448,10 @@ impl RigConfig {
         if d.auto_good_cycles == 0 {
             return Err(c.invalid("deadline.auto_good_cycles", 0, "at least 1"));
         }
-        for (key, v) in
-            [("deadline.plant_lost_cycles", d.plant_lost_cycles), ("drive.watchdog_cycles", self.file.drive.watchdog_cycles)]
-        {
+        for (key, v) in [
+            ("deadline.plant_lost_cycles", d.plant_lost_cycles),
+            ("drive.watchdog_cycles", self.file.drive.watchdog_cycles),
+        ] {
             if !(2..=100_000).contains(&v) {
                 return Err(c.invalid(key, v, "2 to 100000 periods"));
             }
