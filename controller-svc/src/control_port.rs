@@ -7,12 +7,12 @@
 
 use crate::controller::{Controller, CycleOutput, LawSet};
 use crate::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
-use crate::service::law_list;
 use ftc_shared::channel::ChannelServer;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::control_channel::{self, code, request, state, transfer, ControlRequest, ControlResponse};
 use ftc_shared::control_config::{ControlParams, LawName};
+use ftc_shared::dynamics::VecN;
 use ftc_shared::ipc::{IpcError, RigNode};
 use ftc_shared::process::StopFlag;
 use ftc_shared::JOINTS;
@@ -477,4 +477,28 @@ fn switch_request(r: &ControlRequest) -> Result<Result<SwitchRequest, String>, S
         blend_cycles: r.blend_cycles,
         requested_ns: Some(r.t_sent_ns),
     }))
+}
+
+/// `[v, v, v]` as `v` when the joints agree.
+fn per_joint(v: &VecN<JOINTS>) -> String {
+    if v.iter().all(|x| *x == v[0]) {
+        format!("{}", v[0])
+    } else {
+        format!("[{}]", v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "))
+    }
+}
+
+/// The laws and their parameters, one line each (the `list` answer).
+pub fn law_list(p: &ControlParams<JOINTS>, active: LawName) -> String {
+    let b = &p.baseline;
+    let s1 = &p.s_tsmc1;
+    let s2 = &p.s_tsmc2;
+    let mark = |l: LawName| if l == active { " (active)" } else { "" };
+    format!(
+        "baseline{}: c {} k1 {} u_s {} Λ {}\ns-tsmc1{}: ψ {} α {} β {} Λ {} u_s {} Γ {} k1 {}\ns-tsmc2{}: ψ {} Λ {} c {} u_s {} k1 {}\nall: guard {:?}, boundary layer {}, velocity {:?}, blend {} cycles",
+        mark(LawName::Baseline), per_joint(&b.c), per_joint(&b.k1), b.u_s, per_joint(&b.lambda),
+        mark(LawName::STsmc1), per_joint(&s1.psi), per_joint(&s1.alpha), per_joint(&s1.beta), per_joint(&s1.lambda), s1.u_s, per_joint(&s1.gamma), per_joint(&s1.k1),
+        mark(LawName::STsmc2), per_joint(&s2.psi), per_joint(&s2.lambda), per_joint(&s2.c), s2.u_s, per_joint(&s2.k1),
+        p.guard, p.boundary_layer, p.velocity, p.blend_cycles,
+    )
 }

@@ -9,7 +9,6 @@ use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
 use crate::telemetry;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
-use ftc_shared::control_config::{ControlParams, LawName};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::{IpcError, Stream};
@@ -189,9 +188,9 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         switches += u64::from(out.switch.is_some());
         reloads += u64::from(out.reloaded);
         standby_cycles += u64::from(f.status & status::SAFE_STOP != 0);
-        // Between cycles: the switch's outcome to the control thread, its commands to the next cycle.
+        // Between cycles: the switch's outcome to the control thread (its commands are taken at
+        // the next cycle boundary, above).
         port.after_cycle(&mut controller, &out, latency_ns, dt_s);
-        port.take_commands(&mut controller);
         if let Some((s, Err(reason))) = scripted {
             tracing::warn!(cycle = f.k, "scripted switch {s} refused: {reason}");
         }
@@ -225,28 +224,4 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         tracing::error!("the control thread panicked");
     }
     Ok(())
-}
-
-/// `[v, v, v]` as `v` when the joints agree.
-fn per_joint(v: &VecN<JOINTS>) -> String {
-    if v.iter().all(|x| *x == v[0]) {
-        format!("{}", v[0])
-    } else {
-        format!("[{}]", v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "))
-    }
-}
-
-/// The laws and their parameters, one line each (the `list` answer).
-pub fn law_list(p: &ControlParams<JOINTS>, active: LawName) -> String {
-    let b = &p.baseline;
-    let s1 = &p.s_tsmc1;
-    let s2 = &p.s_tsmc2;
-    let mark = |l: LawName| if l == active { " (active)" } else { "" };
-    format!(
-        "baseline{}: c {} k1 {} u_s {} Λ {}\ns-tsmc1{}: ψ {} α {} β {} Λ {} u_s {} Γ {} k1 {}\ns-tsmc2{}: ψ {} Λ {} c {} u_s {} k1 {}\nall: guard {:?}, boundary layer {}, velocity {:?}, blend {} cycles",
-        mark(LawName::Baseline), per_joint(&b.c), per_joint(&b.k1), b.u_s, per_joint(&b.lambda),
-        mark(LawName::STsmc1), per_joint(&s1.psi), per_joint(&s1.alpha), per_joint(&s1.beta), per_joint(&s1.lambda), s1.u_s, per_joint(&s1.gamma), per_joint(&s1.k1),
-        mark(LawName::STsmc2), per_joint(&s2.psi), per_joint(&s2.lambda), per_joint(&s2.c), s2.u_s, per_joint(&s2.k1),
-        p.guard, p.boundary_layer, p.velocity, p.blend_cycles,
-    )
 }

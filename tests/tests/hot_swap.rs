@@ -213,18 +213,15 @@ fn ftcctl_switches_a_real_time_rig_within_two_cycles() {
 
     // Two clients at once: both get an answer (one switch, or refusals with a reason).
     wait_running(rig);
-    let a = Command::new(bin("ftcctl"))
-        .args(["switch", "s-tsmc1", "--rig", rig, "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let b = Command::new(bin("ftcctl"))
-        .args(["switch", "baseline", "--rig", rig, "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let client = |law: &str| {
+        Command::new(bin("ftcctl"))
+            .args(["switch", law, "--rig", rig, "--json"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (client("s-tsmc1"), client("baseline"));
     for o in [a.wait_with_output().unwrap(), b.wait_with_output().unwrap()] {
         let v = json(&o);
         assert!(v["controller"]["message"].as_str().is_some_and(|m| !m.is_empty()), "{v}");
