@@ -239,21 +239,31 @@ pub fn spawn(
 ) -> std::io::Result<(std::thread::JoinHandle<()>, CycleSide)> {
     let (mut end, side) = ring(cfg, controller);
     let rig = cfg.file.rig.name.clone();
+    let (up_tx, up_rx) = std::sync::mpsc::channel();
     let handle = std::thread::Builder::new().name("control".into()).spawn(move || {
         ftc_shared::rt::make_ordinary();
-        if let Err(e) = serve(&mut end, &rig, &stop, &hangup) {
+        if let Err(e) = serve(&mut end, &rig, &stop, &hangup, up_tx) {
             tracing::error!(
                 "the control channel failed: {e}; the cycle goes on, but switches are unavailable"
             );
         }
     })?;
+    // The service is ready only once its channel serves (or failed, and said so).
+    let _ = up_rx.recv_timeout(std::time::Duration::from_secs(5));
     Ok((handle, side))
 }
 
 /// The control thread's loop: requests in, answers out, every `POLL`.
-fn serve(end: &mut ControlEnd, rig: &str, stop: &StopFlag, hangup: &AtomicBool) -> Result<(), IpcError> {
+fn serve(
+    end: &mut ControlEnd,
+    rig: &str,
+    stop: &StopFlag,
+    hangup: &AtomicBool,
+    up: std::sync::mpsc::Sender<()>,
+) -> Result<(), IpcError> {
     let node = RigNode::new(rig, "controller-control", end.mode)?;
     let server: ChannelServer<ControlRequest, ControlResponse> = control_channel::serve(node.node(), rig)?;
+    let _ = up.send(());
     tracing::info!("serving ftc/{rig}/control (list, status, switch)");
     let mut waiting: BTreeMap<u64, control_channel::Pending> = BTreeMap::new();
     while !stop.is_set() {

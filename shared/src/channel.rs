@@ -238,15 +238,17 @@ where
         let (rig, node_role) = (rig.to_owned(), format!("{role}-{channel}"));
         let done = crate::process::StopFlag::new();
         let finished = done.clone();
+        let (up_tx, up_rx) = std::sync::mpsc::channel();
         let thread = std::thread::Builder::new().name(format!("{channel}-relay")).spawn(move || {
             crate::rt::make_ordinary();
             let stops = [&stop, &finished];
-            if let Err(e) =
-                relay::<Req, Resp>(&rig, &node_role, channel, &stops, request_tx, response_rx, busy)
-            {
+            let ends = (request_tx, response_rx);
+            if let Err(e) = relay::<Req, Resp>(&rig, &node_role, channel, &stops, ends, busy, up_tx) {
                 tracing::error!("ftc/{rig}/{channel} is unavailable: {e}; the loop goes on");
             }
         })?;
+        // The service is ready only once its channel serves (or failed, and said so).
+        let _ = up_rx.recv_timeout(Duration::from_secs(5));
         Ok(Relay { requests, responses, thread: Some(thread), done })
     }
 
@@ -273,15 +275,18 @@ impl<Req: Send + 'static, Resp: Send + 'static> Drop for Relay<Req, Resp> {
     }
 }
 
+/// The relay thread's ends of the two rings: requests to the loop, responses from it.
+type RelayEnds<Req, Resp> = (rtrb::Producer<(u64, Req)>, rtrb::Consumer<(u64, Resp)>);
+
 /// The relay thread's loop.
 fn relay<Req, Resp>(
     rig: &str,
     role: &str,
     channel: &str,
     stops: &[&crate::process::StopFlag],
-    mut to_loop: rtrb::Producer<(u64, Req)>,
-    mut from_loop: rtrb::Consumer<(u64, Resp)>,
+    (mut to_loop, mut from_loop): RelayEnds<Req, Resp>,
     busy: fn() -> Resp,
+    up: std::sync::mpsc::Sender<()>,
 ) -> Result<(), IpcError>
 where
     Req: Debug + ZeroCopySend + Copy,
@@ -290,6 +295,7 @@ where
     let mode = crate::config::Mode::Realtime;
     let node = crate::ipc::RigNode::new(rig, role, mode)?;
     let server = ChannelServer::<Req, Resp>::new(node.node(), rig, channel)?;
+    let _ = up.send(());
     let mut waiting = std::collections::BTreeMap::new();
     let mut next = 0u64;
     while !stops.iter().any(|s| s.is_set()) {

@@ -53,6 +53,14 @@ fn another_user_cannot_open_the_rigs_services() {
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(controller.stdout.take().unwrap()).lines();
+    // A failing assertion below must not leave the controller running.
+    struct KillOnDrop(u32);
+    impl Drop for KillOnDrop {
+        fn drop(&mut self) {
+            let _ = Command::new("kill").args(["-KILL", &self.0.to_string()]).status();
+        }
+    }
+    let _guard = KillOnDrop(controller.id());
     assert_eq!(lines.next().unwrap().unwrap(), "ready");
     let own = Command::new(bin("ftcctl")).args(["list", "--rig", rig]).output().unwrap();
     assert!(own.status.success(), "the owner can: {}", String::from_utf8_lossy(&own.stderr));
