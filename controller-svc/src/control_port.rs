@@ -6,7 +6,7 @@
 //! answer comes back once the first cycle under the new law has run (or the switch is refused).
 
 use crate::controller::{Controller, CycleOutput, LawSet};
-use crate::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
+use crate::hot_swap::{ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
 use ftc_shared::channel::ChannelServer;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{Mode, RigConfig};
@@ -85,6 +85,19 @@ enum Event {
     },
     /// The laws a reload replaced: dropped here, off the cycle thread.
     Retired(Box<LawSet<JOINTS>>),
+    /// A law took over at this cycle (logged here, off the cycle thread).
+    Switched {
+        cycle: u64,
+        mark: SwitchMark,
+        to: LawName,
+        latency_ns: Option<u64>,
+    },
+    /// A scripted switch was refused.
+    ScriptRefused {
+        cycle: u64,
+        switch: ScriptedSwitch,
+        reason: SwitchRefusal,
+    },
 }
 
 /// The cycle thread's end: wait-free, allocation-free.
@@ -175,6 +188,9 @@ impl CycleSide {
         if let Some(old) = controller.take_retired() {
             self.send(Event::Retired(old));
         }
+        if let Some(mark) = out.switch {
+            self.send(Event::Switched { cycle: out.k, mark, to: out.law, latency_ns });
+        }
         if self.scheduled.is_some() {
             match (out.switch, latency_ns) {
                 (Some(m), Some(latency_ns)) => self.finish(
@@ -195,6 +211,11 @@ impl CycleSide {
         }
         let s = snapshot(controller, false, dt_s);
         self.send(Event::Status(s));
+    }
+
+    /// A scripted switch was refused at `cycle` (logged by the control thread).
+    pub fn script_refused(&mut self, cycle: u64, switch: ScriptedSwitch, reason: SwitchRefusal) {
+        self.send(Event::ScriptRefused { cycle, switch, reason });
     }
 
     /// When no cycle came: a scheduled switch waits at most `SWITCH_WAIT_NS`.
@@ -240,8 +261,7 @@ pub fn spawn(
     let (mut end, side) = ring(cfg, controller);
     let rig = cfg.file.rig.name.clone();
     let (up_tx, up_rx) = std::sync::mpsc::channel();
-    let handle = std::thread::Builder::new().name("control".into()).spawn(move || {
-        ftc_shared::rt::make_ordinary();
+    let handle = ftc_shared::rt::spawn_helper("control", move || {
         if let Err(e) = serve(&mut end, &rig, &stop, &hangup, up_tx) {
             tracing::error!(
                 "the control channel failed: {e}; the cycle goes on, but switches are unavailable"
@@ -329,6 +349,18 @@ impl ControlEnd {
                 Event::Status(s) => self.status = s,
                 Event::Reloaded { cycle } => tracing::info!(cycle, "reloaded law parameters in force"),
                 Event::Retired(old) => drop(old),
+                Event::Switched { cycle, mark, to, latency_ns } => tracing::info!(
+                    cycle,
+                    from = %mark.from,
+                    to = %to,
+                    transfer = %mark.transfer,
+                    blend_cycles = mark.blend_cycles,
+                    latency_us = latency_ns.map(|l| l as f64 / 1e3),
+                    "switched law"
+                ),
+                Event::ScriptRefused { cycle, switch, reason } => {
+                    tracing::warn!(cycle, "scripted switch {switch} refused: {reason}")
+                }
                 Event::Switch { id, cycle, outcome } => {
                     let Some(received) = self.in_flight.remove(&id) else { continue };
                     let mut r = self.answer_switch(outcome);

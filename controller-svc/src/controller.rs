@@ -6,6 +6,13 @@
 //!
 //! The ESO and the laws' states belong here, so a later switch keeps the observer running.
 //! `cycle` allocates nothing, locks nothing and logs nothing.
+//!
+//! Time across skipped periods: on the wall clock the previous frame may be Δk > 1 ticks old (the
+//! bridge skipped periods in a stall, or this controller took only the newest of several frames).
+//! The backward difference then divides by Δk·T, S-TSMC1's integral advances by Δk·T, and the ESO
+//! takes Δk Euler steps of T with the torque the drive held (the frame's read-back) and the
+//! measurement interpolated linearly between the two frames — each step the stable one of Eq. 8
+//! at the control rate. A gap over [`MAX_CATCH_UP`] ticks restarts the ESO from the measurement.
 
 use crate::eso::Eso;
 use crate::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
@@ -17,6 +24,9 @@ use ftc_shared::drive::{Encoder, EncoderDecoder};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::robot::Chain;
 use ftc_shared::trajectory::{Desired, Rejoin, Trajectory};
+
+/// The most ESO steps one cycle takes to bridge a gap (1 s at 500 Hz); a longer gap resets it.
+pub const MAX_CATCH_UP: u64 = 500;
 
 /// What the controller receives each cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -56,6 +66,12 @@ pub struct CycleOutput<const N: usize> {
     pub switch: Option<SwitchMark>,
     /// Reloaded law parameters took over at this cycle.
     pub reloaded: bool,
+    /// Ticks since the previous frame (1 unless periods were skipped or dropped).
+    pub elapsed_cycles: u64,
+    /// The reference is rejoining the trajectory after a safe stop.
+    pub rejoining: bool,
+    /// The drive was in safe stop: the controller stood by.
+    pub standby: bool,
 }
 
 /// The controller's whole state.
@@ -74,9 +90,12 @@ pub struct Controller<const N: usize> {
     active: LawName,
     velocity: VelocitySource,
     dt_s: f64,
-    q_prev: Option<VecN<N>>,
+    /// The previous frame's cycle and measurement.
+    q_prev: Option<(u64, VecN<N>)>,
     rejoin: Option<Rejoin<N>>,
     rejoin_s: f64,
+    /// The rejoin started from a standby (not at the run's start).
+    rejoin_after_stop: bool,
     /// A switch asked for, to take effect at the start of the next cycle.
     pending: Option<SwitchRequest>,
     blend: Option<Blend>,
@@ -162,6 +181,7 @@ impl<const N: usize> Controller<N> {
             q_prev: None,
             rejoin: None,
             rejoin_s: params.rejoin_s,
+            rejoin_after_stop: false,
             pending: None,
             blend: None,
             standing_by: false,
@@ -304,8 +324,9 @@ impl<const N: usize> Controller<N> {
         self.blend = None;
         self.last_k = Some(input.k);
         self.eso.reset(&q);
-        self.q_prev = Some(q);
+        self.q_prev = Some((input.k, q));
         self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, &VecN::zeros(), self.rejoin_s));
+        self.rejoin_after_stop = true;
         // Telemetry shows the error against the trajectory itself: the arm is not tracking.
         let desired = self.trajectory.at(t_s);
         let e = desired.q - q;
@@ -338,6 +359,24 @@ impl<const N: usize> Controller<N> {
             blend: 1.0,
             switch: None,
             reloaded,
+            elapsed_cycles: 1,
+            rejoining: false,
+            standby: true,
+        }
+    }
+
+    /// Steps the ESO from the previous frame (cycle `k_prev`, measurement `q_prev`) to this one
+    /// over `dk` ticks (see the module's doc).
+    fn observe(&mut self, q_prev: &VecN<N>, q: &VecN<N>, dk: u64, applied: &VecN<N>) {
+        if dk == 1 {
+            self.eso.step(&self.model, q_prev, applied);
+        } else if dk <= MAX_CATCH_UP {
+            let step = (q - q_prev) / dk as f64;
+            for i in 0..dk {
+                self.eso.step(&self.model, &(q_prev + step * i as f64), applied);
+            }
+        } else {
+            self.eso.reset(q);
         }
     }
 
@@ -346,28 +385,32 @@ impl<const N: usize> Controller<N> {
         let counts = self.decoder.update(&input.encoder_counts);
         let q = self.encoder.angle(&counts);
         let t_s = input.k as f64 * self.dt_s;
-        let qd = match self.q_prev {
+        let (qd, dk) = match self.q_prev {
             None => {
                 self.eso.reset(&q);
                 self.rejoin = Some(Rejoin::start(&self.trajectory, t_s, &q, &VecN::zeros(), self.rejoin_s));
-                VecN::zeros()
+                self.rejoin_after_stop = false;
+                (VecN::zeros(), 1)
             }
-            Some(q_prev) => {
-                self.eso.step(&self.model, &q_prev, &input.applied_prev_nm);
-                match self.velocity {
-                    VelocitySource::Encoder => (q - q_prev) / self.dt_s,
+            Some((k_prev, q_prev)) => {
+                // A frame from another run (a restarted bridge) counts as one tick.
+                let dk = input.k.checked_sub(k_prev).filter(|d| *d > 0).unwrap_or(1);
+                self.observe(&q_prev, &q, dk, &input.applied_prev_nm);
+                let qd = match self.velocity {
+                    VelocitySource::Encoder => (q - q_prev) / (dk as f64 * self.dt_s),
                     VelocitySource::Eso => *self.eso.velocity(),
-                }
+                };
+                (qd, dk)
             }
         };
-        self.q_prev = Some(q);
+        self.q_prev = Some((input.k, q));
         let desired = self.reference(t_s);
         let e = desired.q - q;
         let ed = desired.qd - qd;
         let phi_hat = *self.eso.disturbance();
         let (m, h) = self.model.mass_and_bias(&q, &qd);
-        let law_input =
-            LawInput { e, ed, qdd_des: desired.qdd, phi_hat, dt_s: self.dt_s, integrate: input.integrate };
+        let dt_s = if dk == 1 { self.dt_s } else { dk as f64 * self.dt_s };
+        let law_input = LawInput { e, ed, qdd_des: desired.qdd, phi_hat, dt_s, integrate: input.integrate };
         self.standing_by = false;
         self.last_k = Some(input.k);
         let reloaded = self.apply_staged(&law_input);
@@ -402,6 +445,9 @@ impl<const N: usize> Controller<N> {
             blend,
             switch,
             reloaded,
+            elapsed_cycles: dk,
+            rejoining: self.rejoin_after_stop && self.rejoin.is_some_and(|r| t_s < r.t_start + r.duration_s),
+            standby: false,
         }
     }
 }

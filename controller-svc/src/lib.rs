@@ -2,6 +2,7 @@
 //! three sliding-mode laws of Le & Kang 2020, the control cycle that ties them together, and the
 //! in-process lockstep simulation with its reports.
 
+pub mod compare;
 pub mod control_port;
 pub mod controller;
 pub mod eso;

@@ -2,7 +2,7 @@
 //! after the first fault), computed from the trace. `report.json` has stable keys and a `schema`.
 
 use crate::hot_swap::Transfer;
-use crate::trace::TraceRow;
+use crate::trace::{CycleFlags, TraceRow};
 use ftc_shared::control_config::{Guard, LawName, VelocitySource};
 use ftc_shared::stats::{DeadlineReport, Percentiles};
 use serde::Serialize;
@@ -24,7 +24,7 @@ pub struct Phase {
     pub max_abs_torque_nm: Vec<f64>,
 }
 
-/// Tracking over the whole run, and per phase.
+/// Tracking over the whole run, and per phase, over the cycles no flag touched.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Tracking {
     pub max_abs_error_rad: Vec<f64>,
@@ -32,6 +32,29 @@ pub struct Tracking {
     pub max_abs_torque_nm: Vec<f64>,
     pub max_sync_spread_rad: f64,
     pub phases: Vec<Phase>,
+    pub excluded_cycles: ExcludedCycles,
+}
+
+/// The cycles the tracking figures leave out (real time): every cycle with a flag — hold, late,
+/// missed, a stall and its settling window, safe stop, rejoin. The figures are over the rest.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ExcludedCycles {
+    pub count: u64,
+    /// Of the trace's rows.
+    pub share: f64,
+    /// Rows carrying each flag (a row may carry several).
+    pub by_flag: std::collections::BTreeMap<&'static str, u64>,
+}
+
+impl ExcludedCycles {
+    fn of<const N: usize>(rows: &[TraceRow<N>]) -> Self {
+        let count = rows.iter().filter(|r| !r.flags.is_empty()).count() as u64;
+        let by_flag = CycleFlags::names()
+            .map(|(bit, name)| (name, rows.iter().filter(|r| r.flags.has(bit)).count() as u64))
+            .filter(|(_, n)| *n > 0)
+            .collect();
+        ExcludedCycles { count, share: count as f64 / rows.len().max(1) as f64, by_flag }
+    }
 }
 
 /// What the drive did.
@@ -164,14 +187,17 @@ fn phase<const N: usize>(name: &str, rows: &[&TraceRow<N>], t_start: f64, t_end:
 /// and `after_fault` (from the onset to the end). Without a fault, `before_fault` runs to the end.
 pub fn tracking<const N: usize>(rows: &[TraceRow<N>], fault_onset_s: Option<f64>) -> Tracking {
     let end = rows.last().map_or(0.0, |r| r.t_s);
-    let all: Vec<&TraceRow<N>> = rows.iter().collect();
+    let excluded_cycles = ExcludedCycles::of(rows);
+    let all: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.flags.is_empty()).collect();
+    let rows = &all;
     let whole = phase("whole", &all, 0.0, end);
     let settle = 1.0;
     let onset = fault_onset_s.unwrap_or(f64::INFINITY);
-    let before: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.t_s >= settle && r.t_s < onset).collect();
+    let before: Vec<&TraceRow<N>> =
+        rows.iter().copied().filter(|r| r.t_s >= settle && r.t_s < onset).collect();
     let mut phases = vec![phase("before_fault", &before, settle, onset.min(end))];
     if let Some(onset) = fault_onset_s.filter(|t| *t <= end) {
-        let after: Vec<&TraceRow<N>> = rows.iter().filter(|r| r.t_s >= onset).collect();
+        let after: Vec<&TraceRow<N>> = rows.iter().copied().filter(|r| r.t_s >= onset).collect();
         phases.push(phase("after_fault", &after, onset, end));
     }
     Tracking {
@@ -180,6 +206,7 @@ pub fn tracking<const N: usize>(rows: &[TraceRow<N>], fault_onset_s: Option<f64>
         max_abs_torque_nm: whole.max_abs_torque_nm,
         max_sync_spread_rad: whole.max_sync_spread_rad,
         phases,
+        excluded_cycles,
     }
 }
 
@@ -218,6 +245,18 @@ pub fn markdown(r: &Report) -> String {
         let _ = writeln!(s, "First fault onset at {t} s.\n");
     }
     let _ = writeln!(s, "## Tracking (per joint 1 / 2 / 3)\n");
+    let x = &r.tracking.excluded_cycles;
+    if x.count > 0 {
+        let flags: Vec<String> = x.by_flag.iter().map(|(f, n)| format!("{f} {n}")).collect();
+        let _ = writeln!(
+            s,
+            "Over the cycles no flag touched: {} of {} rows ({:.1} %) are left out ({}).\n",
+            x.count,
+            r.cycles,
+            x.share * 100.0,
+            flags.join(", ")
+        );
+    }
     let _ = writeln!(
         s,
         "| phase | t (s) | max \\|e\\| (mrad) | RMS e (mrad) | sync spread (mrad) | max \\|τ\\| (N·m) |"
@@ -334,6 +373,8 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
     row(&mut s, "encoder → torque latency", &d.latency_us);
     row(&mut s, "bridge wake-up jitter", &d.wake_jitter_us);
     row(&mut s, "controller compute", &d.compute_us);
+    row(&mut s, "tick → torque applied (plant)", &d.apply_delay_us);
+    row(&mut s, "latch age (tick − latched state)", &d.latch_age_us);
     row(&mut s, &format!("floor: bare loop jitter ({} cycles)", d.floor_cycles), &d.floor_wake_jitter_us);
     for (law, f) in &d.per_controller {
         row(
@@ -342,6 +383,12 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
             &f.latency_us,
         );
     }
+    let st = &d.stalls;
+    let _ = writeln!(
+        s,
+        "\nStalls of the machine: {} (longest {:.1} ms, {} periods skipped, {} stale latches); {} cycles flagged `stall`.",
+        st.count, st.longest_ms, st.skipped_periods, st.stale_latches, st.cycles_affected
+    );
     if (d.safe_stop_events.len() as u64) < d.safe_stops {
         let _ = writeln!(s, "\nThe first {} of {} safe stops:", d.safe_stop_events.len(), d.safe_stops);
     }

@@ -12,7 +12,7 @@ use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::{IpcError, Stream};
-use ftc_shared::process::{announce_ready, start, StartError, Started};
+use ftc_shared::process::{announce_ready, start, Role, StartError, Started};
 use ftc_shared::JOINTS;
 use std::time::Duration;
 
@@ -75,7 +75,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     }
     let rig = &cfg.file.rig.name;
     let dt_s = cfg.period_s();
-    let Started { stop, node, heartbeat, hangup, .. } = start(cfg, "controller")?;
+    let Started { stop, node, heartbeat, hangup, .. } = start(cfg, Role::Controller)?;
     let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
     let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
     let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
@@ -192,10 +192,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         // the next cycle boundary, above).
         port.after_cycle(&mut controller, &out, latency_ns, dt_s);
         if let Some((s, Err(reason))) = scripted {
-            tracing::warn!(cycle = f.k, "scripted switch {s} refused: {reason}");
-        }
-        if let Some(m) = out.switch {
-            tracing::info!(cycle = f.k, from = %m.from, to = %out.law, transfer = %m.transfer, blend_cycles = m.blend_cycles, latency_us = latency_ns.map(|l| l as f64 / 1e3), "switched law");
+            port.script_refused(f.k, s, reason);
         }
     }
     tracing::info!(cycles, "controller-svc stopping on signal");

@@ -45,6 +45,9 @@ pub fn simulate<const N: usize>(
     let cycles = cfg.cycles();
     let mut rows = Vec::with_capacity(cycles as usize);
     let (mut applied_prev, mut clamped_prev) = (VecN::<N>::zeros(), false);
+    // `[drive] apply_delay_us`: the previous torque acts this long into each period.
+    let delay_s = cfg.apply_delay_s();
+    let mut drive_prev = DriveInput { tau_nm: VecN::<N>::zeros(), brake: false };
     for k in 0..cycles {
         let counts = encoder.latch(&plant.state().q);
         let input =
@@ -68,7 +71,10 @@ pub fn simulate<const N: usize>(
         let phi_true =
             plant.true_disturbance(&drive).map_err(|source| SimError::Plant { cycle: k, source })?;
         rows.push(TraceRow::new(&out, &dac_out.applied_nm, clamped, &phi_true, &plant.state().q));
-        plant.step(&drive, period).map_err(|source| SimError::Plant { cycle: k, source })?;
+        plant
+            .step_period(&drive_prev, &drive, delay_s, period)
+            .map_err(|source| SimError::Plant { cycle: k, source })?;
+        drive_prev = drive;
         (applied_prev, clamped_prev) = (dac_out.applied_nm, clamped);
         if k % 1000 == 999 {
             progress(k + 1, cycles);

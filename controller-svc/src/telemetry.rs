@@ -1,15 +1,20 @@
 //! Telemetry over iceoryx2: the controller publishes each cycle as a `TelemetryFrame`; a recorder
 //! (`ftcctl up`) joins it with the bridge's `DriveFrame{k}` and the plant's `PlantFrame{k}` and
 //! `PlantFrame{k+1}` (which carries φ of cycle k) into the same trace rows `ftcctl sim` writes.
-//! Frames carry their cycle; a cycle with a missing part is counted as a gap, never invented.
+//! In real time it also waits for the next drive frame, whose status tells a late answer from a
+//! missed one. Frames carry their cycle; a cycle with a missing part is counted as a gap, never
+//! invented.
 
 use crate::controller::CycleOutput;
 use crate::hot_swap::{SwitchMark, Transfer};
+use crate::trace::CycleFlags;
 use crate::trace::TraceRow;
 use ftc_shared::config::Mode;
 use ftc_shared::control_config::LawName;
 use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH};
+use ftc_shared::frames::{
+    plant_flags, status, telemetry_flags, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH,
+};
 use ftc_shared::ipc::{Inlet, IpcError, RigNode, Stream};
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;
@@ -40,8 +45,23 @@ pub fn frame(out: &CycleOutput<JOINTS>, compute_ns: u64, switch_latency_ns: Opti
         switch_from,
         switch_transfer,
         blend_cycles,
-        _reserved: 0,
+        flags: flags_of(out),
     }
+}
+
+/// The telemetry flags of a cycle.
+pub fn flags_of(out: &CycleOutput<JOINTS>) -> u32 {
+    let mut f = 0;
+    if out.standby {
+        f |= telemetry_flags::STANDBY;
+    }
+    if out.rejoining {
+        f |= telemetry_flags::REJOIN;
+    }
+    if out.elapsed_cycles > 1 {
+        f |= telemetry_flags::GAP;
+    }
+    f
 }
 
 /// The switch a frame marks, and its latency (µs) if an operator asked for it.
@@ -55,8 +75,42 @@ fn switch_of(t: &TelemetryFrame) -> (Option<SwitchMark>, Option<f64>) {
     (Some(mark), latency)
 }
 
-/// A trace row from the three processes' frames of cycle k.
-pub fn row(t: &TelemetryFrame, d: &DriveFrame, p_k: &PlantFrame, p_next: &PlantFrame) -> TraceRow<JOINTS> {
+/// The flags of cycle k from its frames: the drive frame of k, the status of the drive frame
+/// after it (which tells a late answer from a missed one), the plant state latched at t_k, and
+/// the controller's telemetry.
+fn flags_of_frames(t: &TelemetryFrame, d: &DriveFrame, d_next_status: u32, p_k: &PlantFrame) -> CycleFlags {
+    let mut f = 0;
+    let st = d.status;
+    if st & status::HOLD != 0 {
+        f |= CycleFlags::HOLD;
+    }
+    if st & status::UNANSWERED != 0 {
+        f |= if d_next_status & status::PREV_LATE != 0 { CycleFlags::LATE } else { CycleFlags::MISSED };
+    }
+    if st & status::STALL != 0
+        || p_k.flags & (plant_flags::STALL | plant_flags::NO_DRIVE) != 0
+        || t.flags & telemetry_flags::GAP != 0
+    {
+        f |= CycleFlags::STALL;
+    }
+    if st & status::SAFE_STOP != 0 || t.flags & telemetry_flags::STANDBY != 0 {
+        f |= CycleFlags::SAFE_STOP;
+    }
+    if t.flags & telemetry_flags::REJOIN != 0 {
+        f |= CycleFlags::REJOIN;
+    }
+    CycleFlags(f)
+}
+
+/// A trace row from the three processes' frames of cycle k: the telemetry, the drive frame and
+/// the status of the next one, the plant's state at t_k and `PlantFrame{k+1}` (φ of cycle k).
+pub fn row(
+    t: &TelemetryFrame,
+    d: &DriveFrame,
+    d_next_status: u32,
+    p_k: &PlantFrame,
+    p_next: &PlantFrame,
+) -> TraceRow<JOINTS> {
     let (switch, switch_latency_us) = switch_of(t);
     TraceRow {
         cycle: t.k,
@@ -78,6 +132,7 @@ pub fn row(t: &TelemetryFrame, d: &DriveFrame, p_k: &PlantFrame, p_next: &PlantF
         blend: t.blend,
         switch,
         switch_latency_us,
+        flags: flags_of_frames(t, d, d_next_status, p_k),
     }
 }
 
@@ -86,31 +141,45 @@ pub fn row(t: &TelemetryFrame, d: &DriveFrame, p_k: &PlantFrame, p_next: &PlantF
 struct Partial {
     telemetry: Option<TelemetryFrame>,
     drive: Option<DriveFrame>,
+    /// The status of the next drive frame the bridge sent (0 when it skipped periods).
+    drive_next_status: Option<u32>,
     plant: Option<PlantFrame>,
     plant_next: Option<PlantFrame>,
 }
 
 impl Partial {
-    /// Lockstep: all four parts.
+    /// Every part, exactly (lockstep; real time once the next drive frame is in too).
     fn row(&self) -> Option<TraceRow<JOINTS>> {
         Some(row(
             self.telemetry.as_ref()?,
             self.drive.as_ref()?,
+            self.drive_next_status.unwrap_or(0),
             self.plant.as_ref()?,
             self.plant_next.as_ref()?,
         ))
     }
 
-    /// Realtime: the controller's and the drive's frames; the plant integrates continuously, so
-    /// its newest state stands in for the true state and disturbance of the cycle.
-    fn row_realtime(&self, newest_plant: Option<&PlantFrame>) -> Option<TraceRow<JOINTS>> {
+    /// Real time, at the end or after a stall: the plant's newest frame stands in for a state the
+    /// plant never published (it caught up past it); such a cycle is flagged `stall` anyway.
+    fn row_with(&self, newest_plant: Option<&PlantFrame>) -> Option<TraceRow<JOINTS>> {
         let p = self.plant.as_ref().or(newest_plant)?;
-        Some(row(self.telemetry.as_ref()?, self.drive.as_ref()?, p, p))
+        let next = self.plant_next.as_ref().unwrap_or(p);
+        Some(row(
+            self.telemetry.as_ref()?,
+            self.drive.as_ref()?,
+            self.drive_next_status.unwrap_or(0),
+            p,
+            next,
+        ))
     }
 }
 
-/// Joins a run's frames by cycle as they come: a cycle becomes a row once its four parts are in,
-/// so memory holds the rows and only the few cycles still in flight.
+/// Real time: a cycle with no telemetry this many cycles behind the newest drive frame was never
+/// answered; its parts are dropped (a gap), so memory stays bounded.
+const ABANDON_AFTER: u64 = 1000;
+
+/// Joins a run's frames by cycle as they come: a cycle becomes a row once its parts are in, so
+/// memory holds the rows and only the few cycles still in flight.
 #[derive(Debug)]
 pub struct Recorder {
     telemetry_in: Inlet<TelemetryFrame>,
@@ -119,6 +188,7 @@ pub struct Recorder {
     cycles: u64,
     mode: Mode,
     newest_plant: Option<PlantFrame>,
+    newest_drive_k: Option<u64>,
     pending: BTreeMap<u64, Partial>,
     rows: Vec<TraceRow<JOINTS>>,
     /// Frames for cycles outside the run.
@@ -136,6 +206,7 @@ impl Recorder {
             cycles,
             mode,
             newest_plant: None,
+            newest_drive_k: None,
             pending: BTreeMap::new(),
             rows: Vec::new(),
             unexpected: 0,
@@ -151,13 +222,36 @@ impl Recorder {
         }
         let part = self.pending.entry(k).or_default();
         put(part);
-        let row = match self.mode {
-            Mode::Lockstep => part.row(),
-            Mode::Realtime => part.row_realtime(self.newest_plant.as_ref()),
+        let complete = match self.mode {
+            Mode::Lockstep => true,
+            Mode::Realtime => part.drive_next_status.is_some(),
         };
-        if let Some(row) = row {
+        if let Some(row) = part.row().filter(|_| complete) {
             self.rows.push(row);
             self.pending.remove(&k);
+        }
+    }
+
+    /// Real time: drive frame `k` came; the cycles before it learn what followed them.
+    fn drive_followed(&mut self, k: u64, status: u32) {
+        let waiting: Vec<u64> = self
+            .pending
+            .range(..k)
+            .filter(|(_, p)| p.drive.is_some() && p.drive_next_status.is_none())
+            .map(|(c, _)| *c)
+            .collect();
+        for c in waiting {
+            let st = if c + 1 == k { status } else { 0 };
+            self.update(c, |p| p.drive_next_status = Some(st));
+        }
+        let stale: Vec<u64> = self
+            .pending
+            .range(..k.saturating_sub(ABANDON_AFTER))
+            .filter(|(_, p)| p.telemetry.is_none())
+            .map(|(c, _)| *c)
+            .collect();
+        for c in stale {
+            self.pending.remove(&c);
         }
     }
 
@@ -168,25 +262,27 @@ impl Recorder {
             self.update(f.k, |p| p.telemetry = Some(f));
             n += 1;
         }
-        while let Some(f) = self.drive_in.try_recv()? {
-            // The lockstep START frame carries no cycle of its own.
-            if f.kind == ftc_shared::frames::drive_kind::APPLY {
-                self.update(f.k, |p| p.drive = Some(f));
-            }
-            n += 1;
-        }
         while let Some(f) = self.plant_in.try_recv()? {
             n += 1;
-            if self.mode == Mode::Realtime {
-                self.newest_plant = Some(f);
-                continue;
-            }
+            self.newest_plant = Some(f);
             // PlantFrame{k} is cycle k's true state and carries cycle k−1's true φ.
             if f.k < self.cycles {
                 self.update(f.k, |p| p.plant = Some(f));
             }
             if let Some(prev) = f.k.checked_sub(1) {
                 self.update(prev, |p| p.plant_next = Some(f));
+            }
+        }
+        while let Some(f) = self.drive_in.try_recv()? {
+            n += 1;
+            // The lockstep START frame carries no cycle of its own.
+            if f.kind != ftc_shared::frames::drive_kind::APPLY {
+                continue;
+            }
+            self.update(f.k, |p| p.drive = Some(f));
+            if self.mode == Mode::Realtime {
+                self.newest_drive_k = Some(f.k);
+                self.drive_followed(f.k, f.status);
             }
         }
         Ok(n)
@@ -197,8 +293,17 @@ impl Recorder {
         self.rows.len() as u64
     }
 
-    /// The trace rows in cycle order, and the number of cycles missing a part (gaps).
+    /// The trace rows in cycle order, and the number of cycles missing a part (gaps). In real
+    /// time the cycles still waiting for a later frame are completed with what there is.
     pub fn into_rows(mut self) -> (Vec<TraceRow<JOINTS>>, u64) {
+        if self.mode == Mode::Realtime {
+            let newest = self.newest_plant;
+            for part in std::mem::take(&mut self.pending).into_values() {
+                if let Some(row) = part.row_with(newest.as_ref()) {
+                    self.rows.push(row);
+                }
+            }
+        }
         self.rows.sort_by_key(|r| r.cycle);
         let gaps = self.cycles - self.rows.len() as u64;
         (self.rows, gaps)

@@ -18,7 +18,7 @@ use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame};
 use ftc_shared::ipc::{Inlet, IpcError};
-use ftc_shared::process::{announce_ready, start, StartError, Started, StopFlag};
+use ftc_shared::process::{announce_ready, start, Role, StartError, Started, StopFlag};
 use ftc_shared::stats::Durations;
 use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
@@ -121,7 +121,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let chain = cfg.chain::<JOINTS>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
-    let Started { stop, node, heartbeat, .. } = start(cfg, "bridge")?;
+    let Started { stop, node, heartbeat, .. } = start(cfg, Role::Bridge)?;
     let ports = Ports::open(&node)?;
     let mut requests = ftc_shared::bridge_channel::relay(rig, stop.clone()).map_err(BridgeError::Relay)?;
     let (no_latency, no_jitter) = (Durations::new(), Durations::new());
@@ -138,6 +138,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let start_frame = DriveFrame {
         k: 0,
         t_sent_ns: monotonic_ns(),
+        t_tick_ns: 0,
         period_s: period,
         applied_nm: [0.0; JOINTS],
         kind: drive_kind::START,
@@ -177,7 +178,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             Action::SafeStop => (VecN::zeros(), true),
         };
         let dac_out = dac.write(&tau);
-        let frame = drive_frame(k, period, &dac_out, brake, 0);
+        let frame = drive_frame(k, 0, period, &dac_out, brake, 0);
         let st = frame.status;
         summary.clamped_cycles += u64::from(frame.clamped != 0);
         drive_out.send(frame)?;

@@ -39,8 +39,16 @@ impl Ports {
     }
 }
 
-/// One cycle's drive frame; `extra` status bits (HOLD) add to CLAMPED, SAFE_STOP and BRAKE.
-pub fn drive_frame(k: u64, period_s: f64, dac: &DacOutput<JOINTS>, brake: bool, extra: u32) -> DriveFrame {
+/// One cycle's drive frame; `extra` status bits (HOLD, UNANSWERED, PREV_LATE, STALL) add to
+/// CLAMPED, SAFE_STOP and BRAKE. `t_tick_ns` is the cycle's tick (0 in lockstep).
+pub fn drive_frame(
+    k: u64,
+    t_tick_ns: u64,
+    period_s: f64,
+    dac: &DacOutput<JOINTS>,
+    brake: bool,
+    extra: u32,
+) -> DriveFrame {
     let clamped = dac.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
     let mut st = extra;
     if clamped != 0 {
@@ -52,6 +60,7 @@ pub fn drive_frame(k: u64, period_s: f64, dac: &DacOutput<JOINTS>, brake: bool, 
     DriveFrame {
         k,
         t_sent_ns: monotonic_ns(),
+        t_tick_ns,
         period_s,
         applied_nm: dac.applied_nm.into(),
         kind: drive_kind::APPLY,

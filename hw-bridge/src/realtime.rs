@@ -1,8 +1,11 @@
 //! The bridge on the wall clock, like the FPGA's timed loop: cycle k starts at t0 + k·T
 //! (absolute deadlines, so the loop never drifts). At each tick it latches the encoders from the
-//! newest plant state, publishes `EncoderFrame{k}`, waits for `TorqueFrame{k}` until
-//! t_k + deadline, and lets the deadline monitor decide: apply, hold, or safe stop. When the
-//! bridge itself wakes more than a period late it skips those periods and keeps phase.
+//! plant's state at t_k (which the plant publishes before the tick), publishes `EncoderFrame{k}`,
+//! waits for `TorqueFrame{k}` until t_k + deadline, and lets the deadline monitor decide: apply,
+//! hold, or safe stop. When the bridge itself wakes more than a period late it skips those periods
+//! and keeps phase. A stall of the machine (the bridge woke after a deadline, the latched state is
+//! older than the tick, the plant caught up) is recorded in `deadline.stalls` and flags the cycles
+//! of its settling window; the trips that count time count ticks the bridge ran, not wall time.
 //!
 //! Statistics are recorded into fixed-size histograms after the drive frame is out; a separate
 //! thread prints a summary line every few seconds from atomic counters.
@@ -14,9 +17,9 @@ use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
 use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{status, EncoderFrame, PlantFrame, TorqueFrame};
-use ftc_shared::process::{announce_ready, start, Started, StopFlag};
-use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent};
+use ftc_shared::frames::{plant_flags, status, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::process::{announce_ready, start, Role, Started, StopFlag};
+use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent, StallReport};
 use ftc_shared::trajectory::{Rejoin, Trajectory};
 use ftc_shared::{rt, JOINTS};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -58,8 +61,9 @@ impl StopRecord {
     }
 }
 
-fn summary_thread(live: Arc<Live>, every: Duration) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
+/// Logs the counters every `every` from an ordinary thread (not SCHED_FIFO, not on the loop's CPU).
+fn summary_thread(live: Arc<Live>, every: Duration) -> std::io::Result<std::thread::JoinHandle<()>> {
+    rt::spawn_helper("summary", move || {
         let (mut waited, mut stops) = (Duration::ZERO, 0);
         while !live.done.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(100));
@@ -113,40 +117,47 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
 
 /// The trips of DESIGN.md ("Safe stop, trips and resume"): following error against the
 /// (rejoined) reference, URDF position limits, URDF velocity limits.
-#[allow(clippy::too_many_arguments)]
-fn check_trips(
-    chain: &ftc_shared::robot::Chain<JOINTS>,
-    safety: &ftc_shared::config::SafetySection,
-    trajectory: &Trajectory<JOINTS>,
-    rejoin: Option<&Rejoin<JOINTS>>,
-    t: f64,
-    q: &VecN<JOINTS>,
-    q_prev: Option<(u64, VecN<JOINTS>)>,
-    k: u64,
-    period_ns: u64,
-) -> Option<StopCause> {
-    let d = trajectory.at(t);
-    let reference = rejoin.map_or(d, |r| r.apply(&d, t));
-    for (i, b) in chain.bodies.iter().enumerate() {
-        let joint = i + 1;
-        if (reference.q[i] - q[i]).abs() > safety.following_error_rad {
-            return Some(StopCause::FollowingError { joint });
-        }
-        // A joint outside its range trips unless it is moving back into it: after a recovery the
-        // controller must be able to bring it back, or auto recovery would trip again forever.
-        let (above, below) = (q[i] > b.limits.upper_rad, q[i] < b.limits.lower_rad);
-        let outward = q_prev.is_none_or(|(_, qp)| (above && q[i] > qp[i]) || (below && q[i] < qp[i]));
-        if safety.joint_limits && (above || below) && outward {
-            return Some(StopCause::JointLimit { joint });
-        }
-        if let (true, Some((k_prev, qp))) = (safety.velocity_limits, q_prev) {
-            let dt = (k - k_prev) as f64 * period_ns as f64 / 1e9;
-            if dt > 0.0 && ((q[i] - qp[i]) / dt).abs() > b.limits.velocity_rad_s {
-                return Some(StopCause::VelocityLimit { joint });
+struct Trips<'a> {
+    chain: &'a ftc_shared::robot::Chain<JOINTS>,
+    safety: &'a ftc_shared::config::SafetySection,
+    trajectory: &'a Trajectory<JOINTS>,
+    rejoin: Option<&'a Rejoin<JOINTS>>,
+}
+
+impl Trips<'_> {
+    /// The trip at cycle k (time `t`) with the measured `q`, if any; the velocity is the encoder's
+    /// over the ticks since the previous measurement (Δk·T: periods skipped in a stall count).
+    fn check(
+        &self,
+        t: f64,
+        q: &VecN<JOINTS>,
+        q_prev: Option<(u64, VecN<JOINTS>)>,
+        k: u64,
+        period_ns: u64,
+    ) -> Option<StopCause> {
+        let d = self.trajectory.at(t);
+        let reference = self.rejoin.map_or(d, |r| r.apply(&d, t));
+        for (i, b) in self.chain.bodies.iter().enumerate() {
+            let joint = i + 1;
+            if (reference.q[i] - q[i]).abs() > self.safety.following_error_rad {
+                return Some(StopCause::FollowingError { joint });
+            }
+            // A joint outside its range trips unless it is moving back into it: after a recovery
+            // the controller must be able to bring it back, or auto recovery would trip forever.
+            let (above, below) = (q[i] > b.limits.upper_rad, q[i] < b.limits.lower_rad);
+            let outward = q_prev.is_none_or(|(_, qp)| (above && q[i] > qp[i]) || (below && q[i] < qp[i]));
+            if self.safety.joint_limits && (above || below) && outward {
+                return Some(StopCause::JointLimit { joint });
+            }
+            if let (true, Some((k_prev, qp))) = (self.safety.velocity_limits, q_prev) {
+                let dt = (k - k_prev) as f64 * period_ns as f64 / 1e9;
+                if dt > 0.0 && ((q[i] - qp[i]) / dt).abs() > b.limits.velocity_rad_s {
+                    return Some(StopCause::VelocityLimit { joint });
+                }
             }
         }
+        None
     }
-    None
 }
 
 /// Round trips through the controller before the clock starts, so the first timed cycles do not
@@ -185,13 +196,94 @@ fn warm_up(
 /// Safe stops recorded one by one in the report (all are counted).
 const MAX_RECORDED_STOPS: usize = 1024;
 
+/// The plant state the bridge latches at each tick, and how fresh it is.
+#[derive(Debug, Default)]
+struct Latch {
+    newest: Option<PlantFrame>,
+    /// Consecutive ticks without a fresh plant frame (ticks the bridge ran, not wall time).
+    stale_ticks: u64,
+    stale_latches: u64,
+    age: Durations,
+    apply_delay: Durations,
+}
+
+impl Latch {
+    /// Takes the plant frames that came; returns the state to latch at tick k, whether it is the
+    /// state at t_k itself, and whether the plant reports a stall of its own.
+    fn at_tick(
+        &mut self,
+        plant_in: &ftc_shared::ipc::Inlet<PlantFrame>,
+        k: u64,
+        t_k: f64,
+    ) -> Result<Option<(PlantFrame, bool, bool)>, BridgeError> {
+        let mut came = false;
+        while let Some(f) = plant_in.try_recv()? {
+            // Cycle k−1's torque was applied this long after its tick (stamped by the plant).
+            if f.k == k && f.flags == 0 {
+                self.apply_delay.record(f.apply_delay_ns);
+            }
+            self.newest = Some(f);
+            came = true;
+        }
+        let Some(p) = self.newest else { return Ok(None) };
+        let unclocked = p.flags & plant_flags::UNCLOCKED != 0;
+        let fresh = came && (p.k == k || unclocked);
+        if fresh {
+            self.stale_ticks = 0;
+        } else {
+            self.stale_ticks += 1;
+            self.stale_latches += 1;
+        }
+        if !unclocked {
+            self.age.record(((t_k - p.t_s).max(0.0) * 1e9) as u64);
+        }
+        Ok(Some((p, fresh, p.flags & plant_flags::STALL != 0)))
+    }
+}
+
+/// Stalls of the machine: the bridge woke a period or more late and skipped periods, or the
+/// plant's state at the tick was not there (it did not run in time, or it caught up after a stall).
+#[derive(Debug, Default)]
+struct Stalls {
+    report: StallReport,
+    /// Cycles before this one are flagged `stall` (the settling window of the last stall).
+    until_k: u64,
+}
+
+/// The settling window after a stall, in multiples of its length (capped by `stall_settle_s`):
+/// the arm coasted on the held torque for that long, and the loop needs a few times as long.
+const SETTLE_PER_STALL: u64 = 20;
+
+impl Stalls {
+    /// A stall of `stall_ns` ended before cycle k; `skipped` periods were skipped.
+    fn record(&mut self, k: u64, stall_ns: u64, skipped: u64, period_ns: u64, max_settle_cycles: u64) {
+        // A stall inside the settling window of the last one lengthens it: one stall.
+        if k >= self.until_k {
+            self.report.count += 1;
+        }
+        self.report.longest_ms = self.report.longest_ms.max(stall_ns as f64 / 1e6);
+        self.report.skipped_periods += skipped;
+        let settle = (SETTLE_PER_STALL * stall_ns).div_ceil(period_ns).min(max_settle_cycles);
+        self.until_k = self.until_k.max(k + 1 + settle);
+    }
+
+    fn flags(&mut self, k: u64, monitored: bool) -> u32 {
+        if k < self.until_k {
+            self.report.cycles_affected += u64::from(monitored);
+            status::STALL
+        } else {
+            0
+        }
+    }
+}
+
 /// Runs the config's scenario on the wall clock; returns the deadline report.
 pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let chain = cfg.chain::<JOINTS>()?;
     let (encoder, dac) = cfg.drive(&chain)?;
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
-    let Started { stop, node, refused, heartbeat, .. } = start(cfg, "bridge")?;
+    let Started { stop, node, refused, heartbeat, .. } = start(cfg, Role::Bridge)?;
     let mut requests = ftc_shared::bridge_channel::relay(rig, stop.clone()).map_err(BridgeError::Relay)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
@@ -200,10 +292,10 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
 
     warm_up(encoder_out, torque_in, &stop)?;
     let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
+    let period_s = cfg.period_s();
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file.realtime.spin_us) * 1000;
-    // The plant publishes every half period; this long without a fresh frame, it is lost.
-    let plant_lost_ns = u64::from(d.plant_lost_cycles) * period_ns;
+    let settle_cycles = (d.stall_settle_s * cfg.file.rig.rate_hz).round() as u64;
     let cycles = cfg.cycles();
     let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);
     tracing::info!(
@@ -222,15 +314,15 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     // Room for the first safe stops, allocated here, not on the cycle; later ones are counted only.
     let mut events: Vec<StopRecord> = Vec::with_capacity(MAX_RECORDED_STOPS);
     let live = Arc::new(Live::default());
-    let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5));
+    let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5)).map_err(BridgeError::Relay)?;
 
     let trajectory = cfg.trajectory::<JOINTS>()?;
     let rejoin_s = cfg.control_params::<JOINTS>().map_or(2.0, |p| p.rejoin_s);
     let safety = &cfg.file.safety;
     let mut rejoin: Option<Rejoin<JOINTS>> = None;
     let mut q_prev: Option<(u64, VecN<JOINTS>)> = None;
-    // The plant publishes continuously; take its newest state at each tick.
-    let mut plant: Option<PlantFrame> = None;
+    let mut latch = Latch::default();
+    let mut stalls = Stalls::default();
     let (mut applied_prev, mut status_prev, mut clamped_cycles) = ([0.0; JOINTS], 0u32, 0u64);
     let (mut armed, mut startup_cycles) = (false, 0u64);
     let mut law_prev = cfg.control_params::<JOINTS>().map_or(LawName::Baseline, |p| p.active).id() as usize;
@@ -240,8 +332,9 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         heartbeat.beat(k);
         let mut target = t0 + k * period_ns;
         let mut woke = rt::sleep_until(target, spin_ns);
-        if woke - target >= period_ns {
-            let skipped = (woke - target) / period_ns;
+        let late_ns = woke - target;
+        if late_ns >= period_ns {
+            let skipped = late_ns / period_ns;
             monitor.on_overrun(skipped);
             k += skipped;
             if k >= cycles {
@@ -249,12 +342,14 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             }
             target = t0 + k * period_ns;
             woke = woke.max(target);
+            stalls.record(k, late_ns, skipped, period_ns, settle_cycles);
         }
         jitter.record(woke - target);
         let stops_before = monitor.counts().safe_stops;
         let stopped_at_tick = matches!(monitor.state(), MonitorState::SafeStop { .. });
         requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter));
         // Answers that came after the last deadline, before this tick: late, or stale.
+        let mut prev_late = false;
         while let Some(f) = torque_in.try_recv()? {
             let late_before = monitor.counts().late;
             monitor.on_old_frame(f.k, k);
@@ -263,35 +358,37 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
                 let figures = &mut per_law[(f.controller_id as usize).min(2)].figures;
                 figures.missed = figures.missed.saturating_sub(1);
                 figures.late += 1;
+                prev_late = true;
             }
         }
-        while let Some(f) = plant_in.try_recv()? {
-            plant = Some(f);
-        }
-        let Some(p) = plant else {
+        let t_k = k as f64 * period_s;
+        let Some((p, fresh, plant_stalled)) = latch.at_tick(plant_in, k, t_k)? else {
             return Err(BridgeError::PeerTimeout { peer: "plant-sim", cycle: k, waited_s: 0 });
         };
+        if !fresh || plant_stalled {
+            // The plant did not run in time: its state is a tick or more old (or it caught up).
+            let age_ns = (((t_k - p.t_s) * 1e9) as u64).max(period_ns);
+            stalls.record(k, age_ns, 0, period_ns, settle_cycles);
+        }
         if p.fault != 0 {
             monitor.trip(k, StopCause::PlantFault);
         }
-        // The plant publishes every half period: ten periods without a frame is a lost plant.
-        if monotonic_ns().saturating_sub(p.t_sent_ns) > plant_lost_ns {
+        // No fresh plant state for this many ticks: the plant is lost (dead or hung).
+        if latch.stale_ticks >= u64::from(d.plant_lost_cycles) {
             monitor.trip(k, StopCause::PlantLost);
         }
         let t_latch_ns = monotonic_ns();
         let counts = encoder.latch(&VecN::from(p.q));
         // Trips, on what the drive measures: the encoder angle.
         let q = encoder.angle(&counts.map(i64::from));
-        let t_k = k as f64 * period_ns as f64 / 1e9;
         let stopped = matches!(monitor.state(), MonitorState::SafeStop { .. });
         if stopped || rejoin.is_none() {
             // The controller rejoins from here when the drive comes back (shared::trajectory).
             rejoin = Some(Rejoin::start(&trajectory, t_k, &q, &VecN::zeros(), rejoin_s));
         }
         if !stopped && armed {
-            if let Some(trip) =
-                check_trips(&chain, safety, &trajectory, rejoin.as_ref(), t_k, &q, q_prev, k, period_ns)
-            {
+            let trips = Trips { chain: &chain, safety, trajectory: &trajectory, rejoin: rejoin.as_ref() };
+            if let Some(trip) = trips.check(t_k, &q, q_prev, k, period_ns) {
                 monitor.trip(k, trip);
             }
         }
@@ -331,13 +428,17 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             (Action::SafeStop, _) => (VecN::zeros(), true),
         };
         let dac_out = dac.write(&tau);
-        let frame = drive_frame(
-            k,
-            period_ns as f64 / 1e9,
-            &dac_out,
-            brake,
-            if action == Action::Hold { status::HOLD } else { 0 },
-        );
+        let mut extra = stalls.flags(k, armed);
+        if action == Action::Hold {
+            extra |= status::HOLD;
+        }
+        if answer.is_none() && armed {
+            extra |= status::UNANSWERED;
+        }
+        if prev_late {
+            extra |= status::PREV_LATE;
+        }
+        let frame = drive_frame(k, target, period_s, &dac_out, brake, extra);
         let (st, clamped) = (frame.status, frame.clamped);
         drive_out.send(frame)?;
 
@@ -374,18 +475,21 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         live.on_time.store(c.on_time, Ordering::Relaxed);
         live.late_or_missed.store(c.late + c.missed, Ordering::Relaxed);
         live.safe_stops.store(c.safe_stops, Ordering::Relaxed);
-        (applied_prev, status_prev, law_prev) = (dac_out.applied_nm.into(), st, law);
+        // What the drive did in cycle k goes to the controller with cycle k+1's frame.
+        let carried = st & (status::HOLD | status::CLAMPED | status::SAFE_STOP | status::BRAKE);
+        (applied_prev, status_prev, law_prev) = (dac_out.applied_nm.into(), carried, law);
         k += 1;
     }
     // The run is over or a signal came: the drives go to the safe state first (zero torque,
     // brake), then the controller hears that the run ended.
     let safe = dac.write(&VecN::zeros());
-    drive_out.send(drive_frame(k, period_ns as f64 / 1e9, &safe, true, status::SAFE_STOP | status::END))?;
+    let end = drive_frame(k, t0 + k * period_ns, period_s, &safe, true, status::SAFE_STOP | status::END);
+    drive_out.send(end)?;
     encoder_out.send(EncoderFrame {
         k,
         t_latch_ns: monotonic_ns(),
         applied_nm: applied_prev,
-        counts: plant.map_or([0; JOINTS], |p| encoder.latch(&VecN::from(p.q))),
+        counts: latch.newest.map_or([0; JOINTS], |p| encoder.latch(&VecN::from(p.q))),
         status: status_prev | status::END,
     })?;
     live.done.store(true, Ordering::Relaxed);
@@ -401,6 +505,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             per_controller.insert(name.to_owned(), s.figures.clone());
         }
     }
+    let mut stall_report = stalls.report;
+    stall_report.stale_latches = latch.stale_latches;
     Ok(DeadlineReport {
         rate_hz: cfg.file.rig.rate_hz,
         deadline_us: deadline_ns as f64 / 1e3,
@@ -428,6 +534,9 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         per_controller,
         realtime_refused: refused,
         latency_histogram_us: latency.buckets_us(),
+        stalls: stall_report,
+        apply_delay_us: latch.apply_delay.percentiles_us(),
+        latch_age_us: latch.age.percentiles_us(),
     })
 }
 
@@ -446,8 +555,9 @@ mod tests {
         let traj = cfg.trajectory::<JOINTS>().unwrap();
         let upper = chain.bodies[1].limits.upper_rad;
         let q = |x: f64| VecN::<JOINTS>::new(0.0, x, 0.0);
+        let trips = Trips { chain: &chain, safety: &safety, trajectory: &traj, rejoin: None };
         let trip = |now: f64, before: Option<f64>| {
-            check_trips(&chain, &safety, &traj, None, 0.0, &q(now), before.map(|b| (0, q(b))), 1, 2_000_000)
+            trips.check(0.0, &q(now), before.map(|b| (0, q(b))), 1, 2_000_000)
         };
         assert_eq!(
             trip(upper + 0.01, Some(upper - 0.01)),

@@ -2,6 +2,7 @@
 //! service; `plant-sim dynamics` prints M(q), h(q, q̇) and G(q) from a URDF so anyone can compare
 //! ftc's dynamics with another rigid-body library.
 
+mod realtime_clock;
 mod service;
 
 use clap::{Parser, Subcommand};

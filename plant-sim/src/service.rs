@@ -1,10 +1,11 @@
 //! The plant as a service. Lockstep: it answers each `DriveFrame{k}` by integrating one period
-//! with that torque held and publishing `PlantFrame{k+1}`; `START` asks for the initial state.
-//! Realtime: it integrates against the wall clock in sub-steps with the newest drive torque held
-//! (zero-order hold) and publishes its state twice per period. It also publishes the true lumped
-//! disturbance, for telemetry only.
+//! — the previous torque for `[drive] apply_delay_us`, then this one — and publishing
+//! `PlantFrame{k+1}`; `START` asks for the initial state.
+//! Realtime: the plant runs on the rig's clock (`realtime_clock`): its time at tick k is k·T, it
+//! applies each drive frame's torque at the instant the frame arrives, and it publishes the state
+//! at t_(k+1) before that tick, so the bridge latches the arm's state at its tick exactly. It also
+//! publishes the true lumped disturbance, for telemetry only.
 
-use ftc_shared::channel::Relay;
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
@@ -12,7 +13,7 @@ use ftc_shared::frames::{drive_kind, DriveFrame, PlantFrame};
 use ftc_shared::ipc::{IpcError, Stream};
 use ftc_shared::plant::{DriveInput, Plant, PlantError};
 use ftc_shared::plant_channel::{self, code, request, PlantRequest, PlantResponse};
-use ftc_shared::process::{announce_ready, start, StartError, Started, StopFlag};
+use ftc_shared::process::{announce_ready, start, Role, StartError, Started};
 use ftc_shared::JOINTS;
 use std::time::Duration;
 
@@ -31,22 +32,33 @@ pub enum PlantServiceError {
     Physics { k: u64, source: PlantError },
 }
 
-fn frame(k: u64, plant: &Plant<JOINTS>, phi_prev: &VecN<JOINTS>, fault: bool) -> PlantFrame {
+/// The plant's state as `PlantFrame{k}`; `apply_delay_ns` and `flags` describe how it got there.
+pub(crate) fn frame(
+    k: u64,
+    plant: &Plant<JOINTS>,
+    phi_prev: &VecN<JOINTS>,
+    fault: bool,
+    apply_delay_ns: u64,
+    flags: u32,
+) -> PlantFrame {
     let s = plant.state();
     PlantFrame {
         k,
         t_sent_ns: monotonic_ns(),
+        apply_delay_ns,
         t_s: s.t,
         q: s.q.into(),
         qd: s.qd.into(),
         phi_prev: (*phi_prev).into(),
         locked: u32::from(plant.is_locked()),
         fault: u32::from(fault),
+        flags,
+        _reserved: 0,
     }
 }
 
 /// One fault request (test rigs): inject from now on, clear, or list.
-fn answer(
+pub(crate) fn answer(
     cfg: &RigConfig,
     plant: &mut Plant<JOINTS>,
     req: &PlantRequest,
@@ -110,11 +122,19 @@ fn answer(
 
 /// What the plant did, for its part of the report.
 #[derive(Debug, Default)]
-struct Tally {
-    frames: u64,
-    faults_injected: u64,
-    faults_cleared: u64,
-    watchdog_trips: u64,
+pub(crate) struct Tally {
+    pub frames: u64,
+    pub faults_injected: u64,
+    pub faults_cleared: u64,
+    pub watchdog_trips: u64,
+    /// Realtime: drive frames that came after the plant had integrated past their cycle.
+    pub late_drive_frames: u64,
+    /// Realtime: ticks published without the previous cycle's drive frame.
+    pub ticks_without_drive: u64,
+    /// Realtime: times the plant woke late and caught up (stalls of the machine).
+    pub stalls: u64,
+    /// Realtime: new rig clocks taken (a bridge started).
+    pub clocks: u64,
 }
 
 /// Runs until SIGTERM / SIGINT; writes its part of the report (`plant.json`) to `report` on exit.
@@ -128,6 +148,10 @@ pub fn serve(cfg: &RigConfig, report: Option<&std::path::Path>) -> Result<(), Pl
             "faults_injected": tally.faults_injected,
             "faults_cleared": tally.faults_cleared,
             "drive_watchdog_trips": tally.watchdog_trips,
+            "late_drive_frames": tally.late_drive_frames,
+            "ticks_without_drive": tally.ticks_without_drive,
+            "stalls": tally.stalls,
+            "clocks": tally.clocks,
             "error": result.as_ref().err().map(|e| e.to_string()),
         });
         ftc_shared::process::write_part(path, &part);
@@ -139,23 +163,27 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
     let chain = cfg.chain::<JOINTS>()?;
     let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
     let rig = &cfg.file.rig.name;
-    let Started { stop, node, heartbeat, .. } = start(cfg, "plant")?;
+    let Started { stop, node, heartbeat, .. } = start(cfg, Role::Plant)?;
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
     let mut requests = plant_channel::relay(rig, stop.clone()).map_err(PlantServiceError::Relay)?;
     tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
     if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
         announce_ready();
-        let io = Io {
+        let io = crate::realtime_clock::Io {
             drive_in: &drive_in,
             plant_out: &plant_out,
             requests: &mut requests,
             stop: &stop,
             heartbeat: &heartbeat,
         };
-        return realtime(cfg, &mut plant, io, tally);
+        return crate::realtime_clock::run(cfg, &mut plant, io, tally);
     }
     announce_ready();
+    let delay_s = cfg.apply_delay_s();
+    let delay_ns = u64::from(cfg.file.drive.apply_delay_us) * 1000;
+    // The torque acting before each cycle's own arrives: at first none (as `ftcctl sim`).
+    let mut held = DriveInput { tau_nm: VecN::zeros(), brake: false };
     let mut frames = 0u64;
     while !stop.is_set() {
         heartbeat.beat(frames);
@@ -163,16 +191,17 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
         requests.poll(|r| answer(cfg, &mut plant, r, tally));
         let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
         match d.kind {
-            drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false))?,
+            drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false, 0, 0))?,
             drive_kind::APPLY => {
                 let drive = DriveInput { tau_nm: VecN::from(d.applied_nm), brake: d.brake != 0 };
                 let step = plant
                     .true_disturbance(&drive)
-                    .and_then(|phi| plant.step(&drive, d.period_s).map(|()| phi));
+                    .and_then(|phi| plant.step_period(&held, &drive, delay_s, d.period_s).map(|()| phi));
+                held = drive;
                 match step {
-                    Ok(phi) => plant_out.send(frame(d.k + 1, &plant, &phi, false))?,
+                    Ok(phi) => plant_out.send(frame(d.k + 1, &plant, &phi, false, delay_ns, 0))?,
                     Err(source) => {
-                        plant_out.send(frame(d.k + 1, &plant, &VecN::zeros(), true))?;
+                        plant_out.send(frame(d.k + 1, &plant, &VecN::zeros(), true, delay_ns, 0))?;
                         return Err(PlantServiceError::Physics { k: d.k, source });
                     }
                 }
@@ -183,77 +212,5 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
         tally.frames = frames;
     }
     tracing::info!(frames, t_s = plant.state().t, "plant-sim stopping on signal");
-    Ok(())
-}
-
-/// The plant's ports, its stop flag and its heartbeat.
-struct Io<'a> {
-    drive_in: &'a ftc_shared::ipc::Inlet<DriveFrame>,
-    plant_out: &'a ftc_shared::ipc::Outlet<PlantFrame>,
-    requests: &'a mut Relay<PlantRequest, PlantResponse>,
-    stop: &'a StopFlag,
-    heartbeat: &'a ftc_shared::notify::Heartbeat,
-}
-
-/// The wall-clock plant: integrate from the last update to now with the held drive, switch to a
-/// new drive frame when one comes, publish every half period.
-fn realtime(
-    cfg: &RigConfig,
-    plant: &mut Plant<JOINTS>,
-    io: Io<'_>,
-    tally: &mut Tally,
-) -> Result<(), PlantServiceError> {
-    let Io { drive_in, plant_out, requests, stop, heartbeat } = io;
-    let publish_ns = (0.5e9 / cfg.file.rig.rate_hz) as u64;
-    // Powered up with the brakes applied, like a real arm, until the bridge drives it.
-    let mut held = DriveInput { tau_nm: VecN::zeros(), brake: true };
-    let (mut k, mut phi) = (0u64, VecN::zeros());
-    let mut last = monotonic_ns();
-    let mut next_publish = last;
-    // The drive's own watchdog: when drive frames stop (the bridge died), brake.
-    let watchdog_ns = u64::from(cfg.file.drive.watchdog_cycles) * (1e9 / cfg.file.rig.rate_hz) as u64;
-    let (mut last_drive, mut watchdog_tripped) = (None::<u64>, false);
-    while !stop.is_set() {
-        heartbeat.beat(k);
-        let incoming = drive_in.recv_until(next_publish, Duration::from_micros(100))?;
-        let now = monotonic_ns();
-        let dt = (now - last) as f64 / 1e9;
-        if dt > 0.0 {
-            let step = plant.true_disturbance(&held).and_then(|p| plant.step(&held, dt).map(|()| p));
-            match step {
-                Ok(p) => phi = p,
-                Err(source) => {
-                    plant_out.send(frame(k, plant, &phi, true))?;
-                    return Err(PlantServiceError::Physics { k, source });
-                }
-            }
-            last = now;
-        }
-        if let Some(d) = incoming.filter(|d| d.kind == drive_kind::APPLY) {
-            held = DriveInput { tau_nm: VecN::from(d.applied_nm), brake: d.brake != 0 };
-            k = d.k + 1;
-            last_drive = Some(now);
-            if watchdog_tripped {
-                watchdog_tripped = false;
-                tracing::info!(k = d.k, "drive frames again: the bridge drives the arm");
-            }
-        } else if last_drive.is_some_and(|t| now.saturating_sub(t) > watchdog_ns) && !watchdog_tripped {
-            watchdog_tripped = true;
-            tally.watchdog_trips += 1;
-            held = DriveInput { tau_nm: VecN::zeros(), brake: true };
-            tracing::warn!(
-                last_k = k,
-                "no drive frame for {} ms: brake applied, torque zero (drive watchdog; is hw-bridge alive?)",
-                watchdog_ns / 1_000_000
-            );
-        }
-        if now >= next_publish {
-            plant_out.send(frame(k, plant, &phi, false))?;
-            next_publish = (next_publish + publish_ns).max(now);
-            requests.poll(|r| answer(cfg, plant, r, tally));
-            tally.frames += 1;
-        }
-    }
-    tracing::info!(t_s = plant.state().t, "plant-sim stopping on signal");
     Ok(())
 }

@@ -239,8 +239,7 @@ where
         let done = crate::process::StopFlag::new();
         let finished = done.clone();
         let (up_tx, up_rx) = std::sync::mpsc::channel();
-        let thread = std::thread::Builder::new().name(format!("{channel}-relay")).spawn(move || {
-            crate::rt::make_ordinary();
+        let thread = crate::rt::spawn_helper(&format!("{channel}-relay"), move || {
             let stops = [&stop, &finished];
             let ends = (request_tx, response_rx);
             if let Err(e) = relay::<Req, Resp>(&rig, &node_role, channel, &stops, ends, busy, up_tx) {

@@ -129,9 +129,19 @@ pub struct DeadlineSection {
     /// Cycles of the bare floor loop timed before the run (0: none).
     #[serde(default = "default_floor_cycles")]
     pub floor_cycles: u32,
-    /// Periods without a fresh plant frame after which the plant counts as lost (safe stop).
+    /// Ticks without a fresh plant frame after which the plant counts as lost (safe stop).
+    /// Ticks the bridge ran, not wall time: a stall of the machine does not count.
     #[serde(default = "default_lost_cycles")]
     pub plant_lost_cycles: u32,
+    /// After a stall of the machine, the cycles within 20× its length, at most this long, are
+    /// flagged `stall` and left out of the tracking figures (the arm coasted on a held torque
+    /// and the loop settles).
+    #[serde(default = "default_stall_settle")]
+    pub stall_settle_s: f64,
+}
+
+fn default_stall_settle() -> f64 {
+    0.25
 }
 
 /// 50 periods, 100 ms at 500 Hz: above this VM's common stalls, well below a human's reaction.
@@ -189,6 +199,7 @@ impl Default for DeadlineSection {
             auto_good_cycles: default_auto_good(),
             floor_cycles: default_floor_cycles(),
             plant_lost_cycles: default_lost_cycles(),
+            stall_settle_s: default_stall_settle(),
         }
     }
 }
@@ -225,6 +236,11 @@ pub struct DriveSection {
     /// The drives' own watchdog (realtime): periods without a drive frame after which they brake.
     #[serde(default = "default_lost_cycles")]
     pub watchdog_cycles: u32,
+    /// Lockstep only: each cycle's torque reaches the arm this long after its tick (µs), as a
+    /// real controller's latency delays it; the previous torque acts until then. 0 (default):
+    /// applied at the tick. Refused in real time, where the delay is what the machine makes it.
+    #[serde(default)]
+    pub apply_delay_us: u32,
 }
 
 impl Default for DriveSection {
@@ -235,6 +251,7 @@ impl Default for DriveSection {
             volts_full_scale: default_volts(),
             nm_per_volt: None,
             watchdog_cycles: default_lost_cycles(),
+            apply_delay_us: 0,
         }
     }
 }
@@ -456,16 +473,72 @@ impl RigConfig {
                 return Err(c.invalid(key, v, "2 to 100000 periods"));
             }
         }
+        c.require(
+            "deadline.stall_settle_s",
+            d.stall_settle_s,
+            (0.0..=10.0).contains(&d.stall_settle_s),
+            "0 to 10 s",
+        )?;
         c.positive("safety.following_error_rad", self.file.safety.following_error_rad)?;
-        let rt = &self.file.realtime;
-        if rt.fifo_priority > 99 {
-            return Err(c.invalid("realtime.fifo_priority", rt.fifo_priority, "0 (SCHED_OTHER) or 1 to 99"));
+        self.validate_realtime()?;
+        let delay = self.file.drive.apply_delay_us;
+        if rig.mode == Mode::Realtime && delay != 0 {
+            return Err(c.invalid(
+                "drive.apply_delay_us",
+                delay,
+                "0 in realtime mode (there the delay is what the machine makes it; it is measured as deadline.apply_delay_us)",
+            ));
         }
-        if rt.spin_us > 1_000_000 / rig.rate_hz as u32 {
-            return Err(c.invalid("realtime.spin_us", rt.spin_us, "at most one period"));
+        if f64::from(delay) >= 1e6 / rig.rate_hz {
+            return Err(c.invalid(
+                "drive.apply_delay_us",
+                delay,
+                format!("0 ≤ delay < one period ({:.0} µs)", 1e6 / rig.rate_hz),
+            ));
         }
         crate::control_config::validate(self)?;
         Ok(())
+    }
+
+    /// `[realtime]` and its per-process sections.
+    fn validate_realtime(&self) -> Result<(), ConfigError> {
+        let c = self.checker();
+        let rt = &self.file.realtime;
+        let priority = |key: &str, p: u8| {
+            if p > 99 {
+                Err(c.invalid(key, p, "0 (SCHED_OTHER) or 1 to 99"))
+            } else {
+                Ok(())
+            }
+        };
+        let cpus = |key: &str, cpus: &[usize]| match cpus.iter().find(|cpu| **cpu >= crate::rt::CPU_SETSIZE) {
+            Some(cpu) => Err(c.invalid(
+                key,
+                format!("{cpus:?} (CPU {cpu})"),
+                format!("CPU numbers 0 to {}", crate::rt::CPU_SETSIZE - 1),
+            )),
+            None => Ok(()),
+        };
+        priority("realtime.fifo_priority", rt.fifo_priority)?;
+        cpus("realtime.cpus", &rt.cpus)?;
+        for (section, o) in rt.overrides() {
+            let Some(o) = o else { continue };
+            if let Some(p) = o.fifo_priority {
+                priority(&format!("{section}.fifo_priority"), p)?;
+            }
+            if let Some(list) = &o.cpus {
+                cpus(&format!("{section}.cpus"), list)?;
+            }
+        }
+        if f64::from(rt.spin_us) > 1e6 / self.file.rig.rate_hz {
+            return Err(c.invalid("realtime.spin_us", rt.spin_us, "at most one period"));
+        }
+        Ok(())
+    }
+
+    /// Lockstep's apply delay (s): how long after its tick each cycle's torque reaches the arm.
+    pub fn apply_delay_s(&self) -> f64 {
+        f64::from(self.file.drive.apply_delay_us) * 1e-6
     }
 
     /// The URDF path, resolved against the config file's folder.

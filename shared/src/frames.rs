@@ -20,6 +20,25 @@ pub mod status {
     /// Before the run: answer at once with zero torque and leave every state alone (it warms the
     /// IPC path: iceoryx2 maps a publisher's memory on the first receive).
     pub const WARMUP: u32 = 32;
+    /// `DriveFrame` only: the controller's answer had not come by this cycle's deadline.
+    pub const UNANSWERED: u32 = 64;
+    /// `DriveFrame` only: the previous cycle's answer came after its deadline, before this
+    /// cycle's tick (it was late, not missed).
+    pub const PREV_LATE: u32 = 128;
+    /// `DriveFrame` only: the machine stalled — the bridge woke a period or more late before this
+    /// cycle, or latched a plant state older than this tick.
+    pub const STALL: u32 = 256;
+}
+
+/// `PlantFrame::flags`: how the plant reached the state it publishes.
+pub mod plant_flags {
+    /// No drive frame for the previous cycle had come: the state was integrated with the torque
+    /// held from before (the bridge was late, stalled or gone).
+    pub const NO_DRIVE: u32 = 1;
+    /// The plant itself woke late (a stall of the machine) and caught up to this tick.
+    pub const STALL: u32 = 2;
+    /// Before the rig's clock: the arm at rest under its brake, waiting for the first drive frame.
+    pub const UNCLOCKED: u32 = 4;
 }
 
 /// Bridge → controller, cycle k: the encoder registers latched at t_k and, like a DAC read-back,
@@ -61,12 +80,15 @@ pub mod drive_kind {
 }
 
 /// Bridge → plant, cycle k: the torque the drives apply (after DAC, clamp, hold or safe stop).
+/// `t_tick_ns` is the tick t_k = t_0 + k·T on CLOCK_MONOTONIC (realtime; 0 in lockstep): the plant
+/// runs on the rig's clock from it, so its time at tick k is k·T.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ftc::DriveFrame/v1")]
+#[type_name("ftc::DriveFrame/v2")]
 pub struct DriveFrame {
     pub k: u64,
     pub t_sent_ns: u64,
+    pub t_tick_ns: u64,
     pub period_s: f64,
     pub applied_nm: [f64; JOINTS],
     pub kind: u32,
@@ -80,15 +102,18 @@ pub struct DriveFrame {
     pub _reserved: [i16; 1],
 }
 
-/// Plant → bridge (and telemetry readers): the true state at t_k. The true lumped disturbance
-/// of cycle k−1 (Eq. 7, at its start, under its drive) rides along for telemetry only; the
-/// controller never reads this service.
+/// Plant → bridge (and telemetry readers): the true state at t_k = k·T exactly (`t_s`), published
+/// before tick k so the bridge latches the state at its tick. The true lumped disturbance of cycle
+/// k−1 (Eq. 7, at its start, under its drive) rides along for telemetry only; the controller
+/// never reads this service. `apply_delay_ns`: tick k−1 → the plant applying cycle k−1's torque
+/// (realtime, stamped by the plant; the configured delay in lockstep).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ftc::PlantFrame/v1")]
+#[type_name("ftc::PlantFrame/v2")]
 pub struct PlantFrame {
     pub k: u64,
     pub t_sent_ns: u64,
+    pub apply_delay_ns: u64,
     pub t_s: f64,
     pub q: [f64; JOINTS],
     pub qd: [f64; JOINTS],
@@ -97,6 +122,9 @@ pub struct PlantFrame {
     pub locked: u32,
     /// Non-zero: the plant failed (diverged); the state is the last good one.
     pub fault: u32,
+    /// [`plant_flags`] bits.
+    pub flags: u32,
+    pub _reserved: u32,
 }
 
 /// `TelemetryFrame::switch_from` when the cycle is not the first under a new law.
@@ -105,7 +133,7 @@ pub const NO_SWITCH: u32 = u32::MAX;
 /// Controller → readers, cycle k: everything the controller computed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ftc::TelemetryFrame/v2")]
+#[type_name("ftc::TelemetryFrame/v3")]
 pub struct TelemetryFrame {
     pub k: u64,
     pub t_s: f64,
@@ -133,5 +161,16 @@ pub struct TelemetryFrame {
     pub switch_transfer: u32,
     /// The switch's blend length (0 for hard).
     pub blend_cycles: u32,
-    pub _reserved: u32,
+    /// [`telemetry_flags`] bits.
+    pub flags: u32,
+}
+
+/// `TelemetryFrame::flags`.
+pub mod telemetry_flags {
+    /// The controller stood by (the drive was in safe stop).
+    pub const STANDBY: u32 = 1;
+    /// The reference was rejoining the trajectory after a safe stop (DESIGN.md, "Resume").
+    pub const REJOIN: u32 = 2;
+    /// Cycles had passed since the controller's previous frame (skipped or dropped periods).
+    pub const GAP: u32 = 4;
 }

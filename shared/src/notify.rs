@@ -95,8 +95,7 @@ pub fn supervise(
     interval: Duration,
     stop: crate::process::StopFlag,
 ) -> io::Result<std::thread::JoinHandle<()>> {
-    std::thread::Builder::new().name("watchdog".into()).spawn(move || {
-        crate::rt::make_ordinary();
+    crate::rt::spawn_helper("watchdog", move || {
         let mut seen = heartbeat.read().0;
         let tick = interval / 2;
         while !stop.is_set() {

@@ -138,6 +138,40 @@ impl<const N: usize> Plant<N> {
         Ok(())
     }
 
+    /// One control period with the drive's delay: `previous` (the torque applied until now) for
+    /// `delay_s`, then `drive` for the rest of the period, each stretch in equal sub-steps no longer
+    /// than `substep_s`, so a delay that is no multiple of the sub-step is integrated exactly.
+    /// With `delay_s` = 0 this is `step(drive, period_s)`, bit for bit.
+    pub fn step_period(
+        &mut self,
+        previous: &DriveInput<N>,
+        drive: &DriveInput<N>,
+        delay_s: f64,
+        period_s: f64,
+    ) -> Result<(), PlantError> {
+        if delay_s > 0.0 {
+            self.step(previous, delay_s)?;
+        }
+        self.step(drive, period_s - delay_s)
+    }
+
+    /// Integrates with `drive` held up to the time `t_s` and lands on it exactly (realtime: the
+    /// rig's clock gives the times, k·T and the instants torques were applied). A time not after
+    /// the present state's changes nothing.
+    pub fn step_to(&mut self, drive: &DriveInput<N>, t_s: f64) -> Result<(), PlantError> {
+        let dt = t_s - self.state.t;
+        if dt > 0.0 {
+            self.step(drive, dt)?;
+            self.state.t = t_s;
+        }
+        Ok(())
+    }
+
+    /// Sets the plant's clock (a new run on the rig's clock); the arm's state stays.
+    pub fn set_time(&mut self, t_s: f64) {
+        self.state.t = t_s;
+    }
+
     /// The true lumped disturbance of Eq. 6–7 at the present state when the drive applies `tau`:
     /// φ = q̈ − M⁻¹(τ − H) = M⁻¹(−ρτ + f − F_f − τ_brake). Telemetry only.
     pub fn true_disturbance(&self, drive: &DriveInput<N>) -> Result<VecN<N>, PlantError> {
@@ -258,6 +292,57 @@ mod tests {
         plant.step(&DriveInput { tau_nm: VecN::zeros(), brake: false }, 0.1).unwrap();
         assert!(!plant.is_locked());
         assert!(plant.state().qd.norm() > 0.1);
+    }
+
+    /// Checked by hand: the waist (joint 1, vertical axis) from rest with the shoulder and elbow
+    /// held against gravity. M(0)₁₁ is constant to first order and gravity does not act on joint 1,
+    /// so q̈₁ = τ₁/M₁₁: a for the delay D, then b for T − D, and
+    /// q₁(T) = aD²/2 + aD(T − D) + b(T − D)²/2, q̇₁(T) = aD + b(T − D). RK4 is exact on that
+    /// polynomial; the centrifugal coupling of q̇₁ ≤ 2 mrad/s is below 1e-9 of it.
+    #[test]
+    fn a_delayed_torque_is_integrated_as_two_stretches_checked_by_hand() {
+        let chain = fara();
+        let q0 = VecN::<3>::zeros();
+        let (m, _) = chain.mass_and_bias(&q0, &VecN::zeros());
+        let hold = chain.gravity_torque(&q0);
+        let (a, b) = (1.0, -3.0);
+        let drive =
+            |acc: f64| DriveInput { tau_nm: hold + VecN::<3>::new(acc * m[(0, 0)], 0.0, 0.0), brake: false };
+        let (period, delay) = (2e-3, 3.7e-4); // not a multiple of the 1e-4 sub-step
+        let mut plant = Plant::new(params(Friction::none()), PlantState { t: 0.0, q: q0, qd: VecN::zeros() });
+        plant.step_period(&drive(a), &drive(b), delay, period).unwrap();
+        let rest = period - delay;
+        let q1 = a * delay * delay / 2.0 + a * delay * rest + b * rest * rest / 2.0;
+        let qd1 = a * delay + b * rest;
+        let s = plant.state();
+        assert!((s.q[0] - q1).abs() <= 1e-9 * q1.abs(), "q1 {} against {q1}", s.q[0]);
+        assert!((s.qd[0] - qd1).abs() <= 1e-9 * qd1.abs(), "qd1 {} against {qd1}", s.qd[0]);
+        assert!((s.t - period).abs() < 1e-15);
+        // Without the delay the same torques give another state, far outside that tolerance.
+        let mut prompt =
+            Plant::new(params(Friction::none()), PlantState { t: 0.0, q: q0, qd: VecN::zeros() });
+        prompt.step_period(&drive(a), &drive(b), 0.0, period).unwrap();
+        assert!(
+            (prompt.state().q[0] - b * period * period / 2.0).abs() <= 1e-9 * (b * period * period).abs()
+        );
+        // Zero delay is one plain step, bit for bit.
+        let mut plain = Plant::new(params(Friction::none()), PlantState { t: 0.0, q: q0, qd: VecN::zeros() });
+        plain.step(&drive(b), period).unwrap();
+        assert_eq!(plain.state(), prompt.state());
+    }
+
+    #[test]
+    fn step_to_lands_on_the_time_exactly() {
+        let mut plant =
+            Plant::new(params(Friction::none()), PlantState { t: 0.0, q: VecN::zeros(), qd: VecN::zeros() });
+        let free = DriveInput { tau_nm: VecN::zeros(), brake: true };
+        for k in 1..=1000u64 {
+            plant.step_to(&free, k as f64 * 0.002).unwrap();
+            assert_eq!(plant.state().t, k as f64 * 0.002);
+        }
+        let before = *plant.state();
+        plant.step_to(&free, 1.0).unwrap();
+        assert_eq!(*plant.state(), before, "a time in the past changes nothing");
     }
 
     #[test]

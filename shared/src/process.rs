@@ -33,6 +33,34 @@ impl StopFlag {
     }
 }
 
+/// The three processes of a rig.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Role {
+    Bridge,
+    Controller,
+    Plant,
+}
+
+impl Role {
+    /// The short name in node and section names (`ftc-<rig>-bridge`, `[realtime.bridge]`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Bridge => "bridge",
+            Role::Controller => "controller",
+            Role::Plant => "plant",
+        }
+    }
+
+    /// The executable.
+    pub fn process(self) -> &'static str {
+        match self {
+            Role::Bridge => "hw-bridge",
+            Role::Controller => "controller-svc",
+            Role::Plant => "plant-sim",
+        }
+    }
+}
+
 /// The line a supervisor waits for.
 pub const READY_LINE: &str = "ready";
 
@@ -123,28 +151,21 @@ pub struct Started {
 
 /// The start-up every service shares: the stop flag, the real-time settings of the calling
 /// (cycle) thread in realtime mode, and the iceoryx2 node `ftc-<rig>-<role>`.
-pub fn start(cfg: &crate::config::RigConfig, role: &str) -> Result<Started, StartError> {
+pub fn start(cfg: &crate::config::RigConfig, role: Role) -> Result<Started, StartError> {
     let stop = StopFlag::install().map_err(StartError::Signals)?;
     let hangup = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
         .map_err(StartError::Signals)?;
     let refused = match cfg.file.rig.mode {
-        crate::config::Mode::Realtime => crate::rt::apply_logged(&cfg.file.realtime)
+        crate::config::Mode::Realtime => crate::rt::apply_logged(&cfg.file.realtime.for_role(role))
             .map_err(|refused| StartError::RealtimeRefused { refused })?,
         crate::config::Mode::Lockstep => Vec::new(),
     };
-    let node = crate::ipc::RigNode::new(&cfg.file.rig.name, role, cfg.file.rig.mode)?;
+    let node = crate::ipc::RigNode::new(&cfg.file.rig.name, role.as_str(), cfg.file.rig.mode)?;
     let heartbeat = crate::notify::Heartbeat::default();
     if let Some(interval) = crate::notify::watchdog_interval() {
         let notifier = std::sync::Arc::new(crate::notify::Notifier::from_env().map_err(StartError::Notify)?);
-        let role = if role == "bridge" {
-            "hw-bridge"
-        } else if role == "plant" {
-            "plant-sim"
-        } else {
-            "controller-svc"
-        };
-        crate::notify::supervise(notifier, heartbeat.clone(), role, interval, stop.clone())
+        crate::notify::supervise(notifier, heartbeat.clone(), role.process(), interval, stop.clone())
             .map_err(StartError::Notify)?;
         tracing::info!("feeding the systemd watchdog every {:?} while the loop runs", interval / 2);
     }

@@ -6,7 +6,9 @@
 use crate::clock::monotonic_ns;
 use serde::{Deserialize, Serialize};
 
-/// `[realtime]`: scheduling for the process that reads the config.
+/// `[realtime]`: scheduling of each process's real-time thread. The top-level keys are the
+/// defaults of all three processes; `[realtime.bridge]`, `[realtime.controller]` and
+/// `[realtime.plant]` override them key by key for one process.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RealtimeSection {
@@ -22,9 +24,68 @@ pub struct RealtimeSection {
     /// Refuse to run when any of the above is refused (default: warn and go on).
     #[serde(default)]
     pub require: bool,
-    /// Spin this long before each wake-up instead of sleeping (µs), for lower jitter.
+    /// The bridge spins this long before each tick instead of sleeping (µs), for lower jitter.
     #[serde(default)]
     pub spin_us: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<RealtimeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<RealtimeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<RealtimeOverride>,
+}
+
+/// `[realtime.<process>]`: what one process does differently from `[realtime]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeOverride {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fifo_priority: Option<u8>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpus: Option<Vec<usize>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lock_memory: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub require: Option<bool>,
+}
+
+/// One process's resolved scheduling.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RealtimeSettings {
+    pub fifo_priority: u8,
+    pub cpus: Vec<usize>,
+    pub lock_memory: bool,
+    pub require: bool,
+}
+
+/// CPUs a `cpu_set_t` can name (glibc's `CPU_SETSIZE`); `CPU_SET` past it writes out of bounds.
+pub const CPU_SETSIZE: usize = 1024;
+
+impl RealtimeSection {
+    /// The section key of `role`'s override and the override itself.
+    pub fn overrides(&self) -> [(&'static str, Option<&RealtimeOverride>); 3] {
+        [
+            ("realtime.bridge", self.bridge.as_ref()),
+            ("realtime.controller", self.controller.as_ref()),
+            ("realtime.plant", self.plant.as_ref()),
+        ]
+    }
+
+    /// The settings of `role`: its override's keys, the shared ones elsewhere.
+    pub fn for_role(&self, role: crate::process::Role) -> RealtimeSettings {
+        let o = match role {
+            crate::process::Role::Bridge => self.bridge.as_ref(),
+            crate::process::Role::Controller => self.controller.as_ref(),
+            crate::process::Role::Plant => self.plant.as_ref(),
+        };
+        let o = o.cloned().unwrap_or_default();
+        RealtimeSettings {
+            fifo_priority: o.fifo_priority.unwrap_or(self.fifo_priority),
+            cpus: o.cpus.unwrap_or_else(|| self.cpus.clone()),
+            lock_memory: o.lock_memory.unwrap_or(self.lock_memory),
+            require: o.require.unwrap_or(self.require),
+        }
+    }
 }
 
 /// One setting the OS refused.
@@ -39,9 +100,30 @@ fn last_os_error() -> String {
     std::io::Error::last_os_error().to_string()
 }
 
-/// Applies the section to the calling thread (and process, for `mlockall`); returns what the OS
-/// refused. Timer slack is always set to 1 ns: the default 50 µs makes every wake-up late.
-pub fn apply(section: &RealtimeSection) -> Vec<Refused> {
+/// CPUs this machine has (configured, online or not).
+pub fn machine_cpus() -> usize {
+    // SAFETY: sysconf with a valid name has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
+    usize::try_from(n).unwrap_or(1).clamp(1, CPU_SETSIZE)
+}
+
+/// Pins the calling thread to `cpus` (each < [`CPU_SETSIZE`]; the config checks it).
+fn set_affinity(cpus: impl Iterator<Item = usize>) -> bool {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it for cpu <
+    // CPU_SETSIZE, which the filter guarantees.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for cpu in cpus.filter(|c| *c < CPU_SETSIZE) {
+            libc::CPU_SET(cpu, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// Applies the settings to the calling thread (and process, for `mlockall`); returns what the OS
+/// refused. Timer slack is always set to 1 ns: the default 50 µs makes every wake-up late. A CPU
+/// the machine lacks is a refusal of its own (the others are still used).
+pub fn apply(section: &RealtimeSettings) -> Vec<Refused> {
     let mut refused = Vec::new();
     // SAFETY: prctl(PR_SET_TIMERSLACK) takes a plain integer argument.
     if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) } != 0 {
@@ -53,16 +135,16 @@ pub fn apply(section: &RealtimeSection) -> Vec<Refused> {
             refused.push(Refused { setting: "mlockall".into(), reason: last_os_error() });
         }
     }
-    if !section.cpus.is_empty() {
-        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it.
-        let ok = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            for &cpu in &section.cpus {
-                libc::CPU_SET(cpu, &mut set);
-            }
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-        };
-        if !ok {
+    let have = machine_cpus();
+    let missing: Vec<usize> = section.cpus.iter().copied().filter(|c| *c >= have).collect();
+    if !missing.is_empty() {
+        refused.push(Refused {
+            setting: format!("CPU affinity {:?}", section.cpus),
+            reason: format!("CPU {missing:?} not on this machine (it has CPUs 0 to {})", have - 1),
+        });
+    }
+    if !section.cpus.is_empty() && missing.len() < section.cpus.len() {
+        if !set_affinity(section.cpus.iter().copied()) {
             refused.push(Refused {
                 setting: format!("CPU affinity {:?}", section.cpus),
                 reason: last_os_error(),
@@ -84,7 +166,7 @@ pub fn apply(section: &RealtimeSection) -> Vec<Refused> {
 
 /// Applies the section and warns once for each refusal; with `require`, a refusal is an error
 /// (the joined reasons). Returns the refusals, for the report.
-pub fn apply_logged(section: &RealtimeSection) -> Result<Vec<String>, String> {
+pub fn apply_logged(section: &RealtimeSettings) -> Result<Vec<String>, String> {
     let refused: Vec<String> = apply(section).iter().map(Refused::to_string).collect();
     for r in &refused {
         tracing::warn!("real-time setting {r}; carrying on without it");
@@ -95,12 +177,26 @@ pub fn apply_logged(section: &RealtimeSection) -> Result<Vec<String>, String> {
     Ok(refused)
 }
 
-/// Puts the calling thread back on SCHED_OTHER: a helper thread spawned by a real-time thread
-/// inherits SCHED_FIFO, and must not compete with the loop. Returns false if the OS refused.
+/// Puts the calling thread back on SCHED_OTHER and on every CPU: a helper thread spawned by a
+/// real-time thread inherits its SCHED_FIFO priority and CPU affinity, and must not compete with
+/// the loop on its CPU. Returns false if the OS refused either.
 pub fn make_ordinary() -> bool {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: pid 0 is the calling thread on Linux; a valid sched_param for SCHED_OTHER.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) == 0 }
+    let scheduler = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) == 0 };
+    scheduler && set_affinity(0..machine_cpus())
+}
+
+/// Spawns a helper thread that runs as an ordinary thread ([`make_ordinary`]) whatever the
+/// scheduling of the thread that spawns it.
+pub fn spawn_helper<T: Send + 'static>(
+    name: &str,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> std::io::Result<std::thread::JoinHandle<T>> {
+    std::thread::Builder::new().name(name.to_owned()).spawn(move || {
+        make_ordinary();
+        f()
+    })
 }
 
 /// Sleeps until `deadline_ns` on CLOCK_MONOTONIC (absolute, so errors never accumulate), the
@@ -146,10 +242,49 @@ mod tests {
 
     #[test]
     fn timer_slack_is_allowed_and_refusals_are_named() {
-        let refused = apply(&RealtimeSection::default());
+        let refused = apply(&RealtimeSettings::default());
         assert!(refused.is_empty(), "{refused:?}");
-        // An impossible CPU set is refused with the setting named.
-        let r = apply(&RealtimeSection { cpus: vec![1000], ..RealtimeSection::default() });
-        assert!(r.iter().any(|x| x.setting.contains("CPU affinity")), "{r:?}");
+        // A CPU the machine lacks is refused with the setting named.
+        let r = apply(&RealtimeSettings { cpus: vec![1000], ..RealtimeSettings::default() });
+        assert!(r.iter().any(|x| x.setting.contains("CPU affinity") && x.reason.contains("1000")), "{r:?}");
+    }
+
+    #[test]
+    fn a_helper_thread_leaves_the_spawners_cpu_and_priority() {
+        // Pin this thread to CPU 0, spawn a helper, and look at the helper's affinity.
+        assert!(set_affinity(std::iter::once(0)));
+        let cpus = spawn_helper("probe", || {
+            // SAFETY: a zeroed set filled by sched_getaffinity for the calling thread.
+            unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set);
+                (0..machine_cpus()).filter(|c| libc::CPU_ISSET(*c, &set)).count()
+            }
+        })
+        .unwrap()
+        .join()
+        .unwrap();
+        set_affinity(0..machine_cpus());
+        assert_eq!(cpus, machine_cpus(), "the helper runs on every CPU");
+    }
+
+    #[test]
+    fn a_process_section_overrides_the_shared_one_key_by_key() {
+        use crate::process::Role;
+        let s = RealtimeSection {
+            fifo_priority: 70,
+            cpus: vec![1],
+            lock_memory: true,
+            plant: Some(RealtimeOverride {
+                fifo_priority: Some(60),
+                cpus: Some(vec![0]),
+                ..Default::default()
+            }),
+            ..RealtimeSection::default()
+        };
+        let plant = s.for_role(Role::Plant);
+        assert_eq!((plant.fifo_priority, plant.cpus.as_slice(), plant.lock_memory), (60, &[0][..], true));
+        let bridge = s.for_role(Role::Bridge);
+        assert_eq!((bridge.fifo_priority, bridge.cpus.as_slice()), (70, &[1][..]));
     }
 }

@@ -106,6 +106,23 @@ pub struct ControllerFigures {
     pub compute_us: Percentiles,
 }
 
+/// Stalls of the machine as the bridge saw them (`deadline.stalls`): it woke a period or more
+/// late and skipped periods, or latched a plant state older than the tick, or the plant caught up
+/// after one.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StallReport {
+    pub count: u64,
+    /// The longest stall (ms): the bridge's lateness, or the age of a stale plant state.
+    pub longest_ms: f64,
+    /// Periods skipped in stalls (also counted as `overruns`).
+    pub skipped_periods: u64,
+    /// Monitored cycles flagged `stall`: the first after each stall and the settling window behind
+    /// it (20× the stall's length, at most `[deadline] stall_settle_s`).
+    pub cycles_affected: u64,
+    /// Cycles whose latched plant state was older than the tick.
+    pub stale_latches: u64,
+}
+
 /// The bridge's deadline report (`report.json` → `deadline`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DeadlineReport {
@@ -143,6 +160,15 @@ pub struct DeadlineReport {
     pub realtime_refused: Vec<String>,
     /// Encoder → torque latency distribution: (bucket upper edge µs, count).
     pub latency_histogram_us: Vec<(f64, u64)>,
+    #[serde(default)]
+    pub stalls: StallReport,
+    /// Tick → the plant applying that cycle's torque, stamped by the plant.
+    #[serde(default)]
+    pub apply_delay_us: Percentiles,
+    /// The latch error: tick time − the time of the plant state latched (0 when the plant's
+    /// state at the tick was there).
+    #[serde(default)]
+    pub latch_age_us: Percentiles,
 }
 
 #[cfg(test)]

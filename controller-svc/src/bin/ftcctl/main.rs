@@ -6,6 +6,7 @@
 mod client;
 mod sim;
 mod supervise;
+mod twin;
 mod up;
 
 use clap::{Args, Parser, Subcommand};
@@ -52,6 +53,37 @@ enum Command {
     /// Test rigs: inject, clear or list actuator faults in the running plant.
     #[command(subcommand)]
     Fault(client::FaultCommand),
+    /// Compare two run folders of one scenario (typically a real-time run against its lockstep
+    /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
+    /// into RUN_B.
+    Compare(CompareArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// The reference run folder (e.g. the lockstep twin).
+    pub run_a: PathBuf,
+    /// The run compared with it (e.g. the real-time run); compare.md / compare.json go here.
+    pub run_b: PathBuf,
+    /// Print compare.json instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn compare(args: &CompareArgs) -> Result<(), Failure> {
+    use controller_svc::compare::{self, CompareError};
+    let c = compare::compare(&args.run_a, &args.run_b).map_err(|e| match e {
+        CompareError::Write { .. } => runtime(e),
+        other => usage(other),
+    })?;
+    compare::write(&args.run_b, &c).map_err(runtime)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&c).map_err(runtime)?);
+    } else {
+        print!("{}", compare::markdown(&c));
+        println!("\nwritten: {}", args.run_b.join("compare.md").display());
+    }
+    Ok(())
 }
 
 /// Options shared by `sim` and `up`; each overrides the config's value.
@@ -82,6 +114,11 @@ pub struct RunArgs {
     /// (repeatable), e.g. `--switch-at 2500:s-tsmc1 --switch-at 6000:s-tsmc2:hard`.
     #[arg(long = "switch-at", value_name = "CYCLE:LAW[:hard]")]
     pub switch_at: Vec<ScriptedSwitch>,
+    /// Lockstep: each cycle's torque reaches the arm D µs after its tick, the previous torque
+    /// acting until then (overrides [drive] apply_delay_us; 0 ≤ D < one period; refused in
+    /// realtime mode, where the delay is measured).
+    #[arg(long = "apply-delay-us", value_name = "D")]
+    pub apply_delay_us: Option<u32>,
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
@@ -116,6 +153,9 @@ pub fn load(args: &RunArgs, rig: Option<&str>, mode: Option<Mode>) -> Result<Rig
     }
     if let Some(m) = mode {
         cfg.file.rig.mode = m;
+    }
+    if let Some(d) = args.apply_delay_us {
+        cfg.file.drive.apply_delay_us = d;
     }
     if let Some(ctl) = cfg.file.controller.as_mut() {
         match args.guard.as_deref() {
@@ -208,6 +248,7 @@ fn main() -> ExitCode {
         Command::Switch(args) => client::switch(args),
         Command::Reload(args) => client::reload(args),
         Command::Fault(cmd) => client::fault(cmd),
+        Command::Compare(args) => compare(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -34,6 +34,11 @@ pub struct UpArgs {
     /// `no` (default): a dead child ends the run.
     #[arg(long, value_parser = ["no", "on-failure"], default_value = "no")]
     pub restart: String,
+    /// Realtime: afterwards run the lockstep twin — the same config and law, each torque applied
+    /// the measured median delay after its tick — into RUN/twin, and compare the two
+    /// (compare.md, compare.json, report.json `twin`).
+    #[arg(long)]
+    pub twin: bool,
 }
 
 /// Restarts `--restart on-failure` allows in one run.
@@ -55,6 +60,9 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
     }
     let law = law(&cfg, a.controller.as_deref())?;
+    if args.twin && cfg.file.rig.mode != Mode::Realtime {
+        return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
+    }
     let script = crate::switch_script(a, &cfg, law)?;
     if let Some(ctl) = cfg.file.controller.as_mut() {
         ctl.active = law;
@@ -187,6 +195,18 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     let rep = run_folder::write_run(&out, &cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
     merge_parts(&out);
     println!("{}", summary_line(&LawFigures::of(&rep)));
+    let x = &rep.tracking.excluded_cycles;
+    if x.count > 0 {
+        let flags: Vec<String> = x.by_flag.iter().map(|(f, n)| format!("{f} {n}")).collect();
+        println!(
+            "tracking over {} of {} cycles; left out {} ({:.1} %: {})",
+            rep.cycles - x.count,
+            rep.cycles,
+            x.count,
+            x.share * 100.0,
+            flags.join(", ")
+        );
+    }
     if let Some(d) = &rep.deadline {
         print!("{}", controller_svc::report::deadline_markdown(d));
     }
@@ -197,6 +217,11 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     );
     if restarts > 0 {
         println!("restarted {restarts} crashed children (--restart on-failure)");
+    }
+    if args.twin && realtime {
+        if let Some(d) = &rep.deadline {
+            crate::twin::run(&cfg, law, &script, &out, d, a.quiet)?;
+        }
     }
     println!("report: {}", out.join("report.md").display());
     // In lockstep a gap is lost telemetry; on the wall clock a cycle the controller never

@@ -1,0 +1,82 @@
+//! `ftcctl up --mode realtime --twin`: after the real-time run, its lockstep twin — the same
+//! config, law and scripted switches, in process (bit for bit what `up` in lockstep gives), with
+//! every torque applied the real-time run's measured median delay after its tick — and the
+//! comparison of the two (`compare.md`, `compare.json`, `report.json` → `twin`).
+
+use crate::{runtime, Failure};
+use controller_svc::compare;
+use controller_svc::hot_swap::ScriptedSwitch;
+use controller_svc::run_folder;
+use controller_svc::sim::simulate;
+use ftc_shared::config::{Mode, RigConfig};
+use ftc_shared::control_config::LawName;
+use ftc_shared::stats::DeadlineReport;
+use ftc_shared::JOINTS;
+use std::path::Path;
+
+/// The twin's delay: the measured median, whole µs, below one period.
+pub fn delay_us(cfg: &RigConfig, d: &DeadlineReport) -> u32 {
+    let period_us = (1e6 / cfg.file.rig.rate_hz).floor() as u32;
+    (d.apply_delay_us.p50.round().max(0.0) as u32).min(period_us.saturating_sub(1))
+}
+
+/// Runs the twin into `out/twin` and compares `out` against it.
+pub fn run(
+    cfg: &RigConfig,
+    law: LawName,
+    script: &[ScriptedSwitch],
+    out: &Path,
+    d: &DeadlineReport,
+    quiet: bool,
+) -> Result<(), Failure> {
+    let mut twin = cfg.clone();
+    twin.file.rig.mode = Mode::Lockstep;
+    twin.file.drive.apply_delay_us = delay_us(cfg, d);
+    twin.validate().map_err(runtime)?;
+    let delay = twin.file.drive.apply_delay_us;
+    if !quiet {
+        eprintln!(
+            "ftcctl up: the lockstep twin, torque applied {delay} µs after each tick (the measured median)"
+        );
+    }
+    let rows =
+        simulate::<JOINTS>(&twin, law, script, &mut |_, _| {}).map_err(|e| runtime(format!("twin: {e}")))?;
+    let dir = out.join("twin");
+    run_folder::write_run(&dir, &twin, law, "lockstep-in-process", &rows, rows.len() as u64, None)
+        .map_err(runtime)?;
+    let c = compare::compare(&dir, out).map_err(runtime)?;
+    compare::write(out, &c).map_err(runtime)?;
+    add_to_report(out, delay, &c);
+    for p in &c.phases {
+        let w = &p.worst_joint;
+        let r = |x: &compare::Pair| x.ratio.map_or("–".to_owned(), |v| format!("{v:.2}"));
+        println!(
+            "twin ({delay} µs) {:<12} median |e| ×{} · median |Δτ| ×{} · max |e| ×{} (real time / lockstep, {} cycles)",
+            p.name,
+            r(&w.median_abs_e_rad),
+            r(&w.median_abs_dtau_nm),
+            r(&w.max_abs_e_rad),
+            p.cycles
+        );
+    }
+    println!("twin comparison: {}", out.join("compare.md").display());
+    Ok(())
+}
+
+/// report.json `twin`: the delay, the folder and the comparison.
+fn add_to_report(out: &Path, delay_us: u32, c: &compare::Comparison) {
+    let path = out.join("report.json");
+    let Ok(Ok(mut rep)) =
+        std::fs::read_to_string(&path).map(|t| serde_json::from_str::<serde_json::Value>(&t))
+    else {
+        return;
+    };
+    rep["twin"] = serde_json::json!({
+        "dir": "twin",
+        "apply_delay_us": delay_us,
+        "comparison": c,
+    });
+    if let Ok(text) = serde_json::to_string_pretty(&rep) {
+        let _ = std::fs::write(&path, text);
+    }
+}
