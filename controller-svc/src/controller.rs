@@ -368,12 +368,14 @@ impl<const N: usize> Controller<N> {
     /// Steps the ESO from the previous frame (cycle `k_prev`, measurement `q_prev`) to this one
     /// over `dk` ticks (see the module's doc).
     fn observe(&mut self, q_prev: &VecN<N>, q: &VecN<N>, dk: u64, applied: &VecN<N>) {
+        // q is this frame's measurement: it corrects the next cycle's first step.
         if dk == 1 {
             self.eso.step(&self.model, q_prev, applied);
         } else if dk <= MAX_CATCH_UP {
-            let step = (q - q_prev) / dk as f64;
-            for i in 0..dk {
-                self.eso.step(&self.model, &(q_prev + step * i as f64), applied);
+            // The last measurement corrects the first step; the ticks without one are predicted.
+            self.eso.step(&self.model, q_prev, applied);
+            for _ in 1..dk {
+                self.eso.predict(&self.model, applied);
             }
         } else {
             self.eso.reset(q);

@@ -113,6 +113,15 @@ impl<const N: usize> Eso<N> {
         self.phi_filtered = (1.0 - v) * self.phi_filtered + v * self.phi;
     }
 
+    /// One Euler step without a measurement (a tick whose encoder frame never came): the model
+    /// and φ̂ carry the state on, with no correction term; φ̂ itself stays.
+    pub fn predict(&mut self, model: &Chain<N>, tau_applied: &VecN<N>) {
+        let (m, h) = model.mass_and_bias(&self.x1, &self.x2);
+        let accel = Cholesky::new(m).map(|c| c.solve(&(tau_applied - h))).unwrap_or_else(VecN::zeros);
+        let dt = self.dt_s;
+        (self.x1, self.x2) = (self.x1 + dt * self.x2, self.x2 + dt * (accel + self.phi));
+    }
+
     /// φ̂ as the laws use it (after the Eq. 44 low-pass; v = 1 is no filter).
     pub fn disturbance(&self) -> &VecN<N> {
         &self.phi_filtered

@@ -12,7 +12,7 @@
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::lockstep::BridgeError;
-use crate::ports::{answer, drive_frame, Ports};
+use crate::ports::{self, drive_frame, Ports};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
@@ -325,6 +325,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let mut stalls = Stalls::default();
     let (mut applied_prev, mut status_prev, mut clamped_cycles) = ([0.0; JOINTS], 0u32, 0u64);
     let (mut armed, mut startup_cycles) = (false, 0u64);
+    let mut stopped_before = false;
     let mut law_prev = cfg.control_params::<JOINTS>().map_or(LawName::Baseline, |p| p.active).id() as usize;
     let t0 = monotonic_ns() + 2 * period_ns;
     let mut k = 0u64;
@@ -346,8 +347,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         }
         jitter.record(woke - target);
         let stops_before = monitor.counts().safe_stops;
-        let stopped_at_tick = matches!(monitor.state(), MonitorState::SafeStop { .. });
-        requests.poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter));
+        // The drive was in safe stop in the cycle before (a resume answered after it acts here).
+        let stopped_at_tick = stopped_before;
         // Answers that came after the last deadline, before this tick: late, or stale.
         let mut prev_late = false;
         while let Some(f) = torque_in.try_recv()? {
@@ -442,7 +443,10 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         let (st, clamped) = (frame.status, frame.clamped);
         drive_out.send(frame)?;
 
-        // Book-keeping, after the drive frame is out.
+        // Book-keeping, after the drive frame is out. Operator requests first (off the tick →
+        // latch → encoder path); a stop or resume acts from the next tick.
+        requests
+            .poll(|req| ports::answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter));
         clamped_cycles += u64::from(clamped != 0);
         let law = answer.map_or(law_prev, |f| (f.controller_id as usize).min(2));
         let stats = &mut per_law[law];
@@ -478,6 +482,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         // What the drive did in cycle k goes to the controller with cycle k+1's frame.
         let carried = st & (status::HOLD | status::CLAMPED | status::SAFE_STOP | status::BRAKE);
         (applied_prev, status_prev, law_prev) = (dac_out.applied_nm.into(), carried, law);
+        stopped_before = action == Action::SafeStop;
         k += 1;
     }
     // The run is over or a signal came: the drives go to the safe state first (zero torque,

@@ -64,3 +64,35 @@ pub fn realtime_config(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
     std::fs::write(&path, text).expect("write rt.toml");
     path
 }
+
+/// Held while a real-time test runs: real-time tests run one at a time, never beside another on
+/// the two cores (an exclusive `flock` on a file under the target directory, released on drop).
+#[derive(Debug)]
+pub struct RealtimeSlot(#[allow(dead_code)] std::fs::File);
+
+/// Waits for the real-time slot.
+pub fn realtime_slot() -> RealtimeSlot {
+    use std::os::fd::AsRawFd;
+    let dir = root().join("target").join("ftc-test-scratch");
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let file = std::fs::File::create(dir.join("realtime.lock")).expect("lock file");
+    // SAFETY: flock on a file descriptor this File owns.
+    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
+    assert_eq!(rc, 0, "flock: {}", std::io::Error::last_os_error());
+    RealtimeSlot(file)
+}
+
+/// A run folder's trace as (header, rows of fields).
+pub fn trace(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(dir.join("trace.csv")).expect("trace.csv");
+    let mut lines = text.lines();
+    let header = lines.next().expect("header").split(',').map(str::to_owned).collect();
+    let rows = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    (header, rows)
+}
+
+/// A run folder's report.json.
+pub fn report(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report.json"))
+        .expect("report.json is JSON")
+}

@@ -114,6 +114,7 @@ fn safe_stop(s: &serde_json::Value) -> bool {
 
 #[test]
 fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
+    let _slot = ftc_tests::realtime_slot();
     let rig = "test-crash";
     let dir = scratch("crash");
     let cfg =
@@ -245,6 +246,7 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
 
 #[test]
 fn up_restarts_a_crashed_controller_on_failure_and_the_run_completes() {
+    let _slot = ftc_tests::realtime_slot();
     let rig = "test-restart";
     let dir = scratch("restart");
     let cfg = ftc_tests::realtime_config(&dir, &[]);

@@ -159,6 +159,7 @@ fn wait_running(rig: &str) -> serde_json::Value {
 
 #[test]
 fn ftcctl_switches_a_real_time_rig_within_two_cycles() {
+    let _slot = ftc_tests::realtime_slot();
     let rig = "test-swap-rt";
     let (up, out) = realtime_rig(rig, 14);
     let before = wait_running(rig);

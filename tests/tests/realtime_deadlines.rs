@@ -12,6 +12,7 @@ use std::process::Command;
 
 #[test]
 fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
+    let _slot = ftc_tests::realtime_slot();
     let out = scratch("realtime-deadlines");
     // Auto recovery, so a stall of the machine before an injection cannot latch the rig.
     let cfg = ftc_tests::realtime_config(&out, &[]);
@@ -119,9 +120,11 @@ fn status(rig: &str) -> Option<serde_json::Value> {
 
 #[test]
 fn resume_rejoins_the_trajectory_without_a_torque_step() {
+    let _slot = ftc_tests::realtime_slot();
     let out = scratch("realtime-resume");
     let text = std::fs::read_to_string(config("paper-sim.toml"))
         .unwrap()
+        .replace("recovery = \"auto\"", "recovery = \"manual\"")
         .replace("floor_cycles = 1000", "floor_cycles = 200")
         .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")));
     assert!(text.contains("recovery = \"manual\""), "manual recovery: only resume leaves safe stop");
