@@ -101,6 +101,8 @@ pub struct Controller<const N: usize> {
     blend: Option<Blend>,
     standing_by: bool,
     last_k: Option<u64>,
+    /// The last cycle's output, for a frame that measured nothing new ([`Controller::coast`]).
+    last_out: Option<CycleOutput<N>>,
 }
 
 /// The controller's nominal model: the URDF with every link's mass (and so its inertia) scaled.
@@ -186,6 +188,7 @@ impl<const N: usize> Controller<N> {
             blend: None,
             standing_by: false,
             last_k: None,
+            last_out: None,
         })
     }
 
@@ -311,6 +314,22 @@ impl<const N: usize> Controller<N> {
         }
     }
 
+    /// A frame whose latched state is older than its tick (the emulated plant had not caught up
+    /// after a stall of the machine): nothing new is measured, so the controller keeps its state
+    /// and answers its last torque, as a drive's hold would. The next fresh frame bridges the gap
+    /// in elapsed ticks (no allocation).
+    pub fn coast(&mut self, input: &CycleInput<N>) -> CycleOutput<N> {
+        let Some(mut out) = self.last_out else { return self.standby(input) };
+        out.k = input.k;
+        out.t_s = input.k as f64 * self.dt_s;
+        out.desired = self.reference(out.t_s);
+        out.switch = None;
+        out.reloaded = false;
+        out.elapsed_cycles = input.k.saturating_sub(self.last_k.unwrap_or(input.k)).max(2);
+        self.last_k = Some(input.k);
+        out
+    }
+
     /// While the drive is in safe stop: follow the measurement — the ESO and the laws start afresh
     /// from it every cycle, and the rejoin to the trajectory starts here — and answer the gravity
     /// torque, so a resume begins without a torque step (no allocation).
@@ -342,7 +361,7 @@ impl<const N: usize> Controller<N> {
         for law in self.set.laws.iter_mut() {
             law.init_from(&rest);
         }
-        CycleOutput {
+        let out = CycleOutput {
             k: input.k,
             t_s,
             law: self.active,
@@ -362,7 +381,9 @@ impl<const N: usize> Controller<N> {
             elapsed_cycles: 1,
             rejoining: false,
             standby: true,
-        }
+        };
+        self.last_out = Some(out);
+        out
     }
 
     /// Steps the ESO from the previous frame (cycle `k_prev`, measurement `q_prev`) to this one
@@ -430,7 +451,7 @@ impl<const N: usize> Controller<N> {
                 (outgoing.tau_nm * (1.0 - w) + out.tau_nm * w, w)
             }
         };
-        CycleOutput {
+        let out = CycleOutput {
             k: input.k,
             t_s,
             law: self.active,
@@ -450,6 +471,8 @@ impl<const N: usize> Controller<N> {
             elapsed_cycles: dk,
             rejoining: self.rejoin_after_stop && self.rejoin.is_some_and(|r| t_s < r.t_start + r.duration_s),
             standby: false,
-        }
+        };
+        self.last_out = Some(out);
+        out
     }
 }

@@ -161,6 +161,8 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         // In safe stop the controller stands by; leaving it, the next cycle rejoins smoothly.
         let out = if f.status & status::SAFE_STOP != 0 {
             controller.standby(&input)
+        } else if f.status & status::STALE_STATE != 0 {
+            controller.coast(&input)
         } else {
             controller.cycle(&input)
         };

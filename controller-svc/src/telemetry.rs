@@ -255,6 +255,23 @@ impl Recorder {
         }
     }
 
+    /// Real time: the plant caught up past cycles it never published (a stall); its first state
+    /// after them stands in for theirs (such cycles are flagged `stall`).
+    fn plant_skipped(&mut self, f: &PlantFrame) {
+        let waiting: Vec<u64> = self
+            .pending
+            .range(..f.k.saturating_sub(1))
+            .filter(|(_, p)| p.plant.is_none() || p.plant_next.is_none())
+            .map(|(c, _)| *c)
+            .collect();
+        for c in waiting {
+            self.update(c, |p| {
+                p.plant.get_or_insert(*f);
+                p.plant_next.get_or_insert(*f);
+            });
+        }
+    }
+
     /// Takes every frame waiting; returns how many.
     pub fn poll(&mut self) -> Result<usize, IpcError> {
         let mut n = 0;
@@ -271,6 +288,9 @@ impl Recorder {
             }
             if let Some(prev) = f.k.checked_sub(1) {
                 self.update(prev, |p| p.plant_next = Some(f));
+            }
+            if self.mode == Mode::Realtime {
+                self.plant_skipped(&f);
             }
         }
         while let Some(f) = self.drive_in.try_recv()? {

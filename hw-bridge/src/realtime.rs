@@ -210,20 +210,39 @@ struct Latch {
 impl Latch {
     /// Takes the plant frames that came; returns the state to latch at tick k, whether it is the
     /// state at t_k itself, and whether the plant reports a stall of its own.
+    /// A state not there at the tick is waited for until `wait_until_ns` (the emulated plant
+    /// catching up after a stall; a real latch never lags).
     fn at_tick(
         &mut self,
         plant_in: &ftc_shared::ipc::Inlet<PlantFrame>,
         k: u64,
         t_k: f64,
+        wait_until_ns: u64,
     ) -> Result<Option<(PlantFrame, bool, bool)>, BridgeError> {
         let mut came = false;
-        while let Some(f) = plant_in.try_recv()? {
-            // Cycle k−1's torque was applied this long after its tick (stamped by the plant).
-            if f.k == k && f.flags == 0 {
-                self.apply_delay.record(f.apply_delay_ns);
+        let current = |f: &PlantFrame| f.k >= k || f.flags & plant_flags::UNCLOCKED != 0;
+        loop {
+            while let Some(f) = plant_in.try_recv()? {
+                // Cycle k−1's torque was applied this long after its tick (stamped by the plant).
+                if f.k == k && f.flags == 0 {
+                    self.apply_delay.record(f.apply_delay_ns);
+                }
+                self.newest = Some(f);
+                came = true;
             }
-            self.newest = Some(f);
-            came = true;
+            if self.newest.as_ref().is_some_and(current) && came {
+                break;
+            }
+            match plant_in.recv_until(wait_until_ns, Duration::from_micros(10))? {
+                Some(f) => {
+                    if f.k == k && f.flags == 0 {
+                        self.apply_delay.record(f.apply_delay_ns);
+                    }
+                    self.newest = Some(f);
+                    came = true;
+                }
+                None => break,
+            }
         }
         let Some(p) = self.newest else { return Ok(None) };
         let unclocked = p.flags & plant_flags::UNCLOCKED != 0;
@@ -363,7 +382,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             }
         }
         let t_k = k as f64 * period_s;
-        let Some((p, fresh, plant_stalled)) = latch.at_tick(plant_in, k, t_k)? else {
+        let Some((p, fresh, plant_stalled)) = latch.at_tick(plant_in, k, t_k, target + deadline_ns / 2)?
+        else {
             return Err(BridgeError::PeerTimeout { peer: "plant-sim", cycle: k, waited_s: 0 });
         };
         if !fresh || plant_stalled {
@@ -387,19 +407,24 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             // The controller rejoins from here when the drive comes back (shared::trajectory).
             rejoin = Some(Rejoin::start(&trajectory, t_k, &q, &VecN::zeros(), rejoin_s));
         }
-        if !stopped && armed {
+        // Trips judge the arm's state, not the emulation's lag: only a state of this tick, and the
+        // velocity over the ticks between the states themselves.
+        if !stopped && armed && fresh {
             let trips = Trips { chain: &chain, safety, trajectory: &trajectory, rejoin: rejoin.as_ref() };
             if let Some(trip) = trips.check(t_k, &q, q_prev, k, period_ns) {
                 monitor.trip(k, trip);
             }
         }
-        q_prev = Some((k, q));
+        if fresh {
+            q_prev = Some((k, q));
+        }
+        let stale = if fresh { 0 } else { status::STALE_STATE };
         encoder_out.send(EncoderFrame {
             k,
             t_latch_ns,
             applied_nm: applied_prev,
             counts,
-            status: status_prev,
+            status: status_prev | stale,
         })?;
 
         let deadline_abs = target + deadline_ns;

@@ -25,6 +25,9 @@ pub mod status {
     /// `DriveFrame` only: the previous cycle's answer came after its deadline, before this
     /// cycle's tick (it was late, not missed).
     pub const PREV_LATE: u32 = 128;
+    /// `EncoderFrame` only: the latched state is older than this tick (the emulated plant had not
+    /// caught up after a stall): nothing new is measured; the controller coasts.
+    pub const STALE_STATE: u32 = 512;
     /// `DriveFrame` only: the machine stalled — the bridge woke a period or more late before this
     /// cycle, or latched a plant state older than this tick.
     pub const STALL: u32 = 256;

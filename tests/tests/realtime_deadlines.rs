@@ -161,11 +161,16 @@ fn resume_rejoins_the_trajectory_without_a_torque_step() {
     let trace = std::fs::read_to_string(out.join("run/trace.csv")).unwrap();
     let header: Vec<&str> = trace.lines().next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    // Every column but the law's name and the flags is a number.
+    let text_columns = [col("controller"), col("flags")];
     let rows: Vec<Vec<f64>> = trace
         .lines()
         .skip(1)
         .map(|l| {
-            l.split(',').enumerate().map(|(i, f)| if i == 2 { 0.0 } else { f.parse().unwrap() }).collect()
+            l.split(',')
+                .enumerate()
+                .map(|(i, f)| if text_columns.contains(&i) { 0.0 } else { f.parse().unwrap() })
+                .collect()
         })
         .collect();
     let at = |k: u64| rows.iter().find(|r| r[0] as u64 == k);

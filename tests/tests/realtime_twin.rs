@@ -219,7 +219,7 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
         &out,
         &[("onset_s = 5.0", "onset_s = 1.0"), ("duration_s = 20.0", "duration_s = 2.5")],
     );
-    let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", "test-latch", "--quiet"], |_| {});
+    let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", "test-latch"], |_| {});
     println!("{stdout}");
     let dir = out.join("run");
     let (h, rows) = trace(&dir);
@@ -272,7 +272,11 @@ fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
             assert!(start.elapsed().as_secs() < 60, "the rig never reached cycle 1000");
             std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        for &p in pids {
+        // A freeze of the machine stops all three at once. This thread is an ordinary one beside
+        // three SCHED_FIFO processes and may be preempted between two kills: so the clock (the
+        // bridge, started last) stops first and goes on last, and no cycle runs while one of the
+        // others is stopped.
+        for &p in pids.iter().rev() {
             // SAFETY: kill with a pid of our own child's children and a valid signal.
             unsafe { libc::kill(p, libc::SIGSTOP) };
         }
@@ -317,7 +321,7 @@ fn the_real_time_rig_stays_near_its_lockstep_twin() {
     let _slot = realtime_slot();
     let out = scratch("twin-ratio");
     let cfg = ftc_tests::realtime_config(&out, &[("duration_s = 20.0", "duration_s = 4.0")]);
-    let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", "test-twin", "--twin", "--quiet"], |_| {});
+    let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", "test-twin", "--twin"], |_| {});
     println!("{stdout}");
     let dir = out.join("run");
     assert!(dir.join("twin/trace.csv").is_file() && dir.join("compare.md").is_file());
