@@ -12,14 +12,14 @@
 //! | `TICK` | u64 | loop-timer tick = cycle k |
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
-use crate::ports::{answer, drive_frame, Ports};
+use crate::desk::{self, Sample};
+use crate::ports::{drive_frame, Ports};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::dynamics::VecN;
 use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame};
 use ftc_shared::ipc::{Inlet, IpcError};
 use ftc_shared::process::{announce_ready, start, Role, StartError, Started, StopFlag};
-use ftc_shared::stats::Durations;
 use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
 
@@ -123,8 +123,9 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let rig = &cfg.file.rig.name;
     let Started { stop, node, heartbeat, .. } = start(cfg, Role::Bridge)?;
     let ports = Ports::open(&node)?;
-    let mut requests = ftc_shared::bridge_channel::relay(rig, stop.clone()).map_err(BridgeError::Relay)?;
-    let (no_latency, no_jitter) = (Durations::new(), Durations::new());
+    let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
+    let mut requests =
+        ftc_shared::bridge_channel::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
     ports.wait_for_peers(&stop)?;
@@ -154,8 +155,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     for k in 0..cycles {
         heartbeat.beat(k);
         // `ftcctl status` works in lockstep too; a stop or resume takes effect at this boundary.
-        requests
-            .poll(|req| answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &no_latency, &no_jitter));
+        requests.poll(|req| desk::apply(req, &mut monitor, k));
         if plant.fault != 0 {
             monitor.trip(k, StopCause::PlantFault);
         }
@@ -185,6 +185,13 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
         plant = wait_for(plant_in, "plant-sim", k + 1, |f| f.k, &mut summary.stale_frames, &stop)?;
         (applied_prev, status_prev) = (dac_out.applied_nm.into(), st);
         summary.cycles = k + 1;
+        feed.push(Sample {
+            k,
+            counts: *monitor.counts(),
+            state: monitor.state(),
+            latency_ns: None,
+            jitter_ns: None,
+        });
     }
     encoder_out.send(EncoderFrame {
         k: cycles,

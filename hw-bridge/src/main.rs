@@ -2,6 +2,7 @@
 //! encoder and DAC registers, and the safe state.
 
 mod deadline_monitor;
+mod desk;
 mod lockstep;
 mod ports;
 mod realtime;

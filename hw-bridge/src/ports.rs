@@ -1,16 +1,12 @@
 //! What both clocks of the bridge share: its ports on the rig's streams, waiting for the peers,
-//! the drive frame that carries one cycle's DAC output to the plant, and the answers to
-//! `ftcctl`'s requests.
+//! and the drive frame that carries one cycle's DAC output to the plant.
 
-use crate::deadline_monitor::{DeadlineMonitor, MonitorState, StopCause};
 use crate::lockstep::{wait_for_publisher, BridgeError};
-use ftc_shared::bridge_channel::{code, drive_state, request, BridgeRequest, BridgeResponse};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::drive::DacOutput;
 use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
 use ftc_shared::ipc::{Inlet, Outlet, RigNode, Stream};
 use ftc_shared::process::StopFlag;
-use ftc_shared::stats::Durations;
 use ftc_shared::JOINTS;
 
 /// The bridge's four streams.
@@ -70,55 +66,4 @@ pub fn drive_frame(
         dac_codes: dac.codes,
         _reserved: [0],
     }
-}
-
-/// Answers one request from `ftcctl` (status, report, resume, stop).
-pub fn answer(
-    req: &BridgeRequest,
-    monitor: &mut DeadlineMonitor,
-    k: u64,
-    cycles: u64,
-    rate_hz: f64,
-    latency: &Durations,
-    jitter: &Durations,
-) -> BridgeResponse {
-    let mut r = match req.kind {
-        request::STATUS | request::REPORT => BridgeResponse::new(code::OK, ""),
-        request::RESUME => match monitor.resume() {
-            Ok(()) => {
-                BridgeResponse::new(code::OK, &format!("resumed at cycle {k}; rejoining the trajectory"))
-            }
-            Err(e) => BridgeResponse::new(code::REFUSED, &format!("resume refused: {e}")),
-        },
-        request::STOP => {
-            monitor.trip(k, StopCause::Operator);
-            BridgeResponse::new(code::OK, &format!("operator stop at cycle {k}: zero torque, brake applied"))
-        }
-        request::PLANNED_STOP => {
-            monitor.trip(k, StopCause::Planned);
-            BridgeResponse::new(code::OK, &format!("planned stop at cycle {k}: zero torque, brake applied"))
-        }
-        other => return BridgeResponse::new(code::UNKNOWN_REQUEST, &format!("unknown request kind {other}")),
-    };
-    let c = monitor.counts();
-    let (l, j) = (latency.percentiles_us(), jitter.percentiles_us());
-    r.cycle = k;
-    r.cycles_total = cycles;
-    (r.on_time, r.late, r.missed, r.hold_cycles, r.safe_stops, r.overruns) =
-        (c.on_time, c.late, c.missed, c.hold_cycles, c.safe_stops, c.overruns);
-    r.miss_ratio = c.miss_ratio();
-    (r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.wake_jitter_p99_us) =
-        (l.p50, l.p99, l.max, j.p99);
-    r.rate_hz = rate_hz;
-    r.state = match monitor.state() {
-        MonitorState::Running => drive_state::RUNNING,
-        MonitorState::Holding { .. } => drive_state::HOLDING,
-        MonitorState::SafeStop { .. } => drive_state::SAFE_STOP,
-    };
-    if r.message().is_empty() {
-        if let MonitorState::SafeStop { since, cause, .. } = monitor.state() {
-            r.set_message(&format!("safe stop since cycle {since}: {cause}"));
-        }
-    }
-    r
 }

@@ -8,11 +8,13 @@
 //! of its settling window; the trips that count time count ticks the bridge ran, not wall time.
 //!
 //! Statistics are recorded into fixed-size histograms after the drive frame is out; a separate
-//! thread prints a summary line every few seconds from atomic counters.
+//! thread prints a summary line every few seconds from atomic counters, and the relay thread
+//! answers `ftcctl status` and `report` from samples the cycle hands it (`desk`).
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
+use crate::desk::{self, Sample};
 use crate::lockstep::BridgeError;
-use crate::ports::{self, drive_frame, Ports};
+use crate::ports::{drive_frame, Ports};
 use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::control_config::LawName;
@@ -303,7 +305,9 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
     let Started { stop, node, refused, heartbeat, .. } = start(cfg, Role::Bridge)?;
-    let mut requests = ftc_shared::bridge_channel::relay(rig, stop.clone()).map_err(BridgeError::Relay)?;
+    let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
+    let mut requests =
+        ftc_shared::bridge_channel::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
@@ -470,8 +474,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
 
         // Book-keeping, after the drive frame is out. Operator requests first (off the tick →
         // latch → encoder path); a stop or resume acts from the next tick.
-        requests
-            .poll(|req| ports::answer(req, &mut monitor, k, cycles, cfg.file.rig.rate_hz, &latency, &jitter));
+        requests.poll(|req| desk::apply(req, &mut monitor, k));
         clamped_cycles += u64::from(clamped != 0);
         let law = answer.map_or(law_prev, |f| (f.controller_id as usize).min(2));
         let stats = &mut per_law[law];
@@ -487,6 +490,15 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         } else if armed {
             stats.figures.missed += 1;
         }
+        let latency_ns = answer.map(|f| t_answer.saturating_sub(f.t_latch_ns));
+        let sample = Sample {
+            k,
+            counts: *monitor.counts(),
+            state: monitor.state(),
+            latency_ns,
+            jitter_ns: Some(woke - target),
+        };
+        feed.push(sample);
         // Copy records into preallocated room; they are formatted and logged off the cycle.
         if monitor.counts().safe_stops > stops_before && events.len() < events.capacity() {
             if let MonitorState::SafeStop { cause, .. } = monitor.state() {

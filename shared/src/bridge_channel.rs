@@ -104,14 +104,21 @@ impl BridgeResponse {
     }
 }
 
-/// Serves `ftc/<rig>/bridge` from its own thread; the bridge's loop answers with `Relay::poll`.
+/// Serves `ftc/<rig>/bridge` from its own thread: `desk` answers what it can there (status and
+/// report); the bridge's loop answers the rest with `Relay::poll`.
 pub fn relay(
     rig: &str,
     stop: crate::process::StopFlag,
+    desk: impl channel::Desk<BridgeRequest, BridgeResponse>,
 ) -> std::io::Result<Relay<BridgeRequest, BridgeResponse>> {
-    Relay::spawn(rig, "bridge", "bridge", stop, || {
-        BridgeResponse::new(code::REFUSED, "the bridge is busy; ask again")
-    })
+    Relay::spawn_with(
+        rig,
+        "bridge",
+        "bridge",
+        stop,
+        || BridgeResponse::new(code::REFUSED, "the bridge is busy; ask again"),
+        desk,
+    )
 }
 
 /// Sends one request to the rig's bridge and waits up to `timeout` for its answer.

@@ -219,6 +219,28 @@ pub struct Relay<Req: Send + 'static, Resp: Send + 'static> {
 /// Requests the relay holds for the loop at once; more are refused with `busy`.
 const RELAY_RING: usize = 16;
 
+/// What a relay thread does by itself, off the loop: answer a request from what it keeps (so the
+/// loop never formats or computes an answer), word the loop's answer, and keep its state up to
+/// date between requests. The default hands every request to the loop and passes its answer on.
+pub trait Desk<Req, Resp>: Send + 'static {
+    /// Called every relay round (about 1 ms), requests or not.
+    fn tick(&mut self) {}
+    /// Answers `req` here, or `None` to hand it to the loop.
+    fn answer_here(&mut self, _req: &Req) -> Option<Resp> {
+        None
+    }
+    /// The loop's answer to `req`, as the client gets it.
+    fn finish(&mut self, _req: &Req, answer: Resp) -> Resp {
+        answer
+    }
+}
+
+/// A desk that hands everything to the loop.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ToTheLoop;
+
+impl<Req, Resp> Desk<Req, Resp> for ToTheLoop {}
+
 impl<Req, Resp> Relay<Req, Resp>
 where
     Req: Debug + ZeroCopySend + Copy + Send + 'static,
@@ -233,6 +255,18 @@ where
         stop: crate::process::StopFlag,
         busy: fn() -> Resp,
     ) -> std::io::Result<Self> {
+        Self::spawn_with(rig, role, channel, stop, busy, ToTheLoop)
+    }
+
+    /// As [`Relay::spawn`], with `desk` on the relay thread answering what it can by itself.
+    pub fn spawn_with(
+        rig: &str,
+        role: &str,
+        channel: &'static str,
+        stop: crate::process::StopFlag,
+        busy: fn() -> Resp,
+        mut desk: impl Desk<Req, Resp>,
+    ) -> std::io::Result<Self> {
         let (request_tx, requests) = rtrb::RingBuffer::new(RELAY_RING);
         let (responses, response_rx) = rtrb::RingBuffer::new(RELAY_RING);
         let (rig, node_role) = (rig.to_owned(), format!("{role}-{channel}"));
@@ -242,7 +276,8 @@ where
         let thread = crate::rt::spawn_helper(&format!("{channel}-relay"), move || {
             let stops = [&stop, &finished];
             let ends = (request_tx, response_rx);
-            if let Err(e) = relay::<Req, Resp>(&rig, &node_role, channel, &stops, ends, busy, up_tx) {
+            let served = Served { rig: &rig, role: &node_role, channel };
+            if let Err(e) = relay::<Req, Resp>(served, &stops, ends, busy, &mut desk, up_tx) {
                 tracing::error!("ftc/{rig}/{channel} is unavailable: {e}; the loop goes on");
             }
         })?;
@@ -277,14 +312,20 @@ impl<Req: Send + 'static, Resp: Send + 'static> Drop for Relay<Req, Resp> {
 /// The relay thread's ends of the two rings: requests to the loop, responses from it.
 type RelayEnds<Req, Resp> = (rtrb::Producer<(u64, Req)>, rtrb::Consumer<(u64, Resp)>);
 
+/// Where a relay serves: the rig, the node's role and the channel.
+struct Served<'a> {
+    rig: &'a str,
+    role: &'a str,
+    channel: &'a str,
+}
+
 /// The relay thread's loop.
 fn relay<Req, Resp>(
-    rig: &str,
-    role: &str,
-    channel: &str,
+    Served { rig, role, channel }: Served<'_>,
     stops: &[&crate::process::StopFlag],
     (mut to_loop, mut from_loop): RelayEnds<Req, Resp>,
     busy: fn() -> Resp,
+    desk: &mut impl Desk<Req, Resp>,
     up: std::sync::mpsc::Sender<()>,
 ) -> Result<(), IpcError>
 where
@@ -295,15 +336,21 @@ where
     let node = crate::ipc::RigNode::new(rig, role, mode)?;
     let server = ChannelServer::<Req, Resp>::new(node.node(), rig, channel)?;
     let _ = up.send(());
-    let mut waiting = std::collections::BTreeMap::new();
+    let mut waiting: std::collections::BTreeMap<u64, Pending<Req, Resp>> = std::collections::BTreeMap::new();
     let mut next = 0u64;
     while !stops.iter().any(|s| s.is_set()) {
+        desk.tick();
         while let Ok((id, resp)) = from_loop.pop() {
             if let Some(req) = waiting.remove(&id) {
-                server.answer(req, resp)?;
+                let answer = desk.finish(req.payload(), resp);
+                server.answer(req, answer)?;
             }
         }
         while let Some(req) = server.receive()? {
+            if let Some(answer) = desk.answer_here(req.payload()) {
+                server.answer(req, answer)?;
+                continue;
+            }
             next += 1;
             match to_loop.push((next, *req.payload())) {
                 Ok(()) => {
