@@ -70,7 +70,13 @@ impl BridgeDesk {
         r.rate_hz = self.rate_hz;
         (r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.wake_jitter_p99_us) =
             (l.p50, l.p99, l.max, j.p99);
-        let Some(s) = self.last else { return r };
+        let Some(s) = self.last else {
+            r.state = drive_state::STARTING;
+            if r.message().is_empty() {
+                r.set_message("starting: the bridge warms up and times the machine's floor; no cycle yet");
+            }
+            return r;
+        };
         let c = s.counts;
         r.cycle = s.k;
         (r.on_time, r.late, r.missed, r.hold_cycles, r.safe_stops, r.overruns) =
@@ -168,6 +174,8 @@ mod tests {
     #[test]
     fn status_comes_from_the_samples_and_commands_from_the_loop() {
         let (mut desk, mut feed) = desk(100, 500.0);
+        let before = desk.answer_here(&req(request::STATUS)).unwrap();
+        assert_eq!(before.state, drive_state::STARTING, "no cycle yet: not running");
         let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Manual });
         for k in 0..10 {
             m.on_deadline(k, crate::deadline_monitor::Arrival::OnTime { finite: true });

@@ -28,6 +28,8 @@ pub mod drive_state {
     pub const RUNNING: u32 = 0;
     pub const HOLDING: u32 = 1;
     pub const SAFE_STOP: u32 = 2;
+    /// The run has not started: the bridge warms the IPC path and times the floor loop.
+    pub const STARTING: u32 = 3;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

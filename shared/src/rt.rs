@@ -143,13 +143,9 @@ pub fn apply(section: &RealtimeSettings) -> Vec<Refused> {
             reason: format!("CPU {missing:?} not on this machine (it has CPUs 0 to {})", have - 1),
         });
     }
-    if !section.cpus.is_empty() && missing.len() < section.cpus.len() {
-        if !set_affinity(section.cpus.iter().copied()) {
-            refused.push(Refused {
-                setting: format!("CPU affinity {:?}", section.cpus),
-                reason: last_os_error(),
-            });
-        }
+    let some_exist = !section.cpus.is_empty() && missing.len() < section.cpus.len();
+    if some_exist && !set_affinity(section.cpus.iter().copied()) {
+        refused.push(Refused { setting: format!("CPU affinity {:?}", section.cpus), reason: last_os_error() });
     }
     if section.fifo_priority > 0 {
         let param = libc::sched_param { sched_priority: i32::from(section.fifo_priority) };

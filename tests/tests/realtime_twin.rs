@@ -243,7 +243,7 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
     println!("{exact} of {checked} unflagged cycles latch the state at their tick exactly");
     assert!(checked > 1000 && exact == checked, "{exact} of {checked}");
     let d = &report(&dir)["deadline"];
-    assert_eq!(d["latch_age_us"]["p50"].as_f64().unwrap() < 0.01, true, "{}", d["latch_age_us"]);
+    assert!(d["latch_age_us"]["p50"].as_f64().unwrap() < 0.01, "{}", d["latch_age_us"]);
     assert!(
         d["apply_delay_us"]["p50"].as_f64().unwrap() > 0.0,
         "the plant stamps the delay: {}",

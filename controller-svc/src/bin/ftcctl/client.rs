@@ -82,6 +82,7 @@ fn state_name(s: u32) -> &'static str {
         drive_state::RUNNING => "running",
         drive_state::HOLDING => "holding",
         drive_state::SAFE_STOP => "safe stop",
+        drive_state::STARTING => "starting",
         _ => "unknown",
     }
 }
