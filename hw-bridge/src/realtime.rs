@@ -223,26 +223,20 @@ impl Latch {
     ) -> Result<Option<(PlantFrame, bool, bool)>, BridgeError> {
         let mut came = false;
         let current = |f: &PlantFrame| f.k >= k || f.flags & plant_flags::UNCLOCKED != 0;
-        loop {
-            while let Some(f) = plant_in.try_recv()? {
-                // Cycle k−1's torque was applied this long after its tick (stamped by the plant).
-                if f.k == k && f.flags == 0 {
-                    self.apply_delay.record(f.apply_delay_ns);
-                }
-                self.newest = Some(f);
-                came = true;
+        let mut take = |latch: &mut Self, f: PlantFrame| {
+            // Cycle k−1's torque was applied this long after its tick (stamped by the plant).
+            if f.k == k && f.flags == 0 {
+                latch.apply_delay.record(f.apply_delay_ns);
             }
-            if self.newest.as_ref().is_some_and(current) && came {
-                break;
-            }
+            latch.newest = Some(f);
+            came = true;
+        };
+        while let Some(f) = plant_in.try_recv()? {
+            take(self, f);
+        }
+        while !self.newest.as_ref().is_some_and(current) {
             match plant_in.recv_until(wait_until_ns, Duration::from_micros(10))? {
-                Some(f) => {
-                    if f.k == k && f.flags == 0 {
-                        self.apply_delay.record(f.apply_delay_ns);
-                    }
-                    self.newest = Some(f);
-                    came = true;
-                }
+                Some(f) => take(self, f),
                 None => break,
             }
         }

@@ -195,11 +195,7 @@ impl Emulation<'_> {
             let Some(clock) = RigClock::of(&d, self.period_ns).filter(|_| d.kind == drive_kind::APPLY) else {
                 continue;
             };
-            tally.clocks += 1;
-            tracing::info!(k = d.k, "on the rig's clock from drive frame {}", d.k);
-            self.plant.set_time(self.t_of(d.k));
-            self.phase = Phase::Clocked { clock, at: d.k };
-            return self.apply(clock, d, out, tally);
+            return self.take_clock(clock, d, out, tally);
         }
         Ok(())
     }
@@ -269,16 +265,24 @@ impl Emulation<'_> {
         }
         let Some(theirs) = RigClock::of(&d, self.period_ns) else { return Ok(()) };
         if theirs.differs(&clock) {
-            tally.clocks += 1;
-            tracing::info!(
-                k = d.k,
-                "a new rig clock (the bridge restarted): time is now {} s",
-                self.t_of(d.k)
-            );
-            self.plant.set_time(self.t_of(d.k));
-            self.phase = Phase::Clocked { clock: theirs, at: d.k };
-            return self.apply(theirs, d, out, tally);
+            return self.take_clock(theirs, d, out, tally);
         }
+        self.apply(clock, d, out, tally)
+    }
+
+    /// A bridge's clock from its drive frame k (the first, or a restarted bridge's): the plant's
+    /// time becomes k·T on it, the arm's state stays.
+    fn take_clock(
+        &mut self,
+        clock: RigClock,
+        d: DriveFrame,
+        out: &Outlet<PlantFrame>,
+        tally: &mut Tally,
+    ) -> Result<(), PlantServiceError> {
+        tally.clocks += 1;
+        tracing::info!(k = d.k, "on the rig's clock from drive frame {}: time is {} s", d.k, self.t_of(d.k));
+        self.plant.set_time(self.t_of(d.k));
+        self.phase = Phase::Clocked { clock, at: d.k };
         self.apply(clock, d, out, tally)
     }
 

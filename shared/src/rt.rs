@@ -145,7 +145,8 @@ pub fn apply(section: &RealtimeSettings) -> Vec<Refused> {
     }
     let some_exist = !section.cpus.is_empty() && missing.len() < section.cpus.len();
     if some_exist && !set_affinity(section.cpus.iter().copied()) {
-        refused.push(Refused { setting: format!("CPU affinity {:?}", section.cpus), reason: last_os_error() });
+        refused
+            .push(Refused { setting: format!("CPU affinity {:?}", section.cpus), reason: last_os_error() });
     }
     if section.fifo_priority > 0 {
         let param = libc::sched_param { sched_priority: i32::from(section.fifo_priority) };
