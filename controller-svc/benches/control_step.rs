@@ -3,9 +3,9 @@
 
 use controller_svc::controller::{Controller, CycleInput};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::RigConfig;
-use ftc_shared::control_config::LawName;
-use ftc_shared::dynamics::VecN;
+use ftc_shared::model::dynamics::VecN;
 use std::path::Path;
 
 fn benches(c: &mut Criterion) {

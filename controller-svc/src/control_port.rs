@@ -7,14 +7,16 @@
 
 use crate::controller::{Controller, CycleOutput, LawSet};
 use crate::hot_swap::{ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
-use ftc_shared::channel::ChannelServer;
-use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::control::{ControlParams, LawName};
 use ftc_shared::config::{Mode, RigConfig};
-use ftc_shared::control_channel::{self, code, request, state, transfer, ControlRequest, ControlResponse};
-use ftc_shared::control_config::{ControlParams, LawName};
-use ftc_shared::dynamics::VecN;
-use ftc_shared::ipc::{IpcError, RigNode};
-use ftc_shared::process::StopFlag;
+use ftc_shared::ipc::channel::ChannelServer;
+use ftc_shared::ipc::control::{
+    self as control_channel, code, request, state, transfer, ControlRequest, ControlResponse,
+};
+use ftc_shared::ipc::stream::{IpcError, RigNode};
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::platform::stop::StopFlag;
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -261,7 +263,7 @@ pub fn spawn(
     let (mut end, side) = ring(cfg, controller);
     let rig = cfg.file.rig.name.clone();
     let (up_tx, up_rx) = std::sync::mpsc::channel();
-    let handle = ftc_shared::rt::spawn_helper("control", move || {
+    let handle = ftc_shared::platform::realtime::spawn_helper("control", move || {
         if let Err(e) = serve(&mut end, &rig, &stop, &hangup, up_tx) {
             tracing::error!(
                 "the control channel failed: {e}; the cycle goes on, but switches are unavailable"

@@ -18,12 +18,12 @@ use crate::eso::Eso;
 use crate::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
 use crate::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
 use crate::sync_error::SyncMatrix;
+use ftc_shared::config::control::{ControlParams, LawName, VelocitySource, MAX_BLEND_CYCLES};
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::control_config::{ControlParams, LawName, VelocitySource, MAX_BLEND_CYCLES};
-use ftc_shared::drive::{Encoder, EncoderDecoder};
-use ftc_shared::dynamics::VecN;
-use ftc_shared::robot::Chain;
-use ftc_shared::trajectory::{Desired, Rejoin, Trajectory};
+use ftc_shared::emulation::drive::{Encoder, EncoderDecoder};
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::model::robot::Chain;
+use ftc_shared::model::trajectory::{Desired, Rejoin, Trajectory};
 
 /// The most ESO steps one cycle takes to bridge a gap (1 s at 500 Hz); a longer gap resets it.
 pub const MAX_CATCH_UP: u64 = 500;

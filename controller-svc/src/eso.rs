@@ -7,9 +7,9 @@
 //! with the optional low-pass of Eq. 44 on φ̂ and the fault-detection thresholds of Section 6.2.
 //! The ESO belongs to the controller service, not to a law, so its estimate survives a switch.
 
-use ftc_shared::control_config::EsoParams;
-use ftc_shared::dynamics::VecN;
-use ftc_shared::robot::Chain;
+use ftc_shared::config::control::EsoParams;
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::model::robot::Chain;
 use nalgebra::{Cholesky, Matrix3};
 
 /// The discretised observer would diverge at this rate.

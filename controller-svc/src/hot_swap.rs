@@ -5,7 +5,7 @@
 //! the incoming law over `blend_cycles`, both laws computing. Hard: the incoming law as it is
 //! (no initialisation) and its torque from the first cycle on.
 
-use ftc_shared::control_config::{LawName, MAX_BLEND_CYCLES};
+use ftc_shared::config::control::{LawName, MAX_BLEND_CYCLES};
 use serde::Serialize;
 use std::fmt;
 

@@ -11,8 +11,8 @@
 
 use crate::sliding_surface::{sat, sig_pow, singular_term};
 use crate::sync_error::SyncMatrix;
-use ftc_shared::control_config::{BaselineParams, Guard, LawName, STsmc1Params, STsmc2Params};
-use ftc_shared::dynamics::{MatN, VecN};
+use ftc_shared::config::control::{BaselineParams, Guard, LawName, STsmc1Params, STsmc2Params};
+use ftc_shared::model::dynamics::{MatN, VecN};
 
 /// What a law sees of one cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]

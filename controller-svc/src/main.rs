@@ -1,7 +1,7 @@
 //! `controller-svc`: the controller of an ftc rig as an iceoryx2 service.
 
 use clap::Parser;
-use ftc_shared::control_config::LawName;
+use ftc_shared::config::control::LawName;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -31,8 +31,8 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    ftc_shared::process::init_logging();
-    let mut cfg = match ftc_shared::process::load_config(&cli.config, cli.rig.as_deref()) {
+    ftc_shared::service::process::init_logging();
+    let mut cfg = match ftc_shared::service::process::load_config(&cli.config, cli.rig.as_deref()) {
         Ok(cfg) => cfg,
         Err(e) => {
             tracing::error!("{e}");
@@ -44,7 +44,7 @@ fn main() -> ExitCode {
     }
     let report = match &cli.report_dir {
         Some(dir) => Some(dir.join("controller.json")),
-        None => ftc_shared::process::state_file("controller.json"),
+        None => ftc_shared::service::process::state_file("controller.json"),
     };
     let options =
         controller_svc::service::ServiceOptions { delays: cli.inject_delay, script: cli.switch_at, report };

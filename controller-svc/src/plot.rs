@@ -2,7 +2,7 @@
 //! with plotters and an embedded DejaVu font, so they need nothing installed on the machine.
 
 use crate::trace::TraceRow;
-use ftc_shared::control_config::LawName;
+use ftc_shared::config::control::LawName;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -171,7 +171,10 @@ pub fn comparison_plots<const N: usize>(
 }
 
 /// The encoder → torque latency distribution (log-spaced buckets, counts on a log axis).
-pub fn latency_histogram(path: &Path, d: &ftc_shared::stats::DeadlineReport) -> Result<(), PlotError> {
+pub fn latency_histogram(
+    path: &Path,
+    d: &ftc_shared::monitor::stats::DeadlineReport,
+) -> Result<(), PlotError> {
     register_font();
     let err = |e: String| PlotError { file: path.display().to_string(), reason: e };
     let buckets: Vec<(f64, u64)> = d.latency_histogram_us.iter().copied().filter(|b| b.1 > 0).collect();

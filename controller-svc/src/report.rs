@@ -3,8 +3,8 @@
 
 use crate::hot_swap::Transfer;
 use crate::trace::{CycleFlags, TraceRow};
-use ftc_shared::control_config::{Guard, LawName, VelocitySource};
-use ftc_shared::stats::{DeadlineReport, Percentiles};
+use ftc_shared::config::control::{Guard, LawName, VelocitySource};
+use ftc_shared::monitor::stats::{DeadlineReport, Percentiles};
 use serde::Serialize;
 use std::fmt::Write as _;
 

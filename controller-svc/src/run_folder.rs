@@ -4,9 +4,9 @@
 use crate::plot;
 use crate::report::{self, Report};
 use crate::trace::{self, TraceRow};
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::control_config::LawName;
-use ftc_shared::stats::DeadlineReport;
+use ftc_shared::monitor::stats::DeadlineReport;
 use serde::Serialize;
 use std::path::Path;
 

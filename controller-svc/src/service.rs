@@ -7,12 +7,12 @@ use crate::control_port;
 use crate::controller::{Controller, CycleInput};
 use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
 use crate::telemetry;
-use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
-use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
-use ftc_shared::ipc::{IpcError, Stream};
-use ftc_shared::process::{announce_ready, start, Role, StartError, Started};
+use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
+use ftc_shared::ipc::stream::{IpcError, Stream};
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::service::process::{announce_ready, start, Role, StartError, Started};
 use ftc_shared::JOINTS;
 use std::time::Duration;
 
@@ -209,12 +209,12 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
             "reloads": reloads,
             "bridge_lost": bridge_lost,
         });
-        ftc_shared::process::write_part(path, &part);
+        ftc_shared::service::process::write_part(path, &part);
     }
     // A planned stop: the bridge brings the drives to the safe state, reported as planned.
     if cycles > 0 && !ended {
-        let request = ftc_shared::bridge_channel::request::PLANNED_STOP;
-        match ftc_shared::bridge_channel::call(rig, request, Duration::from_millis(500)) {
+        let request = ftc_shared::ipc::bridge::request::PLANNED_STOP;
+        match ftc_shared::ipc::bridge::call(rig, request, Duration::from_millis(500)) {
             Ok(r) => tracing::info!("told the bridge: {}", r.message()),
             Err(e) => tracing::warn!("could not tell the bridge of the planned stop: {e}"),
         }

@@ -5,10 +5,10 @@
 use crate::controller::{Controller, CycleInput};
 use crate::hot_swap::{ScriptedSwitch, SwitchRefusal, SwitchRequest, SwitchScript};
 use crate::trace::TraceRow;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::control_config::LawName;
-use ftc_shared::dynamics::VecN;
-use ftc_shared::plant::{DriveInput, Plant, PlantError};
+use ftc_shared::emulation::plant::{DriveInput, Plant, PlantError};
+use ftc_shared::model::dynamics::VecN;
 
 /// Why a simulation stopped early.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -2,7 +2,7 @@
 //! [x]^Λ (Definition 1), the singular term Λ|x|^(Λ−1)·ẋ made finite by one of two guards, and the
 //! boundary-layer saturation of Eq. 38. Element-wise, on scalars.
 
-use ftc_shared::control_config::Guard;
+use ftc_shared::config::control::Guard;
 
 /// [x]^λ = |x|^λ · sign(x) (Definition 1).
 pub fn sig_pow(x: f64, lambda: f64) -> f64 {

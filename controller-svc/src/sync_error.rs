@@ -1,7 +1,7 @@
 //! The synchronisation error ε = T e (Eq. 11–13): each joint's error coupled to its two cyclic
 //! neighbours, ε_i = (1 + ψ_i ψ_(i−1)) e_i − ψ_i e_(i+1) − ψ_i e_(i−1).
 
-use ftc_shared::dynamics::{MatN, VecN};
+use ftc_shared::model::dynamics::{MatN, VecN};
 
 /// ψ made T singular: ε would lose information about e.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]

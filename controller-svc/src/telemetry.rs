@@ -9,13 +9,13 @@ use crate::controller::CycleOutput;
 use crate::hot_swap::{SwitchMark, Transfer};
 use crate::trace::CycleFlags;
 use crate::trace::TraceRow;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::Mode;
-use ftc_shared::control_config::LawName;
-use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{
+use ftc_shared::ipc::frames::{
     plant_flags, status, telemetry_flags, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH,
 };
-use ftc_shared::ipc::{Inlet, IpcError, RigNode, Stream};
+use ftc_shared::ipc::stream::{Inlet, IpcError, RigNode, Stream};
+use ftc_shared::model::dynamics::VecN;
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;
 
@@ -296,7 +296,7 @@ impl Recorder {
         while let Some(f) = self.drive_in.try_recv()? {
             n += 1;
             // The lockstep START frame carries no cycle of its own.
-            if f.kind != ftc_shared::frames::drive_kind::APPLY {
+            if f.kind != ftc_shared::ipc::frames::drive_kind::APPLY {
                 continue;
             }
             self.update(f.k, |p| p.drive = Some(f));

@@ -3,8 +3,8 @@
 
 use crate::controller::CycleOutput;
 use crate::hot_swap::SwitchMark;
-use ftc_shared::control_config::LawName;
-use ftc_shared::dynamics::VecN;
+use ftc_shared::config::control::LawName;
+use ftc_shared::model::dynamics::VecN;
 use std::io::{self, Write};
 use std::path::Path;
 

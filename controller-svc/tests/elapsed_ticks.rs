@@ -5,7 +5,7 @@
 
 use controller_svc::controller::{Controller, CycleInput};
 use ftc_shared::config::RigConfig;
-use ftc_shared::dynamics::VecN;
+use ftc_shared::model::dynamics::VecN;
 use std::path::Path;
 
 fn cfg() -> RigConfig {
@@ -47,7 +47,7 @@ fn velocity_divides_by_the_elapsed_ticks() {
 
 #[test]
 fn the_eso_bridges_a_gap_close_to_the_frame_by_frame_run() {
-    use ftc_shared::plant::{DriveInput, Plant};
+    use ftc_shared::emulation::plant::{DriveInput, Plant};
     let cfg = cfg();
     let chain = cfg.chain::<3>().unwrap();
     let (encoder, dac) = cfg.drive(&chain).unwrap();

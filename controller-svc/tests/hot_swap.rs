@@ -7,10 +7,10 @@ use controller_svc::controller::{Controller, CycleInput, CycleOutput};
 use controller_svc::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
 use controller_svc::sim::simulate;
 use controller_svc::trace::TraceRow;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::RigConfig;
-use ftc_shared::control_channel::{code, state, ControlRequest};
-use ftc_shared::control_config::LawName;
-use ftc_shared::dynamics::VecN;
+use ftc_shared::ipc::control::{code, state, ControlRequest};
+use ftc_shared::model::dynamics::VecN;
 use std::path::Path;
 
 fn cfg() -> RigConfig {
@@ -155,7 +155,7 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
     }
     end.outcomes();
     let Submitted::Answer(status) =
-        end.submit(&ControlRequest::new(ftc_shared::control_channel::request::STATUS))
+        end.submit(&ControlRequest::new(ftc_shared::ipc::control::request::STATUS))
     else {
         panic!("status is answered at once");
     };
@@ -173,7 +173,7 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
     assert_eq!(odd.code, code::UNKNOWN_REQUEST);
 
     let mut sw = ControlRequest::switch("s-tsmc1", false, 10);
-    sw.t_sent_ns = ftc_shared::clock::monotonic_ns();
+    sw.t_sent_ns = ftc_shared::platform::clock::monotonic_ns();
     let Submitted::InFlight(id) = end.submit(&sw) else { panic!("a switch waits for its cycle") };
     let Submitted::Answer(second) = end.submit(&ControlRequest::switch("baseline", true, 0)) else {
         panic!()
@@ -184,7 +184,8 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
     for (n, i) in inputs[50..70].iter().enumerate() {
         side.take_commands(&mut c);
         let out = c.cycle(i);
-        let latency = out.switch.and_then(|m| m.requested_ns).map(|t| ftc_shared::clock::monotonic_ns() - t);
+        let latency =
+            out.switch.and_then(|m| m.requested_ns).map(|t| ftc_shared::platform::clock::monotonic_ns() - t);
         side.after_cycle(&mut c, &out, latency, dt);
         if let Some((got, r)) = end.outcomes().pop() {
             answered = Some((n, got, r));

@@ -5,11 +5,11 @@
 
 use controller_svc::control_port::{self, Submitted};
 use controller_svc::controller::{Controller, CycleInput};
-use ftc_shared::alloc_count::{count, CountingAllocator};
+use ftc_shared::config::control::{Guard, LawName, VelocitySource};
 use ftc_shared::config::RigConfig;
-use ftc_shared::control_channel::ControlRequest;
-use ftc_shared::control_config::{Guard, LawName, VelocitySource};
-use ftc_shared::plant::{DriveInput, Plant};
+use ftc_shared::emulation::plant::{DriveInput, Plant};
+use ftc_shared::ipc::control::ControlRequest;
+use ftc_shared::test_support::alloc_count::{count, CountingAllocator};
 use std::path::Path;
 
 #[global_allocator]

@@ -3,8 +3,8 @@
 
 use controller_svc::run_folder::{report, LawFigures};
 use controller_svc::sim::simulate;
+use ftc_shared::config::control::{Guard, LawName};
 use ftc_shared::config::RigConfig;
-use ftc_shared::control_config::{Guard, LawName};
 use std::path::Path;
 
 fn paper() -> RigConfig {

@@ -7,9 +7,9 @@
 //! computes a percentile for a client.
 
 use crate::deadline_monitor::{Counts, DeadlineMonitor, MonitorState, StopCause};
-use ftc_shared::bridge_channel::{code, drive_state, request, BridgeRequest, BridgeResponse};
-use ftc_shared::channel::Desk;
-use ftc_shared::stats::Durations;
+use ftc_shared::ipc::bridge::{code, drive_state, request, BridgeRequest, BridgeResponse};
+use ftc_shared::ipc::channel::Desk;
+use ftc_shared::monitor::stats::Durations;
 
 /// One cycle as the desk sees it.
 #[derive(Clone, Copy, Debug, PartialEq)]

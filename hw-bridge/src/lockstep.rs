@@ -13,43 +13,19 @@
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::desk::{self, Sample};
+use crate::error::BridgeError;
 use crate::ports::{drive_frame, Ports};
-use ftc_shared::clock::monotonic_ns;
-use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame};
-use ftc_shared::ipc::{Inlet, IpcError};
-use ftc_shared::process::{announce_ready, start, Role, StartError, Started, StopFlag};
+use ftc_shared::config::RigConfig;
+use ftc_shared::ipc::frames::{drive_kind, status, DriveFrame, EncoderFrame};
+use ftc_shared::ipc::stream::Inlet;
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::service::process::{announce_ready, start, Role, Started, StopFlag};
 use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
 
 /// How long a peer may take to answer one lockstep cycle before the bridge gives up.
 const PEER_TIMEOUT: Duration = Duration::from_secs(10);
-/// How long the bridge waits for its peers to come up.
-const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
-
-/// Why a lockstep run stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum BridgeError {
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    #[error(transparent)]
-    Start(#[from] StartError),
-    #[error("{peer} did not come up within {waited_s} s (no publisher on {service})")]
-    PeerMissing { peer: &'static str, service: String, waited_s: u64 },
-    #[error("{peer} went away at cycle {cycle} (no publisher on {service})")]
-    PeerGone { peer: &'static str, service: String, cycle: u64 },
-    #[error("{peer} did not answer cycle {cycle} within {waited_s} s")]
-    PeerTimeout { peer: &'static str, cycle: u64, waited_s: u64 },
-    #[error("{peer} answered cycle {expected} with a frame for cycle {got}")]
-    FutureFrame { peer: &'static str, expected: u64, got: u64 },
-    #[error("stopped by signal at cycle {cycle}")]
-    Stopped { cycle: u64 },
-    #[error("cannot start the thread serving ftc/<rig>/bridge: {0}")]
-    Relay(std::io::Error),
-}
 
 /// What a run did.
 #[derive(Debug, Default)]
@@ -89,33 +65,6 @@ fn wait_for<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'stati
     }
 }
 
-pub(crate) fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
-    inlet: &Inlet<T>,
-    peer: &'static str,
-    stop: &StopFlag,
-) -> Result<(), BridgeError> {
-    let start = Instant::now();
-    let mut said = false;
-    while !inlet.has_publisher() {
-        if stop.is_set() {
-            return Err(BridgeError::Stopped { cycle: 0 });
-        }
-        if start.elapsed() > STARTUP_TIMEOUT {
-            return Err(BridgeError::PeerMissing {
-                peer,
-                service: inlet.service().to_owned(),
-                waited_s: STARTUP_TIMEOUT.as_secs(),
-            });
-        }
-        if !said {
-            tracing::info!("waiting for {peer} on {}", inlet.service());
-            said = true;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    Ok(())
-}
-
 /// Runs the config's scenario in lockstep.
 pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let chain = cfg.chain::<JOINTS>()?;
@@ -125,7 +74,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let ports = Ports::open(&node)?;
     let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
     let mut requests =
-        ftc_shared::bridge_channel::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
+        ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
     ports.wait_for_peers(&stop)?;

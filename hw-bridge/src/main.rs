@@ -3,6 +3,7 @@
 
 mod deadline_monitor;
 mod desk;
+mod error;
 mod lockstep;
 mod ports;
 mod realtime;
@@ -27,7 +28,10 @@ struct Cli {
     report: Option<PathBuf>,
 }
 
-fn write_report(path: &std::path::Path, rep: &ftc_shared::stats::DeadlineReport) -> Result<(), String> {
+fn write_report(
+    path: &std::path::Path,
+    rep: &ftc_shared::monitor::stats::DeadlineReport,
+) -> Result<(), String> {
     let text =
         serde_json::to_string_pretty(rep).map_err(|e| format!("cannot encode the deadline report: {e}"))?;
     std::fs::write(path, text)
@@ -36,8 +40,8 @@ fn write_report(path: &std::path::Path, rep: &ftc_shared::stats::DeadlineReport)
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    ftc_shared::process::init_logging();
-    let cfg = match ftc_shared::process::load_config(&cli.config, cli.rig.as_deref()) {
+    ftc_shared::service::process::init_logging();
+    let cfg = match ftc_shared::service::process::load_config(&cli.config, cli.rig.as_deref()) {
         Ok(cfg) => cfg,
         Err(e) => {
             tracing::error!("{e}");
@@ -57,7 +61,8 @@ fn main() -> ExitCode {
                     latency_p99_us = rep.latency_us.p99,
                     "hw-bridge: realtime run complete"
                 );
-                let path = cli.report.clone().or_else(|| ftc_shared::process::state_file("deadline.json"));
+                let path =
+                    cli.report.clone().or_else(|| ftc_shared::service::process::state_file("deadline.json"));
                 match path.as_deref().map(|path| write_report(path, &rep)) {
                     Some(Err(e)) => {
                         tracing::error!("{e}");

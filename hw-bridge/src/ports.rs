@@ -1,13 +1,14 @@
 //! What both clocks of the bridge share: its ports on the rig's streams, waiting for the peers,
 //! and the drive frame that carries one cycle's DAC output to the plant.
 
-use crate::lockstep::{wait_for_publisher, BridgeError};
-use ftc_shared::clock::monotonic_ns;
-use ftc_shared::drive::DacOutput;
-use ftc_shared::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
-use ftc_shared::ipc::{Inlet, Outlet, RigNode, Stream};
-use ftc_shared::process::StopFlag;
+use crate::error::BridgeError;
+use ftc_shared::emulation::drive::DacOutput;
+use ftc_shared::ipc::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::ipc::stream::{Inlet, Outlet, RigNode, Stream};
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::platform::stop::StopFlag;
 use ftc_shared::JOINTS;
+use std::time::{Duration, Instant};
 
 /// The bridge's four streams.
 #[derive(Debug)]
@@ -66,4 +67,35 @@ pub fn drive_frame(
         dac_codes: dac.codes,
         _reserved: [0],
     }
+}
+
+/// How long the bridge waits for its peers to come up.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Waits until `inlet`'s stream has its publisher (the peer process is up).
+fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+    inlet: &Inlet<T>,
+    peer: &'static str,
+    stop: &StopFlag,
+) -> Result<(), BridgeError> {
+    let start = Instant::now();
+    let mut said = false;
+    while !inlet.has_publisher() {
+        if stop.is_set() {
+            return Err(BridgeError::Stopped { cycle: 0 });
+        }
+        if start.elapsed() > STARTUP_TIMEOUT {
+            return Err(BridgeError::PeerMissing {
+                peer,
+                service: inlet.service().to_owned(),
+                waited_s: STARTUP_TIMEOUT.as_secs(),
+            });
+        }
+        if !said {
+            tracing::info!("waiting for {peer} on {}", inlet.service());
+            said = true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(())
 }

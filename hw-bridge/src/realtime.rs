@@ -13,17 +13,18 @@
 
 use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::desk::{self, Sample};
-use crate::lockstep::BridgeError;
+use crate::error::BridgeError;
 use crate::ports::{drive_frame, Ports};
-use ftc_shared::clock::monotonic_ns;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::{RecoveryMode, RigConfig};
-use ftc_shared::control_config::LawName;
-use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{plant_flags, status, EncoderFrame, PlantFrame, TorqueFrame};
-use ftc_shared::process::{announce_ready, start, Role, Started, StopFlag};
-use ftc_shared::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent, StallReport};
-use ftc_shared::trajectory::{Rejoin, Trajectory};
-use ftc_shared::{rt, JOINTS};
+use ftc_shared::ipc::frames::{plant_flags, status, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::model::trajectory::{Rejoin, Trajectory};
+use ftc_shared::monitor::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent, StallReport};
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::platform::realtime as rt;
+use ftc_shared::service::process::{announce_ready, start, Role, Started, StopFlag};
+use ftc_shared::JOINTS;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -120,7 +121,7 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
 /// The trips of DESIGN.md ("Safe stop, trips and resume"): following error against the
 /// (rejoined) reference, URDF position limits, URDF velocity limits.
 struct Trips<'a> {
-    chain: &'a ftc_shared::robot::Chain<JOINTS>,
+    chain: &'a ftc_shared::model::robot::Chain<JOINTS>,
     safety: &'a ftc_shared::config::SafetySection,
     trajectory: &'a Trajectory<JOINTS>,
     rejoin: Option<&'a Rejoin<JOINTS>>,
@@ -165,8 +166,8 @@ impl Trips<'_> {
 /// Round trips through the controller before the clock starts, so the first timed cycles do not
 /// pay for iceoryx2's lazy mapping of shared memory or cold caches.
 fn warm_up(
-    encoder_out: &ftc_shared::ipc::Outlet<EncoderFrame>,
-    torque_in: &ftc_shared::ipc::Inlet<TorqueFrame>,
+    encoder_out: &ftc_shared::ipc::stream::Outlet<EncoderFrame>,
+    torque_in: &ftc_shared::ipc::stream::Inlet<TorqueFrame>,
     stop: &StopFlag,
 ) -> Result<(), BridgeError> {
     const ROUND_TRIPS: u64 = 50;
@@ -216,7 +217,7 @@ impl Latch {
     /// catching up after a stall; a real latch never lags).
     fn at_tick(
         &mut self,
-        plant_in: &ftc_shared::ipc::Inlet<PlantFrame>,
+        plant_in: &ftc_shared::ipc::stream::Inlet<PlantFrame>,
         k: u64,
         t_k: f64,
         wait_until_ns: u64,
@@ -301,7 +302,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let Started { stop, node, refused, heartbeat, .. } = start(cfg, Role::Bridge)?;
     let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
     let mut requests =
-        ftc_shared::bridge_channel::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
+        ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let ports = Ports::open(&node)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();

@@ -2,12 +2,13 @@
 //! service; `plant-sim dynamics` prints M(q), h(q, q̇) and G(q) from a URDF so anyone can compare
 //! ftc's dynamics with another rigid-body library.
 
+mod plant_io;
 mod realtime_clock;
 mod service;
 
 use clap::{Parser, Subcommand};
-use ftc_shared::dynamics::VecN;
-use ftc_shared::robot::Chain;
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::model::robot::Chain;
 use ftc_shared::JOINTS;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -99,9 +100,9 @@ fn main() -> ExitCode {
             dynamics(urdf, &q.0, qd.as_ref().map(|v| v.0.as_slice()))
         }
         (None, Some(config)) => {
-            ftc_shared::process::init_logging();
+            ftc_shared::service::process::init_logging();
             // A bad config exits 2, like the other services; a failure while running exits 1.
-            let cfg = match ftc_shared::process::load_config(config, cli.rig.as_deref()) {
+            let cfg = match ftc_shared::service::process::load_config(config, cli.rig.as_deref()) {
                 Ok(cfg) => cfg,
                 Err(e) => {
                     tracing::error!("plant-sim: {e}");
@@ -110,7 +111,7 @@ fn main() -> ExitCode {
             };
             let report = match &cli.report_dir {
                 Some(dir) => Some(dir.join("plant.json")),
-                None => ftc_shared::process::state_file("plant.json"),
+                None => ftc_shared::service::process::state_file("plant.json"),
             };
             return match service::serve(&cfg, report.as_deref()) {
                 Ok(()) => ExitCode::SUCCESS,

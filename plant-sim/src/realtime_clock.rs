@@ -15,17 +15,17 @@
 //! to the newest tick (`STALL`) and does not count the stall against the bridge: the drive
 //! watchdog counts ticks the plant lived through without a drive frame, not wall time.
 
-use crate::service::{answer, frame, PlantServiceError, Tally};
-use ftc_shared::channel::Relay;
-use ftc_shared::clock::monotonic_ns;
+use crate::plant_io::{answer, frame, PlantServiceError, Tally};
 use ftc_shared::config::RigConfig;
-use ftc_shared::dynamics::VecN;
-use ftc_shared::frames::{drive_kind, plant_flags, status, DriveFrame, PlantFrame};
-use ftc_shared::ipc::{Inlet, Outlet};
-use ftc_shared::notify::Heartbeat;
-use ftc_shared::plant::{DriveInput, Plant};
-use ftc_shared::plant_channel::{PlantRequest, PlantResponse};
-use ftc_shared::process::StopFlag;
+use ftc_shared::emulation::plant::{DriveInput, Plant};
+use ftc_shared::ipc::channel::Relay;
+use ftc_shared::ipc::frames::{drive_kind, plant_flags, status, DriveFrame, PlantFrame};
+use ftc_shared::ipc::plant::{PlantRequest, PlantResponse};
+use ftc_shared::ipc::stream::{Inlet, Outlet};
+use ftc_shared::model::dynamics::VecN;
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::platform::stop::StopFlag;
+use ftc_shared::service::notify::Heartbeat;
 use ftc_shared::JOINTS;
 use std::time::Duration;
 
@@ -217,7 +217,7 @@ impl Emulation<'_> {
             if let Some(d) = drive_in.try_recv()? {
                 return self.arrived(clock, d, out, tally);
             }
-            ftc_shared::rt::sleep_until(due, 0);
+            ftc_shared::platform::realtime::sleep_until(due, 0);
         }
         let give_up = clock.tick_ns(at + 1).saturating_sub(self.lead_ns);
         if let Some(d) = drive_in.recv_until(give_up, POLL)? {

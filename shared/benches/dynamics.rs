@@ -3,8 +3,8 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ftc_shared::config::RigConfig;
-use ftc_shared::dynamics::VecN;
-use ftc_shared::plant::{DriveInput, Plant};
+use ftc_shared::emulation::plant::{DriveInput, Plant};
+use ftc_shared::model::dynamics::VecN;
 use std::path::Path;
 
 fn benches(c: &mut Criterion) {

@@ -1,27 +1,27 @@
-//! ftc's bottom layer: what more than one ftc process needs — the robot model and its dynamics,
-//! the plant physics, the expression vocabulary of trajectories and faults, and the config.
+//! ftc's shared layers: what more than one ftc process needs. Bottom to top — a layer imports
+//! only from the layers below it (checked by `tests/layers.rs`):
+//!
+//! - `platform`: the OS — the monotonic clock, real-time scheduling, the stop flag of signals;
+//! - `model`: the robot from its URDF and its dynamics, the expression vocabulary of trajectories
+//!   and faults, the trajectory, the fault schedule;
+//! - `emulation`: the "true" plant and the emulated FPGA drive (encoder registers, DAC);
+//! - `monitor`: latency statistics and the deadline report;
+//! - `config`: the rig's TOML, parsed and checked, building the model and emulation from it;
+//! - `ipc`: the rig's iceoryx2 services — frames, publish-subscribe streams, request-response
+//!   channels;
+//! - `service`: what every ftc process does around its work — start, readiness, sd_notify.
+//!
+//! `test_support` (feature `test-support`) holds the counting allocator of the no-allocation tests.
 
-pub mod alloc_count;
-pub mod bridge_channel;
-pub mod channel;
-pub mod clock;
 pub mod config;
-pub mod control_channel;
-pub mod control_config;
-pub mod drive;
-pub mod dynamics;
-pub mod fault;
-pub mod frames;
+pub mod emulation;
 pub mod ipc;
-pub mod notify;
-pub mod plant;
-pub mod plant_channel;
-pub mod process;
-pub mod robot;
-pub mod rt;
-pub mod signal;
-pub mod stats;
-pub mod trajectory;
+pub mod model;
+pub mod monitor;
+pub mod platform;
+pub mod service;
+#[cfg(feature = "test-support")]
+pub mod test_support;
 
 /// Joints of the rig this build drives (the FARA-AT2 with joints 4–6 locked). The library code is
 /// generic over the joint count; the services are built for this one.

@@ -2,7 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::robot::RobotModelError;
+use ftc_shared::model::robot::RobotModelError;
 use std::path::{Path, PathBuf};
 
 fn paper_path() -> PathBuf {

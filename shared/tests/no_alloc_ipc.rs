@@ -8,11 +8,11 @@
 //! hops fails it; removing the library's own is an open issue.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ftc_shared::alloc_count::{count, CountingAllocator};
-use ftc_shared::clock::monotonic_ns;
 use ftc_shared::config::Mode;
-use ftc_shared::frames::EncoderFrame;
-use ftc_shared::ipc::{RigNode, Stream};
+use ftc_shared::ipc::frames::EncoderFrame;
+use ftc_shared::ipc::stream::{RigNode, Stream};
+use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::test_support::alloc_count::{count, CountingAllocator};
 use std::time::Duration;
 
 #[global_allocator]

@@ -2,8 +2,8 @@
 //! status, and a watchdog that is fed only while the loop beats.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ftc_shared::notify::{supervise, Heartbeat, Notifier};
-use ftc_shared::process::StopFlag;
+use ftc_shared::platform::stop::StopFlag;
+use ftc_shared::service::notify::{supervise, Heartbeat, Notifier};
 use std::os::unix::net::UnixDatagram;
 use std::sync::Arc;
 use std::time::{Duration, Instant};

@@ -10,10 +10,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use controller_svc::sim::simulate;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::{Mode, RigConfig};
-use ftc_shared::control_config::LawName;
-use ftc_shared::ipc::{RigNode, Stream};
-use ftc_shared::process::{announce_ready, StopFlag};
+use ftc_shared::ipc::stream::{RigNode, Stream};
+use ftc_shared::service::process::{announce_ready, StopFlag};
 use iceoryx2::prelude::*;
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};

@@ -6,7 +6,7 @@
 //! `cargo bench -p ftc-tests --bench switch_latency`
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ftc_shared::control_channel::{self, code, ControlRequest};
+use ftc_shared::ipc::control::{self as control_channel, code, ControlRequest};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 

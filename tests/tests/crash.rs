@@ -12,8 +12,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_shared::config::Mode;
-use ftc_shared::frames::DriveFrame;
-use ftc_shared::ipc::{RigNode, Stream};
+use ftc_shared::ipc::frames::DriveFrame;
+use ftc_shared::ipc::stream::{RigNode, Stream};
 use ftc_tests::{bin, scratch};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -210,7 +210,7 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
     }
     let last = last.expect("the bridge's last drive frame");
     assert!(last.brake != 0 && last.applied_nm == [0.0; 3], "{last:?}");
-    assert!(last.status & ftc_shared::frames::status::END != 0, "{last:?}");
+    assert!(last.status & ftc_shared::ipc::frames::status::END != 0, "{last:?}");
     for s in [&mut bridge, &mut plant] {
         s.terminate();
         assert!(s.child.try_wait().unwrap().is_some(), "{} is gone", s.name);

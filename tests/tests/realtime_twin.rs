@@ -233,7 +233,8 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
         ([col("q_1"), col("q_2"), col("q_3")], [col("q_true_1"), col("q_true_2"), col("q_true_3")]);
     for r in rows.iter().filter(|r| !r[flags].contains("stall")) {
         // The encoder counts of cycle k are the latch of the plant's state at t_k (PlantFrame{k}).
-        let truth = ftc_shared::dynamics::VecN::<3>::from_fn(|i, _| r[q_true[i]].parse::<f64>().unwrap());
+        let truth =
+            ftc_shared::model::dynamics::VecN::<3>::from_fn(|i, _| r[q_true[i]].parse::<f64>().unwrap());
         let counts = encoder.latch(&truth);
         let latched = encoder.angle(&counts.map(i64::from));
         let measured: Vec<f64> = q.iter().map(|&i| r[i].parse().unwrap()).collect();

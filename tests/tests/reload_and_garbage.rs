@@ -3,7 +3,7 @@
 //! control channel gets an answer naming what is wrong, and the service keeps running.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ftc_shared::control_channel::{self, code, ControlRequest};
+use ftc_shared::ipc::control::{self as control_channel, code, ControlRequest};
 use ftc_tests::{bin, config, scratch};
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};

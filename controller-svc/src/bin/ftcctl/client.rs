@@ -6,11 +6,11 @@
 
 use crate::{runtime, Failure};
 use clap::{Args, Subcommand};
-use ftc_shared::bridge_channel::{self, drive_state, request, BridgeResponse};
-use ftc_shared::channel::choose_rig;
-use ftc_shared::control_channel::{self, ControlRequest, ControlResponse};
-use ftc_shared::control_config::LawName;
-use ftc_shared::plant_channel::{self, PlantRequest};
+use ftc_shared::config::control::LawName;
+use ftc_shared::ipc::bridge::{self as bridge_channel, drive_state, request, BridgeResponse};
+use ftc_shared::ipc::channel::choose_rig;
+use ftc_shared::ipc::control::{self as control_channel, ControlRequest, ControlResponse};
+use ftc_shared::ipc::plant::{self as plant_channel, PlantRequest};
 use std::time::Duration;
 
 #[derive(Args, Debug)]
@@ -88,7 +88,7 @@ fn state_name(s: u32) -> &'static str {
 }
 
 fn control_state_name(s: u32) -> &'static str {
-    use ftc_shared::control_channel::state;
+    use ftc_shared::ipc::control::state;
     match s {
         state::IDLE => "idle",
         state::RUNNING => "running",

@@ -7,8 +7,8 @@ use controller_svc::report::Report;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::sim::simulate;
 use controller_svc::trace::TraceRow;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::RigConfig;
-use ftc_shared::control_config::LawName;
 use ftc_shared::JOINTS;
 use std::path::Path;
 

@@ -67,7 +67,7 @@ impl Supervised {
         if let Some(out) = child.stdout.take() {
             std::thread::spawn(move || {
                 for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    if line.trim() == ftc_shared::process::READY_LINE {
+                    if line.trim() == ftc_shared::service::process::READY_LINE {
                         let _ = tx.send(());
                     }
                 }

@@ -8,9 +8,9 @@ use controller_svc::compare;
 use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::run_folder;
 use controller_svc::sim::simulate;
+use ftc_shared::config::control::LawName;
 use ftc_shared::config::{Mode, RigConfig};
-use ftc_shared::control_config::LawName;
-use ftc_shared::stats::DeadlineReport;
+use ftc_shared::monitor::stats::DeadlineReport;
 use ftc_shared::JOINTS;
 use std::path::Path;
 

@@ -10,7 +10,7 @@ use clap::Args;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::telemetry::Recorder;
 use ftc_shared::config::Mode;
-use ftc_shared::process::StopFlag;
+use ftc_shared::platform::stop::StopFlag;
 use std::time::{Duration, Instant};
 
 #[derive(Args, Debug)]
@@ -254,7 +254,7 @@ fn merge_parts(out: &std::path::Path) {
 }
 
 /// The bridge's deadline report, if it wrote one.
-fn read_deadline(path: &std::path::Path) -> Option<ftc_shared::stats::DeadlineReport> {
+fn read_deadline(path: &std::path::Path) -> Option<ftc_shared::monitor::stats::DeadlineReport> {
     let text = std::fs::read_to_string(path).ok()?;
     serde_json::from_str(&text).ok()
 }

@@ -3,8 +3,8 @@
 //! crate builds its observer and laws from these; the checks that need its math (the discretised
 //! ESO's stability, a singular T) happen there, with errors of the same form.
 
-use crate::config::{ConfigError, PerJoint, RigConfig};
-use crate::dynamics::VecN;
+use crate::config::check::{Checker, ConfigError, PerJoint};
+use crate::model::dynamics::VecN;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -251,115 +251,95 @@ fn exponent(x: f64) -> bool {
     x > 0.0 && x < 1.0
 }
 
-impl RigConfig {
-    /// The controller's parameters, checked; an error names the missing section.
-    pub fn control_params<const N: usize>(&self) -> Result<ControlParams<N>, ConfigError> {
-        let c = self.checker();
-        let missing =
-            |s: &str| c.invalid(s, "missing", format!("a [{s}] section (see config/paper-sim.toml)"));
-        let ctl = self.file.controller.as_ref().ok_or_else(|| missing("controller"))?;
-        let eso = self.file.eso.as_ref().ok_or_else(|| missing("eso"))?;
-        let law = self.file.law.as_ref().ok_or_else(|| missing("law"))?;
+/// The controller's parameters from its sections, checked; an error names the missing section.
+pub fn resolve<const N: usize>(
+    c: &Checker<'_>,
+    ctl: Option<&ControllerSection>,
+    eso: Option<&EsoSection>,
+    law: Option<&LawSections>,
+) -> Result<ControlParams<N>, ConfigError> {
+    let missing = |s: &str| c.invalid(s, "missing", format!("a [{s}] section (see config/paper-sim.toml)"));
+    let ctl = ctl.ok_or_else(|| missing("controller"))?;
+    let eso = eso.ok_or_else(|| missing("eso"))?;
+    let law = law.ok_or_else(|| missing("law"))?;
 
-        c.positive("controller.boundary_layer", ctl.boundary_layer)?;
-        c.positive("controller.model_mass_scale", ctl.model_mass_scale)?;
-        c.require(
-            "controller.rejoin_s",
-            ctl.rejoin_s,
-            ctl.rejoin_s > 0.0 && ctl.rejoin_s <= 60.0,
-            "0 < rejoin ≤ 60 s",
-        )?;
-        c.require(
-            "controller.blend_cycles",
-            f64::from(ctl.blend_cycles),
-            (1..=MAX_BLEND_CYCLES).contains(&ctl.blend_cycles),
-            "1 ≤ blend_cycles ≤ 10000",
-        )?;
+    c.positive("controller.boundary_layer", ctl.boundary_layer)?;
+    c.positive("controller.model_mass_scale", ctl.model_mass_scale)?;
+    c.require(
+        "controller.rejoin_s",
+        ctl.rejoin_s,
+        ctl.rejoin_s > 0.0 && ctl.rejoin_s <= 60.0,
+        "0 < rejoin ≤ 60 s",
+    )?;
+    c.require(
+        "controller.blend_cycles",
+        f64::from(ctl.blend_cycles),
+        (1..=MAX_BLEND_CYCLES).contains(&ctl.blend_cycles),
+        "1 ≤ blend_cycles ≤ 10000",
+    )?;
 
-        let [a1, a2, a3] = eso.alpha;
-        for (i, a) in eso.alpha.iter().enumerate() {
-            c.positive(&format!("eso.alpha[{i}]"), *a)?;
-        }
-        c.require(
-            "eso.alpha",
-            a1 * a2 - a3,
-            a1 * a2 > a3,
-            "s³ + α1 s² + α2 s + α3 Hurwitz: α1·α2 > α3 (the value shown is α1·α2 − α3)",
-        )?;
-        c.open_unit("eso.epsilon", eso.epsilon)?;
-        c.require("eso.lpf_v", eso.lpf_v, eso.lpf_v > 0.0 && eso.lpf_v <= 1.0, "0 < v ≤ 1 (1 = no filter)")?;
-        let finite = |_: f64| true;
-        let fault_upper = eso
-            .fault_upper
-            .as_ref()
-            .map(|v| c.per_joint("eso.fault_upper", v, finite, "finite"))
-            .transpose()?;
-        let fault_lower = eso
-            .fault_lower
-            .as_ref()
-            .map(|v| c.per_joint("eso.fault_lower", v, finite, "finite"))
-            .transpose()?;
-        if let (Some(u), Some(l)) = (fault_upper, fault_lower) {
-            for i in 0..N {
-                c.require(&format!("eso.fault_lower[{i}]"), l[i], l[i] < u[i], "lower < upper threshold")?;
-            }
-        }
-
-        let b = &law.baseline;
-        c.positive("law.baseline.u_s", b.u_s)?;
-        let baseline = BaselineParams {
-            c: c.per_joint("law.baseline.c", &b.c, positive, "> 0")?,
-            k1: c.per_joint("law.baseline.k1", &b.k1, positive, "> 0")?,
-            u_s: b.u_s,
-            lambda: c.per_joint("law.baseline.lambda", &b.lambda, exponent, "0 < Λ < 1")?,
-        };
-        let s1 = &law.s_tsmc1;
-        c.positive("law.s-tsmc1.u_s", s1.u_s)?;
-        let s_tsmc1 = STsmc1Params {
-            psi: c.per_joint("law.s-tsmc1.psi", &s1.psi, positive, "> 0")?,
-            alpha: c.per_joint("law.s-tsmc1.alpha", &s1.alpha, positive, "> 0")?,
-            beta: c.per_joint("law.s-tsmc1.beta", &s1.beta, positive, "> 0")?,
-            lambda: c.per_joint("law.s-tsmc1.lambda", &s1.lambda, exponent, "0 < Λ < 1")?,
-            u_s: s1.u_s,
-            gamma: c.per_joint("law.s-tsmc1.gamma", &s1.gamma, positive, "> 0")?,
-            k1: c.per_joint("law.s-tsmc1.k1", &s1.k1, positive, "> 0")?,
-        };
-        let s2 = &law.s_tsmc2;
-        c.positive("law.s-tsmc2.u_s", s2.u_s)?;
-        let s_tsmc2 = STsmc2Params {
-            psi: c.per_joint("law.s-tsmc2.psi", &s2.psi, positive, "> 0")?,
-            lambda: c.per_joint("law.s-tsmc2.lambda", &s2.lambda, exponent, "0 < Λ < 1")?,
-            c: c.per_joint("law.s-tsmc2.c", &s2.c, positive, "> 0")?,
-            u_s: s2.u_s,
-            k1: c.per_joint("law.s-tsmc2.k1", &s2.k1, positive, "> 0")?,
-        };
-        Ok(ControlParams {
-            active: ctl.active,
-            guard: ctl.guard,
-            velocity: ctl.velocity,
-            boundary_layer: ctl.boundary_layer,
-            model_mass_scale: ctl.model_mass_scale,
-            rejoin_s: ctl.rejoin_s,
-            blend_cycles: ctl.blend_cycles,
-            eso: EsoParams {
-                alpha: eso.alpha,
-                epsilon: eso.epsilon,
-                lpf_v: eso.lpf_v,
-                fault_upper,
-                fault_lower,
-            },
-            baseline,
-            s_tsmc1,
-            s_tsmc2,
-        })
+    let [a1, a2, a3] = eso.alpha;
+    for (i, a) in eso.alpha.iter().enumerate() {
+        c.positive(&format!("eso.alpha[{i}]"), *a)?;
     }
-}
-
-/// Checks the controller sections when present (a plant-only file has none).
-pub(crate) fn validate(cfg: &RigConfig) -> Result<(), ConfigError> {
-    let f = &cfg.file;
-    if f.controller.is_some() || f.eso.is_some() || f.law.is_some() {
-        cfg.control_params::<{ crate::JOINTS }>()?;
+    c.require(
+        "eso.alpha",
+        a1 * a2 - a3,
+        a1 * a2 > a3,
+        "s³ + α1 s² + α2 s + α3 Hurwitz: α1·α2 > α3 (the value shown is α1·α2 − α3)",
+    )?;
+    c.open_unit("eso.epsilon", eso.epsilon)?;
+    c.require("eso.lpf_v", eso.lpf_v, eso.lpf_v > 0.0 && eso.lpf_v <= 1.0, "0 < v ≤ 1 (1 = no filter)")?;
+    let finite = |_: f64| true;
+    let fault_upper =
+        eso.fault_upper.as_ref().map(|v| c.per_joint("eso.fault_upper", v, finite, "finite")).transpose()?;
+    let fault_lower =
+        eso.fault_lower.as_ref().map(|v| c.per_joint("eso.fault_lower", v, finite, "finite")).transpose()?;
+    if let (Some(u), Some(l)) = (fault_upper, fault_lower) {
+        for i in 0..N {
+            c.require(&format!("eso.fault_lower[{i}]"), l[i], l[i] < u[i], "lower < upper threshold")?;
+        }
     }
-    Ok(())
+
+    let b = &law.baseline;
+    c.positive("law.baseline.u_s", b.u_s)?;
+    let baseline = BaselineParams {
+        c: c.per_joint("law.baseline.c", &b.c, positive, "> 0")?,
+        k1: c.per_joint("law.baseline.k1", &b.k1, positive, "> 0")?,
+        u_s: b.u_s,
+        lambda: c.per_joint("law.baseline.lambda", &b.lambda, exponent, "0 < Λ < 1")?,
+    };
+    let s1 = &law.s_tsmc1;
+    c.positive("law.s-tsmc1.u_s", s1.u_s)?;
+    let s_tsmc1 = STsmc1Params {
+        psi: c.per_joint("law.s-tsmc1.psi", &s1.psi, positive, "> 0")?,
+        alpha: c.per_joint("law.s-tsmc1.alpha", &s1.alpha, positive, "> 0")?,
+        beta: c.per_joint("law.s-tsmc1.beta", &s1.beta, positive, "> 0")?,
+        lambda: c.per_joint("law.s-tsmc1.lambda", &s1.lambda, exponent, "0 < Λ < 1")?,
+        u_s: s1.u_s,
+        gamma: c.per_joint("law.s-tsmc1.gamma", &s1.gamma, positive, "> 0")?,
+        k1: c.per_joint("law.s-tsmc1.k1", &s1.k1, positive, "> 0")?,
+    };
+    let s2 = &law.s_tsmc2;
+    c.positive("law.s-tsmc2.u_s", s2.u_s)?;
+    let s_tsmc2 = STsmc2Params {
+        psi: c.per_joint("law.s-tsmc2.psi", &s2.psi, positive, "> 0")?,
+        lambda: c.per_joint("law.s-tsmc2.lambda", &s2.lambda, exponent, "0 < Λ < 1")?,
+        c: c.per_joint("law.s-tsmc2.c", &s2.c, positive, "> 0")?,
+        u_s: s2.u_s,
+        k1: c.per_joint("law.s-tsmc2.k1", &s2.k1, positive, "> 0")?,
+    };
+    Ok(ControlParams {
+        active: ctl.active,
+        guard: ctl.guard,
+        velocity: ctl.velocity,
+        boundary_layer: ctl.boundary_layer,
+        model_mass_scale: ctl.model_mass_scale,
+        rejoin_s: ctl.rejoin_s,
+        blend_cycles: ctl.blend_cycles,
+        eso: EsoParams { alpha: eso.alpha, epsilon: eso.epsilon, lpf_v: eso.lpf_v, fault_upper, fault_lower },
+        baseline,
+        s_tsmc1,
+        s_tsmc2,
+    })
 }

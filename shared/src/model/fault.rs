@@ -1,8 +1,8 @@
 //! Actuator faults (MODEL.md, Eq. 4–5 and Eq. 34): per joint, from an onset time on, a loss of
 //! effectiveness ρ(t) and an additive fault f(t) (N·m), so the joint receives (1 − ρ)τ + f.
 
-use crate::dynamics::VecN;
-use crate::signal::Signal;
+use crate::model::dynamics::VecN;
+use crate::model::expression::Signal;
 
 /// One fault on one joint.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,7 +56,7 @@ impl FaultSchedule {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::signal::{Num, Term};
+    use crate::model::expression::{Num, Term};
     use std::f64::consts::PI;
 
     /// The paper's Eq. 34: ρ2 = 0.4 sin(πt), f2 = −80 sin(πt/2) for t ≥ 5 s.

@@ -2,36 +2,21 @@
 //! unknown keys rejected, every value range-checked with an error that names the file, the key and
 //! what is allowed. The robot itself is a URDF named by `rig.urdf`, relative to the config file.
 
-use crate::drive::{Dac, Encoder};
-use crate::dynamics::VecN;
-use crate::fault::{Fault, FaultSchedule};
-use crate::plant::{Brake, Friction, PlantParams, PlantState};
-use crate::robot::{Chain, RobotModelError};
-use crate::signal::Signal;
-use crate::trajectory::Trajectory;
+use crate::emulation::drive::{Dac, Encoder};
+use crate::emulation::plant::{Brake, Friction, PlantParams, PlantState};
+use crate::model::dynamics::VecN;
+use crate::model::expression::Signal;
+use crate::model::fault::{Fault, FaultSchedule};
+use crate::model::robot::Chain;
+use crate::model::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
+
+pub mod check;
+pub mod control;
+pub mod realtime;
+
+pub use check::{Checker, ConfigError, PerJoint};
 use std::path::{Path, PathBuf};
-
-/// What can be wrong with a config file.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{file}: cannot read: {reason}")]
-    Read { file: String, reason: String },
-    #[error("{file}: {message}")]
-    Parse { file: String, message: String },
-    #[error("{file}: `{key}` = {found} is not allowed: {allowed}")]
-    Invalid { file: String, key: String, found: String, allowed: String },
-    #[error("{file}: robot model: {source}")]
-    Robot { file: String, source: RobotModelError },
-}
-
-/// A value given once for all joints or once per joint: `k1 = 80` or `k1 = [80, 80, 110]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum PerJoint {
-    All(f64),
-    Each(Vec<f64>),
-}
 
 /// `[rig]`: what the rig is and how fast it runs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -279,6 +264,34 @@ fn default_brake_lock() -> f64 {
     0.05
 }
 
+/// The three processes of a rig.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Role {
+    Bridge,
+    Controller,
+    Plant,
+}
+
+impl Role {
+    /// The short name in node and section names (`ftc-<rig>-bridge`, `[realtime.bridge]`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Bridge => "bridge",
+            Role::Controller => "controller",
+            Role::Plant => "plant",
+        }
+    }
+
+    /// The executable.
+    pub fn process(self) -> &'static str {
+        match self {
+            Role::Bridge => "hw-bridge",
+            Role::Controller => "controller-svc",
+            Role::Plant => "plant-sim",
+        }
+    }
+}
+
 /// The whole file. Sections other processes own are kept as parsed TOML checked by their owners.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -294,13 +307,13 @@ pub struct RigFile {
     pub safety: SafetySection,
     /// Scheduling of the real-time threads (every process reads it).
     #[serde(default)]
-    pub realtime: crate::rt::RealtimeSection,
+    pub realtime: realtime::RealtimeSection,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub controller: Option<crate::control_config::ControllerSection>,
+    pub controller: Option<control::ControllerSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub eso: Option<crate::control_config::EsoSection>,
+    pub eso: Option<control::EsoSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub law: Option<crate::control_config::LawSections>,
+    pub law: Option<control::LawSections>,
 }
 
 /// A loaded, checked config and where it came from.
@@ -309,77 +322,6 @@ pub struct RigConfig {
     pub file: RigFile,
     /// The config file as given (for error messages).
     pub path: PathBuf,
-}
-
-/// Range checks that name the file and the key.
-#[derive(Debug)]
-pub struct Checker<'a> {
-    pub file: &'a str,
-}
-
-impl Checker<'_> {
-    pub fn invalid(&self, key: &str, found: impl ToString, allowed: impl ToString) -> ConfigError {
-        ConfigError::Invalid {
-            file: self.file.to_owned(),
-            key: key.to_owned(),
-            found: found.to_string(),
-            allowed: allowed.to_string(),
-        }
-    }
-
-    /// `ok` must hold for `value`, else an error saying `allowed`.
-    pub fn require(&self, key: &str, value: f64, ok: bool, allowed: &str) -> Result<(), ConfigError> {
-        if ok && value.is_finite() {
-            Ok(())
-        } else {
-            Err(self.invalid(key, value, allowed))
-        }
-    }
-
-    pub fn positive(&self, key: &str, value: f64) -> Result<(), ConfigError> {
-        self.require(key, value, value > 0.0, "a finite number > 0")
-    }
-
-    pub fn open_unit(&self, key: &str, value: f64) -> Result<(), ConfigError> {
-        self.require(key, value, value > 0.0 && value < 1.0, "0 < value < 1")
-    }
-
-    /// A per-joint value resolved to N entries, each finite and satisfying `ok`.
-    pub fn per_joint<const N: usize>(
-        &self,
-        key: &str,
-        v: &PerJoint,
-        ok: impl Fn(f64) -> bool,
-        allowed: &str,
-    ) -> Result<VecN<N>, ConfigError> {
-        let out = match v {
-            PerJoint::All(x) => VecN::repeat(*x),
-            PerJoint::Each(xs) if xs.len() == N => VecN::from_column_slice(xs),
-            PerJoint::Each(xs) => {
-                return Err(self.invalid(
-                    key,
-                    format!("{} values", xs.len()),
-                    format!("one value, or {N} (one per joint)"),
-                ))
-            }
-        };
-        self.each(key, &out, ok, allowed)?;
-        Ok(out)
-    }
-
-    /// Every element finite and satisfying `ok`.
-    pub fn each<const N: usize>(
-        &self,
-        key: &str,
-        v: &VecN<N>,
-        ok: impl Fn(f64) -> bool,
-        allowed: &str,
-    ) -> Result<(), ConfigError> {
-        for (i, x) in v.iter().enumerate() {
-            self.require(&format!("{key}[{i}]"), *x, ok(*x), allowed)?;
-        }
-        Ok(())
-    }
 }
 
 /// Rates the loop supports (Hz).
@@ -496,7 +438,11 @@ impl RigConfig {
                 format!("0 ≤ delay < one period ({:.0} µs)", 1e6 / rig.rate_hz),
             ));
         }
-        crate::control_config::validate(self)?;
+        let f = &self.file;
+        // A plant-only file has no controller sections.
+        if f.controller.is_some() || f.eso.is_some() || f.law.is_some() {
+            self.control_params::<{ crate::JOINTS }>()?;
+        }
         Ok(())
     }
 
@@ -511,11 +457,14 @@ impl RigConfig {
                 Ok(())
             }
         };
-        let cpus = |key: &str, cpus: &[usize]| match cpus.iter().find(|cpu| **cpu >= crate::rt::CPU_SETSIZE) {
+        let cpus = |key: &str, cpus: &[usize]| match cpus
+            .iter()
+            .find(|cpu| **cpu >= crate::platform::realtime::CPU_SETSIZE)
+        {
             Some(cpu) => Err(c.invalid(
                 key,
                 format!("{cpus:?} (CPU {cpu})"),
-                format!("CPU numbers 0 to {}", crate::rt::CPU_SETSIZE - 1),
+                format!("CPU numbers 0 to {}", crate::platform::realtime::CPU_SETSIZE - 1),
             )),
             None => Ok(()),
         };
@@ -534,6 +483,12 @@ impl RigConfig {
             return Err(c.invalid("realtime.spin_us", rt.spin_us, "at most one period"));
         }
         Ok(())
+    }
+
+    /// The controller's parameters, checked; an error names the missing section.
+    pub fn control_params<const N: usize>(&self) -> Result<control::ControlParams<N>, ConfigError> {
+        let f = &self.file;
+        control::resolve(&self.checker(), f.controller.as_ref(), f.eso.as_ref(), f.law.as_ref())
     }
 
     /// Lockstep's apply delay (s): how long after its tick each cycle's torque reaches the arm.

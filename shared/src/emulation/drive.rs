@@ -9,7 +9,7 @@
 //! DAC: 16-bit codes for ±`volts_full_scale`, `nm_per_volt` per joint; commands beyond the torque
 //! limit (the smaller of the URDF effort and the DAC full scale) are clamped and counted.
 
-use crate::dynamics::VecN;
+use crate::model::dynamics::VecN;
 
 /// Joint angle ↔ motor quadrature counts.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -5,7 +5,7 @@
 //! Frames: body i's frame is its joint frame; `R_i` maps body-i vectors into body i−1 (the base
 //! for i = 0) and `p_i` is body i's origin in body i−1.
 
-use crate::robot::Chain;
+use crate::model::robot::Chain;
 use nalgebra::{Cholesky, Matrix3, SMatrix, SVector, Vector3};
 
 pub type VecN<const N: usize> = SVector<f64, N>;
@@ -174,7 +174,7 @@ fn axis_rotation(axis: &Vector3<f64>, s: f64, c: f64) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::Chain;
+    use crate::model::robot::Chain;
     use rand::{Rng, SeedableRng};
 
     pub fn fara() -> Chain<3> {

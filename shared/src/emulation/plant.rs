@@ -4,9 +4,9 @@
 //! Used by the `plant-sim` service and by the in-process `ftcctl sim` alike, so both run the same
 //! physics. The controller never sees this module's state except through the encoders.
 
-use crate::dynamics::{NotPositiveDefinite, VecN};
-use crate::fault::FaultSchedule;
-use crate::robot::Chain;
+use crate::model::dynamics::{NotPositiveDefinite, VecN};
+use crate::model::fault::FaultSchedule;
+use crate::model::robot::Chain;
 
 /// Friction of Eq. 33: F_i = coulomb_i · sgn(q̇_i) + viscous_i · q̇_i, with sgn(0) = 0.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -93,9 +93,9 @@ pub fn supervise(
     heartbeat: Heartbeat,
     role: &'static str,
     interval: Duration,
-    stop: crate::process::StopFlag,
+    stop: crate::platform::stop::StopFlag,
 ) -> io::Result<std::thread::JoinHandle<()>> {
-    crate::rt::spawn_helper("watchdog", move || {
+    crate::platform::realtime::spawn_helper("watchdog", move || {
         let mut seen = heartbeat.read().0;
         let tick = interval / 2;
         while !stop.is_set() {

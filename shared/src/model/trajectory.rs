@@ -1,8 +1,8 @@
 //! Desired joint trajectories as data (MODEL.md, Eq. 32 and Eq. 39): one signal per joint, with
 //! analytic q̇_d and q̈_d.
 
-use crate::dynamics::VecN;
-use crate::signal::Signal;
+use crate::model::dynamics::VecN;
+use crate::model::expression::Signal;
 
 /// q_d(t), q̇_d(t), q̈_d(t).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,7 +78,7 @@ impl<const N: usize> Rejoin<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::signal::{Num, Signal, Term};
+    use crate::model::expression::{Num, Signal, Term};
 
     fn traj() -> Trajectory<1> {
         Trajectory {

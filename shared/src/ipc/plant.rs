@@ -4,10 +4,10 @@
 //! `rho = [{ kind = "constant", value = 0.3 }]`, `f_nm = [...]`) and starts when it arrives; the
 //! plant checks it with the config's own checks, so it is refused with the same messages.
 
-use crate::channel::{self, read_text, write_text, CallError, Relay, MESSAGE_BYTES};
 use crate::config::{ConfigError, FaultSection, RigConfig};
-use crate::fault::FaultSchedule;
-use crate::signal::Signal;
+use crate::ipc::channel::{self, read_text, write_text, CallError, Relay, MESSAGE_BYTES};
+use crate::model::expression::Signal;
+use crate::model::fault::FaultSchedule;
 use iceoryx2::prelude::*;
 use serde::Deserialize;
 use std::time::Duration;
@@ -136,7 +136,7 @@ pub fn inject(
 /// Serves `ftc/<rig>/plant` from its own thread; the plant's loop answers with `Relay::poll`.
 pub fn relay(
     rig: &str,
-    stop: crate::process::StopFlag,
+    stop: crate::platform::stop::StopFlag,
 ) -> std::io::Result<Relay<PlantRequest, PlantResponse>> {
     Relay::spawn(rig, "plant", "plant", stop, || {
         PlantResponse::new(code::REFUSED, 0.0, 0, "the plant is busy; ask again")

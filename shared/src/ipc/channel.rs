@@ -4,7 +4,7 @@
 //! blocking; clients wait a bounded time for the answer. The payload types live in
 //! `bridge_channel`, `control_channel` and `plant_channel`.
 
-use crate::ipc::IpcError;
+use crate::ipc::stream::IpcError;
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
@@ -213,7 +213,7 @@ pub struct Relay<Req: Send + 'static, Resp: Send + 'static> {
     responses: rtrb::Producer<(u64, Resp)>,
     thread: Option<std::thread::JoinHandle<()>>,
     /// Set when the loop is done with the relay (or on SIGTERM through the process's flag).
-    done: crate::process::StopFlag,
+    done: crate::platform::stop::StopFlag,
 }
 
 /// Requests the relay holds for the loop at once; more are refused with `busy`.
@@ -252,7 +252,7 @@ where
         rig: &str,
         role: &str,
         channel: &'static str,
-        stop: crate::process::StopFlag,
+        stop: crate::platform::stop::StopFlag,
         busy: fn() -> Resp,
     ) -> std::io::Result<Self> {
         Self::spawn_with(rig, role, channel, stop, busy, ToTheLoop)
@@ -263,17 +263,17 @@ where
         rig: &str,
         role: &str,
         channel: &'static str,
-        stop: crate::process::StopFlag,
+        stop: crate::platform::stop::StopFlag,
         busy: fn() -> Resp,
         mut desk: impl Desk<Req, Resp>,
     ) -> std::io::Result<Self> {
         let (request_tx, requests) = rtrb::RingBuffer::new(RELAY_RING);
         let (responses, response_rx) = rtrb::RingBuffer::new(RELAY_RING);
         let (rig, node_role) = (rig.to_owned(), format!("{role}-{channel}"));
-        let done = crate::process::StopFlag::new();
+        let done = crate::platform::stop::StopFlag::new();
         let finished = done.clone();
         let (up_tx, up_rx) = std::sync::mpsc::channel();
-        let thread = crate::rt::spawn_helper(&format!("{channel}-relay"), move || {
+        let thread = crate::platform::realtime::spawn_helper(&format!("{channel}-relay"), move || {
             let stops = [&stop, &finished];
             let ends = (request_tx, response_rx);
             let served = Served { rig: &rig, role: &node_role, channel };
@@ -322,7 +322,7 @@ struct Served<'a> {
 /// The relay thread's loop.
 fn relay<Req, Resp>(
     Served { rig, role, channel }: Served<'_>,
-    stops: &[&crate::process::StopFlag],
+    stops: &[&crate::platform::stop::StopFlag],
     (mut to_loop, mut from_loop): RelayEnds<Req, Resp>,
     busy: fn() -> Resp,
     desk: &mut impl Desk<Req, Resp>,
@@ -333,7 +333,7 @@ where
     Resp: Debug + ZeroCopySend + Copy,
 {
     let mode = crate::config::Mode::Realtime;
-    let node = crate::ipc::RigNode::new(rig, role, mode)?;
+    let node = crate::ipc::stream::RigNode::new(rig, role, mode)?;
     let server = ChannelServer::<Req, Resp>::new(node.node(), rig, channel)?;
     let _ = up.send(());
     let mut waiting: std::collections::BTreeMap<u64, Pending<Req, Resp>> = std::collections::BTreeMap::new();

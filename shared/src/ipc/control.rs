@@ -2,8 +2,8 @@
 //! list, status, switch and reload. The law travels by name, so an unknown name reaches the
 //! controller and is refused there with the list of valid ones.
 
-use crate::channel::{self, read_text, write_text, CallError, ChannelServer, MESSAGE_BYTES};
-use crate::ipc::IpcError;
+use crate::ipc::channel::{self, read_text, write_text, CallError, ChannelServer, MESSAGE_BYTES};
+use crate::ipc::stream::IpcError;
 use crate::JOINTS;
 use iceoryx2::prelude::*;
 use std::time::Duration;
@@ -69,7 +69,7 @@ pub struct ControlRequest {
 impl ControlRequest {
     pub fn new(kind: u32) -> Self {
         ControlRequest {
-            t_sent_ns: crate::clock::monotonic_ns(),
+            t_sent_ns: crate::platform::clock::monotonic_ns(),
             kind,
             transfer: transfer::BUMPLESS,
             blend_cycles: 0,
@@ -162,5 +162,7 @@ pub fn serve(node: &Node<ipc::Service>, rig: &str) -> Result<ControlServer, IpcE
 
 /// Sends one request to the rig's controller and waits up to `timeout` for its answer.
 pub fn call(rig: &str, request: ControlRequest, timeout: Duration) -> Result<ControlResponse, CallError> {
-    channel::call_stamped(rig, "control", request, timeout, |r| r.t_sent_ns = crate::clock::monotonic_ns())
+    channel::call_stamped(rig, "control", request, timeout, |r| {
+        r.t_sent_ns = crate::platform::clock::monotonic_ns()
+    })
 }

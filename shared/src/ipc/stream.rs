@@ -266,11 +266,11 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
             if let Some(frame) = self.try_recv()? {
                 return Ok(Some(frame));
             }
-            let now = crate::clock::monotonic_ns();
+            let now = crate::platform::clock::monotonic_ns();
             if now >= deadline_ns {
                 return Ok(None);
             }
-            crate::rt::sleep_until((now + poll_ns).min(deadline_ns), 0);
+            crate::platform::realtime::sleep_until((now + poll_ns).min(deadline_ns), 0);
         }
     }
 

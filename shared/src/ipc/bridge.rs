@@ -2,7 +2,7 @@
 //! status, report, resume, stop. Fixed-size `#[repr(C)]` requests and responses with a status
 //! code and a human-readable message. The bridge answers between cycles, without blocking.
 
-use crate::channel::{self, CallError, Relay};
+use crate::ipc::channel::{self, CallError, Relay};
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
@@ -110,7 +110,7 @@ impl BridgeResponse {
 /// report); the bridge's loop answers the rest with `Relay::poll`.
 pub fn relay(
     rig: &str,
-    stop: crate::process::StopFlag,
+    stop: crate::platform::stop::StopFlag,
     desk: impl channel::Desk<BridgeRequest, BridgeResponse>,
 ) -> std::io::Result<Relay<BridgeRequest, BridgeResponse>> {
     Relay::spawn_with(

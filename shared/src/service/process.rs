@@ -3,63 +3,11 @@
 //! the loops poll it between waits). iceoryx2's own handler is disabled so ours decides.
 
 use std::io::Write;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-/// Set when SIGTERM or SIGINT arrives.
-#[derive(Clone, Debug, Default)]
-pub struct StopFlag(Arc<AtomicBool>);
-
-impl StopFlag {
-    /// A flag no signal sets (a thread's own stop).
-    pub fn new() -> Self {
-        StopFlag(Arc::new(AtomicBool::new(false)))
-    }
-
-    /// Registers SIGTERM and SIGINT.
-    pub fn install() -> std::io::Result<Self> {
-        let flag = Arc::new(AtomicBool::new(false));
-        signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&flag))?;
-        signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&flag))?;
-        Ok(StopFlag(flag))
-    }
-
-    pub fn is_set(&self) -> bool {
-        self.0.load(Ordering::Relaxed)
-    }
-
-    pub fn set(&self) {
-        self.0.store(true, Ordering::Relaxed)
-    }
-}
-
-/// The three processes of a rig.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Role {
-    Bridge,
-    Controller,
-    Plant,
-}
-
-impl Role {
-    /// The short name in node and section names (`ftc-<rig>-bridge`, `[realtime.bridge]`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Role::Bridge => "bridge",
-            Role::Controller => "controller",
-            Role::Plant => "plant",
-        }
-    }
-
-    /// The executable.
-    pub fn process(self) -> &'static str {
-        match self {
-            Role::Bridge => "hw-bridge",
-            Role::Controller => "controller-svc",
-            Role::Plant => "plant-sim",
-        }
-    }
-}
+pub use crate::config::Role;
+pub use crate::platform::stop::StopFlag;
 
 /// The line a supervisor waits for.
 pub const READY_LINE: &str = "ready";
@@ -70,7 +18,7 @@ pub fn announce_ready() {
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "{READY_LINE}");
     let _ = out.flush();
-    match crate::notify::Notifier::from_env() {
+    match crate::service::notify::Notifier::from_env() {
         Ok(n) => {
             if let Err(e) = n.send("READY=1\nSTATUS=services up") {
                 tracing::warn!("sd_notify READY: {e}");
@@ -131,7 +79,7 @@ pub enum StartError {
     #[error("the config requires real time and the OS refused: {refused}")]
     RealtimeRefused { refused: String },
     #[error(transparent)]
-    Ipc(#[from] crate::ipc::IpcError),
+    Ipc(#[from] crate::ipc::stream::IpcError),
     #[error("systemd notification socket: {0}")]
     Notify(std::io::Error),
 }
@@ -140,11 +88,11 @@ pub enum StartError {
 #[derive(Debug)]
 pub struct Started {
     pub stop: StopFlag,
-    pub node: crate::ipc::RigNode,
+    pub node: crate::ipc::stream::RigNode,
     /// Real-time settings the OS refused (realtime mode), for the report.
     pub refused: Vec<String>,
     /// The service's loop beats it every iteration; the systemd watchdog is fed from it.
-    pub heartbeat: crate::notify::Heartbeat,
+    pub heartbeat: crate::service::notify::Heartbeat,
     /// Set by SIGHUP (which would otherwise end the process): controller-svc reloads its laws.
     pub hangup: Arc<AtomicBool>,
 }
@@ -157,16 +105,25 @@ pub fn start(cfg: &crate::config::RigConfig, role: Role) -> Result<Started, Star
     signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
         .map_err(StartError::Signals)?;
     let refused = match cfg.file.rig.mode {
-        crate::config::Mode::Realtime => crate::rt::apply_logged(&cfg.file.realtime.for_role(role))
-            .map_err(|refused| StartError::RealtimeRefused { refused })?,
+        crate::config::Mode::Realtime => {
+            crate::platform::realtime::apply_logged(&cfg.file.realtime.for_role(role))
+                .map_err(|refused| StartError::RealtimeRefused { refused })?
+        }
         crate::config::Mode::Lockstep => Vec::new(),
     };
-    let node = crate::ipc::RigNode::new(&cfg.file.rig.name, role.as_str(), cfg.file.rig.mode)?;
-    let heartbeat = crate::notify::Heartbeat::default();
-    if let Some(interval) = crate::notify::watchdog_interval() {
-        let notifier = std::sync::Arc::new(crate::notify::Notifier::from_env().map_err(StartError::Notify)?);
-        crate::notify::supervise(notifier, heartbeat.clone(), role.process(), interval, stop.clone())
-            .map_err(StartError::Notify)?;
+    let node = crate::ipc::stream::RigNode::new(&cfg.file.rig.name, role.as_str(), cfg.file.rig.mode)?;
+    let heartbeat = crate::service::notify::Heartbeat::default();
+    if let Some(interval) = crate::service::notify::watchdog_interval() {
+        let notifier =
+            std::sync::Arc::new(crate::service::notify::Notifier::from_env().map_err(StartError::Notify)?);
+        crate::service::notify::supervise(
+            notifier,
+            heartbeat.clone(),
+            role.process(),
+            interval,
+            stop.clone(),
+        )
+        .map_err(StartError::Notify)?;
         tracing::info!("feeding the systemd watchdog every {:?} while the loop runs", interval / 2);
     }
     Ok(Started { stop, node, refused, heartbeat, hangup })

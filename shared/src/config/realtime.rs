@@ -1,0 +1,100 @@
+//! `[realtime]` and `[realtime.<process>]`: each process's scheduling as the config gives it,
+//! resolved per process into the settings `platform::realtime` applies.
+
+use crate::platform::realtime::RealtimeSettings;
+use serde::{Deserialize, Serialize};
+
+/// `[realtime]`: scheduling of each process's real-time thread. The top-level keys are the
+/// defaults of all three processes; `[realtime.bridge]`, `[realtime.controller]` and
+/// `[realtime.plant]` override them key by key for one process.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSection {
+    /// SCHED_FIFO priority 1–99; 0 keeps SCHED_OTHER.
+    #[serde(default)]
+    pub fifo_priority: u8,
+    /// CPUs the real-time thread may run on (empty: any).
+    #[serde(default)]
+    pub cpus: Vec<usize>,
+    /// Lock all memory (`mlockall`), so no page fault stalls the loop.
+    #[serde(default)]
+    pub lock_memory: bool,
+    /// Refuse to run when any of the above is refused (default: warn and go on).
+    #[serde(default)]
+    pub require: bool,
+    /// The bridge spins this long before each tick instead of sleeping (µs), for lower jitter.
+    #[serde(default)]
+    pub spin_us: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<RealtimeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<RealtimeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<RealtimeOverride>,
+}
+
+/// `[realtime.<process>]`: what one process does differently from `[realtime]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeOverride {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fifo_priority: Option<u8>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpus: Option<Vec<usize>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lock_memory: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub require: Option<bool>,
+}
+
+impl RealtimeSection {
+    /// The section key of `role`'s override and the override itself.
+    pub fn overrides(&self) -> [(&'static str, Option<&RealtimeOverride>); 3] {
+        [
+            ("realtime.bridge", self.bridge.as_ref()),
+            ("realtime.controller", self.controller.as_ref()),
+            ("realtime.plant", self.plant.as_ref()),
+        ]
+    }
+
+    /// The settings of `role`: its override's keys, the shared ones elsewhere.
+    pub fn for_role(&self, role: crate::config::Role) -> RealtimeSettings {
+        let o = match role {
+            crate::config::Role::Bridge => self.bridge.as_ref(),
+            crate::config::Role::Controller => self.controller.as_ref(),
+            crate::config::Role::Plant => self.plant.as_ref(),
+        };
+        let o = o.cloned().unwrap_or_default();
+        RealtimeSettings {
+            fifo_priority: o.fifo_priority.unwrap_or(self.fifo_priority),
+            cpus: o.cpus.unwrap_or_else(|| self.cpus.clone()),
+            lock_memory: o.lock_memory.unwrap_or(self.lock_memory),
+            require: o.require.unwrap_or(self.require),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_process_section_overrides_the_shared_one_key_by_key() {
+        use crate::config::Role;
+        let s = RealtimeSection {
+            fifo_priority: 70,
+            cpus: vec![1],
+            lock_memory: true,
+            plant: Some(RealtimeOverride {
+                fifo_priority: Some(60),
+                cpus: Some(vec![0]),
+                ..Default::default()
+            }),
+            ..RealtimeSection::default()
+        };
+        let plant = s.for_role(Role::Plant);
+        assert_eq!((plant.fifo_priority, plant.cpus.as_slice(), plant.lock_memory), (60, &[0][..], true));
+        let bridge = s.for_role(Role::Bridge);
+        assert_eq!((bridge.fifo_priority, bridge.cpus.as_slice()), (70, &[1][..]));
+    }
+}

@@ -1,0 +1,3 @@
+//! Support for tests (feature `test-support`): the counting allocator.
+
+pub mod alloc_count;
