@@ -244,6 +244,27 @@ pub fn markdown(r: &Report) -> String {
     if let Some(t) = r.fault_onset_s {
         let _ = writeln!(s, "First fault onset at {t} s.\n");
     }
+    tracking_markdown(&mut s, r);
+    drive_markdown(&mut s, r);
+    switches_markdown(&mut s, &r.switches);
+    if let Some(d) = &r.deadline {
+        s.push_str(&deadline_markdown(d));
+    }
+    let _ = writeln!(s, "\n## Plots\n");
+    for (f, what) in [
+        ("tracking_error.png", "tracking error per joint (paper Fig. 5)"),
+        ("fault_estimate.png", "ESO estimate φ̂ against the true lumped disturbance φ (Fig. 4)"),
+        ("sync_error.png", "synchronisation error ε = Te (Fig. 6)"),
+        ("torque.png", "commanded torque"),
+        ("latency_histogram.png", "encoder → torque latency histogram (realtime runs)"),
+    ] {
+        let _ = writeln!(s, "- [{what}]({f})");
+    }
+    s
+}
+
+/// The tracking table: the whole run and each phase, and the cycles it left out.
+fn tracking_markdown(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Tracking (per joint 1 / 2 / 3)\n");
     let x = &r.tracking.excluded_cycles;
     if x.count > 0 {
@@ -285,6 +306,10 @@ pub fn markdown(r: &Report) -> String {
             joints(&p.max_abs_torque_nm, 1.0, 1)
         );
     }
+}
+
+/// Clamps, the ESO's fault flag and the telemetry's completeness.
+fn drive_markdown(s: &mut String, r: &Report) {
     let _ = writeln!(s, "\n## Drive and telemetry\n");
     let _ = writeln!(s, "- cycles with a clamped command: {}", r.drive.clamped_cycles);
     match r.fault_detection.first_flag_t_s {
@@ -300,12 +325,16 @@ pub fn markdown(r: &Report) -> String {
         }
     }
     let _ = writeln!(s, "- trace rows: {}, gaps: {}", r.telemetry.rows, r.telemetry.gaps);
-    if !r.switches.is_empty() {
+}
+
+/// The switches of law with their torque steps.
+fn switches_markdown(s: &mut String, switches: &[SwitchRecord]) {
+    if !switches.is_empty() {
         let _ = writeln!(s, "\n## Switches of law\n");
         let _ = writeln!(s, "Torque steps are max over joints of |τ_k − τ_(k−1)| (commanded, N·m): in the switch's window (its blend; for a hard switch as many cycles), and in the second before and after it.\n");
         let _ = writeln!(s, "| cycle | t (s) | from | to | transfer | blend (cycles) | latency (µs) | max step in window | second before | second after |");
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
-        for w in &r.switches {
+        for w in switches {
             let latency = w.latency_us.map_or("scripted".to_owned(), |l| format!("{l:.0}"));
             let _ = writeln!(
                 s,
@@ -322,20 +351,6 @@ pub fn markdown(r: &Report) -> String {
             );
         }
     }
-    if let Some(d) = &r.deadline {
-        s.push_str(&deadline_markdown(d));
-    }
-    let _ = writeln!(s, "\n## Plots\n");
-    for (f, what) in [
-        ("tracking_error.png", "tracking error per joint (paper Fig. 5)"),
-        ("fault_estimate.png", "ESO estimate φ̂ against the true lumped disturbance φ (Fig. 4)"),
-        ("sync_error.png", "synchronisation error ε = Te (Fig. 6)"),
-        ("torque.png", "commanded torque"),
-        ("latency_histogram.png", "encoder → torque latency histogram (realtime runs)"),
-    ] {
-        let _ = writeln!(s, "- [{what}]({f})");
-    }
-    s
 }
 
 fn row(s: &mut String, name: &str, p: &Percentiles) {

@@ -6,9 +6,9 @@
 //! and answers with a code; the desk words the answer. So the cycle never formats a message or
 //! computes a percentile for a client.
 
-use crate::deadline_monitor::{Counts, DeadlineMonitor, MonitorState, StopCause};
 use ftc_shared::ipc::bridge::{code, drive_state, request, BridgeRequest, BridgeResponse};
 use ftc_shared::ipc::channel::Desk;
+use ftc_shared::monitor::deadline::{Counts, DeadlineMonitor, MonitorState, StopCause};
 use ftc_shared::monitor::stats::Durations;
 
 /// One cycle as the desk sees it.
@@ -83,6 +83,7 @@ impl BridgeDesk {
             (c.on_time, c.late, c.missed, c.hold_cycles, c.safe_stops, c.overruns);
         r.miss_ratio = c.miss_ratio();
         r.state = match s.state {
+            MonitorState::Startup => drive_state::STARTING,
             MonitorState::Running => drive_state::RUNNING,
             MonitorState::Holding { .. } => drive_state::HOLDING,
             MonitorState::SafeStop { .. } => drive_state::SAFE_STOP,
@@ -165,7 +166,7 @@ pub fn apply(req: &BridgeRequest, monitor: &mut DeadlineMonitor, k: u64) -> Brid
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::deadline_monitor::{Policy, Recovery};
+    use ftc_shared::monitor::deadline::{Policy, Recovery};
 
     fn req(kind: u32) -> BridgeRequest {
         BridgeRequest { kind, _reserved: 0 }
@@ -178,7 +179,7 @@ mod tests {
         assert_eq!(before.state, drive_state::STARTING, "no cycle yet: not running");
         let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Manual });
         for k in 0..10 {
-            m.on_deadline(k, crate::deadline_monitor::Arrival::OnTime { finite: true });
+            m.on_deadline(k, ftc_shared::monitor::deadline::Arrival::OnTime([0.0; ftc_shared::JOINTS]));
             feed.push(Sample {
                 k,
                 counts: *m.counts(),

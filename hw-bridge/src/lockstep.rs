@@ -11,7 +11,6 @@
 //! | `BRAKE` | bit | holding brake applied (set in safe stop) |
 //! | `TICK` | u64 | loop-timer tick = cycle k |
 
-use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
 use crate::desk::{self, Sample};
 use crate::error::BridgeError;
 use crate::ports::{drive_frame, Ports};
@@ -19,6 +18,9 @@ use ftc_shared::config::RigConfig;
 use ftc_shared::ipc::frames::{drive_kind, status, DriveFrame, EncoderFrame};
 use ftc_shared::ipc::stream::Inlet;
 use ftc_shared::model::dynamics::VecN;
+use ftc_shared::monitor::deadline::{
+    Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause,
+};
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::service::process::{announce_ready, start, Role, Started, StopFlag};
 use ftc_shared::JOINTS;
@@ -118,13 +120,10 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             status: status_prev,
         })?;
         let torque = wait_for(torque_in, "controller-svc", k, |f| f.k, &mut summary.stale_frames, &stop)?;
-        let command = VecN::<JOINTS>::from(torque.tau_nm);
-        let finite = command.iter().all(|t| t.is_finite());
-        let action = monitor.on_deadline(k, Arrival::OnTime { finite });
-        let (tau, brake) = match action {
-            Action::Apply => (command, false),
+        let (tau, brake) = match monitor.on_deadline(k, Arrival::OnTime(torque.tau_nm)) {
+            Action::Apply(tau) => (VecN::from(tau), false),
             Action::Hold => (VecN::from(applied_prev), false),
-            Action::SafeStop => (VecN::zeros(), true),
+            Action::SafeStop { .. } => (VecN::zeros(), true),
         };
         let dac_out = dac.write(&tau);
         let frame = drive_frame(k, 0, period, &dac_out, brake, 0);

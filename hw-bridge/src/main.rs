@@ -1,9 +1,10 @@
 //! `hw-bridge`: the emulated NI PXI FPGA drive interface of an ftc rig — the cycle clock, the
 //! encoder and DAC registers, and the safe state.
 
-mod deadline_monitor;
+mod books;
 mod desk;
 mod error;
+mod latch;
 mod lockstep;
 mod ports;
 mod realtime;

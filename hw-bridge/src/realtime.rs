@@ -11,97 +11,30 @@
 //! thread prints a summary line every few seconds from atomic counters, and the relay thread
 //! answers `ftcctl status` and `report` from samples the cycle hands it (`desk`).
 
-use crate::deadline_monitor::{Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause};
-use crate::desk::{self, Sample};
+use crate::books::{summary_thread, Books, CycleRecord, ReportInputs};
+use crate::desk::{self, DeskFeed, Sample};
 use crate::error::BridgeError;
+use crate::latch::{Latch, Stalls};
 use crate::ports::{drive_frame, Ports};
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{RecoveryMode, RigConfig};
-use ftc_shared::ipc::frames::{plant_flags, status, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::emulation::drive::{Dac, Encoder};
+use ftc_shared::ipc::frames::{status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
 use ftc_shared::model::dynamics::VecN;
+use ftc_shared::model::robot::Chain;
 use ftc_shared::model::trajectory::{Rejoin, Trajectory};
-use ftc_shared::monitor::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent, StallReport};
+use ftc_shared::monitor::deadline::{
+    Action, Arrival, DeadlineMonitor, MonitorState, OldFrame, Policy, Recovery, StopCause, Torque,
+};
+use ftc_shared::monitor::stats::{DeadlineReport, Durations};
+use ftc_shared::monitor::trips::{TripLimits, Trips};
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::platform::realtime as rt;
+use ftc_shared::service::notify::Heartbeat;
 use ftc_shared::service::process::{announce_ready, start, Role, Started, StopFlag};
 use ftc_shared::JOINTS;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-
-/// Counters the summary thread reads.
-#[derive(Debug, Default)]
-struct Live {
-    cycles: AtomicU64,
-    on_time: AtomicU64,
-    late_or_missed: AtomicU64,
-    safe_stops: AtomicU64,
-    max_latency_ns: AtomicU64,
-    last_stop_cycle: AtomicU64,
-    done: AtomicBool,
-}
-
-/// A safe stop as the cycle records it: `Copy`, no allocation.
-#[derive(Clone, Copy, Debug)]
-struct StopRecord {
-    cycle: u64,
-    cause: StopCause,
-    recovered_at: Option<u64>,
-}
-
-impl StopRecord {
-    fn event(&self, period_ns: u64) -> SafeStopEvent {
-        SafeStopEvent {
-            cycle: self.cycle,
-            t: self.cycle as f64 * period_ns as f64 / 1e9,
-            cause: self.cause.to_string(),
-            first_missed: match self.cause {
-                StopCause::Missed { first } => Some(first),
-                _ => None,
-            },
-            recovered_at: self.recovered_at,
-        }
-    }
-}
-
-/// Logs the counters every `every` from an ordinary thread (not SCHED_FIFO, not on the loop's CPU).
-fn summary_thread(live: Arc<Live>, every: Duration) -> std::io::Result<std::thread::JoinHandle<()>> {
-    rt::spawn_helper("summary", move || {
-        let (mut waited, mut stops) = (Duration::ZERO, 0);
-        while !live.done.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(100));
-            waited += Duration::from_millis(100);
-            let now = live.safe_stops.load(Ordering::Relaxed);
-            if now > stops {
-                stops = now;
-                tracing::warn!(
-                    safe_stops = now,
-                    cycle = live.last_stop_cycle.load(Ordering::Relaxed),
-                    "hw-bridge: safe stop"
-                );
-            }
-            if waited >= every {
-                waited = Duration::ZERO;
-                tracing::info!(
-                    cycles = live.cycles.load(Ordering::Relaxed),
-                    on_time = live.on_time.load(Ordering::Relaxed),
-                    late_or_missed = live.late_or_missed.load(Ordering::Relaxed),
-                    safe_stops = live.safe_stops.load(Ordering::Relaxed),
-                    max_latency_us = live.max_latency_ns.swap(0, Ordering::Relaxed) as f64 / 1e3,
-                    "hw-bridge"
-                );
-            }
-        }
-    })
-}
-
-/// Per-law statistics (the torque frame says which law produced it).
-#[derive(Debug, Default)]
-struct LawStats {
-    figures: ControllerFigures,
-    latency: Durations,
-    compute: Durations,
-}
 
 /// Times a bare loop of the same period and scheduling: the machine's own floor.
 fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durations, f64) {
@@ -116,51 +49,6 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
     }
     let share = if cycles == 0 { 0.0 } else { late as f64 / f64::from(cycles) };
     (jitter, share)
-}
-
-/// The trips of DESIGN.md ("Safe stop, trips and resume"): following error against the
-/// (rejoined) reference, URDF position limits, URDF velocity limits.
-struct Trips<'a> {
-    chain: &'a ftc_shared::model::robot::Chain<JOINTS>,
-    safety: &'a ftc_shared::config::SafetySection,
-    trajectory: &'a Trajectory<JOINTS>,
-    rejoin: Option<&'a Rejoin<JOINTS>>,
-}
-
-impl Trips<'_> {
-    /// The trip at cycle k (time `t`) with the measured `q`, if any; the velocity is the encoder's
-    /// over the ticks since the previous measurement (Δk·T: periods skipped in a stall count).
-    fn check(
-        &self,
-        t: f64,
-        q: &VecN<JOINTS>,
-        q_prev: Option<(u64, VecN<JOINTS>)>,
-        k: u64,
-        period_ns: u64,
-    ) -> Option<StopCause> {
-        let d = self.trajectory.at(t);
-        let reference = self.rejoin.map_or(d, |r| r.apply(&d, t));
-        for (i, b) in self.chain.bodies.iter().enumerate() {
-            let joint = i + 1;
-            if (reference.q[i] - q[i]).abs() > self.safety.following_error_rad {
-                return Some(StopCause::FollowingError { joint });
-            }
-            // A joint outside its range trips unless it is moving back into it: after a recovery
-            // the controller must be able to bring it back, or auto recovery would trip forever.
-            let (above, below) = (q[i] > b.limits.upper_rad, q[i] < b.limits.lower_rad);
-            let outward = q_prev.is_none_or(|(_, qp)| (above && q[i] > qp[i]) || (below && q[i] < qp[i]));
-            if self.safety.joint_limits && (above || below) && outward {
-                return Some(StopCause::JointLimit { joint });
-            }
-            if let (true, Some((k_prev, qp))) = (self.safety.velocity_limits, q_prev) {
-                let dt = (k - k_prev) as f64 * period_ns as f64 / 1e9;
-                if dt > 0.0 && ((q[i] - qp[i]) / dt).abs() > b.limits.velocity_rad_s {
-                    return Some(StopCause::VelocityLimit { joint });
-                }
-            }
-        }
-        None
-    }
 }
 
 /// Round trips through the controller before the clock starts, so the first timed cycles do not
@@ -196,101 +84,282 @@ fn warm_up(
     Ok(())
 }
 
-/// Safe stops recorded one by one in the report (all are counted).
-const MAX_RECORDED_STOPS: usize = 1024;
-
-/// The plant state the bridge latches at each tick, and how fresh it is.
-#[derive(Debug, Default)]
-struct Latch {
-    newest: Option<PlantFrame>,
-    /// Consecutive ticks without a fresh plant frame (ticks the bridge ran, not wall time).
-    stale_ticks: u64,
-    stale_latches: u64,
-    age: Durations,
-    apply_delay: Durations,
+/// The loop's timing, fixed before the clock starts.
+#[derive(Clone, Copy, Debug)]
+struct Timing {
+    t0_ns: u64,
+    period_ns: u64,
+    period_s: f64,
+    deadline_ns: u64,
+    spin_ns: u64,
+    /// The longest settling window after a stall (`[deadline] stall_settle_s`), in cycles.
+    settle_cycles: u64,
+    cycles: u64,
 }
 
-impl Latch {
-    /// Takes the plant frames that came; returns the state to latch at tick k, whether it is the
-    /// state at t_k itself, and whether the plant reports a stall of its own.
-    /// A state not there at the tick is waited for until `wait_until_ns` (the emulated plant
-    /// catching up after a stall; a real latch never lags).
-    fn at_tick(
-        &mut self,
-        plant_in: &ftc_shared::ipc::stream::Inlet<PlantFrame>,
-        k: u64,
-        t_k: f64,
-        wait_until_ns: u64,
-    ) -> Result<Option<(PlantFrame, bool, bool)>, BridgeError> {
-        let mut came = false;
-        let current = |f: &PlantFrame| f.k >= k || f.flags & plant_flags::UNCLOCKED != 0;
-        let mut take = |latch: &mut Self, f: PlantFrame| {
-            // Cycle k−1's torque was applied this long after its tick (stamped by the plant).
-            if f.k == k && f.flags == 0 {
-                latch.apply_delay.record(f.apply_delay_ns);
+impl Timing {
+    fn tick_ns(&self, k: u64) -> u64 {
+        self.t0_ns + k * self.period_ns
+    }
+}
+
+/// A tick as the clock gave it.
+#[derive(Clone, Copy, Debug)]
+struct Tick {
+    k: u64,
+    target_ns: u64,
+    jitter_ns: u64,
+    t_s: f64,
+}
+
+/// The plant state latched at a tick.
+#[derive(Clone, Copy, Debug)]
+struct Latched {
+    plant: PlantFrame,
+    /// The state at this tick itself (else older: the encoder frame says `STALE_STATE`).
+    fresh: bool,
+}
+
+/// The trips' fixed parts.
+#[derive(Debug)]
+struct TripSetup {
+    chain: Chain<JOINTS>,
+    limits: TripLimits,
+    trajectory: Trajectory<JOINTS>,
+    rejoin_s: f64,
+}
+
+/// The bridge's real-time cycle: DESIGN.md's "One cycle" as steps — tick, latch, publish, await
+/// the torque, decide, apply, book-keep — each a method, in that order in [`Cycle::run_one`].
+struct Cycle<'a> {
+    timing: Timing,
+    ports: &'a Ports,
+    encoder: Encoder<JOINTS>,
+    dac: Dac<JOINTS>,
+    monitor: DeadlineMonitor,
+    plant_lost_ticks: u64,
+    latch: Latch,
+    stalls: Stalls,
+    trips: TripSetup,
+    /// The reference the trips judge against after a start or a resume.
+    rejoin: Option<Rejoin<JOINTS>>,
+    /// The last fresh measurement and its cycle (velocity over the ticks between).
+    q_prev: Option<(u64, VecN<JOINTS>)>,
+    books: Books,
+    feed: DeskFeed,
+    /// What the drive applied in the cycle before (the DAC read-back of the next encoder frame).
+    applied_prev: Torque,
+    status_prev: u32,
+    law_prev: LawName,
+    was_stopped: bool,
+    /// The stop this cycle opened (a trip), for the books.
+    opened: Option<StopCause>,
+}
+
+impl Cycle<'_> {
+    /// Step 1: sleeps until t_k; a wake-up a period or more late skips those periods (keeping
+    /// phase) and records a stall. `None` when the run is over.
+    fn tick(&mut self, k: u64) -> Option<Tick> {
+        let t = &self.timing;
+        let (mut k, mut target) = (k, t.tick_ns(k));
+        let mut woke = rt::sleep_until(target, t.spin_ns);
+        let late_ns = woke - target;
+        if late_ns >= t.period_ns {
+            let skipped = late_ns / t.period_ns;
+            self.monitor.on_overrun(skipped);
+            k += skipped;
+            target = t.tick_ns(k);
+            woke = woke.max(target);
+            self.stalls.record(k, late_ns, skipped, t.period_ns, t.settle_cycles);
+        }
+        (k < t.cycles).then(|| Tick {
+            k,
+            target_ns: target,
+            jitter_ns: woke - target,
+            t_s: k as f64 * t.period_s,
+        })
+    }
+
+    /// Answers that came after the last deadline, before this tick: late (the previous cycle's)
+    /// or stale. True when the previous cycle's came late.
+    fn old_answers(&mut self, tick: &Tick) -> Result<bool, BridgeError> {
+        let mut prev_late = false;
+        while let Some(f) = self.ports.torque_in.try_recv()? {
+            if self.monitor.on_old_frame(f.k, tick.k) == OldFrame::Late {
+                self.books.late_answer(law_of(&f).unwrap_or(self.law_prev));
+                prev_late = true;
             }
-            latch.newest = Some(f);
-            came = true;
+        }
+        Ok(prev_late)
+    }
+
+    /// Step 2: the plant's state at t_k; a stale one is a stall, a failed or lost plant a trip.
+    fn latch(&mut self, tick: &Tick) -> Result<Latched, BridgeError> {
+        let t = self.timing;
+        let wait_until = tick.target_ns + t.deadline_ns / 2;
+        let Some((plant, fresh, plant_stalled)) =
+            self.latch.at_tick(&self.ports.plant_in, tick.k, tick.t_s, wait_until)?
+        else {
+            return Err(BridgeError::PeerTimeout { peer: "plant-sim", cycle: tick.k, waited_s: 0 });
         };
-        while let Some(f) = plant_in.try_recv()? {
-            take(self, f);
+        if !fresh || plant_stalled {
+            // The plant did not run in time: its state is a tick or more old (or it caught up).
+            let age_ns = (((tick.t_s - plant.t_s) * 1e9) as u64).max(t.period_ns);
+            self.stalls.record(tick.k, age_ns, 0, t.period_ns, t.settle_cycles);
         }
-        while !self.newest.as_ref().is_some_and(current) {
-            match plant_in.recv_until(wait_until_ns, Duration::from_micros(10))? {
-                Some(f) => take(self, f),
-                None => break,
+        if plant.fault != 0 {
+            self.trip(tick.k, StopCause::PlantFault);
+        }
+        // No fresh plant state for this many ticks: the plant is lost (dead or hung).
+        if self.latch.stale_ticks >= self.plant_lost_ticks {
+            self.trip(tick.k, StopCause::PlantLost);
+        }
+        Ok(Latched { plant, fresh })
+    }
+
+    fn trip(&mut self, k: u64, cause: StopCause) {
+        if let Some(opened) = self.monitor.trip(k, cause) {
+            self.opened.get_or_insert(opened);
+        }
+    }
+
+    /// Step 3: encoder registers from the latched state, the trips on what the drive measures,
+    /// and `EncoderFrame{k}` with the previous cycle's DAC read-back.
+    fn publish(&mut self, tick: &Tick, latched: &Latched) -> Result<(), BridgeError> {
+        let t_latch_ns = monotonic_ns();
+        let counts = self.encoder.latch(&VecN::from(latched.plant.q));
+        let q = self.encoder.angle(&counts.map(i64::from));
+        let stopped = matches!(self.monitor.state(), MonitorState::SafeStop { .. });
+        let trips = &self.trips;
+        if stopped || self.rejoin.is_none() {
+            // The controller rejoins from here when the drive comes back (model::trajectory).
+            self.rejoin =
+                Some(Rejoin::start(&trips.trajectory, tick.t_s, &q, &VecN::zeros(), trips.rejoin_s));
+        }
+        // Trips judge the arm's state, not the emulation's lag: only a state of this tick, and the
+        // velocity over the ticks between the states themselves.
+        if !stopped && self.monitor.is_armed() && latched.fresh {
+            let check = Trips {
+                chain: &trips.chain,
+                limits: &trips.limits,
+                trajectory: &trips.trajectory,
+                rejoin: self.rejoin.as_ref(),
+            };
+            if let Some(cause) = check.check(tick.t_s, &q, self.q_prev, tick.k, self.timing.period_ns) {
+                self.trip(tick.k, cause);
             }
         }
-        let Some(p) = self.newest else { return Ok(None) };
-        let unclocked = p.flags & plant_flags::UNCLOCKED != 0;
-        let fresh = came && (p.k == k || unclocked);
-        if fresh {
-            self.stale_ticks = 0;
-        } else {
-            self.stale_ticks += 1;
-            self.stale_latches += 1;
+        if latched.fresh {
+            self.q_prev = Some((tick.k, q));
         }
-        if !unclocked {
-            self.age.record(((t_k - p.t_s).max(0.0) * 1e9) as u64);
+        let stale = if latched.fresh { 0 } else { status::STALE_STATE };
+        let frame = EncoderFrame {
+            k: tick.k,
+            t_latch_ns,
+            applied_nm: self.applied_prev,
+            counts,
+            status: self.status_prev | stale,
+        };
+        Ok(self.ports.encoder_out.send(frame)?)
+    }
+
+    /// Step 4: `TorqueFrame{k}` until t_k + deadline; older frames are stale.
+    fn await_torque(&mut self, tick: &Tick) -> Result<Option<TorqueFrame>, BridgeError> {
+        let deadline = tick.target_ns + self.timing.deadline_ns;
+        while let Some(f) = self.ports.torque_in.recv_until(deadline, Duration::from_micros(10))? {
+            if f.k == tick.k {
+                return Ok(Some(f));
+            }
+            self.monitor.on_stale_frame();
         }
-        Ok(Some((p, fresh, p.flags & plant_flags::STALL != 0)))
+        Ok(None)
+    }
+
+    /// Step 5: the deadline monitor's decision.
+    fn decide(&mut self, tick: &Tick, answer: Option<&TorqueFrame>) -> Action {
+        let arrival = answer.map_or(Arrival::NotYet, |f| Arrival::OnTime(f.tau_nm));
+        self.monitor.on_deadline(tick.k, arrival)
+    }
+
+    /// Step 6: the DAC and `DriveFrame{k}` to the drives.
+    fn apply(
+        &mut self,
+        tick: &Tick,
+        action: Action,
+        answered: bool,
+        prev_late: bool,
+    ) -> Result<DriveFrame, BridgeError> {
+        let (tau, brake) = match action {
+            Action::Apply(tau) => (VecN::from(tau), false),
+            Action::Hold => (VecN::from(self.applied_prev), false),
+            Action::SafeStop { .. } => (VecN::zeros(), true),
+        };
+        let dac_out = self.dac.write(&tau);
+        let armed = self.monitor.is_armed();
+        let mut extra = self.stalls.flags(tick.k, armed);
+        if action == Action::Hold {
+            extra |= status::HOLD;
+        }
+        if !answered && armed {
+            extra |= status::UNANSWERED;
+        }
+        if prev_late {
+            extra |= status::PREV_LATE;
+        }
+        let frame = drive_frame(tick.k, tick.target_ns, self.timing.period_s, &dac_out, brake, extra);
+        self.ports.drive_out.send(frame)?;
+        Ok(frame)
+    }
+
+    /// Step 7, after the drive frame is out: operator requests (they act from the next tick), the
+    /// books, the desk's sample, and what the next encoder frame reads back.
+    fn book(
+        &mut self,
+        tick: &Tick,
+        answer: Option<&TorqueFrame>,
+        action: Action,
+        frame: &DriveFrame,
+        requests: &mut Requests,
+    ) {
+        let t_answer_ns = monotonic_ns();
+        let k = tick.k;
+        let monitor = &mut self.monitor;
+        requests.poll(|req| desk::apply(req, monitor, k));
+        let law = answer.and_then(law_of).unwrap_or(self.law_prev);
+        let opened = self.opened.take().or(match action {
+            Action::SafeStop { opened } => opened,
+            _ => None,
+        });
+        let record = CycleRecord {
+            k,
+            jitter_ns: tick.jitter_ns,
+            answer,
+            t_answer_ns,
+            law,
+            armed: self.monitor.is_armed(),
+            action,
+            opened,
+            was_stopped: self.was_stopped,
+            clamped: frame.clamped != 0,
+        };
+        self.books.record(&record, self.monitor.counts());
+        let latency_ns = answer.map(|f| t_answer_ns.saturating_sub(f.t_latch_ns));
+        let state = self.monitor.state();
+        let sample =
+            Sample { k, counts: *self.monitor.counts(), state, latency_ns, jitter_ns: Some(tick.jitter_ns) };
+        self.feed.push(sample);
+        // What the drive did in cycle k goes to the controller with cycle k+1's frame.
+        self.applied_prev = frame.applied_nm;
+        self.status_prev =
+            frame.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP | status::BRAKE);
+        self.law_prev = law;
+        self.was_stopped = action.is_safe_stop();
     }
 }
 
-/// Stalls of the machine: the bridge woke a period or more late and skipped periods, or the
-/// plant's state at the tick was not there (it did not run in time, or it caught up after a stall).
-#[derive(Debug, Default)]
-struct Stalls {
-    report: StallReport,
-    /// Cycles before this one are flagged `stall` (the settling window of the last stall).
-    until_k: u64,
-}
-
-/// The settling window after a stall, in multiples of its length (capped by `stall_settle_s`):
-/// the arm coasted on the held torque for that long, and the loop needs a few times as long.
-const SETTLE_PER_STALL: u64 = 20;
-
-impl Stalls {
-    /// A stall of `stall_ns` ended before cycle k; `skipped` periods were skipped.
-    fn record(&mut self, k: u64, stall_ns: u64, skipped: u64, period_ns: u64, max_settle_cycles: u64) {
-        // A stall inside the settling window of the last one lengthens it: one stall.
-        if k >= self.until_k {
-            self.report.count += 1;
-        }
-        self.report.longest_ms = self.report.longest_ms.max(stall_ns as f64 / 1e6);
-        self.report.skipped_periods += skipped;
-        let settle = (SETTLE_PER_STALL * stall_ns).div_ceil(period_ns).min(max_settle_cycles);
-        self.until_k = self.until_k.max(k + 1 + settle);
-    }
-
-    fn flags(&mut self, k: u64, monitored: bool) -> u32 {
-        if k < self.until_k {
-            self.report.cycles_affected += u64::from(monitored);
-            status::STALL
-        } else {
-            0
-        }
-    }
+/// The law that produced a torque frame (`None` for an id no law has).
+fn law_of(f: &TorqueFrame) -> Option<LawName> {
+    u8::try_from(f.controller_id).ok().and_then(LawName::from_id)
 }
 
 /// Runs the config's scenario on the wall clock; returns the deadline report.
@@ -300,315 +369,140 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let rig = &cfg.file.rig.name;
     let d = &cfg.file.deadline;
     let Started { stop, node, refused, heartbeat, .. } = start(cfg, Role::Bridge)?;
-    let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
+    let (bridge_desk, feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
     let mut requests =
         ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let ports = Ports::open(&node)?;
-    let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
     ports.wait_for_peers(&stop)?;
 
-    warm_up(encoder_out, torque_in, &stop)?;
+    warm_up(&ports.encoder_out, &ports.torque_in, &stop)?;
     let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
-    let period_s = cfg.period_s();
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file.realtime.spin_us) * 1000;
-    let settle_cycles = (d.stall_settle_s * cfg.file.rig.rate_hz).round() as u64;
-    let cycles = cfg.cycles();
     let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);
     tracing::info!(
-        rig = %rig, cycles, rate_hz = cfg.file.rig.rate_hz, deadline_us = deadline_ns as f64 / 1e3,
+        rig = %rig, cycles = cfg.cycles(), rate_hz = cfg.file.rig.rate_hz, deadline_us = deadline_ns as f64 / 1e3,
         floor_p99_us = floor_jitter.percentiles_us().p99, floor_miss_ratio,
         "hw-bridge: realtime run starts"
     );
-
     let recovery = match d.recovery {
         RecoveryMode::Manual => Recovery::Manual,
         RecoveryMode::Auto => Recovery::Auto { good_cycles: d.auto_good_cycles },
     };
-    let mut monitor = DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery });
-    let (mut latency, mut jitter, mut compute) = (Durations::new(), Durations::new(), Durations::new());
-    let mut per_law: [LawStats; 3] = Default::default();
-    // Room for the first safe stops, allocated here, not on the cycle; later ones are counted only.
-    let mut events: Vec<StopRecord> = Vec::with_capacity(MAX_RECORDED_STOPS);
-    let live = Arc::new(Live::default());
-    let summary = summary_thread(Arc::clone(&live), Duration::from_secs(5)).map_err(BridgeError::Relay)?;
-
-    let trajectory = cfg.trajectory::<JOINTS>()?;
-    let rejoin_s = cfg.control_params::<JOINTS>().map_or(2.0, |p| p.rejoin_s);
     let safety = &cfg.file.safety;
-    let mut rejoin: Option<Rejoin<JOINTS>> = None;
-    let mut q_prev: Option<(u64, VecN<JOINTS>)> = None;
-    let mut latch = Latch::default();
-    let mut stalls = Stalls::default();
-    let (mut applied_prev, mut status_prev, mut clamped_cycles) = ([0.0; JOINTS], 0u32, 0u64);
-    let (mut armed, mut startup_cycles) = (false, 0u64);
-    let mut stopped_before = false;
-    let mut law_prev = cfg.control_params::<JOINTS>().map_or(LawName::Baseline, |p| p.active).id() as usize;
-    let t0 = monotonic_ns() + 2 * period_ns;
-    let mut k = 0u64;
-    while k < cycles && !stop.is_set() {
-        heartbeat.beat(k);
-        let mut target = t0 + k * period_ns;
-        let mut woke = rt::sleep_until(target, spin_ns);
-        let late_ns = woke - target;
-        if late_ns >= period_ns {
-            let skipped = late_ns / period_ns;
-            monitor.on_overrun(skipped);
-            k += skipped;
-            if k >= cycles {
-                break;
-            }
-            target = t0 + k * period_ns;
-            woke = woke.max(target);
-            stalls.record(k, late_ns, skipped, period_ns, settle_cycles);
-        }
-        jitter.record(woke - target);
-        let stops_before = monitor.counts().safe_stops;
-        // The drive was in safe stop in the cycle before (a resume answered after it acts here).
-        let stopped_at_tick = stopped_before;
-        // Answers that came after the last deadline, before this tick: late, or stale.
-        let mut prev_late = false;
-        while let Some(f) = torque_in.try_recv()? {
-            let late_before = monitor.counts().late;
-            monitor.on_old_frame(f.k, k);
-            if monitor.counts().late > late_before {
-                // The law's figures too: that cycle was late, not missed.
-                let figures = &mut per_law[(f.controller_id as usize).min(2)].figures;
-                figures.missed = figures.missed.saturating_sub(1);
-                figures.late += 1;
-                prev_late = true;
-            }
-        }
-        let t_k = k as f64 * period_s;
-        let Some((p, fresh, plant_stalled)) = latch.at_tick(plant_in, k, t_k, target + deadline_ns / 2)?
-        else {
-            return Err(BridgeError::PeerTimeout { peer: "plant-sim", cycle: k, waited_s: 0 });
-        };
-        if !fresh || plant_stalled {
-            // The plant did not run in time: its state is a tick or more old (or it caught up).
-            let age_ns = (((t_k - p.t_s) * 1e9) as u64).max(period_ns);
-            stalls.record(k, age_ns, 0, period_ns, settle_cycles);
-        }
-        if p.fault != 0 {
-            monitor.trip(k, StopCause::PlantFault);
-        }
-        // No fresh plant state for this many ticks: the plant is lost (dead or hung).
-        if latch.stale_ticks >= u64::from(d.plant_lost_cycles) {
-            monitor.trip(k, StopCause::PlantLost);
-        }
-        let t_latch_ns = monotonic_ns();
-        let counts = encoder.latch(&VecN::from(p.q));
-        // Trips, on what the drive measures: the encoder angle.
-        let q = encoder.angle(&counts.map(i64::from));
-        let stopped = matches!(monitor.state(), MonitorState::SafeStop { .. });
-        if stopped || rejoin.is_none() {
-            // The controller rejoins from here when the drive comes back (shared::trajectory).
-            rejoin = Some(Rejoin::start(&trajectory, t_k, &q, &VecN::zeros(), rejoin_s));
-        }
-        // Trips judge the arm's state, not the emulation's lag: only a state of this tick, and the
-        // velocity over the ticks between the states themselves.
-        if !stopped && armed && fresh {
-            let trips = Trips { chain: &chain, safety, trajectory: &trajectory, rejoin: rejoin.as_ref() };
-            if let Some(trip) = trips.check(t_k, &q, q_prev, k, period_ns) {
-                monitor.trip(k, trip);
-            }
-        }
-        if fresh {
-            q_prev = Some((k, q));
-        }
-        let stale = if fresh { 0 } else { status::STALE_STATE };
-        encoder_out.send(EncoderFrame {
-            k,
-            t_latch_ns,
-            applied_nm: applied_prev,
-            counts,
-            status: status_prev | stale,
-        })?;
-
-        let deadline_abs = target + deadline_ns;
-        let mut answer: Option<TorqueFrame> = None;
-        while let Some(f) = torque_in.recv_until(deadline_abs, Duration::from_micros(10))? {
-            if f.k == k {
-                answer = Some(f);
-                break;
-            }
-            monitor.on_stale_frame();
-        }
-        let t_answer = monotonic_ns();
-        let arrival = match &answer {
-            Some(f) => Arrival::OnTime { finite: f.tau_nm.iter().all(|t| t.is_finite()) },
-            None => Arrival::NotYet,
-        };
-        // The drive arms on the controller's first answer; until then the brake stays on and the
-        // cycle is a start-up cycle, not a miss.
-        armed |= answer.is_some();
-        if !armed {
-            startup_cycles += 1;
-        }
-        let action = if armed { monitor.on_deadline(k, arrival) } else { Action::SafeStop };
-        let (tau, brake) = match (action, &answer) {
-            (Action::Apply, Some(f)) => (VecN::from(f.tau_nm), false),
-            (Action::Apply, None) | (Action::Hold, _) => (VecN::from(applied_prev), false),
-            (Action::SafeStop, _) => (VecN::zeros(), true),
-        };
-        let dac_out = dac.write(&tau);
-        let mut extra = stalls.flags(k, armed);
-        if action == Action::Hold {
-            extra |= status::HOLD;
-        }
-        if answer.is_none() && armed {
-            extra |= status::UNANSWERED;
-        }
-        if prev_late {
-            extra |= status::PREV_LATE;
-        }
-        let frame = drive_frame(k, target, period_s, &dac_out, brake, extra);
-        let (st, clamped) = (frame.status, frame.clamped);
-        drive_out.send(frame)?;
-
-        // Book-keeping, after the drive frame is out. Operator requests first (off the tick →
-        // latch → encoder path); a stop or resume acts from the next tick.
-        requests.poll(|req| desk::apply(req, &mut monitor, k));
-        clamped_cycles += u64::from(clamped != 0);
-        let law = answer.map_or(law_prev, |f| (f.controller_id as usize).min(2));
-        let stats = &mut per_law[law];
-        stats.figures.cycles += u64::from(armed);
-        if let Some(f) = &answer {
-            let l = t_answer.saturating_sub(f.t_latch_ns);
-            latency.record(l);
-            compute.record(f.compute_ns);
-            stats.latency.record(l);
-            stats.compute.record(f.compute_ns);
-            stats.figures.on_time += 1;
-            live.max_latency_ns.fetch_max(l, Ordering::Relaxed);
-        } else if armed {
-            stats.figures.missed += 1;
-        }
-        let latency_ns = answer.map(|f| t_answer.saturating_sub(f.t_latch_ns));
-        let sample = Sample {
-            k,
-            counts: *monitor.counts(),
-            state: monitor.state(),
-            latency_ns,
-            jitter_ns: Some(woke - target),
-        };
-        feed.push(sample);
-        // Copy records into preallocated room; they are formatted and logged off the cycle.
-        if monitor.counts().safe_stops > stops_before && events.len() < events.capacity() {
-            if let MonitorState::SafeStop { cause, .. } = monitor.state() {
-                events.push(StopRecord { cycle: k, cause, recovered_at: None });
-                live.last_stop_cycle.store(k, Ordering::Relaxed);
-            }
-        }
-        if stopped_at_tick && action != Action::SafeStop {
-            if let Some(e) = events.last_mut().filter(|e| e.recovered_at.is_none()) {
-                e.recovered_at = Some(k);
-            }
-        }
-        let c = monitor.counts();
-        live.cycles.store(c.cycles, Ordering::Relaxed);
-        live.on_time.store(c.on_time, Ordering::Relaxed);
-        live.late_or_missed.store(c.late + c.missed, Ordering::Relaxed);
-        live.safe_stops.store(c.safe_stops, Ordering::Relaxed);
-        // What the drive did in cycle k goes to the controller with cycle k+1's frame.
-        let carried = st & (status::HOLD | status::CLAMPED | status::SAFE_STOP | status::BRAKE);
-        (applied_prev, status_prev, law_prev) = (dac_out.applied_nm.into(), carried, law);
-        stopped_before = action == Action::SafeStop;
-        k += 1;
-    }
-    // The run is over or a signal came: the drives go to the safe state first (zero torque,
-    // brake), then the controller hears that the run ended.
-    let safe = dac.write(&VecN::zeros());
-    let end = drive_frame(k, t0 + k * period_ns, period_s, &safe, true, status::SAFE_STOP | status::END);
-    drive_out.send(end)?;
-    encoder_out.send(EncoderFrame {
-        k,
-        t_latch_ns: monotonic_ns(),
-        applied_nm: applied_prev,
-        counts: latch.newest.map_or([0; JOINTS], |p| encoder.latch(&VecN::from(p.q))),
-        status: status_prev | status::END,
-    })?;
-    live.done.store(true, Ordering::Relaxed);
+    let params = cfg.control_params::<JOINTS>().ok();
+    let mut cycle = Cycle {
+        timing: Timing {
+            t0_ns: monotonic_ns() + 2 * period_ns,
+            period_ns,
+            period_s: cfg.period_s(),
+            deadline_ns,
+            spin_ns,
+            settle_cycles: (d.stall_settle_s * cfg.file.rig.rate_hz).round() as u64,
+            cycles: cfg.cycles(),
+        },
+        ports: &ports,
+        encoder,
+        dac,
+        monitor: DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery }),
+        plant_lost_ticks: u64::from(d.plant_lost_cycles),
+        latch: Latch::default(),
+        stalls: Stalls::default(),
+        trips: TripSetup {
+            chain,
+            limits: TripLimits {
+                following_error_rad: safety.following_error_rad,
+                joint_limits: safety.joint_limits,
+                velocity_limits: safety.velocity_limits,
+            },
+            trajectory: cfg.trajectory::<JOINTS>()?,
+            rejoin_s: params.as_ref().map_or(2.0, |p| p.rejoin_s),
+        },
+        rejoin: None,
+        q_prev: None,
+        books: Books::default(),
+        feed,
+        applied_prev: [0.0; JOINTS],
+        status_prev: 0,
+        law_prev: params.as_ref().map_or(LawName::Baseline, |p| p.active),
+        was_stopped: false,
+        opened: None,
+    };
+    let summary =
+        summary_thread(Arc::clone(&cycle.books.live), Duration::from_secs(5)).map_err(BridgeError::Relay)?;
+    let k_end = cycle.run_all(&stop, &heartbeat, &mut requests)?;
+    cycle.end(k_end)?;
+    cycle.books.live.done.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = summary.join();
-
-    let c = *monitor.counts();
-    let mut per_controller = std::collections::BTreeMap::new();
-    for (id, s) in per_law.iter_mut().enumerate() {
-        if s.figures.cycles > 0 {
-            s.figures.latency_us = s.latency.percentiles_us();
-            s.figures.compute_us = s.compute.percentiles_us();
-            let name = LawName::from_id(id as u8).map_or("unknown", LawName::as_str);
-            per_controller.insert(name.to_owned(), s.figures.clone());
-        }
-    }
-    let mut stall_report = stalls.report;
-    stall_report.stale_latches = latch.stale_latches;
-    Ok(DeadlineReport {
+    let Cycle { books, monitor, latch, stalls, .. } = cycle;
+    Ok(books.report(ReportInputs {
+        counts: *monitor.counts(),
         rate_hz: cfg.file.rig.rate_hz,
-        deadline_us: deadline_ns as f64 / 1e3,
-        cycles: c.cycles,
-        startup_cycles,
-        on_time: c.on_time,
-        late: c.late,
-        missed: c.missed,
-        miss_ratio: c.miss_ratio(),
-        longest_miss_streak: c.longest_miss_streak,
-        overruns: c.overruns,
-        hold_cycles: c.hold_cycles,
-        stale_discarded: c.stale_discarded,
-        planned_idle_cycles: c.planned_idle,
-        non_finite: c.non_finite,
-        clamped_cycles,
-        safe_stops: c.safe_stops,
-        safe_stop_events: events.iter().map(|e| e.event(period_ns)).collect(),
+        period_ns,
+        deadline_ns,
         floor_cycles: u64::from(d.floor_cycles),
         floor_miss_ratio,
-        latency_us: latency.percentiles_us(),
-        wake_jitter_us: jitter.percentiles_us(),
-        compute_us: compute.percentiles_us(),
-        floor_wake_jitter_us: floor_jitter.percentiles_us(),
-        per_controller,
-        realtime_refused: refused,
-        latency_histogram_us: latency.buckets_us(),
-        stalls: stall_report,
-        apply_delay_us: latch.apply_delay.percentiles_us(),
-        latch_age_us: latch.age.percentiles_us(),
-    })
+        floor_jitter: &floor_jitter,
+        refused,
+        latch: &latch,
+        stalls: &stalls,
+    }))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use ftc_shared::config::RigConfig;
+/// The bridge's request relay.
+type Requests = ftc_shared::ipc::channel::Relay<
+    ftc_shared::ipc::bridge::BridgeRequest,
+    ftc_shared::ipc::bridge::BridgeResponse,
+>;
 
-    #[test]
-    fn a_joint_outside_its_range_trips_unless_it_moves_back() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml");
-        let cfg = RigConfig::load(&path).unwrap();
-        let chain = cfg.chain::<JOINTS>().unwrap();
-        let mut safety = cfg.file.safety.clone();
-        (safety.following_error_rad, safety.velocity_limits) = (100.0, false);
-        let traj = cfg.trajectory::<JOINTS>().unwrap();
-        let upper = chain.bodies[1].limits.upper_rad;
-        let q = |x: f64| VecN::<JOINTS>::new(0.0, x, 0.0);
-        let trips = Trips { chain: &chain, safety: &safety, trajectory: &traj, rejoin: None };
-        let trip = |now: f64, before: Option<f64>| {
-            trips.check(0.0, &q(now), before.map(|b| (0, q(b))), 1, 2_000_000)
-        };
-        assert_eq!(
-            trip(upper + 0.01, Some(upper - 0.01)),
-            Some(StopCause::JointLimit { joint: 2 }),
-            "leaving"
-        );
-        assert_eq!(
-            trip(upper + 0.02, Some(upper + 0.01)),
-            Some(StopCause::JointLimit { joint: 2 }),
-            "going on out"
-        );
-        assert_eq!(trip(upper + 0.01, Some(upper + 0.02)), None, "coming back");
-        assert_eq!(trip(upper + 0.01, Some(upper + 0.01)), None, "at rest outside, as after a recovery");
-        assert_eq!(trip(upper + 0.01, None), Some(StopCause::JointLimit { joint: 2 }), "no history: trip");
-        assert_eq!(trip(upper - 0.01, Some(upper + 0.01)), None);
+impl Cycle<'_> {
+    /// One cycle, its steps in order.
+    fn run_one(&mut self, tick: &Tick, requests: &mut Requests) -> Result<(), BridgeError> {
+        let prev_late = self.old_answers(tick)?;
+        let latched = self.latch(tick)?;
+        self.publish(tick, &latched)?;
+        let answer = self.await_torque(tick)?;
+        let action = self.decide(tick, answer.as_ref());
+        let frame = self.apply(tick, action, answer.is_some(), prev_late)?;
+        self.book(tick, answer.as_ref(), action, &frame, requests);
+        Ok(())
+    }
+
+    /// Every cycle of the run, until its end or a signal; returns the cycle after the last.
+    fn run_all(
+        &mut self,
+        stop: &StopFlag,
+        heartbeat: &Heartbeat,
+        requests: &mut Requests,
+    ) -> Result<u64, BridgeError> {
+        let mut k = 0u64;
+        while k < self.timing.cycles && !stop.is_set() {
+            heartbeat.beat(k);
+            let Some(tick) = self.tick(k) else {
+                return Ok(self.timing.cycles);
+            };
+            self.run_one(&tick, requests)?;
+            k = tick.k + 1;
+        }
+        Ok(k)
+    }
+
+    /// The run is over or a signal came: the drives go to the safe state first (zero torque,
+    /// brake), then the controller hears that the run ended.
+    fn end(&mut self, k: u64) -> Result<(), BridgeError> {
+        let safe = self.dac.write(&VecN::zeros());
+        let t = &self.timing;
+        let end = drive_frame(k, t.tick_ns(k), t.period_s, &safe, true, status::SAFE_STOP | status::END);
+        self.ports.drive_out.send(end)?;
+        let counts = self.latch.newest.map_or([0; JOINTS], |p| self.encoder.latch(&VecN::from(p.q)));
+        self.ports.encoder_out.send(EncoderFrame {
+            k,
+            t_latch_ns: monotonic_ns(),
+            applied_nm: self.applied_prev,
+            counts,
+            status: self.status_prev | status::END,
+        })?;
+        Ok(())
     }
 }

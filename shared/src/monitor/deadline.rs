@@ -8,7 +8,14 @@
 //! Fallback: hold the last torque for up to `max_hold_cycles` consecutive unanswered cycles, then
 //! safe stop (zero torque and brake), latched. Recovery: `manual` (an explicit resume) or `auto`
 //! after N consecutive on-time answers. A frame for an older cycle is discarded and counted; a
-//! NaN or infinite torque is a fault and never applied.
+//! NaN or infinite torque is a fault and never applied. Until the controller's first answer the
+//! drive is not armed (`Startup`): brake on, and the cycles count as start-up, not as misses.
+//!
+//! Every call returns what it decided — the torque to apply, a hold, the stop it opened, whether an
+//! old frame was late or stale — so the cycle never reads decisions back from the counters.
+
+/// A torque command, one per joint.
+pub type Torque = [f64; crate::JOINTS];
 
 /// How the monitor reacts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,20 +34,38 @@ pub enum Recovery {
 }
 
 /// What arrived for cycle k by its deadline.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Arrival {
-    /// A frame for cycle k, before the deadline; `finite` is false for NaN or ±∞ torque.
-    OnTime { finite: bool },
+    /// The controller's torque for cycle k, before the deadline (NaN or ±∞ is a fault).
+    OnTime(Torque),
     /// Nothing yet.
     NotYet,
 }
 
 /// What the drive does in cycle k.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Action {
-    Apply,
+    /// This torque, the controller's answer.
+    Apply(Torque),
+    /// The previous cycle's torque again.
     Hold,
-    SafeStop,
+    /// Zero torque and brake; `opened` is the cause when this cycle opened the stop.
+    SafeStop { opened: Option<StopCause> },
+}
+
+impl Action {
+    pub fn is_safe_stop(&self) -> bool {
+        matches!(self, Action::SafeStop { .. })
+    }
+}
+
+/// A torque frame for a cycle before the present one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OldFrame {
+    /// The previous cycle's answer, after its deadline but before this tick: counted late.
+    Late,
+    /// Anything older: discarded.
+    Stale,
 }
 
 /// Why the drive went to safe stop.
@@ -95,9 +120,18 @@ impl std::fmt::Display for StopCause {
 /// The monitor's state.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MonitorState {
+    /// No answer from the controller yet: the drive is not armed (brake on).
+    Startup,
     Running,
-    Holding { first: u64, held: u32 },
-    SafeStop { since: u64, cause: StopCause, good: u32 },
+    Holding {
+        first: u64,
+        held: u32,
+    },
+    SafeStop {
+        since: u64,
+        cause: StopCause,
+        good: u32,
+    },
 }
 
 /// Counts over the run.
@@ -117,6 +151,8 @@ pub struct Counts {
     pub overruns: u64,
     /// Cycles without a controller after its planned stop (not counted in `cycles`).
     pub planned_idle: u64,
+    /// Cycles before the controller's first answer (not counted in `cycles`).
+    pub startup: u64,
 }
 
 impl Counts {
@@ -154,7 +190,7 @@ impl DeadlineMonitor {
     pub fn new(policy: Policy) -> Self {
         DeadlineMonitor {
             policy,
-            state: MonitorState::Running,
+            state: MonitorState::Startup,
             counts: Counts::default(),
             streak: 0,
             unanswered: None,
@@ -171,37 +207,52 @@ impl DeadlineMonitor {
         &self.counts
     }
 
-    fn safe_stop(&mut self, k: u64, cause: StopCause) -> Action {
-        if !matches!(self.state, MonitorState::SafeStop { .. }) {
+    /// The drive has had the controller's first answer.
+    pub fn is_armed(&self) -> bool {
+        self.state != MonitorState::Startup
+    }
+
+    /// Enters safe stop for `cause`; returns the cause when this opened it (not already stopped).
+    fn safe_stop(&mut self, k: u64, cause: StopCause) -> Option<StopCause> {
+        let opened = !matches!(self.state, MonitorState::SafeStop { .. });
+        if opened {
             self.counts.safe_stops += 1;
         }
         self.state = MonitorState::SafeStop { since: k, cause, good: 0 };
-        Action::SafeStop
+        opened.then_some(cause)
     }
 
     /// Cycle k's deadline has come: classify it and decide.
     pub fn on_deadline(&mut self, k: u64, arrival: Arrival) -> Action {
+        if self.state == MonitorState::Startup {
+            if arrival == Arrival::NotYet {
+                // Not armed yet: the brake stays on, and this is no miss.
+                self.counts.startup += 1;
+                return Action::SafeStop { opened: None };
+            }
+            self.state = MonitorState::Running;
+        }
         if arrival == Arrival::NotYet && self.planned {
             // No controller after its planned stop: nothing is missed.
             self.counts.planned_idle += 1;
-            return Action::SafeStop;
+            return Action::SafeStop { opened: None };
         }
         // A controller answers again: the planned stop is over (its safe stop stays latched).
         self.planned = false;
         self.counts.cycles += 1;
         match arrival {
-            Arrival::OnTime { finite: false } => {
+            Arrival::OnTime(tau) if !tau.iter().all(|t| t.is_finite()) => {
                 self.counts.non_finite += 1;
                 self.streak = 0;
-                self.safe_stop(k, StopCause::NonFiniteTorque)
+                Action::SafeStop { opened: self.safe_stop(k, StopCause::NonFiniteTorque) }
             }
-            Arrival::OnTime { finite: true } => {
+            Arrival::OnTime(tau) => {
                 self.counts.on_time += 1;
                 self.streak = 0;
                 match self.state {
-                    MonitorState::Running | MonitorState::Holding { .. } => {
+                    MonitorState::Startup | MonitorState::Running | MonitorState::Holding { .. } => {
                         self.state = MonitorState::Running;
-                        Action::Apply
+                        Action::Apply(tau)
                     }
                     MonitorState::SafeStop { since, cause, good } => {
                         // A cycle in which a trip's cause was present is not a good one.
@@ -212,11 +263,11 @@ impl DeadlineMonitor {
                             {
                                 self.state = MonitorState::Running;
                                 self.counts.recoveries += 1;
-                                Action::Apply
+                                Action::Apply(tau)
                             }
                             _ => {
                                 self.state = MonitorState::SafeStop { since, cause, good };
-                                Action::SafeStop
+                                Action::SafeStop { opened: None }
                             }
                         }
                     }
@@ -228,21 +279,25 @@ impl DeadlineMonitor {
                 self.streak += 1;
                 self.counts.longest_miss_streak = self.counts.longest_miss_streak.max(self.streak);
                 match self.state {
-                    MonitorState::Running if self.policy.max_hold_cycles > 0 => {
+                    MonitorState::Startup | MonitorState::Running if self.policy.max_hold_cycles > 0 => {
                         self.state = MonitorState::Holding { first: k, held: 1 };
                         self.counts.hold_cycles += 1;
                         Action::Hold
                     }
-                    MonitorState::Running => self.safe_stop(k, StopCause::Missed { first: k }),
+                    MonitorState::Startup | MonitorState::Running => {
+                        Action::SafeStop { opened: self.safe_stop(k, StopCause::Missed { first: k }) }
+                    }
                     MonitorState::Holding { first, held } if held < self.policy.max_hold_cycles => {
                         self.state = MonitorState::Holding { first, held: held + 1 };
                         self.counts.hold_cycles += 1;
                         Action::Hold
                     }
-                    MonitorState::Holding { first, .. } => self.safe_stop(k, StopCause::Missed { first }),
+                    MonitorState::Holding { first, .. } => {
+                        Action::SafeStop { opened: self.safe_stop(k, StopCause::Missed { first }) }
+                    }
                     MonitorState::SafeStop { since, cause, .. } => {
                         self.state = MonitorState::SafeStop { since, cause, good: 0 };
-                        Action::SafeStop
+                        Action::SafeStop { opened: None }
                     }
                 }
             }
@@ -252,13 +307,15 @@ impl DeadlineMonitor {
     /// A torque frame for cycle `frame_k` came while the bridge is at cycle `current_k`
     /// (> frame_k): the previous cycle's answer after its deadline is *late*; anything else is
     /// stale and discarded.
-    pub fn on_old_frame(&mut self, frame_k: u64, current_k: u64) {
+    pub fn on_old_frame(&mut self, frame_k: u64, current_k: u64) -> OldFrame {
         if self.unanswered == Some(frame_k) && frame_k + 1 == current_k {
             self.counts.missed -= 1;
             self.counts.late += 1;
             self.unanswered = None;
+            OldFrame::Late
         } else {
             self.counts.stale_discarded += 1;
+            OldFrame::Stale
         }
     }
 
@@ -268,19 +325,19 @@ impl DeadlineMonitor {
         self.counts.stale_discarded += 1;
     }
 
-    /// Safe stop for a cause outside the controller's answers (latched like the others).
-    /// A cause that persists (a lost plant) trips every cycle: in safe stop already, it restarts
-    /// the count of good cycles, so auto recovery waits until the cause is gone.
-    pub fn trip(&mut self, k: u64, cause: StopCause) {
+    /// Safe stop for a cause outside the controller's answers (latched like the others); returns
+    /// the cause when this opened the stop. A cause that persists (a lost plant) trips every cycle:
+    /// in safe stop already, it restarts the count of good cycles, so auto recovery waits until the
+    /// cause is gone.
+    pub fn trip(&mut self, k: u64, cause: StopCause) -> Option<StopCause> {
         self.planned |= cause == StopCause::Planned;
         self.tripped_at = Some(k);
         match self.state {
             MonitorState::SafeStop { since, cause: first, .. } => {
-                self.state = MonitorState::SafeStop { since, cause: first, good: 0 }
+                self.state = MonitorState::SafeStop { since, cause: first, good: 0 };
+                None
             }
-            _ => {
-                self.safe_stop(k, cause);
-            }
+            _ => self.safe_stop(k, cause),
         }
     }
 
@@ -307,23 +364,60 @@ impl DeadlineMonitor {
 mod tests {
     use super::*;
 
-    const ON: Arrival = Arrival::OnTime { finite: true };
+    const ON: Arrival = Arrival::OnTime([0.0; crate::JOINTS]);
     const NO: Arrival = Arrival::NotYet;
+
+    /// An action's kind, for timelines.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    enum Kind {
+        Apply,
+        Hold,
+        SafeStop,
+    }
+
+    fn kind(a: Action) -> Kind {
+        match a {
+            Action::Apply(_) => Kind::Apply,
+            Action::Hold => Kind::Hold,
+            Action::SafeStop { .. } => Kind::SafeStop,
+        }
+    }
+
+    #[test]
+    fn decisions_carry_the_torque_the_stop_opened_and_the_fate_of_an_old_frame() {
+        let mut m = manual();
+        assert!(!m.is_armed());
+        assert_eq!(m.on_deadline(0, NO), Action::SafeStop { opened: None }, "not armed: brake, no miss");
+        assert_eq!((m.counts().startup, m.counts().cycles, m.counts().missed), (1, 0, 0));
+        let tau = [1.0, -2.0, 3.0];
+        assert_eq!(m.on_deadline(1, Arrival::OnTime(tau)), Action::Apply(tau));
+        assert!(m.is_armed());
+        assert_eq!(m.on_deadline(2, NO), Action::Hold);
+        assert_eq!(m.on_old_frame(2, 3), OldFrame::Late);
+        assert_eq!(m.on_old_frame(0, 3), OldFrame::Stale);
+        assert_eq!(m.on_deadline(3, NO), Action::Hold);
+        // The hold began at 2 (its late answer did not end it): the stop names 2.
+        assert_eq!(m.on_deadline(4, NO), Action::SafeStop { opened: Some(StopCause::Missed { first: 2 }) });
+        assert_eq!(m.on_deadline(5, NO), Action::SafeStop { opened: None }, "opened once");
+        assert_eq!(m.trip(5, StopCause::Operator), None, "already stopped");
+        m.resume().unwrap();
+        assert_eq!(m.trip(6, StopCause::Operator), Some(StopCause::Operator));
+    }
 
     fn manual() -> DeadlineMonitor {
         DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Manual })
     }
 
     /// Feeds a timeline from cycle 0; returns the actions.
-    fn run(m: &mut DeadlineMonitor, timeline: &[Arrival]) -> Vec<Action> {
-        timeline.iter().enumerate().map(|(k, a)| m.on_deadline(k as u64, *a)).collect()
+    fn run(m: &mut DeadlineMonitor, timeline: &[Arrival]) -> Vec<Kind> {
+        timeline.iter().enumerate().map(|(k, a)| kind(m.on_deadline(k as u64, *a))).collect()
     }
 
     #[test]
     fn all_on_time_applies_every_cycle() {
         let mut m = manual();
         let acts = run(&mut m, &[ON; 100]);
-        assert!(acts.iter().all(|a| *a == Action::Apply));
+        assert!(acts.iter().all(|a| *a == Kind::Apply));
         assert_eq!((m.counts().cycles, m.counts().on_time, m.counts().miss_ratio()), (100, 100, 0.0));
     }
 
@@ -331,7 +425,7 @@ mod tests {
     fn a_short_gap_is_held_and_bridged() {
         let mut m = manual();
         let acts = run(&mut m, &[ON, NO, NO, ON, ON]);
-        assert_eq!(acts, [Action::Apply, Action::Hold, Action::Hold, Action::Apply, Action::Apply]);
+        assert_eq!(acts, [Kind::Apply, Kind::Hold, Kind::Hold, Kind::Apply, Kind::Apply]);
         let c = m.counts();
         assert_eq!((c.missed, c.hold_cycles, c.safe_stops, c.longest_miss_streak), (2, 2, 0, 2));
         assert_eq!(m.state(), MonitorState::Running);
@@ -345,8 +439,8 @@ mod tests {
         timeline.extend([NO; 6]);
         timeline.extend([ON; 20]);
         let acts = run(&mut m, &timeline);
-        assert_eq!(&acts[10..12], &[Action::Hold, Action::Hold]);
-        assert!(acts[12..].iter().all(|a| *a == Action::SafeStop), "latched even when answers come back");
+        assert_eq!(&acts[10..12], &[Kind::Hold, Kind::Hold]);
+        assert!(acts[12..].iter().all(|a| *a == Kind::SafeStop), "latched even when answers come back");
         assert_eq!(
             m.state(),
             MonitorState::SafeStop { since: 12, cause: StopCause::Missed { first: 10 }, good: 20 }
@@ -356,7 +450,7 @@ mod tests {
         assert!((c.miss_ratio() - 6.0 / 36.0).abs() < 1e-15);
         // Manual recovery.
         m.resume().unwrap();
-        assert_eq!(m.on_deadline(36, ON), Action::Apply);
+        assert_eq!(kind(m.on_deadline(36, ON)), Kind::Apply);
         assert_eq!(m.counts().recoveries, 1);
         assert_eq!(m.resume(), Err(NotInSafeStop));
     }
@@ -369,16 +463,16 @@ mod tests {
         assert_eq!(
             acts,
             [
-                Action::Apply,
-                Action::Hold,
-                Action::SafeStop,
-                Action::SafeStop,
-                Action::SafeStop,
-                Action::SafeStop, // a miss resets the good count
-                Action::SafeStop,
-                Action::SafeStop,
-                Action::Apply, // third good answer in a row
-                Action::Apply,
+                Kind::Apply,
+                Kind::Hold,
+                Kind::SafeStop,
+                Kind::SafeStop,
+                Kind::SafeStop,
+                Kind::SafeStop, // a miss resets the good count
+                Kind::SafeStop,
+                Kind::SafeStop,
+                Kind::Apply, // third good answer in a row
+                Kind::Apply,
             ]
         );
         assert_eq!((m.counts().safe_stops, m.counts().recoveries), (1, 1));
@@ -387,13 +481,13 @@ mod tests {
     #[test]
     fn late_versus_missed_and_stale_frames() {
         let mut m = manual();
-        m.on_deadline(0, ON);
-        m.on_deadline(1, NO);
+        kind(m.on_deadline(0, ON));
+        kind(m.on_deadline(1, NO));
         // Cycle 1's answer shows up before tick 2: late, not missed.
         m.on_old_frame(1, 2);
-        m.on_deadline(2, NO);
+        kind(m.on_deadline(2, NO));
         // Cycle 2's answer shows up only at tick 4: it stays missed, the frame is stale.
-        m.on_deadline(3, ON);
+        kind(m.on_deadline(3, ON));
         m.on_old_frame(2, 4);
         m.on_old_frame(0, 4);
         let c = m.counts();
@@ -404,25 +498,25 @@ mod tests {
     #[test]
     fn nan_torque_is_a_fault_never_applied() {
         let mut m = manual();
-        assert_eq!(m.on_deadline(0, ON), Action::Apply);
-        assert_eq!(m.on_deadline(1, Arrival::OnTime { finite: false }), Action::SafeStop);
+        assert_eq!(kind(m.on_deadline(0, ON)), Kind::Apply);
+        assert_eq!(kind(m.on_deadline(1, Arrival::OnTime([f64::NAN; crate::JOINTS]))), Kind::SafeStop);
         assert_eq!(
             m.state(),
             MonitorState::SafeStop { since: 1, cause: StopCause::NonFiniteTorque, good: 0 }
         );
         assert_eq!(m.counts().non_finite, 1);
-        assert_eq!(m.on_deadline(2, ON), Action::SafeStop);
+        assert_eq!(kind(m.on_deadline(2, ON)), Kind::SafeStop);
     }
 
     #[test]
     fn trips_latch_and_an_operator_stop_never_recovers_by_itself() {
         let mut m =
             DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Auto { good_cycles: 2 } });
-        m.on_deadline(0, ON);
+        kind(m.on_deadline(0, ON));
         m.trip(1, StopCause::FollowingError { joint: 2 });
-        assert_eq!(m.on_deadline(1, ON), Action::SafeStop, "the trip's own cycle is not good");
-        assert_eq!(m.on_deadline(2, ON), Action::SafeStop);
-        assert_eq!(m.on_deadline(3, ON), Action::Apply, "auto recovery after 2 good answers");
+        assert_eq!(kind(m.on_deadline(1, ON)), Kind::SafeStop, "the trip's own cycle is not good");
+        assert_eq!(kind(m.on_deadline(2, ON)), Kind::SafeStop);
+        assert_eq!(kind(m.on_deadline(3, ON)), Kind::Apply, "auto recovery after 2 good answers");
         m.trip(4, StopCause::Operator);
         m.trip(4, StopCause::JointLimit { joint: 1 });
         assert!(
@@ -430,44 +524,40 @@ mod tests {
             "the first cause is kept"
         );
         for k in 4..20 {
-            assert_eq!(m.on_deadline(k, ON), Action::SafeStop);
+            assert_eq!(kind(m.on_deadline(k, ON)), Kind::SafeStop);
         }
         m.resume().unwrap();
-        assert_eq!(m.on_deadline(20, ON), Action::Apply);
+        assert_eq!(kind(m.on_deadline(20, ON)), Kind::Apply);
         assert_eq!(m.counts().safe_stops, 2);
     }
 
     #[test]
     fn no_hold_allowed_means_safe_stop_at_the_first_miss() {
         let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Manual });
-        assert_eq!(run(&mut m, &[ON, NO]), [Action::Apply, Action::SafeStop]);
+        assert_eq!(run(&mut m, &[ON, NO]), [Kind::Apply, Kind::SafeStop]);
     }
 
     #[test]
     fn a_persisting_cause_holds_off_auto_recovery() {
         let mut m =
             DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Auto { good_cycles: 3 } });
-        m.on_deadline(0, ON);
+        kind(m.on_deadline(0, ON));
         for k in 1..10 {
             m.trip(k, StopCause::PlantLost);
-            assert_eq!(m.on_deadline(k, ON), Action::SafeStop, "cycle {k}: the plant is still lost");
+            assert_eq!(kind(m.on_deadline(k, ON)), Kind::SafeStop, "cycle {k}: the plant is still lost");
         }
-        let after: Vec<Action> = (10..13).map(|k| m.on_deadline(k, ON)).collect();
-        assert_eq!(
-            after,
-            [Action::SafeStop, Action::SafeStop, Action::Apply],
-            "3 good cycles once it is back"
-        );
+        let after: Vec<Kind> = (10..13).map(|k| kind(m.on_deadline(k, ON))).collect();
+        assert_eq!(after, [Kind::SafeStop, Kind::SafeStop, Kind::Apply], "3 good cycles once it is back");
         assert_eq!(m.counts().safe_stops, 1);
     }
 
     #[test]
     fn a_planned_stop_counts_no_misses() {
         let mut m = DeadlineMonitor::new(Policy { max_hold_cycles: 2, recovery: Recovery::Manual });
-        m.on_deadline(0, ON);
+        kind(m.on_deadline(0, ON));
         m.trip(1, StopCause::Planned);
         for k in 1..50 {
-            assert_eq!(m.on_deadline(k, NO), Action::SafeStop);
+            assert_eq!(kind(m.on_deadline(k, NO)), Kind::SafeStop);
         }
         let c = *m.counts();
         assert_eq!((c.cycles, c.missed, c.hold_cycles, c.planned_idle, c.safe_stops), (1, 0, 0, 49, 1));
