@@ -179,9 +179,10 @@ impl<const N: usize> ControlLaw<N> for STsmc2<N> {
 
 #[cfg(test)]
 mod tests {
-    //! Torques pinned to values computed by hand (an independent script of MODEL.md's formulas),
-    //! for inputs where the two guards differ: e₁ = 1e-4 puts |e|^(Λ−1) above u_s, ė₂ = 3 makes
-    //! the product exceed u_s.
+    //! Torques pinned to the values of `controller-svc/tests/reference/law_torques.py`, plain
+    //! Python written from MODEL.md's formulas alone (no ftc code; run it to see them), for inputs
+    //! where the two guards differ: e₁ = 1e-4 puts |e|^(Λ−1) above u_s, ė₂ = 3 makes the product
+    //! exceed u_s.
     use super::*;
 
     const E: [f64; 3] = [1e-4, -0.02, 0.005];

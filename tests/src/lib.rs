@@ -96,3 +96,27 @@ pub fn report(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report.json"))
         .expect("report.json is JSON")
 }
+
+/// The environment variable that lets a developer without root or a tool skip the tests that need
+/// them, explicitly: `FTC_SKIP_ENV_TESTS=1 cargo test --workspace`.
+pub const SKIP_ENV_TESTS: &str = "FTC_SKIP_ENV_TESTS";
+
+/// A test needs `what` (root, a tool) and `have` says whether it is there. Without it the test
+/// fails with a message naming what is missing, unless [`SKIP_ENV_TESTS`] is set: then it says it
+/// skips, and returns false. Never a silent pass.
+pub fn requires(what: &str, have: bool) -> bool {
+    if have {
+        return true;
+    }
+    if std::env::var_os(SKIP_ENV_TESTS).is_some() {
+        println!("SKIPPED: this test needs {what}, and {SKIP_ENV_TESTS} is set");
+        return false;
+    }
+    panic!("this test needs {what}; run it where that holds (CI runs as root with systemd-analyze), or skip it explicitly with {SKIP_ENV_TESTS}=1");
+}
+
+/// True when the tests run as root.
+pub fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() == 0 }
+}

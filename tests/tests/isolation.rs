@@ -39,9 +39,7 @@ fn two_rigs_run_side_by_side_without_interference() {
 
 #[test]
 fn another_user_cannot_open_the_rigs_services() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        println!("not root: cannot switch to another user here; skipped");
+    if !ftc_tests::requires("root (to run ftcctl as another user)", ftc_tests::is_root()) {
         return;
     }
     let rig = "test-access";

@@ -42,9 +42,9 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
 
     // Counts add up.
     assert_eq!(n("on_time") + n("late") + n("missed") + n("non_finite"), n("cycles"));
-    // Each 100 ms delay leaves at least the 3 monitored cycles of hold and stop unanswered (the
-    // bridge's own stalls may skip some of the 50 periods, never all).
-    assert!(n("late") + n("missed") >= 3, "{d}");
+    // Each 100 ms delay leaves the ~50 cycles during it unanswered: three of them at least 120
+    // together (periods the bridge itself skipped in a stall of the machine are not counted).
+    assert!(n("late") + n("missed") >= 120, "three 100 ms delays at 500 Hz: {d}");
     // No stop on missing answers came before max_hold_cycles (2) held cycles. (Periods the
     // bridge itself skipped — overruns, the machine's stalls — push a stop later, never earlier.)
     for e in events {
@@ -60,15 +60,15 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
     let (ci, t1, t2, t3) = (col("cycle"), col("tau_applied_1"), col("tau_applied_2"), col("tau_applied_3"));
     let mut checked = 0;
     for k in injected {
-        // A stall of the machine may already have the rig in safe stop when the delay fires: then
-        // the delay cannot stop it again. Report that and look at the other injections.
+        // Stalls of the machine trip nothing by themselves now, and auto recovery takes 25 cycles:
+        // every injection must find the rig running.
         let already = events
             .iter()
             .any(|e| e["cycle"].as_u64().unwrap() < k && e["recovered_at"].as_u64().is_none_or(|r| r > k));
-        if already {
-            println!("injection at {k}: the rig was already in safe stop (the machine's own), not checked");
-            continue;
-        }
+        assert!(
+            !already,
+            "injection at {k}: the rig was already in safe stop; every injection must be checked: {events:?}"
+        );
         // The delay fires at the first cycle ≥ k the controller handles; its safe stop is the
         // first one after k whose streak began at most a few cycles later.
         let e = events
@@ -107,7 +107,7 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
         assert!(seen > 0, "the trace shows cycles of the safe stop after cycle {stop}");
         checked += 1;
     }
-    assert!(checked >= 1, "at least one injection found the rig running");
+    assert_eq!(checked, injected.len(), "every injection is checked");
 }
 
 fn status(rig: &str) -> Option<serde_json::Value> {

@@ -67,8 +67,8 @@ fn the_units_say_what_the_rig_needs() {
 
 #[test]
 fn systemd_accepts_the_units() {
-    if Command::new("systemd-analyze").arg("--version").output().is_err() {
-        println!("systemd-analyze is not installed: the structural test above stands alone");
+    let have = Command::new("systemd-analyze").arg("--version").output().is_ok_and(|o| o.status.success());
+    if !ftc_tests::requires("systemd-analyze (Debian's systemd package)", have) {
         return;
     }
     let dir = scratch("systemd-units");
@@ -97,13 +97,13 @@ fn systemd_accepts_the_units() {
 #[test]
 fn the_services_speak_sd_notify_on_a_real_socket_and_leave_their_report_part() {
     use std::os::unix::net::UnixDatagram;
-    use std::time::{Duration, Instant};
+    use std::time::Duration;
     let dir = scratch("sd-notify");
     for (binary, rig) in [("plant-sim", "test-notify-p"), ("controller-svc", "test-notify-c")] {
         let path = dir.join(format!("{binary}.sock"));
         let _ = std::fs::remove_file(&path);
         let socket = UnixDatagram::bind(&path).unwrap();
-        socket.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+        socket.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
         let cfg = ftc_tests::config("paper-sim.toml");
         let mut child = Command::new(bin(binary))
             .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
@@ -114,18 +114,19 @@ fn the_services_speak_sd_notify_on_a_real_socket_and_leave_their_report_part() {
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap();
-        let (start, mut got, mut buf) = (Instant::now(), Vec::new(), [0u8; 256]);
-        while start.elapsed() < Duration::from_secs(3)
-            && got.iter().filter(|m: &&String| m.contains("WATCHDOG=1")).count() < 3
-        {
-            if let Ok(n) = socket.recv(&mut buf) {
-                got.push(String::from_utf8_lossy(&buf[..n]).into_owned());
-            }
+        // READY=1 first, then watchdog pings: wait for three of them by count (each datagram waited
+        // for up to 20 s, a guard against a hang, never a timing assertion).
+        let mut buf = [0u8; 256];
+        let mut got: Vec<String> = Vec::new();
+        while got.iter().filter(|m| m.contains("WATCHDOG=1")).count() < 3 {
+            let n =
+                socket.recv(&mut buf).unwrap_or_else(|e| panic!("{binary}: no datagram after {got:?}: {e}"));
+            got.push(String::from_utf8_lossy(&buf[..n]).into_owned());
+            assert!(got.len() < 100, "{binary}: 100 datagrams and not three pings: {got:?}");
         }
         let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
         assert!(child.wait().unwrap().success(), "{binary} stops cleanly");
         assert!(got.first().is_some_and(|m| m.starts_with("READY=1")), "{binary}: {got:?}");
-        assert!(got.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 3, "{binary}: {got:?}");
         assert!(got.iter().any(|m| m.contains(&format!("STATUS={binary}: cycle"))), "{binary}: {got:?}");
         // Its part of the report, in the state directory, written on exit.
         let part = if binary == "plant-sim" { "plant.json" } else { "controller.json" };

@@ -154,16 +154,22 @@ pub fn sleep_until(deadline_ns: u64, spin_ns: u64) -> u64 {
 mod tests {
     use super::*;
 
+    /// CPU time of the calling thread (ns).
+    fn thread_cpu_ns() -> u64 {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: a valid timespec for clock_gettime to fill.
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    }
+
     #[test]
-    fn never_wakes_before_the_deadline() {
-        for spin in [0, 50_000] {
-            let deadline = monotonic_ns() + 2_000_000;
-            let woke = sleep_until(deadline, spin);
-            assert!(woke >= deadline);
-        }
-        // A deadline in the past returns at once.
-        let past = monotonic_ns().saturating_sub(1_000_000);
-        assert!(sleep_until(past, 0) >= past);
+    fn it_sleeps_and_spins_only_the_last_stretch() {
+        // 20 ms ahead with a 50 µs spin: the thread sleeps (it uses far less CPU than the wait).
+        let cpu0 = thread_cpu_ns();
+        let deadline = monotonic_ns() + 20_000_000;
+        sleep_until(deadline, 50_000);
+        let used = thread_cpu_ns() - cpu0;
+        assert!(used < 10_000_000, "{used} ns of CPU in a 20 ms sleep: it spun instead of sleeping");
     }
 
     #[test]
