@@ -4,12 +4,13 @@
 //! (`control_port`), which serves `ftc/<rig>/control`.
 
 use crate::control_port;
+use crate::control_port::CycleSide;
 use crate::controller::{Controller, CycleInput};
 use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
 use crate::telemetry;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
-use ftc_shared::ipc::stream::{IpcError, Stream};
+use ftc_shared::ipc::stream::{Inlet, IpcError, Outlet, Stream};
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::service::process::{announce_ready, start, Role, StartError, Started};
@@ -65,85 +66,168 @@ impl std::str::FromStr for InjectedDelay {
 /// No encoder frame for this long while the run has not ended: the bridge is lost.
 const BRIDGE_LOST: Duration = Duration::from_secs(1);
 
+/// What the service counts, for its part of the report.
+#[derive(Debug, Default)]
+struct Tally {
+    cycles: u64,
+    switches: u64,
+    reloads: u64,
+    bridge_lost: u64,
+    standby_cycles: u64,
+}
+
+/// The controller service's loop state: the controller, its streams, the control thread's end,
+/// and what it has seen of the bridge.
+struct Service<'a> {
+    controller: Controller<JOINTS>,
+    script: SwitchScript,
+    delays: &'a [InjectedDelay],
+    /// Bit i: delay i has fired.
+    fired: u64,
+    torque_out: Outlet<TorqueFrame>,
+    telemetry_out: Outlet<TelemetryFrame>,
+    encoder_in: Inlet<EncoderFrame>,
+    port: CycleSide,
+    realtime: bool,
+    dt_s: f64,
+    /// The bridge ended the run.
+    ended: bool,
+    /// When the last encoder frame came, and whether the lost bridge has been reported.
+    last_frame: std::time::Instant,
+    lost_reported: bool,
+    tally: Tally,
+}
+
 /// Runs until SIGTERM / SIGINT.
 pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), ControllerServiceError> {
-    let mut controller = Controller::<JOINTS>::from_config(cfg)?;
-    let mut script = SwitchScript::new(options.script.clone()).map_err(ControllerServiceError::Script)?;
+    let controller = Controller::<JOINTS>::from_config(cfg)?;
+    let script = SwitchScript::new(options.script.clone()).map_err(ControllerServiceError::Script)?;
     let delays = &options.delays;
     if delays.len() > 64 {
         return Err(ControllerServiceError::TooManyDelays { count: delays.len() });
     }
     let rig = &cfg.file.rig.name;
-    let dt_s = cfg.period_s();
     let Started { stop, node, heartbeat, hangup, .. } = start(cfg, Role::Controller)?;
-    let torque_out = node.outlet::<TorqueFrame>(Stream::Torque)?;
-    let telemetry_out = node.outlet::<TelemetryFrame>(Stream::Telemetry)?;
-    let encoder_in = node.inlet::<EncoderFrame>(Stream::Encoder)?;
-    let (control_thread, mut port) = control_port::spawn(cfg, &controller, stop.clone(), hangup)
+    let (control_thread, port) = control_port::spawn(cfg, &controller, stop.clone(), hangup)
         .map_err(ControllerServiceError::ControlThread)?;
-    tracing::info!(rig = %rig, law = %controller.active(), "controller-svc up: reading {}, publishing {}", encoder_in.service(), torque_out.service());
-    let realtime = cfg.file.rig.mode == Mode::Realtime;
+    let mut svc = Service {
+        controller,
+        script,
+        delays,
+        fired: 0,
+        torque_out: node.outlet(Stream::Torque)?,
+        telemetry_out: node.outlet(Stream::Telemetry)?,
+        encoder_in: node.inlet(Stream::Encoder)?,
+        port,
+        realtime: cfg.file.rig.mode == Mode::Realtime,
+        dt_s: cfg.period_s(),
+        ended: false,
+        last_frame: std::time::Instant::now(),
+        lost_reported: false,
+        tally: Tally::default(),
+    };
+    tracing::info!(rig = %rig, law = %svc.controller.active(), "controller-svc up: reading {}, publishing {}", svc.encoder_in.service(), svc.torque_out.service());
     if !delays.is_empty() {
         tracing::warn!(?delays, "test rig: answers to these cycles will be delayed");
     }
     announce_ready();
-    let mut cycles = 0u64;
-    let mut fired = 0u64;
-    let mut ended = false;
-    // When the last encoder frame came, and whether the lost bridge has been reported.
-    let (mut last_frame, mut lost_reported) = (std::time::Instant::now(), false);
-    let (mut switches, mut reloads, mut bridge_lost, mut standby_cycles) = (0u64, 0u64, 0u64, 0u64);
     while !stop.is_set() {
-        heartbeat.beat(controller.last_cycle().unwrap_or(0));
-        let frame = encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?;
-        let Some(mut f) = frame else {
-            let lost = cycles > 0 && !ended && last_frame.elapsed() > BRIDGE_LOST;
-            if lost && !lost_reported {
-                lost_reported = true;
-                bridge_lost += 1;
-                tracing::warn!(
-                    cycles,
-                    "lost the bridge: no encoder frame for {BRIDGE_LOST:?}; standing by until it comes back"
-                );
-            }
-            port.take_commands(&mut controller);
-            port.idle(&mut controller, ended || lost, dt_s);
-            continue;
+        heartbeat.beat(svc.controller.last_cycle().unwrap_or(0));
+        svc.turn()?;
+    }
+    tracing::info!(cycles = svc.tally.cycles, "controller-svc stopping on signal");
+    if let Some(path) = &options.report {
+        ftc_shared::service::process::write_part(path, &svc.report_part(rig));
+    }
+    // A planned stop: the bridge brings the drives to the safe state, reported as planned.
+    if svc.tally.cycles > 0 && !svc.ended {
+        let request = ftc_shared::ipc::bridge::request::PLANNED_STOP;
+        match ftc_shared::ipc::bridge::call(rig, request, Duration::from_millis(500)) {
+            Ok(r) => tracing::info!("told the bridge: {}", r.message()),
+            Err(e) => tracing::warn!("could not tell the bridge of the planned stop: {e}"),
+        }
+    }
+    if control_thread.join().is_err() {
+        tracing::error!("the control thread panicked");
+    }
+    Ok(())
+}
+
+impl Service<'_> {
+    /// One turn of the loop: the next encoder frame, or the wait's timeout.
+    fn turn(&mut self) -> Result<(), ControllerServiceError> {
+        let Some(f) = self.next_frame()? else {
+            self.no_frame();
+            return Ok(());
         };
-        last_frame = std::time::Instant::now();
-        if lost_reported {
-            lost_reported = false;
+        if f.status & status::END != 0 {
+            if !self.ended {
+                tracing::info!(cycles = self.tally.cycles, "the bridge ended the run");
+            }
+            self.ended = true;
+            self.port.idle(&mut self.controller, true, self.dt_s);
+            return Ok(());
+        }
+        self.ended = false;
+        if f.status & status::WARMUP != 0 {
+            return self.warm_up(&f);
+        }
+        self.cycle(&f)
+    }
+
+    /// The next encoder frame within 100 ms; on the wall clock only the newest matters, lockstep
+    /// takes every frame.
+    fn next_frame(&mut self) -> Result<Option<EncoderFrame>, ControllerServiceError> {
+        let Some(mut f) =
+            self.encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?
+        else {
+            return Ok(None);
+        };
+        self.last_frame = std::time::Instant::now();
+        if self.lost_reported {
+            self.lost_reported = false;
             tracing::info!(k = f.k, "the bridge is back");
         }
-        // On the wall clock only the newest measurement matters; lockstep takes every frame.
-        if realtime {
-            while let Some(newer) = encoder_in.try_recv()? {
+        if self.realtime {
+            while let Some(newer) = self.encoder_in.try_recv()? {
                 f = newer;
             }
         }
-        if f.status & status::END != 0 {
-            if !ended {
-                tracing::info!(cycles, "the bridge ended the run");
-            }
-            ended = true;
-            port.idle(&mut controller, true, dt_s);
-            continue;
+        Ok(Some(f))
+    }
+
+    /// No frame came: the control thread's commands, and a bridge gone for [`BRIDGE_LOST`].
+    fn no_frame(&mut self) {
+        let lost = self.tally.cycles > 0 && !self.ended && self.last_frame.elapsed() > BRIDGE_LOST;
+        if lost && !self.lost_reported {
+            self.lost_reported = true;
+            self.tally.bridge_lost += 1;
+            tracing::warn!(
+                cycles = self.tally.cycles,
+                "lost the bridge: no encoder frame for {BRIDGE_LOST:?}; standing by until it comes back"
+            );
         }
-        ended = false;
-        if f.status & status::WARMUP != 0 {
-            let now = monotonic_ns();
-            let zero = [0.0; JOINTS];
-            torque_out.send(TorqueFrame {
-                k: f.k,
-                t_latch_ns: f.t_latch_ns,
-                t_sent_ns: now,
-                compute_ns: 0,
-                tau_nm: zero,
-                controller_id: u32::from(controller.active().id()),
-                _reserved: 0,
-            })?;
-            continue;
-        }
+        self.port.take_commands(&mut self.controller);
+        self.port.idle(&mut self.controller, self.ended || lost, self.dt_s);
+    }
+
+    /// Before the run: answer at once with zero torque, leaving every state alone.
+    fn warm_up(&mut self, f: &EncoderFrame) -> Result<(), ControllerServiceError> {
+        self.torque_out.send(TorqueFrame {
+            k: f.k,
+            t_latch_ns: f.t_latch_ns,
+            t_sent_ns: monotonic_ns(),
+            compute_ns: 0,
+            tau_nm: [0.0; JOINTS],
+            controller_id: u32::from(self.controller.active().id()),
+            _reserved: 0,
+        })?;
+        Ok(())
+    }
+
+    /// One control cycle: commands at the boundary, the law (or standby, or coast), the torque
+    /// and the telemetry out, then the switch's outcome to the control thread.
+    fn cycle(&mut self, f: &EncoderFrame) -> Result<(), ControllerServiceError> {
         let t0 = monotonic_ns();
         let integrate = f.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP) == 0;
         let input = CycleInput {
@@ -153,8 +237,9 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
             integrate,
         };
         // The operator's switch, if one has come, starts at this cycle boundary (a wait-free pop).
-        port.take_commands(&mut controller);
-        let scripted = script.due(f.k).map(|s| {
+        self.port.take_commands(&mut self.controller);
+        let controller = &mut self.controller;
+        let scripted = self.script.due(f.k).map(|s| {
             let req = SwitchRequest { to: s.to, transfer: s.transfer, blend_cycles: 0, requested_ns: None };
             (s, controller.request_switch(req))
         });
@@ -166,16 +251,9 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         } else {
             controller.cycle(&input)
         };
-        // Each injected delay fires once, at the first cycle at or after its own that this
-        // controller handles (on the wall clock it may never see the exact one).
-        if let Some(i) = delays.iter().enumerate().position(|(i, d)| fired & (1 << i) == 0 && f.k >= d.cycle)
-        {
-            fired |= 1 << i;
-            tracing::warn!(cycle = f.k, "test rig: answering {:?} late", delays[i].delay);
-            std::thread::sleep(delays[i].delay);
-        }
+        self.injected_delay(f.k);
         let t1 = monotonic_ns();
-        torque_out.send(TorqueFrame {
+        self.torque_out.send(TorqueFrame {
             k: f.k,
             t_latch_ns: f.t_latch_ns,
             t_sent_ns: t1,
@@ -185,42 +263,46 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
             _reserved: 0,
         })?;
         let latency_ns = out.switch.and_then(|m| m.requested_ns).map(|t| t1.saturating_sub(t));
-        telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;
-        cycles += 1;
-        switches += u64::from(out.switch.is_some());
-        reloads += u64::from(out.reloaded);
-        standby_cycles += u64::from(f.status & status::SAFE_STOP != 0);
+        self.telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;
+        let t = &mut self.tally;
+        t.cycles += 1;
+        t.switches += u64::from(out.switch.is_some());
+        t.reloads += u64::from(out.reloaded);
+        t.standby_cycles += u64::from(f.status & status::SAFE_STOP != 0);
         // Between cycles: the switch's outcome to the control thread (its commands are taken at
         // the next cycle boundary, above).
-        port.after_cycle(&mut controller, &out, latency_ns, dt_s);
+        self.port.after_cycle(&mut self.controller, &out, latency_ns, self.dt_s);
         if let Some((s, Err(reason))) = scripted {
-            port.script_refused(f.k, s, reason);
+            self.port.script_refused(f.k, s, reason);
+        }
+        Ok(())
+    }
+
+    /// Test rigs: each injected delay fires once, at the first cycle at or after its own that this
+    /// controller handles (on the wall clock it may never see the exact one).
+    fn injected_delay(&mut self, k: u64) {
+        let fired = self.fired;
+        if let Some(i) =
+            self.delays.iter().enumerate().position(|(i, d)| fired & (1 << i) == 0 && k >= d.cycle)
+        {
+            self.fired |= 1 << i;
+            tracing::warn!(cycle = k, "test rig: answering {:?} late", self.delays[i].delay);
+            std::thread::sleep(self.delays[i].delay);
         }
     }
-    tracing::info!(cycles, "controller-svc stopping on signal");
-    if let Some(path) = &options.report {
-        let part = serde_json::json!({
+
+    /// This service's part of the report (`controller.json`).
+    fn report_part(&self, rig: &str) -> serde_json::Value {
+        let t = &self.tally;
+        serde_json::json!({
             "rig": rig,
-            "cycles": cycles,
-            "standby_cycles": standby_cycles,
-            "last_cycle": controller.last_cycle(),
-            "final_law": controller.active(),
-            "switches": switches,
-            "reloads": reloads,
-            "bridge_lost": bridge_lost,
-        });
-        ftc_shared::service::process::write_part(path, &part);
+            "cycles": t.cycles,
+            "standby_cycles": t.standby_cycles,
+            "last_cycle": self.controller.last_cycle(),
+            "final_law": self.controller.active(),
+            "switches": t.switches,
+            "reloads": t.reloads,
+            "bridge_lost": t.bridge_lost,
+        })
     }
-    // A planned stop: the bridge brings the drives to the safe state, reported as planned.
-    if cycles > 0 && !ended {
-        let request = ftc_shared::ipc::bridge::request::PLANNED_STOP;
-        match ftc_shared::ipc::bridge::call(rig, request, Duration::from_millis(500)) {
-            Ok(r) => tracing::info!("told the bridge: {}", r.message()),
-            Err(e) => tracing::warn!("could not tell the bridge of the planned stop: {e}"),
-        }
-    }
-    if control_thread.join().is_err() {
-        tracing::error!("the control thread panicked");
-    }
-    Ok(())
 }

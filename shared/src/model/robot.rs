@@ -81,6 +81,98 @@ pub struct Chain<const N: usize> {
 /// Standard gravity along −z (MODEL.md).
 pub const GRAVITY: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
 
+/// The one link no joint has as its child: the chain's root. Every joint must name known links.
+fn root<'u>(
+    urdf: &'u urdf_rs::Robot,
+    links: &HashMap<&str, &urdf_rs::Link>,
+) -> Result<&'u str, RobotModelError> {
+    for j in &urdf.joints {
+        for link in [&j.parent.link, &j.child.link] {
+            if !links.contains_key(link.as_str()) {
+                return Err(RobotModelError::UnknownLink { joint: j.name.clone(), link: link.clone() });
+            }
+        }
+    }
+    let roots: Vec<&str> = urdf
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|name| !urdf.joints.iter().any(|j| j.child.link == *name))
+        .collect();
+    match roots.as_slice() {
+        [one] => Ok(one),
+        _ => Err(RobotModelError::Roots { count: roots.len(), links: roots.join(", ") }),
+    }
+}
+
+/// A revolute (or continuous) joint and its child link as a moving body at `rot`, `pos` in the
+/// previous body's frame, its limits checked; its mass and inertia come later, merged.
+fn moving_body(
+    joint: &urdf_rs::Joint,
+    child: &urdf_rs::Link,
+    rot: Matrix3<f64>,
+    pos: Vector3<f64>,
+) -> Result<Body, RobotModelError> {
+    let axis = Vector3::from(joint.axis.xyz.0);
+    let bad =
+        |reason: &str| RobotModelError::InvalidJoint { joint: joint.name.clone(), reason: reason.to_owned() };
+    if !(axis.norm() > 1e-9) {
+        return Err(bad("its axis is zero"));
+    }
+    let lim = &joint.limit;
+    let (lower, upper) = match joint.joint_type {
+        urdf_rs::JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+        _ => (lim.lower, lim.upper),
+    };
+    if !(lower < upper) {
+        return Err(bad("its limit needs lower < upper"));
+    }
+    if !(lim.effort > 0.0 && lim.effort.is_finite()) {
+        return Err(bad("its limit needs a positive, finite effort (N·m)"));
+    }
+    if !(lim.velocity > 0.0 && lim.velocity.is_finite()) {
+        return Err(bad("its limit needs a positive, finite velocity (rad/s)"));
+    }
+    let body = Body {
+        joint: joint.name.clone(),
+        link: child.name.clone(),
+        origin_rotation: rot,
+        origin_position: pos,
+        axis: axis.normalize(),
+        mass_kg: 0.0,
+        com_m: Vector3::zeros(),
+        inertia_com: Matrix3::zeros(),
+        limits: JointLimits {
+            lower_rad: lower,
+            upper_rad: upper,
+            effort_nm: lim.effort,
+            velocity_rad_s: lim.velocity,
+        },
+    };
+    Ok(body)
+}
+
+/// The bodies with their merged masses and inertias, checked, as exactly N.
+fn with_inertia<const N: usize>(bodies: Vec<(Body, Inertia)>) -> Result<[Body; N], RobotModelError> {
+    if bodies.len() != N {
+        return Err(RobotModelError::JointCount { expected: N, found: bodies.len() });
+    }
+    let mut out = Vec::with_capacity(N);
+    for (mut body, inertia) in bodies {
+        if !(inertia.mass > 0.0 && inertia.mass.is_finite()) {
+            return Err(RobotModelError::MissingInertial { link: body.link });
+        }
+        check_inertia(&body.link, &inertia.about_com)?;
+        body.mass_kg = inertia.mass;
+        body.com_m = inertia.com;
+        body.inertia_com = inertia.about_com;
+        out.push(body);
+    }
+    let bodies: [Body; N] =
+        out.try_into().map_err(|v: Vec<Body>| RobotModelError::JointCount { expected: N, found: v.len() })?;
+    Ok(bodies)
+}
+
 fn pose(p: &urdf_rs::Pose) -> (Matrix3<f64>, Vector3<f64>) {
     let [r, pi, y] = p.rpy.0;
     let rot = Rotation3::from_euler_angles(r, pi, y).into_inner();
@@ -166,29 +258,13 @@ impl<const N: usize> Chain<N> {
     /// Walks the URDF tree from its root into a serial chain.
     pub fn from_urdf(urdf: &urdf_rs::Robot) -> Result<Self, RobotModelError> {
         let links: HashMap<&str, &urdf_rs::Link> = urdf.links.iter().map(|l| (l.name.as_str(), l)).collect();
-        for j in &urdf.joints {
-            for link in [&j.parent.link, &j.child.link] {
-                if !links.contains_key(link.as_str()) {
-                    return Err(RobotModelError::UnknownLink { joint: j.name.clone(), link: link.clone() });
-                }
-            }
-        }
-        let roots: Vec<&str> = urdf
-            .links
-            .iter()
-            .map(|l| l.name.as_str())
-            .filter(|name| !urdf.joints.iter().any(|j| j.child.link == *name))
-            .collect();
-        if roots.len() != 1 {
-            return Err(RobotModelError::Roots { count: roots.len(), links: roots.join(", ") });
-        }
 
         // Moving bodies found so far, each with its merged inertia.
         let mut bodies: Vec<(Body, Inertia)> = Vec::new();
         let mut tool: Option<Tool> = None;
         // Pose of the current link in the frame of the current moving body (or the base).
         let mut at = (Matrix3::identity(), Vector3::zeros());
-        let mut link = roots[0];
+        let mut link = root(urdf, &links)?;
         loop {
             let children: Vec<&urdf_rs::Joint> =
                 urdf.joints.iter().filter(|j| j.parent.link == link).collect();
@@ -208,44 +284,7 @@ impl<const N: usize> Chain<N> {
             let (rot, pos) = (at.0 * rot, at.0 * pos + at.1);
             match joint.joint_type {
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let axis = Vector3::from(joint.axis.xyz.0);
-                    let bad = |reason: &str| RobotModelError::InvalidJoint {
-                        joint: joint.name.clone(),
-                        reason: reason.to_owned(),
-                    };
-                    if !(axis.norm() > 1e-9) {
-                        return Err(bad("its axis is zero"));
-                    }
-                    let lim = &joint.limit;
-                    let (lower, upper) = match joint.joint_type {
-                        urdf_rs::JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
-                        _ => (lim.lower, lim.upper),
-                    };
-                    if !(lower < upper) {
-                        return Err(bad("its limit needs lower < upper"));
-                    }
-                    if !(lim.effort > 0.0 && lim.effort.is_finite()) {
-                        return Err(bad("its limit needs a positive, finite effort (N·m)"));
-                    }
-                    if !(lim.velocity > 0.0 && lim.velocity.is_finite()) {
-                        return Err(bad("its limit needs a positive, finite velocity (rad/s)"));
-                    }
-                    let body = Body {
-                        joint: joint.name.clone(),
-                        link: child.name.clone(),
-                        origin_rotation: rot,
-                        origin_position: pos,
-                        axis: axis.normalize(),
-                        mass_kg: 0.0,
-                        com_m: Vector3::zeros(),
-                        inertia_com: Matrix3::zeros(),
-                        limits: JointLimits {
-                            lower_rad: lower,
-                            upper_rad: upper,
-                            effort_nm: lim.effort,
-                            velocity_rad_s: lim.velocity,
-                        },
-                    };
+                    let body = moving_body(joint, child, rot, pos)?;
                     bodies.push((body, Inertia::of_link(child)));
                     at = (Matrix3::identity(), Vector3::zeros());
                 }
@@ -268,23 +307,7 @@ impl<const N: usize> Chain<N> {
             link = child.name.as_str();
         }
 
-        if bodies.len() != N {
-            return Err(RobotModelError::JointCount { expected: N, found: bodies.len() });
-        }
-        let mut out = Vec::with_capacity(N);
-        for (mut body, inertia) in bodies {
-            if !(inertia.mass > 0.0 && inertia.mass.is_finite()) {
-                return Err(RobotModelError::MissingInertial { link: body.link });
-            }
-            check_inertia(&body.link, &inertia.about_com)?;
-            body.mass_kg = inertia.mass;
-            body.com_m = inertia.com;
-            body.inertia_com = inertia.about_com;
-            out.push(body);
-        }
-        let bodies: [Body; N] = out
-            .try_into()
-            .map_err(|v: Vec<Body>| RobotModelError::JointCount { expected: N, found: v.len() })?;
+        let bodies = with_inertia::<N>(bodies)?;
         Ok(Chain { name: urdf.name.clone(), bodies, tool, gravity: GRAVITY })
     }
 

@@ -7,10 +7,13 @@
 use crate::supervise::{describe, Supervised};
 use crate::{default_out, law, load, runtime, summary_line, usage, Failure, RunArgs};
 use clap::Args;
+use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::telemetry::Recorder;
-use ftc_shared::config::Mode;
+use ftc_shared::config::control::LawName;
+use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::platform::stop::StopFlag;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(Args, Debug)]
@@ -48,153 +51,214 @@ const READY_TIMEOUT: Duration = Duration::from_secs(20);
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(3);
 const STOP_GRACE: Duration = Duration::from_secs(3);
 
+/// A run being set up: its resolved config and where everything goes.
+struct Rig<'a> {
+    args: &'a UpArgs,
+    cfg: RigConfig,
+    law: LawName,
+    script: Vec<ScriptedSwitch>,
+    out: PathBuf,
+    /// The resolved config in the run folder, which the children read.
+    child_cfg: String,
+    deadline_path: PathBuf,
+    realtime: bool,
+}
+
+/// How the supervised run ended.
+struct Supervision {
+    interrupted: bool,
+    restarts: u32,
+    wall_s: f64,
+}
+
 pub fn run(args: &UpArgs) -> Result<(), Failure> {
-    let a = &args.run;
-    let mode = match args.mode.as_deref() {
-        Some("realtime") => Some(Mode::Realtime),
-        Some(_) => Some(Mode::Lockstep),
-        None => None,
-    };
-    let mut cfg = load(a, args.rig.as_deref(), mode)?;
-    if a.controller.as_deref() == Some("all") {
-        return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
-    }
-    let law = law(&cfg, a.controller.as_deref())?;
-    if args.twin && cfg.file.rig.mode != Mode::Realtime {
-        return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
-    }
-    let script = crate::switch_script(a, &cfg, law)?;
-    if let Some(ctl) = cfg.file.controller.as_mut() {
-        ctl.active = law;
-    }
+    let rig = Rig::prepare(args)?;
     let stop =
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
-    let out = a.out.clone().unwrap_or_else(|| default_out(a, law.as_str()));
-    // The children read the resolved config from the run folder: all three see the same values.
-    let child_cfg = run_folder::write_config(&out, &cfg, law).map_err(runtime)?;
-    let child_cfg = child_cfg.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
-    let cycles = cfg.cycles();
-    let rig = cfg.file.rig.name.clone();
-    if !a.quiet {
-        eprintln!(
-            "ftcctl up: rig {rig}, {law}, {:?}, {} Hz for {} s → {}",
-            cfg.file.rig.mode,
-            cfg.file.rig.rate_hz,
-            cfg.file.rig.duration_s,
-            out.display()
-        );
+    let mut children = vec![rig.start("plant-sim")?, rig.start("controller-svc")?];
+    let name = rig.cfg.file.rig.name.clone();
+    let (_node, mut recorder) =
+        Recorder::new(&name, rig.cfg.file.rig.mode, rig.cfg.cycles()).map_err(runtime)?;
+    children.push(rig.start("hw-bridge")?);
+    let ended = rig.supervise(&mut children, &mut recorder, &stop);
+    stop_all(&mut children);
+    rig.finish(recorder, ended?)
+}
+
+impl<'a> Rig<'a> {
+    /// The config with the command line's overrides, the law, the scripted switches, and the run
+    /// folder with the resolved config written into it (all three children read the same values).
+    fn prepare(args: &'a UpArgs) -> Result<Self, Failure> {
+        let a = &args.run;
+        let mode = match args.mode.as_deref() {
+            Some("realtime") => Some(Mode::Realtime),
+            Some(_) => Some(Mode::Lockstep),
+            None => None,
+        };
+        let mut cfg = load(a, args.rig.as_deref(), mode)?;
+        if a.controller.as_deref() == Some("all") {
+            return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
+        }
+        let law = law(&cfg, a.controller.as_deref())?;
+        let realtime = cfg.file.rig.mode == Mode::Realtime;
+        if args.twin && !realtime {
+            return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
+        }
+        let script = crate::switch_script(a, &cfg, law)?;
+        if let Some(ctl) = cfg.file.controller.as_mut() {
+            ctl.active = law;
+        }
+        let out = a.out.clone().unwrap_or_else(|| default_out(a, law.as_str()));
+        let child_cfg = run_folder::write_config(&out, &cfg, law).map_err(runtime)?;
+        let child_cfg = utf8(&child_cfg)?.to_owned();
+        if !a.quiet {
+            eprintln!(
+                "ftcctl up: rig {}, {law}, {:?}, {} Hz for {} s → {}",
+                cfg.file.rig.name,
+                cfg.file.rig.mode,
+                cfg.file.rig.rate_hz,
+                cfg.file.rig.duration_s,
+                out.display()
+            );
+        }
+        let deadline_path = out.join("deadline.json");
+        Ok(Rig { args, cfg, law, script, out, child_cfg, deadline_path, realtime })
     }
 
-    let realtime = cfg.file.rig.mode == Mode::Realtime;
-    let deadline_path = out.join("deadline.json");
-    let deadline_arg =
-        deadline_path.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
-    let out_arg = out.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))?.to_owned();
-    let start = |name: &'static str| -> Result<Supervised, Failure> {
-        let mut argv = vec!["--config".to_owned(), child_cfg.clone()];
-        if name == "hw-bridge" && realtime {
-            argv.extend(["--report".to_owned(), deadline_arg.clone()]);
+    /// Starts one child on the run folder's config and waits for its `ready` line.
+    fn start(&self, name: &'static str) -> Result<Supervised, Failure> {
+        let mut argv = vec!["--config".to_owned(), self.child_cfg.clone()];
+        if name == "hw-bridge" && self.realtime {
+            argv.extend(["--report".to_owned(), utf8(&self.deadline_path)?.to_owned()]);
         }
         if name != "hw-bridge" {
-            argv.extend(["--report-dir".to_owned(), out_arg.clone()]);
+            argv.extend(["--report-dir".to_owned(), utf8(&self.out)?.to_owned()]);
         }
         if name == "controller-svc" {
-            for d in &args.inject_delay {
+            for d in &self.args.inject_delay {
                 argv.extend(["--inject-delay".to_owned(), d.clone()]);
             }
-            for s in &script {
+            for s in &self.script {
                 argv.extend(["--switch-at".to_owned(), s.to_string()]);
             }
         }
         let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
-        let mut child = Supervised::spawn(name, &argv, args.verbose).map_err(runtime)?;
+        let mut child = Supervised::spawn(name, &argv, self.args.verbose).map_err(runtime)?;
         child.wait_ready(READY_TIMEOUT).map_err(runtime)?;
-        if !a.quiet {
+        if !self.args.run.quiet {
             eprintln!("ftcctl up: {name} ready (pid {})", child.pid());
         }
         Ok(child)
-    };
-    let mut children = vec![start("plant-sim")?, start("controller-svc")?];
-    let (_node, mut recorder) = Recorder::new(&rig, cfg.file.rig.mode, cycles).map_err(runtime)?;
-    children.push(start("hw-bridge")?);
+    }
 
-    let t0 = Instant::now();
-    let mut restarts = 0u32;
-    let mut last_progress = Instant::now();
-    let mut bridge_done: Option<Instant> = None;
-    let interrupted = loop {
-        let got = recorder.poll().map_err(runtime)?;
-        if stop.is_set() {
-            break true;
-        }
-        for i in 0..children.len() {
-            let child = &mut children[i];
-            if let Some(status) = child.poll() {
+    /// Records the run while watching the children, until the bridge is done and the frames are
+    /// in, a signal comes, or a child fails (restarted with `--restart on-failure`).
+    fn supervise(
+        &self,
+        children: &mut [Supervised],
+        recorder: &mut Recorder,
+        stop: &StopFlag,
+    ) -> Result<Supervision, Failure> {
+        let (t0, cycles) = (Instant::now(), self.cfg.cycles());
+        let (mut restarts, mut last_progress, mut bridge_done) = (0u32, Instant::now(), None::<Instant>);
+        let interrupted = loop {
+            let got = recorder.poll().map_err(runtime)?;
+            if stop.is_set() {
+                break true;
+            }
+            for child in children.iter_mut() {
+                let Some(status) = child.poll() else { continue };
                 if child.name == "hw-bridge" && status.success() {
                     bridge_done.get_or_insert_with(Instant::now);
                     continue;
                 }
-                let what = format!("failed: {}", describe(&status));
-                // hw-bridge is the run's clock: a new one would start a new run, so it is not
-                // restarted here.
-                if args.restart == "on-failure" && child.name != "hw-bridge" && restarts < MAX_RESTARTS {
-                    restarts += 1;
-                    eprintln!(
-                        "ftcctl up: {} {what}; restarting it ({restarts} of at most {MAX_RESTARTS})",
-                        child.name
-                    );
-                    match start(child.name) {
-                        Ok(new) => {
-                            *child = new;
-                            continue;
-                        }
-                        Err(f) => {
-                            let message = format!("restarting {} failed: {}", child.name, f.message);
-                            stop_all(&mut children);
-                            return Err(runtime(message));
-                        }
-                    }
+                self.restart_or_fail(child, &status, &mut restarts)?;
+            }
+            let complete = recorder.complete_cycles();
+            if bridge_done.is_some_and(|t| complete == cycles || t.elapsed() > DRAIN_TIMEOUT) {
+                break false;
+            }
+            if !self.args.run.quiet && last_progress.elapsed() > Duration::from_secs(2) {
+                let share = complete as f64 * 100.0 / cycles as f64;
+                eprintln!("ftcctl up: {complete} of {cycles} cycles recorded ({share:.1} %)");
+                last_progress = Instant::now();
+            }
+            // Lockstep waits on this reader; on the wall clock the buffers hold seconds of frames,
+            // so poll rarely and leave the CPUs to the loop.
+            if got == 0 {
+                let nap = if self.realtime { Duration::from_millis(5) } else { Duration::from_micros(200) };
+                std::thread::sleep(nap);
+            }
+        };
+        Ok(Supervision { interrupted, restarts, wall_s: t0.elapsed().as_secs_f64() })
+    }
+
+    /// A child failed: restarted in its place (`--restart on-failure`, at most `MAX_RESTARTS`;
+    /// never hw-bridge, the run's clock: a new one would start a new run), else the run fails.
+    fn restart_or_fail(
+        &self,
+        child: &mut Supervised,
+        status: &std::process::ExitStatus,
+        restarts: &mut u32,
+    ) -> Result<(), Failure> {
+        let what = format!("failed: {}", describe(status));
+        if self.args.restart == "on-failure" && child.name != "hw-bridge" && *restarts < MAX_RESTARTS {
+            *restarts += 1;
+            eprintln!(
+                "ftcctl up: {} {what}; restarting it ({restarts} of at most {MAX_RESTARTS})",
+                child.name
+            );
+            return match self.start(child.name) {
+                Ok(new) => {
+                    *child = new;
+                    Ok(())
                 }
-                let message = child.failure(&what);
-                stop_all(&mut children);
-                return Err(runtime(message));
+                Err(f) => Err(runtime(format!("restarting {} failed: {}", child.name, f.message))),
+            };
+        }
+        Err(runtime(child.failure(&what)))
+    }
+
+    /// Writes the run folder from the recorded frames and says what happened.
+    fn finish(&self, recorder: Recorder, ended: Supervision) -> Result<(), Failure> {
+        let (cfg, law, out, cycles) = (&self.cfg, self.law, &self.out, self.cfg.cycles());
+        let (rows, gaps) = recorder.into_rows();
+        let mode_name = if self.realtime { "realtime" } else { "lockstep" };
+        let deadline = if self.realtime { read_deadline(&self.deadline_path) } else { None };
+        if ended.interrupted {
+            let done = rows.len() as u64;
+            run_folder::write_run(out, cfg, law, mode_name, &rows, done, deadline).map_err(runtime)?;
+            let message = format!("interrupted after {done} of {cycles} cycles; the rig was stopped and the partial run written to {}", out.display());
+            return Err(Failure { code: 130, message });
+        }
+        if self.realtime && deadline.is_none() {
+            return Err(runtime(format!(
+                "hw-bridge wrote no deadline report ({})",
+                self.deadline_path.display()
+            )));
+        }
+        let rep =
+            run_folder::write_run(out, cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
+        merge_parts(out);
+        print_summary(&rep, rows.len(), gaps, &ended);
+        if self.args.twin && self.realtime {
+            if let Some(d) = &rep.deadline {
+                crate::twin::run(cfg, law, &self.script, out, d, self.args.run.quiet)?;
             }
         }
-        let complete = recorder.complete_cycles();
-        if bridge_done.is_some_and(|t| complete == cycles || t.elapsed() > DRAIN_TIMEOUT) {
-            break false;
+        println!("report: {}", out.join("report.md").display());
+        // In lockstep a gap is lost telemetry; on the wall clock a cycle the controller never
+        // answered has no telemetry row, which the deadline report already counts.
+        if gaps > 0 && !self.realtime {
+            return Err(runtime(format!("{gaps} cycles are missing from the telemetry (see the report)")));
         }
-        if !a.quiet && last_progress.elapsed() > Duration::from_secs(2) {
-            eprintln!(
-                "ftcctl up: {complete} of {cycles} cycles recorded ({:.1} %)",
-                complete as f64 * 100.0 / cycles as f64
-            );
-            last_progress = Instant::now();
-        }
-        // Lockstep waits on this reader; on the wall clock the buffers hold seconds of frames, so
-        // poll rarely and leave the CPUs to the loop.
-        if got == 0 {
-            std::thread::sleep(if realtime { Duration::from_millis(5) } else { Duration::from_micros(200) });
-        }
-    };
-    let wall_s = t0.elapsed().as_secs_f64();
-    stop_all(&mut children);
+        Ok(())
+    }
+}
 
-    let (rows, gaps) = recorder.into_rows();
-    let mode_name = if realtime { "realtime" } else { "lockstep" };
-    let deadline = if realtime { read_deadline(&deadline_path) } else { None };
-    if interrupted {
-        let done = rows.len() as u64;
-        run_folder::write_run(&out, &cfg, law, mode_name, &rows, done, deadline).map_err(runtime)?;
-        let message = format!("interrupted after {done} of {cycles} cycles; the rig was stopped and the partial run written to {}", out.display());
-        return Err(Failure { code: 130, message });
-    }
-    if realtime && deadline.is_none() {
-        return Err(runtime(format!("hw-bridge wrote no deadline report ({})", deadline_path.display())));
-    }
-    let rep = run_folder::write_run(&out, &cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
-    merge_parts(&out);
-    println!("{}", summary_line(&LawFigures::of(&rep)));
+/// The run's figures on stdout: tracking, what it left out, deadlines, speed, restarts.
+fn print_summary(rep: &controller_svc::report::Report, rows: usize, gaps: u64, ended: &Supervision) {
+    println!("{}", summary_line(&LawFigures::of(rep)));
     let x = &rep.tracking.excluded_cycles;
     if x.count > 0 {
         let flags: Vec<String> = x.by_flag.iter().map(|(f, n)| format!("{f} {n}")).collect();
@@ -211,25 +275,18 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         print!("{}", controller_svc::report::deadline_markdown(d));
     }
     println!(
-        "{} cycles through three processes in {wall_s:.2} s ({:.0} cycles/s); telemetry gaps: {gaps}",
-        rows.len(),
-        rows.len() as f64 / wall_s
+        "{rows} cycles through three processes in {:.2} s ({:.0} cycles/s); telemetry gaps: {gaps}",
+        ended.wall_s,
+        rows as f64 / ended.wall_s
     );
-    if restarts > 0 {
-        println!("restarted {restarts} crashed children (--restart on-failure)");
+    if ended.restarts > 0 {
+        println!("restarted {} crashed children (--restart on-failure)", ended.restarts);
     }
-    if args.twin && realtime {
-        if let Some(d) = &rep.deadline {
-            crate::twin::run(&cfg, law, &script, &out, d, a.quiet)?;
-        }
-    }
-    println!("report: {}", out.join("report.md").display());
-    // In lockstep a gap is lost telemetry; on the wall clock a cycle the controller never
-    // answered has no telemetry row, which the deadline report already counts.
-    if gaps > 0 && !realtime {
-        return Err(runtime(format!("{gaps} cycles are missing from the telemetry (see the report)")));
-    }
-    Ok(())
+}
+
+/// A path as UTF-8 (the children's command lines), or a usage error.
+fn utf8(p: &std::path::Path) -> Result<&str, Failure> {
+    p.to_str().ok_or_else(|| usage("the run folder's path is not UTF-8"))
 }
 
 /// Adds the services' own parts (controller.json, plant.json, written on their exit) to
