@@ -374,6 +374,27 @@ impl RigConfig {
             rig.duration_s > 0.0 && rig.duration_s <= 86_400.0,
             "0 < duration ≤ 86400 s",
         )?;
+        self.validate_plant()?;
+        let chain = self.chain::<{ crate::JOINTS }>()?;
+        self.plant_params(&chain)?;
+        self.trajectory::<{ crate::JOINTS }>()?;
+        self.initial_state::<{ crate::JOINTS }>()?;
+        self.drive(&chain)?;
+        self.validate_deadline()?;
+        c.positive("safety.following_error_rad", self.file.safety.following_error_rad)?;
+        self.validate_realtime()?;
+        self.validate_apply_delay()?;
+        let f = &self.file;
+        // A plant-only file has no controller sections.
+        if f.controller.is_some() || f.eso.is_some() || f.law.is_some() {
+            self.control_params::<{ crate::JOINTS }>()?;
+        }
+        Ok(())
+    }
+
+    /// `[plant]`'s numbers (the physics are built and checked with the model).
+    fn validate_plant(&self) -> Result<(), ConfigError> {
+        let c = self.checker();
         let p = &self.file.plant;
         c.require(
             "plant.substep_s",
@@ -389,11 +410,12 @@ impl RigConfig {
             "damping × substep ≤ 1 (else RK4 is unstable under the brake)",
         )?;
         c.positive("plant.brake_lock_speed_rad_s", p.brake_lock_speed_rad_s)?;
-        let chain = self.chain::<{ crate::JOINTS }>()?;
-        self.plant_params(&chain)?;
-        self.trajectory::<{ crate::JOINTS }>()?;
-        self.initial_state::<{ crate::JOINTS }>()?;
-        self.drive(&chain)?;
+        Ok(())
+    }
+
+    /// `[deadline]` and the drive's watchdog.
+    fn validate_deadline(&self) -> Result<(), ConfigError> {
+        let c = self.checker();
         let d = &self.file.deadline;
         c.require(
             "deadline.fraction",
@@ -421,8 +443,12 @@ impl RigConfig {
             (0.0..=10.0).contains(&d.stall_settle_s),
             "0 to 10 s",
         )?;
-        c.positive("safety.following_error_rad", self.file.safety.following_error_rad)?;
-        self.validate_realtime()?;
+        Ok(())
+    }
+
+    /// `[drive] apply_delay_us`: lockstep only, below one period.
+    fn validate_apply_delay(&self) -> Result<(), ConfigError> {
+        let (c, rig) = (self.checker(), &self.file.rig);
         let delay = self.file.drive.apply_delay_us;
         if rig.mode == Mode::Realtime && delay != 0 {
             return Err(c.invalid(
@@ -437,11 +463,6 @@ impl RigConfig {
                 delay,
                 format!("0 ≤ delay < one period ({:.0} µs)", 1e6 / rig.rate_hz),
             ));
-        }
-        let f = &self.file;
-        // A plant-only file has no controller sections.
-        if f.controller.is_some() || f.eso.is_some() || f.law.is_some() {
-            self.control_params::<{ crate::JOINTS }>()?;
         }
         Ok(())
     }
