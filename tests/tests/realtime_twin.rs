@@ -321,7 +321,16 @@ fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
 fn the_real_time_rig_stays_near_its_lockstep_twin() {
     let _slot = realtime_slot();
     let out = scratch("twin-ratio");
-    let cfg = ftc_tests::realtime_config(&out, &[("duration_s = 20.0", "duration_s = 4.0")]);
+    // A short hiccup of the machine holds (flagged, left out) instead of stopping the rig, and a
+    // stop's rejoin is short: the comparison keeps most of the 1–5 s before the fault.
+    let cfg = ftc_tests::realtime_config(
+        &out,
+        &[
+            ("duration_s = 20.0", "duration_s = 6.0"),
+            ("max_hold_cycles = 2 ", "max_hold_cycles = 10 "),
+            ("model_mass_scale = 1.0", "model_mass_scale = 1.0\nrejoin_s = 0.5"),
+        ],
+    );
     let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", "test-twin", "--twin"], |_| {});
     println!("{stdout}");
     let dir = out.join("run");
@@ -331,7 +340,11 @@ fn the_real_time_rig_stays_near_its_lockstep_twin() {
     let delay = twin["apply_delay_us"].as_u64().unwrap();
     assert!(delay > 0 && delay < 2000, "{twin}");
     let before = &twin["comparison"]["phases"][0];
-    assert_eq!(before["name"], "before_fault");
+    assert_eq!(
+        before["name"], "before_fault",
+        "no clean cycle before the fault: {}",
+        rep["tracking"]["excluded_cycles"]
+    );
     for key in ["median_abs_e_rad", "median_abs_dtau_nm"] {
         let r = before["worst_joint"][key]["ratio"].as_f64().unwrap();
         println!("{key}: real time / lockstep with {delay} µs = {r:.3}");
