@@ -18,7 +18,7 @@ use crate::eso::Eso;
 use crate::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
 use crate::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
 use crate::sync_error::SyncMatrix;
-use ftc_shared::config::control::{ControlParams, LawName, VelocitySource, MAX_BLEND_CYCLES};
+use ftc_shared::config::control::{ControlParams, LawName, PerLaw, VelocitySource, MAX_BLEND_CYCLES};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::emulation::drive::{Encoder, EncoderDecoder};
 use ftc_shared::model::dynamics::VecN;
@@ -118,7 +118,7 @@ fn nominal_model<const N: usize>(chain: &Chain<N>, mass_scale: f64) -> Chain<N> 
 /// The three laws and the parameters they were built from: what a reload (SIGHUP) replaces.
 #[derive(Debug)]
 pub struct LawSet<const N: usize> {
-    laws: [Box<dyn ControlLaw<N>>; 3],
+    laws: PerLaw<Box<dyn ControlLaw<N>>>,
     params: ControlParams<N>,
     /// S-TSMC2's T, for the telemetry's ε.
     telemetry_sync: SyncMatrix<N>,
@@ -135,11 +135,11 @@ impl<const N: usize> LawSet<N> {
         let shaping = Shaping { guard: params.guard, boundary_layer: params.boundary_layer };
         let s1 = sync("law.s-tsmc1.psi", &params.s_tsmc1.psi)?;
         let s2 = sync("law.s-tsmc2.psi", &params.s_tsmc2.psi)?;
-        let laws: [Box<dyn ControlLaw<N>>; 3] = [
-            Box::new(Baseline { p: params.baseline, shaping }),
-            Box::new(STsmc1 { p: params.s_tsmc1, shaping, sync: s1, integral: VecN::zeros() }),
-            Box::new(STsmc2 { p: params.s_tsmc2, shaping, sync: s2 }),
-        ];
+        let laws: PerLaw<Box<dyn ControlLaw<N>>> = PerLaw {
+            baseline: Box::new(Baseline { p: params.baseline, shaping }),
+            s_tsmc1: Box::new(STsmc1 { p: params.s_tsmc1, shaping, sync: s1, integral: VecN::zeros() }),
+            s_tsmc2: Box::new(STsmc2 { p: params.s_tsmc2, shaping, sync: s2 }),
+        };
         Ok(Box::new(LawSet { laws, params, telemetry_sync: s2 }))
     }
 
@@ -221,7 +221,7 @@ impl<const N: usize> Controller<N> {
     /// old set is kept for [`Controller::take_retired`]).
     fn apply_staged(&mut self, input: &LawInput<N>) -> bool {
         let Some(mut set) = self.staged.take() else { return false };
-        for law in set.laws.iter_mut() {
+        for law in set.laws.values_mut() {
             law.init_from(input);
         }
         self.retired = Some(std::mem::replace(&mut self.set, set));
@@ -293,7 +293,7 @@ impl<const N: usize> Controller<N> {
     /// state. Hard: it takes over as it is (S-TSMC1 with whatever integral it last had).
     fn begin_switch(&mut self, req: SwitchRequest, input: &LawInput<N>) -> SwitchMark {
         if req.transfer == Transfer::Bumpless {
-            self.set.laws[req.to.id() as usize].init_from(input);
+            self.set.laws[req.to].init_from(input);
         }
         let from = self.active;
         self.active = req.to;
@@ -358,7 +358,7 @@ impl<const N: usize> Controller<N> {
             integrate: false,
         };
         let reloaded = self.apply_staged(&rest);
-        for law in self.set.laws.iter_mut() {
+        for law in self.set.laws.values_mut() {
             law.init_from(&rest);
         }
         let out = CycleOutput {
@@ -439,14 +439,14 @@ impl<const N: usize> Controller<N> {
         let reloaded = self.apply_staged(&law_input);
         let switch = self.pending.take().map(|req| self.begin_switch(req, &law_input));
         let terms = ModelTerms { m, h };
-        let out = self.set.laws[self.active.id() as usize].step(&law_input, &terms);
+        let out = self.set.laws[self.active].step(&law_input, &terms);
         // During a blend both laws compute; the torque moves from the outgoing to the incoming one.
         let (tau_nm, blend) = match self.blend {
             None => (out.tau_nm, 1.0),
             Some(mut b) => {
                 b.done += 1;
                 let w = f64::from(b.done) / f64::from(b.cycles);
-                let outgoing = self.set.laws[b.from.id() as usize].step(&law_input, &terms);
+                let outgoing = self.set.laws[b.from].step(&law_input, &terms);
                 self.blend = (b.done < b.cycles).then_some(b);
                 (outgoing.tau_nm * (1.0 - w) + out.tau_nm * w, w)
             }

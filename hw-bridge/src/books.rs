@@ -4,7 +4,7 @@
 //! report assembled at the end.
 
 use crate::latch::{Latch, Stalls};
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::{LawName, PerLaw};
 use ftc_shared::ipc::frames::TorqueFrame;
 use ftc_shared::monitor::deadline::{Action, Counts, StopCause};
 use ftc_shared::monitor::stats::{ControllerFigures, DeadlineReport, Durations, SafeStopEvent};
@@ -96,8 +96,7 @@ pub struct Books {
     latency: Durations,
     jitter: Durations,
     compute: Durations,
-    /// Indexed by `LawName::id`.
-    per_law: [LawStats; 3],
+    per_law: PerLaw<LawStats>,
     events: Vec<StopRecord>,
     clamped_cycles: u64,
     pub live: Arc<Live>,
@@ -139,7 +138,7 @@ pub struct CycleRecord<'a> {
 impl Books {
     /// The previous cycle's answer came late (after its deadline): its law's figures say so.
     pub fn late_answer(&mut self, law: LawName) {
-        let f = &mut self.per_law[usize::from(law.id())].figures;
+        let f = &mut self.per_law[law].figures;
         f.missed = f.missed.saturating_sub(1);
         f.late += 1;
     }
@@ -148,7 +147,7 @@ impl Books {
     pub fn record(&mut self, c: &CycleRecord<'_>, counts: &Counts) {
         self.jitter.record(c.jitter_ns);
         self.clamped_cycles += u64::from(c.clamped);
-        let stats = &mut self.per_law[usize::from(c.law.id())];
+        let stats = &mut self.per_law[c.law];
         stats.figures.cycles += u64::from(c.armed);
         if let Some(f) = c.answer {
             let l = c.t_answer_ns.saturating_sub(f.t_latch_ns);
@@ -178,15 +177,15 @@ impl Books {
     }
 
     /// The deadline report of the run.
-    pub fn report(mut self, run: ReportInputs<'_>) -> DeadlineReport {
+    pub fn report(self, run: ReportInputs<'_>) -> DeadlineReport {
         let c = run.counts;
         let mut per_controller = std::collections::BTreeMap::new();
-        for (id, s) in self.per_law.iter_mut().enumerate() {
+        for (law, s) in self.per_law.iter() {
             if s.figures.cycles > 0 {
-                s.figures.latency_us = s.latency.percentiles_us();
-                s.figures.compute_us = s.compute.percentiles_us();
-                let name = LawName::from_id(id as u8).map_or("unknown", LawName::as_str);
-                per_controller.insert(name.to_owned(), s.figures.clone());
+                let mut figures = s.figures.clone();
+                figures.latency_us = s.latency.percentiles_us();
+                figures.compute_us = s.compute.percentiles_us();
+                per_controller.insert(law.as_str().to_owned(), figures);
             }
         }
         let mut stalls = run.stalls.report.clone();

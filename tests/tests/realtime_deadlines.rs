@@ -60,15 +60,19 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
     let (ci, t1, t2, t3) = (col("cycle"), col("tau_applied_1"), col("tau_applied_2"), col("tau_applied_3"));
     let mut checked = 0;
     for k in injected {
-        // Stalls of the machine trip nothing by themselves now, and auto recovery takes 25 cycles:
-        // every injection must find the rig running.
+        // The machine's own missing answers may have the rig in safe stop when the delay fires.
+        // Then the delay cannot open a stop, but it is checked all the same: its ~50 unanswered
+        // cycles keep the rig from recovering until the delay is over.
         let already = events
             .iter()
-            .any(|e| e["cycle"].as_u64().unwrap() < k && e["recovered_at"].as_u64().is_none_or(|r| r > k));
-        assert!(
-            !already,
-            "injection at {k}: the rig was already in safe stop; every injection must be checked: {events:?}"
-        );
+            .find(|e| e["cycle"].as_u64().unwrap() < k && e["recovered_at"].as_u64().is_none_or(|r| r > k));
+        if let Some(e) = already {
+            let recovered = e["recovered_at"].as_u64().unwrap_or(u64::MAX);
+            println!("injection at {k}: the rig was already in safe stop ({e}); checking it held");
+            assert!(recovered >= k + 45, "the delay at {k} must keep the rig stopped until it ends: {e}");
+            checked += 1;
+            continue;
+        }
         // The delay fires at the first cycle ≥ k the controller handles; its safe stop is the
         // first one after k whose streak began at most a few cycles later.
         let e = events

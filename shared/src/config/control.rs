@@ -33,13 +33,88 @@ impl LawName {
         }
     }
 
-    /// Small stable number for frames (`TorqueFrame::controller_id`).
+    /// The law's wire code (`TorqueFrame::controller_id`, telemetry, the control channel): fixed
+    /// numbers, whatever the order of the variants.
     pub fn id(self) -> u8 {
-        self as u8
+        match self {
+            LawName::Baseline => 0,
+            LawName::STsmc1 => 1,
+            LawName::STsmc2 => 2,
+        }
     }
 
+    /// The law of a wire code, if any.
     pub fn from_id(id: u8) -> Option<LawName> {
-        LawName::ALL.get(id as usize).copied()
+        LawName::try_from(id).ok()
+    }
+}
+
+/// A wire code no law has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("no law has the wire code {0} (0 baseline, 1 s-tsmc1, 2 s-tsmc2)")]
+pub struct UnknownLawId(pub u8);
+
+impl TryFrom<u8> for LawName {
+    type Error = UnknownLawId;
+    fn try_from(id: u8) -> Result<Self, UnknownLawId> {
+        match id {
+            0 => Ok(LawName::Baseline),
+            1 => Ok(LawName::STsmc1),
+            2 => Ok(LawName::STsmc2),
+            other => Err(UnknownLawId(other)),
+        }
+    }
+}
+
+/// One value per law, indexed by the law itself (never by a position that reordering the laws
+/// would move).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PerLaw<T> {
+    pub baseline: T,
+    pub s_tsmc1: T,
+    pub s_tsmc2: T,
+}
+
+impl<T> PerLaw<T> {
+    /// Each law's value from `f`.
+    pub fn from_fn(mut f: impl FnMut(LawName) -> T) -> Self {
+        PerLaw { baseline: f(LawName::Baseline), s_tsmc1: f(LawName::STsmc1), s_tsmc2: f(LawName::STsmc2) }
+    }
+
+    /// The laws with their values, in `LawName::ALL`'s order.
+    pub fn iter(&self) -> impl Iterator<Item = (LawName, &T)> {
+        [
+            (LawName::Baseline, &self.baseline),
+            (LawName::STsmc1, &self.s_tsmc1),
+            (LawName::STsmc2, &self.s_tsmc2),
+        ]
+        .into_iter()
+    }
+
+    /// The values, mutable, in `LawName::ALL`'s order.
+    pub fn values_mut(&mut self) -> impl Iterator<Item = &mut T> {
+        [&mut self.baseline, &mut self.s_tsmc1, &mut self.s_tsmc2].into_iter()
+    }
+}
+
+impl<T> std::ops::Index<LawName> for PerLaw<T> {
+    type Output = T;
+    fn index(&self, law: LawName) -> &T {
+        match law {
+            LawName::Baseline => &self.baseline,
+            LawName::STsmc1 => &self.s_tsmc1,
+            LawName::STsmc2 => &self.s_tsmc2,
+        }
+    }
+}
+
+impl<T> std::ops::IndexMut<LawName> for PerLaw<T> {
+    fn index_mut(&mut self, law: LawName) -> &mut T {
+        match law {
+            LawName::Baseline => &mut self.baseline,
+            LawName::STsmc1 => &mut self.s_tsmc1,
+            LawName::STsmc2 => &mut self.s_tsmc2,
+        }
     }
 }
 
@@ -342,4 +417,21 @@ pub fn resolve<const N: usize>(
         s_tsmc1,
         s_tsmc2,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_codes_and_per_law_values_follow_the_law_not_a_position() {
+        for law in LawName::ALL {
+            assert_eq!(LawName::try_from(law.id()), Ok(law));
+        }
+        assert_eq!(LawName::try_from(3), Err(UnknownLawId(3)));
+        let mut per = PerLaw::from_fn(|l| l.as_str().len());
+        per[LawName::STsmc2] += 10;
+        assert_eq!((per[LawName::Baseline], per[LawName::STsmc1], per[LawName::STsmc2]), (8, 7, 17));
+        assert_eq!(per.iter().map(|(l, _)| l).collect::<Vec<_>>(), LawName::ALL);
+    }
 }
