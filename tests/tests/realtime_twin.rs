@@ -252,14 +252,33 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
         d["apply_delay_us"]
     );
 
-    // The fault (f2 = −80 N·m at onset) shows in φ_true at exactly cycle 500 = 1.0 s, as configured.
-    let t = col("t");
+    // The fault (f2 = −80 N·m at onset, |φ₂| ≈ 10 rad/s²) is in φ_true from exactly cycle 500 =
+    // 1.0 s, as configured: absent from every unflagged cycle before it, present in every one of
+    // the 50 after it. (A safe stop's brake makes φ_true large too: flagged cycles are left out.)
     let phi2 = col("phi_true_2");
-    let first = rows.iter().find(|r| r[phi2].parse::<f64>().unwrap().abs() > 3.0).expect("the fault shows");
-    let (k, t_s): (u64, f64) = (first[0].parse().unwrap(), first[t].parse().unwrap());
-    let before = rows.iter().filter(|r| r[0].parse::<u64>().unwrap() < 500).count();
-    assert!(before > 400, "the run has cycles before the onset: {before}");
-    assert_eq!(k, 500, "the fault's onset lands at its configured time (t = {t_s})");
+    let clean: Vec<(u64, f64)> = rows
+        .iter()
+        .filter(|r| r[flags].is_empty())
+        .map(|r| (r[0].parse().unwrap(), r[phi2].parse::<f64>().unwrap()))
+        .collect();
+    let before: Vec<&(u64, f64)> = clean.iter().filter(|(k, _)| *k < 500).collect();
+    let after: Vec<&(u64, f64)> = clean.iter().filter(|(k, _)| (500..550).contains(k)).collect();
+    assert!(
+        before.len() > 250 && after.len() > 25,
+        "clean cycles: {} before, {} after",
+        before.len(),
+        after.len()
+    );
+    assert!(
+        before.iter().all(|(_, p)| p.abs() < 3.0),
+        "no fault before cycle 500: {:?}",
+        before.iter().find(|(_, p)| p.abs() >= 3.0)
+    );
+    assert!(
+        after.iter().all(|(_, p)| p.abs() > 3.0),
+        "the fault from cycle 500: {:?}",
+        after.iter().find(|(_, p)| p.abs() <= 3.0)
+    );
 }
 
 #[test]
