@@ -325,6 +325,7 @@ impl<const N: usize> Controller<N> {
         out.desired = self.reference(out.t_s);
         out.switch = None;
         out.reloaded = false;
+        // At least 2: a coasted cycle measured nothing new, and telemetry flags it as a gap.
         out.elapsed_cycles = input.k.saturating_sub(self.last_k.unwrap_or(input.k)).max(2);
         self.last_k = Some(input.k);
         out

@@ -188,7 +188,6 @@ pub struct Recorder {
     cycles: u64,
     mode: Mode,
     newest_plant: Option<PlantFrame>,
-    newest_drive_k: Option<u64>,
     pending: BTreeMap<u64, Partial>,
     rows: Vec<TraceRow<JOINTS>>,
     /// Frames for cycles outside the run.
@@ -206,7 +205,6 @@ impl Recorder {
             cycles,
             mode,
             newest_plant: None,
-            newest_drive_k: None,
             pending: BTreeMap::new(),
             rows: Vec::new(),
             unexpected: 0,
@@ -301,7 +299,6 @@ impl Recorder {
             }
             self.update(f.k, |p| p.drive = Some(f));
             if self.mode == Mode::Realtime {
-                self.newest_drive_k = Some(f.k);
                 self.drive_followed(f.k, f.status);
             }
         }

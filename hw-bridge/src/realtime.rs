@@ -263,16 +263,17 @@ impl Cycle<'_> {
         Ok(self.ports.encoder_out.send(frame)?)
     }
 
-    /// Step 4: `TorqueFrame{k}` until t_k + deadline; older frames are stale.
-    fn await_torque(&mut self, tick: &Tick) -> Result<Option<TorqueFrame>, BridgeError> {
+    /// Step 4: `TorqueFrame{k}` until t_k + deadline; older frames are stale. Returns the answer
+    /// and when the wait ended (the encoder → torque latency ends there).
+    fn await_torque(&mut self, tick: &Tick) -> Result<(Option<TorqueFrame>, u64), BridgeError> {
         let deadline = tick.target_ns + self.timing.deadline_ns;
         while let Some(f) = self.ports.torque_in.recv_until(deadline, Duration::from_micros(10))? {
             if f.k == tick.k {
-                return Ok(Some(f));
+                return Ok((Some(f), monotonic_ns()));
             }
             self.monitor.on_stale_frame();
         }
-        Ok(None)
+        Ok((None, monotonic_ns()))
     }
 
     /// Step 5: the deadline monitor's decision.
@@ -316,12 +317,11 @@ impl Cycle<'_> {
     fn book(
         &mut self,
         tick: &Tick,
-        answer: Option<&TorqueFrame>,
+        (answer, t_answer_ns): (Option<&TorqueFrame>, u64),
         action: Action,
         frame: &DriveFrame,
         requests: &mut Requests,
     ) {
-        let t_answer_ns = monotonic_ns();
         let k = tick.k;
         let monitor = &mut self.monitor;
         requests.poll(|req| desk::apply(req, monitor, k));
@@ -462,10 +462,10 @@ impl Cycle<'_> {
         let prev_late = self.old_answers(tick)?;
         let latched = self.latch(tick)?;
         self.publish(tick, &latched)?;
-        let answer = self.await_torque(tick)?;
+        let (answer, t_answer_ns) = self.await_torque(tick)?;
         let action = self.decide(tick, answer.as_ref());
         let frame = self.apply(tick, action, answer.is_some(), prev_late)?;
-        self.book(tick, answer.as_ref(), action, &frame, requests);
+        self.book(tick, (answer.as_ref(), t_answer_ns), action, &frame, requests);
         Ok(())
     }
 
