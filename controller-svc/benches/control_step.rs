@@ -11,8 +11,7 @@ use std::path::Path;
 fn benches(c: &mut Criterion) {
     let cfg = RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml"))
         .expect("config");
-    let chain = cfg.chain::<3>().expect("urdf");
-    let (encoder, _) = cfg.drive(&chain).expect("drive");
+    let (encoder, _) = cfg.drive();
     for law in LawName::ALL {
         let mut ctl = Controller::<3>::from_config(&cfg).expect("controller");
         ctl.set_active(law);

@@ -164,30 +164,30 @@ fn figures(
 pub fn compare(dir_a: &Path, dir_b: &Path) -> Result<Comparison, CompareError> {
     let (a, b) = (Run::load(dir_a)?, Run::load(dir_b)?);
     let mismatch = |what, x: String, y: String| Err(CompareError::Mismatch { what, a: x, b: y });
-    if a.cfg.file.rig.rate_hz != b.cfg.file.rig.rate_hz {
+    if a.cfg.file().rig.rate_hz != b.cfg.file().rig.rate_hz {
         return mismatch(
             "rate",
-            format!("{} Hz", a.cfg.file.rig.rate_hz),
-            format!("{} Hz", b.cfg.file.rig.rate_hz),
+            format!("{} Hz", a.cfg.file().rig.rate_hz),
+            format!("{} Hz", b.cfg.file().rig.rate_hz),
         );
     }
     if a.joints != b.joints {
         return mismatch("joints", a.joints.to_string(), b.joints.to_string());
     }
-    if a.cfg.file.trajectory != b.cfg.file.trajectory {
+    if a.cfg.file().trajectory != b.cfg.file().trajectory {
         return mismatch("trajectory", "one [[trajectory.joint]] set".into(), "another".into());
     }
-    if a.cfg.file.plant.fault != b.cfg.file.plant.fault {
+    if a.cfg.file().plant.fault != b.cfg.file().plant.fault {
         let n = |r: &Run| {
             format!(
                 "{} faults {:?}",
-                r.cfg.file.plant.fault.len(),
-                r.cfg.file.plant.fault.iter().map(|f| (f.joint, f.onset_s)).collect::<Vec<_>>()
+                r.cfg.file().plant.fault.len(),
+                r.cfg.file().plant.fault.iter().map(|f| (f.joint, f.onset_s)).collect::<Vec<_>>()
             )
         };
         return mismatch("faults ([[plant.fault]])", n(&a), n(&b));
     }
-    let onset = a.cfg.file.plant.fault.iter().map(|f| f.onset_s).reduce(f64::min);
+    let onset = a.cfg.file().plant.fault.iter().map(|f| f.onset_s).reduce(f64::min);
     fn by_cycle(r: &Run) -> BTreeMap<u64, &TraceSample> {
         r.rows.iter().map(|s| (s.cycle, s)).collect()
     }
@@ -230,7 +230,7 @@ pub fn compare(dir_a: &Path, dir_b: &Path) -> Result<Comparison, CompareError> {
         schema: crate::report::SCHEMA,
         a: a.dir.display().to_string(),
         b: b.dir.display().to_string(),
-        rate_hz: a.cfg.file.rig.rate_hz,
+        rate_hz: a.cfg.file().rig.rate_hz,
         joints: a.joints,
         fault_onset_s: onset,
         cycles_compared: common.len() as u64,

@@ -7,13 +7,14 @@
 
 use crate::controller::{Controller, CycleOutput, LawSet};
 use crate::hot_swap::{ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
-use ftc_shared::config::control::{ControlParams, LawName};
+use ftc_shared::config::control::{ControlParams, LawName, UnknownLawName};
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::ipc::channel::ChannelServer;
 use ftc_shared::ipc::control::{
     self as control_channel, code, request, state, transfer, ControlRequest, ControlResponse,
 };
-use ftc_shared::ipc::stream::{IpcError, RigNode};
+use ftc_shared::ipc::stream::RigNode;
+use ftc_shared::ipc::IpcError;
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::platform::stop::StopFlag;
@@ -241,7 +242,7 @@ pub fn ring(cfg: &RigConfig, controller: &Controller<JOINTS>) -> (ControlEnd, Cy
     let (event_tx, event_rx) = rtrb::RingBuffer::new(RING);
     let end = ControlEnd {
         cfg: cfg.clone(),
-        mode: cfg.file.rig.mode,
+        mode: cfg.file().rig.mode,
         params: controller.params().clone(),
         commands: command_tx,
         events: event_rx,
@@ -261,7 +262,7 @@ pub fn spawn(
     hangup: Arc<AtomicBool>,
 ) -> std::io::Result<(std::thread::JoinHandle<()>, CycleSide)> {
     let (mut end, side) = ring(cfg, controller);
-    let rig = cfg.file.rig.name.clone();
+    let rig = cfg.file().rig.name.clone();
     let (up_tx, up_rx) = std::sync::mpsc::channel();
     let handle = ftc_shared::platform::realtime::spawn_helper("control", move || {
         if let Err(e) = serve(&mut end, &rig, &stop, &hangup, up_tx) {
@@ -378,12 +379,12 @@ impl ControlEnd {
     /// Reads the config file again and hands its laws to the cycle (SIGHUP, `ftcctl reload`).
     /// An invalid file is refused and the running parameters stay.
     pub fn reload(&mut self) -> Result<String, String> {
-        let path = self.cfg.path.clone();
+        let path = self.cfg.path().to_owned();
         let refused = |e: &dyn std::fmt::Display| format!("reload refused, the running parameters stay: {e}");
-        let mut cfg = RigConfig::load(&path).map_err(|e| refused(&e))?;
+        let running = self.cfg.rig().clone();
         // The rig itself (name, rate, mode) is the running one's; only the laws change.
-        cfg.file.rig = self.cfg.file.rig.clone();
-        cfg.validate().map_err(|e| refused(&e))?;
+        let cfg =
+            RigConfig::load(&path).and_then(|c| c.edit(|f| f.rig = running)).map_err(|e| refused(&e))?;
         let mut set = LawSet::<JOINTS>::from_config(&cfg).map_err(|e| refused(&e))?;
         set.keep_unreloaded(&self.params);
         let params = set.params().clone();
@@ -479,9 +480,12 @@ impl ControlEnd {
             }
             request::SWITCH => {
                 let sw = match switch_request(r) {
-                    Err(why) => return Some(self.response(code::MALFORMED, &why)),
-                    Ok(Err(unknown)) => return Some(self.response(code::REFUSED, &unknown)),
-                    Ok(Ok(sw)) => sw,
+                    Ok(sw) => sw,
+                    // A well-formed request naming no law is refused, naming the laws.
+                    Err(e @ SwitchDecodeError::UnknownLaw(_)) => {
+                        return Some(self.response(code::REFUSED, &e.to_string()))
+                    }
+                    Err(e) => return Some(self.response(code::MALFORMED, &e.to_string())),
                 };
                 if !self.in_flight.is_empty() {
                     let to = sw.to;
@@ -507,20 +511,27 @@ impl ControlEnd {
     }
 }
 
-/// A switch request read: `Err` if malformed, `Ok(Err)` for an unknown law (naming the valid ones).
-fn switch_request(r: &ControlRequest) -> Result<Result<SwitchRequest, String>, String> {
-    let name = r.law().ok_or("malformed switch: the law's name is not UTF-8 text")?;
+/// Why a switch request on the wire is not a switch.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SwitchDecodeError {
+    #[error("malformed switch: the law's name is not UTF-8 text")]
+    NameNotText,
+    #[error("malformed switch: transfer {0}; 0 bumpless or 1 hard")]
+    Transfer(u32),
+    #[error(transparent)]
+    UnknownLaw(#[from] UnknownLawName),
+}
+
+/// A switch request read off the wire.
+fn switch_request(r: &ControlRequest) -> Result<SwitchRequest, SwitchDecodeError> {
+    let name = r.law().ok_or(SwitchDecodeError::NameNotText)?;
     let transfer = match r.transfer {
         transfer::BUMPLESS => Transfer::Bumpless,
         transfer::HARD => Transfer::Hard,
-        other => return Err(format!("malformed switch: transfer {other}; 0 bumpless or 1 hard")),
+        other => return Err(SwitchDecodeError::Transfer(other)),
     };
-    Ok(name.parse::<LawName>().map(|to| SwitchRequest {
-        to,
-        transfer,
-        blend_cycles: r.blend_cycles,
-        requested_ns: Some(r.t_sent_ns),
-    }))
+    let to = name.parse::<LawName>()?;
+    Ok(SwitchRequest { to, transfer, blend_cycles: r.blend_cycles, requested_ns: Some(r.t_sent_ns) })
 }
 
 /// `[v, v, v]` as `v` when the joints agree.

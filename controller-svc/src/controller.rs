@@ -21,9 +21,11 @@ use crate::sync_error::SyncMatrix;
 use ftc_shared::config::control::{ControlParams, LawName, PerLaw, VelocitySource, MAX_BLEND_CYCLES};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::emulation::drive::{Encoder, EncoderDecoder};
+use ftc_shared::ipc::frames::{status, EncoderFrame};
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::model::robot::Chain;
 use ftc_shared::model::trajectory::{Desired, Rejoin, Trajectory};
+use ftc_shared::JOINTS;
 
 /// The most ESO steps one cycle takes to bridge a gap (1 s at 500 Hz); a longer gap resets it.
 pub const MAX_CATCH_UP: u64 = 500;
@@ -38,6 +40,19 @@ pub struct CycleInput<const N: usize> {
     pub applied_prev_nm: VecN<N>,
     /// False when the drive held, clamped or safe-stopped cycle k−1 (anti-windup).
     pub integrate: bool,
+}
+
+impl CycleInput<JOINTS> {
+    /// The input an encoder frame carries; the integrators hold when the drive held, clamped
+    /// or safe-stopped the cycle before (anti-windup).
+    pub fn of_frame(f: &EncoderFrame) -> Self {
+        CycleInput {
+            k: f.k,
+            encoder_counts: f.counts,
+            applied_prev_nm: VecN::from(f.applied_nm),
+            integrate: f.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP) == 0,
+        }
+    }
 }
 
 /// What the controller computed in one cycle (telemetry and the torque command).
@@ -124,25 +139,27 @@ pub struct LawSet<const N: usize> {
     telemetry_sync: SyncMatrix<N>,
 }
 
-impl<const N: usize> LawSet<N> {
+impl LawSet<JOINTS> {
     /// The laws of a config, checked (a singular T is refused).
     pub fn from_config(cfg: &RigConfig) -> Result<Box<Self>, ConfigError> {
-        let params: ControlParams<N> = cfg.control_params()?;
+        let params: ControlParams<JOINTS> = cfg.control_params()?.clone();
         let c = cfg.checker();
-        let sync = |key: &str, psi: &VecN<N>| {
+        let sync = |key: &str, psi: &VecN<JOINTS>| {
             SyncMatrix::new(psi).map_err(|e| c.invalid(key, format!("{:?}", psi.as_slice()), e))
         };
         let shaping = Shaping { guard: params.guard, boundary_layer: params.boundary_layer };
         let s1 = sync("law.s-tsmc1.psi", &params.s_tsmc1.psi)?;
         let s2 = sync("law.s-tsmc2.psi", &params.s_tsmc2.psi)?;
-        let laws: PerLaw<Box<dyn ControlLaw<N>>> = PerLaw {
+        let laws: PerLaw<Box<dyn ControlLaw<JOINTS>>> = PerLaw {
             baseline: Box::new(Baseline { p: params.baseline, shaping }),
             s_tsmc1: Box::new(STsmc1 { p: params.s_tsmc1, shaping, sync: s1, integral: VecN::zeros() }),
             s_tsmc2: Box::new(STsmc2 { p: params.s_tsmc2, shaping, sync: s2 }),
         };
         Ok(Box::new(LawSet { laws, params, telemetry_sync: s2 }))
     }
+}
 
+impl<const N: usize> LawSet<N> {
     pub fn params(&self) -> &ControlParams<N> {
         &self.params
     }
@@ -156,21 +173,20 @@ impl<const N: usize> LawSet<N> {
     }
 }
 
-impl<const N: usize> Controller<N> {
+impl Controller<JOINTS> {
     /// Builds the controller from a checked config, at the config's rate.
     pub fn from_config(cfg: &RigConfig) -> Result<Self, ConfigError> {
-        let set = LawSet::<N>::from_config(cfg)?;
+        let set = LawSet::<JOINTS>::from_config(cfg)?;
         let params = set.params.clone();
-        let chain = cfg.chain::<N>()?;
-        let (encoder, _) = cfg.drive(&chain)?;
+        let (encoder, _) = cfg.drive();
         let c = cfg.checker();
-        let rate = cfg.file.rig.rate_hz;
+        let rate = cfg.file().rig.rate_hz;
         let eso = Eso::new(&params.eso, rate).map_err(|e| {
             c.invalid("eso", format!("α = {:?}, ε = {}", params.eso.alpha, params.eso.epsilon), e)
         })?;
         Ok(Controller {
-            model: nominal_model(&chain, params.model_mass_scale),
-            trajectory: cfg.trajectory()?,
+            model: nominal_model(cfg.chain(), params.model_mass_scale),
+            trajectory: cfg.trajectory().clone(),
             encoder,
             decoder: EncoderDecoder::default(),
             eso,
@@ -191,7 +207,9 @@ impl<const N: usize> Controller<N> {
             last_out: None,
         })
     }
+}
 
+impl<const N: usize> Controller<N> {
     pub fn active(&self) -> LawName {
         self.active
     }

@@ -93,7 +93,7 @@ impl std::str::FromStr for ScriptedSwitch {
             return Err(format!("`{s}` is not CYCLE:LAW[:hard]"));
         };
         let cycle = c.parse().map_err(|_| format!("`{c}` in `{s}` is not a cycle number"))?;
-        let to = law.parse::<LawName>()?;
+        let to = law.parse::<LawName>().map_err(|e| e.to_string())?;
         let transfer = match parts.next() {
             None | Some("bumpless") => Transfer::Bumpless,
             Some("hard") => Transfer::Hard,

@@ -15,7 +15,7 @@ struct Cli {
     #[arg(long)]
     rig: Option<String>,
     /// The law to start with: baseline, s-tsmc1 or s-tsmc2 (overrides [controller] active).
-    #[arg(long)]
+    #[arg(long, value_enum)]
     controller: Option<LawName>,
     /// Test rigs only: answer cycle CYCLE MS milliseconds late (repeatable), e.g. 2600:20.
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
@@ -32,16 +32,23 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     ftc_shared::service::process::init_logging();
-    let mut cfg = match ftc_shared::service::process::load_config(&cli.config, cli.rig.as_deref()) {
+    let cfg = match ftc_shared::service::process::load_config(&cli.config, cli.rig.as_deref()) {
         Ok(cfg) => cfg,
         Err(e) => {
             tracing::error!("{e}");
             return ExitCode::from(2);
         }
     };
-    if let (Some(law), Some(ctl)) = (cli.controller, cfg.file.controller.as_mut()) {
-        ctl.active = law;
-    }
+    let cfg = match cli.controller {
+        Some(law) => match cfg.edit(|f| f.controller.iter_mut().for_each(|ctl| ctl.active = law)) {
+            Ok(cfg) => cfg,
+            Err(e) => {
+                tracing::error!("{e}");
+                return ExitCode::from(2);
+            }
+        },
+        None => cfg,
+    };
     let report = match &cli.report_dir {
         Some(dir) => Some(dir.join("controller.json")),
         None => ftc_shared::service::process::state_file("controller.json"),

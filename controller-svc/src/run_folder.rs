@@ -37,16 +37,16 @@ pub fn report<const N: usize>(
     rows: &[TraceRow<N>],
     expected_cycles: u64,
 ) -> Result<Report, ConfigError> {
-    let onset = cfg.faults::<N>()?.first_onset_s();
-    let params = cfg.control_params::<N>()?;
+    let onset = cfg.faults().first_onset_s();
+    let params = cfg.control_params()?;
     let (drive, fault_detection, telemetry) = report::summaries(rows, expected_cycles);
     Ok(Report {
         schema: report::SCHEMA,
         controller: law,
         mode,
-        config: cfg.path.display().to_string(),
-        rate_hz: cfg.file.rig.rate_hz,
-        duration_s: cfg.file.rig.duration_s,
+        config: cfg.path().display().to_string(),
+        rate_hz: cfg.file().rig.rate_hz,
+        duration_s: cfg.file().rig.duration_s,
         cycles: rows.len() as u64,
         guard: params.guard,
         velocity: params.velocity,
@@ -55,7 +55,7 @@ pub fn report<const N: usize>(
         drive,
         fault_detection,
         telemetry,
-        switches: report::switches(rows, cfg.file.rig.rate_hz, params.blend_cycles),
+        switches: report::switches(rows, cfg.file().rig.rate_hz, params.blend_cycles),
         deadline: None,
     })
 }
@@ -98,10 +98,11 @@ pub fn write_config(dir: &Path, cfg: &RigConfig, law: LawName) -> Result<std::pa
     if std::fs::canonicalize(cfg.urdf_path()).ok() != std::fs::canonicalize(&urdf_copy).ok() {
         std::fs::copy(cfg.urdf_path(), &urdf_copy).map_err(io(&urdf_copy))?;
     }
-    let mut resolved = cfg.clone();
-    if let Some(c) = resolved.file.controller.as_mut() {
-        c.active = law;
-    }
+    let resolved = cfg.edit(|f| {
+        if let Some(c) = f.controller.as_mut() {
+            c.active = law;
+        }
+    })?;
     let path = dir.join("config.toml");
     write(&path, &resolved.to_toml(Path::new(&urdf_name))?)?;
     Ok(path)
@@ -160,8 +161,8 @@ pub fn write_comparison<const N: usize>(
     ranking.sort_by(|a, b| a.post_fault_peak_rad.total_cmp(&b.post_fault_peak_rad));
     let cmp = Comparison {
         schema: report::SCHEMA,
-        config: cfg.path.display().to_string(),
-        rate_hz: cfg.file.rig.rate_hz,
+        config: cfg.path().display().to_string(),
+        rate_hz: cfg.file().rig.rate_hz,
         ranking_post_fault_peak: ranking.iter().map(|l| l.controller).collect(),
         laws,
     };

@@ -10,8 +10,8 @@ use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
 use crate::telemetry;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
-use ftc_shared::ipc::stream::{Inlet, IpcError, Outlet, Stream};
-use ftc_shared::model::dynamics::VecN;
+use ftc_shared::ipc::stream::{Inlet, Outlet, Stream};
+use ftc_shared::ipc::IpcError;
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::service::process::{announce_ready, start, Role, StartError, Started};
 use ftc_shared::JOINTS;
@@ -106,7 +106,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     if delays.len() > 64 {
         return Err(ControllerServiceError::TooManyDelays { count: delays.len() });
     }
-    let rig = &cfg.file.rig.name;
+    let rig = &cfg.file().rig.name;
     let Started { stop, node, heartbeat, hangup, .. } = start(cfg, Role::Controller)?;
     let (control_thread, port) = control_port::spawn(cfg, &controller, stop.clone(), hangup)
         .map_err(ControllerServiceError::ControlThread)?;
@@ -119,7 +119,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         telemetry_out: node.outlet(Stream::Telemetry)?,
         encoder_in: node.inlet(Stream::Encoder)?,
         port,
-        realtime: cfg.file.rig.mode == Mode::Realtime,
+        realtime: cfg.file().rig.mode == Mode::Realtime,
         dt_s: cfg.period_s(),
         ended: false,
         last_frame: std::time::Instant::now(),
@@ -229,13 +229,7 @@ impl Service<'_> {
     /// and the telemetry out, then the switch's outcome to the control thread.
     fn cycle(&mut self, f: &EncoderFrame) -> Result<(), ControllerServiceError> {
         let t0 = monotonic_ns();
-        let integrate = f.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP) == 0;
-        let input = CycleInput {
-            k: f.k,
-            encoder_counts: f.counts,
-            applied_prev_nm: VecN::from(f.applied_nm),
-            integrate,
-        };
+        let input = CycleInput::of_frame(f);
         // The operator's switch, if one has come, starts at this cycle boundary (a wait-free pop).
         self.port.take_commands(&mut self.controller);
         let controller = &mut self.controller;

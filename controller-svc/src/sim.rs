@@ -2,13 +2,18 @@
 //! (encoder registers, DAC) that the bridge uses, so both paths produce the same numbers
 //! (MODEL.md, "One control cycle").
 
-use crate::controller::{Controller, CycleInput};
+use crate::controller::{Controller, CycleInput, CycleOutput};
 use crate::hot_swap::{ScriptedSwitch, SwitchRefusal, SwitchRequest, SwitchScript};
 use crate::trace::TraceRow;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::emulation::plant::{DriveInput, Plant, PlantError};
-use ftc_shared::model::dynamics::VecN;
+use ftc_shared::drive::in_process::{InProcessDrive, InProcessError};
+use ftc_shared::drive::lockstep::{ControlEnd, LockstepCycle};
+use ftc_shared::drive::{Drive, DriveCommand, DriveTick, DriveWrite, Latched};
+use ftc_shared::emulation::plant::{Plant, PlantError};
+use ftc_shared::ipc::frames::EncoderFrame;
+use ftc_shared::monitor::deadline::Torque;
+use ftc_shared::JOINTS;
 
 /// Why a simulation stopped early.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -27,58 +32,95 @@ pub enum SimError {
     Script(String),
 }
 
-/// Runs the config's scenario starting with `law`, switching as `script` says;
-/// `progress(k, cycles)` is called every 1000 cycles.
-pub fn simulate<const N: usize>(
-    cfg: &RigConfig,
-    law: LawName,
-    script: &[ScriptedSwitch],
-    progress: &mut dyn FnMut(u64, u64),
-) -> Result<Vec<TraceRow<N>>, SimError> {
-    let mut script = SwitchScript::new(script.to_vec()).map_err(SimError::Script)?;
-    let chain = cfg.chain::<N>()?;
-    let (encoder, dac) = cfg.drive(&chain)?;
-    let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
-    let mut controller = Controller::<N>::from_config(cfg)?;
-    controller.set_active(law);
-    let period = cfg.period_s();
-    let cycles = cfg.cycles();
-    let mut rows = Vec::with_capacity(cycles as usize);
-    let (mut applied_prev, mut clamped_prev) = (VecN::<N>::zeros(), false);
-    // `[drive] apply_delay_us`: the previous torque acts this long into each period.
-    let delay_s = cfg.apply_delay_s();
-    let mut drive_prev = DriveInput { tau_nm: VecN::<N>::zeros(), brake: false };
-    for k in 0..cycles {
-        let counts = encoder.latch(&plant.state().q);
-        let input =
-            CycleInput { k, encoder_counts: counts, applied_prev_nm: applied_prev, integrate: !clamped_prev };
-        if let Some(switch) = script.due(k) {
+/// The in-process controller as the cycle's controller end: the scripted switches at their
+/// cycle, the law, and its output kept for the trace.
+struct InProcessControl {
+    controller: Controller<JOINTS>,
+    script: SwitchScript,
+}
+
+impl ControlEnd for InProcessControl {
+    type Error = SimError;
+    type Answer = CycleOutput<JOINTS>;
+
+    fn torque(&mut self, frame: &EncoderFrame) -> Result<(Torque, CycleOutput<JOINTS>), SimError> {
+        let k = frame.k;
+        if let Some(switch) = self.script.due(k) {
             let req = SwitchRequest {
                 to: switch.to,
                 transfer: switch.transfer,
                 blend_cycles: 0,
                 requested_ns: None,
             };
-            controller.request_switch(req).map_err(|reason| SimError::Switch { switch, reason })?;
+            self.controller.request_switch(req).map_err(|reason| SimError::Switch { switch, reason })?;
         }
-        let out = controller.cycle(&input);
+        let out = self.controller.cycle(&CycleInput::of_frame(frame));
         if let Some(joint) = out.tau_nm.iter().position(|t| !t.is_finite()) {
             return Err(SimError::NonFiniteTorque { cycle: k, law: out.law, joint: joint + 1 });
         }
-        let dac_out = dac.write(&out.tau_nm);
-        let drive = DriveInput { tau_nm: dac_out.applied_nm, brake: false };
-        let clamped = dac_out.clamped.iter().any(|c| *c);
-        let phi_true =
-            plant.true_disturbance(&drive).map_err(|source| SimError::Plant { cycle: k, source })?;
-        rows.push(TraceRow::new(&out, &dac_out.applied_nm, clamped, &phi_true, &plant.state().q));
-        plant
-            .step_period(&drive_prev, &drive, delay_s, period)
-            .map_err(|source| SimError::Plant { cycle: k, source })?;
-        drive_prev = drive;
-        (applied_prev, clamped_prev) = (dac_out.applied_nm, clamped);
+        Ok((out.tau_nm.into(), out))
+    }
+
+    fn end(&mut self, _frame: &EncoderFrame) -> Result<(), SimError> {
+        Ok(())
+    }
+}
+
+impl From<InProcessError> for SimError {
+    fn from(e: InProcessError) -> Self {
+        SimError::Plant { cycle: e.cycle, source: e.source }
+    }
+}
+
+/// The in-process drive with its errors as the simulation's.
+struct SimDrive(InProcessDrive<JOINTS>);
+
+impl Drive<JOINTS> for SimDrive {
+    type Error = SimError;
+
+    fn latch(&mut self, tick: DriveTick) -> Result<Latched<JOINTS>, SimError> {
+        Ok(self.0.latch(tick)?)
+    }
+
+    fn write(
+        &mut self,
+        tick: DriveTick,
+        command: DriveCommand<JOINTS>,
+        flags: u32,
+    ) -> Result<DriveWrite<JOINTS>, SimError> {
+        Ok(self.0.write(tick, command, flags)?)
+    }
+}
+
+/// Runs the config's scenario starting with `law`, switching as `script` says, on the lockstep
+/// cycle the bridge runs (`ftc_shared::drive::lockstep`) with the in-process drive;
+/// `progress(k, cycles)` is called every 1000 cycles.
+pub fn simulate(
+    cfg: &RigConfig,
+    law: LawName,
+    script: &[ScriptedSwitch],
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Vec<TraceRow<JOINTS>>, SimError> {
+    let script = SwitchScript::new(script.to_vec()).map_err(SimError::Script)?;
+    let (encoder, dac) = cfg.drive();
+    let plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
+    let drive = SimDrive(InProcessDrive::new(plant, encoder, dac, cfg.period_s(), cfg.apply_delay_s()));
+    let mut controller = Controller::from_config(cfg)?;
+    controller.set_active(law);
+    let control = InProcessControl { controller, script };
+    let mut cycle = LockstepCycle::new(drive, control);
+    let cycles = cfg.cycles();
+    let mut rows = Vec::with_capacity(cycles as usize);
+    for k in 0..cycles {
+        let step = cycle.step(k)?;
+        let plant = cycle.drive.0.last_write();
+        let dac = &step.write.dac;
+        let clamped = dac.clamped.iter().any(|c| *c);
+        rows.push(TraceRow::new(&step.answer, &dac.applied_nm, clamped, &plant.phi_true, &plant.q));
         if k % 1000 == 999 {
             progress(k + 1, cycles);
         }
     }
+    cycle.finish(cycles)?;
     Ok(rows)
 }

@@ -14,7 +14,8 @@ use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{
     plant_flags, status, telemetry_flags, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH,
 };
-use ftc_shared::ipc::stream::{Inlet, IpcError, RigNode, Stream};
+use ftc_shared::ipc::stream::{Inlet, RigNode, Stream};
+use ftc_shared::ipc::IpcError;
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;

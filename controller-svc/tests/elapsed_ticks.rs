@@ -15,8 +15,7 @@ fn cfg() -> RigConfig {
 #[test]
 fn velocity_divides_by_the_elapsed_ticks() {
     let cfg = cfg();
-    let chain = cfg.chain::<3>().unwrap();
-    let (encoder, _) = cfg.drive(&chain).unwrap();
+    let (encoder, _) = cfg.drive();
     let mut c = Controller::<3>::from_config(&cfg).unwrap();
     // The arm moves at 0.2 rad/s on every joint; frames come at cycles 0, 1, then 6 (5 skipped).
     let speed = 0.2;
@@ -49,9 +48,8 @@ fn velocity_divides_by_the_elapsed_ticks() {
 fn the_eso_bridges_a_gap_close_to_the_frame_by_frame_run() {
     use ftc_shared::emulation::plant::{DriveInput, Plant};
     let cfg = cfg();
-    let chain = cfg.chain::<3>().unwrap();
-    let (encoder, dac) = cfg.drive(&chain).unwrap();
-    let mut plant = Plant::new(cfg.plant_params(&chain).unwrap(), cfg.initial_state().unwrap());
+    let (encoder, dac) = cfg.drive();
+    let mut plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
     let mut all = Controller::<3>::from_config(&cfg).unwrap();
     let mut gap = Controller::<3>::from_config(&cfg).unwrap();
     let mut applied = VecN::<3>::zeros();

@@ -17,15 +17,18 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_control_cycle_allocates_nothing() {
-    let mut cfg =
+    let paper =
         RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml")).unwrap();
     for (guard, velocity) in [(Guard::Power, VelocitySource::Encoder), (Guard::Product, VelocitySource::Eso)]
     {
-        let ctl = cfg.file.controller.as_mut().unwrap();
-        (ctl.guard, ctl.velocity) = (guard, velocity);
-        let chain = cfg.chain::<3>().unwrap();
-        let (encoder, dac) = cfg.drive(&chain).unwrap();
-        let mut plant = Plant::new(cfg.plant_params(&chain).unwrap(), cfg.initial_state().unwrap());
+        let cfg = paper
+            .edit(|f| {
+                let ctl = f.controller.as_mut().unwrap();
+                (ctl.guard, ctl.velocity) = (guard, velocity);
+            })
+            .unwrap();
+        let (encoder, dac) = cfg.drive();
+        let mut plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
         let mut controller = Controller::<3>::from_config(&cfg).unwrap();
         let (mut end, mut side) = control_port::ring(&cfg, &controller);
         let mut switched = 0;

@@ -12,7 +12,7 @@ fn paper() -> RigConfig {
 }
 
 fn figures(cfg: &RigConfig, law: LawName) -> LawFigures {
-    let rows = simulate::<3>(cfg, law, &[], &mut |_, _| {}).unwrap();
+    let rows = simulate(cfg, law, &[], &mut |_, _| {}).unwrap();
     assert_eq!(rows.len() as u64, cfg.cycles());
     for r in &rows {
         assert!(
@@ -50,9 +50,12 @@ fn all_laws_bounded_and_s_tsmc2_has_the_smallest_post_fault_peak() {
 
 #[test]
 fn the_product_guard_also_stays_finite() {
-    let mut cfg = paper();
-    cfg.file.controller.as_mut().unwrap().guard = Guard::Product;
-    cfg.file.rig.duration_s = 8.0;
+    let cfg = paper()
+        .edit(|f| {
+            f.controller.as_mut().unwrap().guard = Guard::Product;
+            f.rig.duration_s = 8.0;
+        })
+        .unwrap();
     for law in LawName::ALL {
         let f = figures(&cfg, law);
         assert!(f.post_fault_peak_rad < 0.05, "{law}: {f:?}");
@@ -63,8 +66,7 @@ fn the_product_guard_also_stays_finite() {
 fn a_singular_sync_matrix_and_an_unstable_eso_rate_are_refused() {
     use controller_svc::controller::Controller;
     use ftc_shared::config::{ConfigError, PerJoint};
-    let mut cfg = paper();
-    cfg.file.law.as_mut().unwrap().s_tsmc2.psi = PerJoint::All(1.0);
+    let cfg = paper().edit(|f| f.law.as_mut().unwrap().s_tsmc2.psi = PerJoint::All(1.0)).unwrap();
     match Controller::<3>::from_config(&cfg).unwrap_err() {
         ConfigError::Invalid { key, allowed, .. } => {
             assert_eq!(key, "law.s-tsmc2.psi");
@@ -72,8 +74,7 @@ fn a_singular_sync_matrix_and_an_unstable_eso_rate_are_refused() {
         }
         other => panic!("{other}"),
     }
-    let mut cfg = paper();
-    cfg.file.rig.rate_hz = 300.0;
+    let cfg = paper().edit(|f| f.rig.rate_hz = 300.0).unwrap();
     assert!(
         matches!(Controller::<3>::from_config(&cfg).unwrap_err(), ConfigError::Invalid { key, .. } if key == "eso")
     );
@@ -81,10 +82,9 @@ fn a_singular_sync_matrix_and_an_unstable_eso_rate_are_refused() {
 
 #[test]
 fn the_experiment_config_runs() {
-    let mut cfg =
-        RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-experiment.toml"))
-            .unwrap();
-    cfg.file.rig.duration_s = 6.0;
+    let cfg = RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-experiment.toml"))
+        .and_then(|c| c.edit(|f| f.rig.duration_s = 6.0))
+        .unwrap();
     let f = figures(&cfg, LawName::STsmc2);
     assert!(f.post_fault_peak_rad < 0.05, "{f:?}");
 }

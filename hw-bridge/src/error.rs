@@ -1,7 +1,7 @@
 //! Why a bridge run stopped (lockstep and real time alike).
 
 use ftc_shared::config::ConfigError;
-use ftc_shared::ipc::stream::IpcError;
+use ftc_shared::ipc::IpcError;
 use ftc_shared::service::process::StartError;
 
 /// Why a bridge run stopped.

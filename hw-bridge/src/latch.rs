@@ -13,8 +13,6 @@ use std::time::Duration;
 #[derive(Debug, Default)]
 pub struct Latch {
     pub newest: Option<PlantFrame>,
-    /// Consecutive ticks without a fresh plant frame (ticks the bridge ran, not wall time).
-    pub stale_ticks: u64,
     pub stale_latches: u64,
     pub age: Durations,
     pub apply_delay: Durations,
@@ -54,10 +52,7 @@ impl Latch {
         let Some(p) = self.newest else { return Ok(None) };
         let unclocked = p.flags & plant_flags::UNCLOCKED != 0;
         let fresh = came && (p.k == k || unclocked);
-        if fresh {
-            self.stale_ticks = 0;
-        } else {
-            self.stale_ticks += 1;
+        if !fresh {
             self.stale_latches += 1;
         }
         if !unclocked {

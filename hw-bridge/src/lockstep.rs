@@ -13,21 +13,14 @@
 
 use crate::desk::{self, Sample};
 use crate::error::BridgeError;
-use crate::ports::{drive_frame, Ports};
+use crate::fpga::LockstepFpga;
+use crate::ports::{wait_for, Ports};
 use ftc_shared::config::RigConfig;
-use ftc_shared::ipc::frames::{drive_kind, status, DriveFrame, EncoderFrame};
-use ftc_shared::ipc::stream::Inlet;
-use ftc_shared::model::dynamics::VecN;
-use ftc_shared::monitor::deadline::{
-    Action, Arrival, DeadlineMonitor, MonitorState, Policy, Recovery, StopCause,
-};
-use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::drive::lockstep::{ControlEnd, LockstepCycle};
+use ftc_shared::ipc::frames::{EncoderFrame, TorqueFrame};
+use ftc_shared::ipc::stream::{Inlet, Outlet};
+use ftc_shared::monitor::deadline::{MonitorState, Torque};
 use ftc_shared::service::process::{announce_ready, start, Role, Started, StopFlag};
-use ftc_shared::JOINTS;
-use std::time::{Duration, Instant};
-
-/// How long a peer may take to answer one lockstep cycle before the bridge gives up.
-const PEER_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// What a run did.
 #[derive(Debug, Default)]
@@ -38,101 +31,60 @@ pub struct RunSummary {
     pub safe_stop: Option<(u64, String)>,
 }
 
-/// Waits for the frame of cycle `k`, discarding (and counting) older ones.
-fn wait_for<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
-    inlet: &Inlet<T>,
-    peer: &'static str,
-    k: u64,
-    frame_k: impl Fn(&T) -> u64,
-    stale: &mut u64,
-    stop: &StopFlag,
-) -> Result<T, BridgeError> {
-    let start = Instant::now();
-    loop {
-        if stop.is_set() {
-            return Err(BridgeError::Stopped { cycle: k });
-        }
-        match inlet.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))? {
-            Some(f) if frame_k(&f) == k => return Ok(f),
-            Some(f) if frame_k(&f) < k => *stale += 1,
-            Some(f) => return Err(BridgeError::FutureFrame { peer, expected: k, got: frame_k(&f) }),
-            None if !inlet.has_publisher() => {
-                return Err(BridgeError::PeerGone { peer, service: inlet.service().to_owned(), cycle: k })
-            }
-            None if start.elapsed() > PEER_TIMEOUT => {
-                return Err(BridgeError::PeerTimeout { peer, cycle: k, waited_s: PEER_TIMEOUT.as_secs() })
-            }
-            None => {}
-        }
+/// The controller-svc over iceoryx2 as the cycle's controller end: `EncoderFrame{k}` out,
+/// `TorqueFrame{k}` back.
+#[derive(Debug)]
+struct ControllerLink<'a> {
+    encoder_out: &'a Outlet<EncoderFrame>,
+    torque_in: &'a Inlet<TorqueFrame>,
+    stop: StopFlag,
+    /// Torque frames older than the one waited for (discarded).
+    stale_frames: u64,
+}
+
+impl ControlEnd for ControllerLink<'_> {
+    type Error = BridgeError;
+    type Answer = TorqueFrame;
+
+    fn torque(&mut self, frame: &EncoderFrame) -> Result<(Torque, TorqueFrame), BridgeError> {
+        self.encoder_out.send(*frame)?;
+        let answer =
+            wait_for(self.torque_in, "controller-svc", frame.k, |f| f.k, &mut self.stale_frames, &self.stop)?;
+        Ok((answer.tau_nm, answer))
+    }
+
+    fn end(&mut self, frame: &EncoderFrame) -> Result<(), BridgeError> {
+        Ok(self.encoder_out.send(*frame)?)
     }
 }
 
-/// Runs the config's scenario in lockstep.
+/// Runs the config's scenario in lockstep: the shared lockstep cycle
+/// (`ftc_shared::drive::lockstep`) on the emulated FPGA, with the controller over iceoryx2.
 pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
-    let chain = cfg.chain::<JOINTS>()?;
-    let (encoder, dac) = cfg.drive(&chain)?;
-    let rig = &cfg.file.rig.name;
+    let rig = &cfg.rig().name;
     let Started { stop, node, heartbeat, .. } = start(cfg, Role::Bridge)?;
     let ports = Ports::open(&node)?;
-    let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
+    let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.rig().rate_hz);
     let mut requests =
         ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
     announce_ready();
     ports.wait_for_peers(&stop)?;
-    let period = cfg.period_s();
     let cycles = cfg.cycles();
-    tracing::info!(rig = %rig, cycles, rate_hz = cfg.file.rig.rate_hz, "hw-bridge: lockstep run starts");
+    tracing::info!(rig = %rig, cycles, rate_hz = cfg.rig().rate_hz, "hw-bridge: lockstep run starts");
 
+    let fpga = LockstepFpga::start(cfg.drive(), cfg.period_s(), drive_out, plant_in, stop.clone())?;
+    let link = ControllerLink { encoder_out, torque_in, stop: stop.clone(), stale_frames: 0 };
+    let mut cycle = LockstepCycle::new(fpga, link);
     let mut summary = RunSummary::default();
-    // Lockstep never misses a deadline; the monitor still decides on faults.
-    let mut monitor = DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Manual });
-    let start_frame = DriveFrame {
-        k: 0,
-        t_sent_ns: monotonic_ns(),
-        t_tick_ns: 0,
-        period_s: period,
-        applied_nm: [0.0; JOINTS],
-        kind: drive_kind::START,
-        brake: 0,
-        clamped: 0,
-        status: 0,
-        dac_codes: [0; JOINTS],
-        _reserved: [0],
-    };
-    drive_out.send(start_frame)?;
-    let mut plant = wait_for(plant_in, "plant-sim", 0, |f| f.k, &mut summary.stale_frames, &stop)?;
-    let (mut applied_prev, mut status_prev) = ([0.0; JOINTS], 0u32);
     for k in 0..cycles {
         heartbeat.beat(k);
         // `ftcctl status` works in lockstep too; a stop or resume takes effect at this boundary.
-        requests.poll(|req| desk::apply(req, &mut monitor, k));
-        if plant.fault != 0 {
-            monitor.trip(k, StopCause::PlantFault);
-        }
-        let counts = encoder.latch(&VecN::from(plant.q));
-        let t_latch_ns = monotonic_ns();
-        encoder_out.send(EncoderFrame {
-            k,
-            t_latch_ns,
-            applied_nm: applied_prev,
-            counts,
-            status: status_prev,
-        })?;
-        let torque = wait_for(torque_in, "controller-svc", k, |f| f.k, &mut summary.stale_frames, &stop)?;
-        let (tau, brake) = match monitor.on_deadline(k, Arrival::OnTime(torque.tau_nm)) {
-            Action::Apply(tau) => (VecN::from(tau), false),
-            Action::Hold => (VecN::from(applied_prev), false),
-            Action::SafeStop { .. } => (VecN::zeros(), true),
-        };
-        let dac_out = dac.write(&tau);
-        let frame = drive_frame(k, 0, period, &dac_out, brake, 0);
-        let st = frame.status;
-        summary.clamped_cycles += u64::from(frame.clamped != 0);
-        drive_out.send(frame)?;
-        plant = wait_for(plant_in, "plant-sim", k + 1, |f| f.k, &mut summary.stale_frames, &stop)?;
-        (applied_prev, status_prev) = (dac_out.applied_nm.into(), st);
+        requests.poll(|req| desk::apply(req, cycle.monitor_mut(), k));
+        let step = cycle.step(k)?;
+        summary.clamped_cycles += u64::from(step.write.dac.clamped.iter().any(|c| *c));
         summary.cycles = k + 1;
+        let monitor = cycle.monitor();
         feed.push(Sample {
             k,
             counts: *monitor.counts(),
@@ -141,14 +93,9 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             jitter_ns: None,
         });
     }
-    encoder_out.send(EncoderFrame {
-        k: cycles,
-        t_latch_ns: monotonic_ns(),
-        applied_nm: applied_prev,
-        counts: encoder.latch(&VecN::from(plant.q)),
-        status: status_prev | status::END,
-    })?;
-    if let MonitorState::SafeStop { since, cause, .. } = monitor.state() {
+    cycle.finish(cycles)?;
+    summary.stale_frames = cycle.drive.stale_frames + cycle.control.stale_frames;
+    if let MonitorState::SafeStop { since, cause, .. } = cycle.monitor().state() {
         summary.safe_stop = Some((since, cause.to_string()));
     }
     Ok(summary)

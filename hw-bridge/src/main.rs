@@ -4,6 +4,7 @@
 mod books;
 mod desk;
 mod error;
+mod fpga;
 mod latch;
 mod lockstep;
 mod ports;
@@ -49,7 +50,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if cfg.file.rig.mode == Mode::Realtime {
+    if cfg.file().rig.mode == Mode::Realtime {
         return match realtime::run(&cfg) {
             Ok(rep) => {
                 tracing::info!(

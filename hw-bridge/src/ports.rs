@@ -1,13 +1,10 @@
-//! What both clocks of the bridge share: its ports on the rig's streams, waiting for the peers,
-//! and the drive frame that carries one cycle's DAC output to the plant.
+//! What both clocks of the bridge share: its ports on the rig's streams and waiting for the peers
+//! (to come up, and in lockstep for each frame).
 
 use crate::error::BridgeError;
-use ftc_shared::emulation::drive::DacOutput;
-use ftc_shared::ipc::frames::{drive_kind, status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{Inlet, Outlet, RigNode, Stream};
-use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::platform::stop::StopFlag;
-use ftc_shared::JOINTS;
 use std::time::{Duration, Instant};
 
 /// The bridge's four streams.
@@ -33,39 +30,6 @@ impl Ports {
     pub fn wait_for_peers(&self, stop: &StopFlag) -> Result<(), BridgeError> {
         wait_for_publisher(&self.plant_in, "plant-sim", stop)?;
         wait_for_publisher(&self.torque_in, "controller-svc", stop)
-    }
-}
-
-/// One cycle's drive frame; `extra` status bits (HOLD, UNANSWERED, PREV_LATE, STALL) add to
-/// CLAMPED, SAFE_STOP and BRAKE. `t_tick_ns` is the cycle's tick (0 in lockstep).
-pub fn drive_frame(
-    k: u64,
-    t_tick_ns: u64,
-    period_s: f64,
-    dac: &DacOutput<JOINTS>,
-    brake: bool,
-    extra: u32,
-) -> DriveFrame {
-    let clamped = dac.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i));
-    let mut st = extra;
-    if clamped != 0 {
-        st |= status::CLAMPED;
-    }
-    if brake {
-        st |= status::SAFE_STOP | status::BRAKE;
-    }
-    DriveFrame {
-        k,
-        t_sent_ns: monotonic_ns(),
-        t_tick_ns,
-        period_s,
-        applied_nm: dac.applied_nm.into(),
-        kind: drive_kind::APPLY,
-        brake: u32::from(brake),
-        clamped,
-        status: st,
-        dac_codes: dac.codes,
-        _reserved: [0],
     }
 }
 
@@ -98,4 +62,36 @@ fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySen
         std::thread::sleep(Duration::from_millis(10));
     }
     Ok(())
+}
+
+/// How long a peer may take to answer one lockstep cycle before the bridge gives up.
+const PEER_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Waits for the frame of cycle `k`, discarding (and counting) older ones.
+pub fn wait_for<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+    inlet: &Inlet<T>,
+    peer: &'static str,
+    k: u64,
+    frame_k: impl Fn(&T) -> u64,
+    stale: &mut u64,
+    stop: &StopFlag,
+) -> Result<T, BridgeError> {
+    let start = Instant::now();
+    loop {
+        if stop.is_set() {
+            return Err(BridgeError::Stopped { cycle: k });
+        }
+        match inlet.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))? {
+            Some(f) if frame_k(&f) == k => return Ok(f),
+            Some(f) if frame_k(&f) < k => *stale += 1,
+            Some(f) => return Err(BridgeError::FutureFrame { peer, expected: k, got: frame_k(&f) }),
+            None if !inlet.has_publisher() => {
+                return Err(BridgeError::PeerGone { peer, service: inlet.service().to_owned(), cycle: k })
+            }
+            None if start.elapsed() > PEER_TIMEOUT => {
+                return Err(BridgeError::PeerTimeout { peer, cycle: k, waited_s: PEER_TIMEOUT.as_secs() })
+            }
+            None => {}
+        }
+    }
 }

@@ -14,12 +14,14 @@
 use crate::books::{summary_thread, Books, CycleRecord, ReportInputs};
 use crate::desk::{self, DeskFeed, Sample};
 use crate::error::BridgeError;
-use crate::latch::{Latch, Stalls};
-use crate::ports::{drive_frame, Ports};
+use crate::fpga::RealtimeFpga;
+use crate::latch::Stalls;
+use crate::ports::Ports;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{RecoveryMode, RigConfig};
-use ftc_shared::emulation::drive::{Dac, Encoder};
-use ftc_shared::ipc::frames::{status, DriveFrame, EncoderFrame, PlantFrame, TorqueFrame};
+use ftc_shared::drive::{Drive, DriveCommand, DriveTick, DriveWrite, Latched};
+use ftc_shared::emulation::drive::Encoder;
+use ftc_shared::ipc::frames::{status, EncoderFrame, TorqueFrame};
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::model::robot::Chain;
 use ftc_shared::model::trajectory::{Rejoin, Trajectory};
@@ -112,14 +114,6 @@ struct Tick {
     t_s: f64,
 }
 
-/// The plant state latched at a tick.
-#[derive(Clone, Copy, Debug)]
-struct Latched {
-    plant: PlantFrame,
-    /// The state at this tick itself (else older: the encoder frame says `STALE_STATE`).
-    fresh: bool,
-}
-
 /// The trips' fixed parts.
 #[derive(Debug)]
 struct TripSetup {
@@ -131,14 +125,19 @@ struct TripSetup {
 
 /// The bridge's real-time cycle: DESIGN.md's "One cycle" as steps — tick, latch, publish, await
 /// the torque, decide, apply, book-keep — each a method, in that order in [`Cycle::run_one`].
-struct Cycle<'a> {
+/// It talks to a [`Drive`] (the emulated FPGA here) and to the controller over iceoryx2.
+struct Cycle<'a, D> {
     timing: Timing,
     ports: &'a Ports,
+    drive: D,
+    /// Counts → joint angles, for the trips.
     encoder: Encoder<JOINTS>,
-    dac: Dac<JOINTS>,
     monitor: DeadlineMonitor,
     plant_lost_ticks: u64,
-    latch: Latch,
+    /// Consecutive ticks without a fresh latch (ticks the bridge ran, not wall time).
+    stale_ticks: u64,
+    /// The counts of the newest latch (the end frame carries them).
+    counts: [i32; JOINTS],
     stalls: Stalls,
     trips: TripSetup,
     /// The reference the trips judge against after a start or a resume.
@@ -156,7 +155,7 @@ struct Cycle<'a> {
     opened: Option<StopCause>,
 }
 
-impl Cycle<'_> {
+impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     /// Step 1: sleeps until t_k; a wake-up a period or more late skips those periods (keeping
     /// phase) and records a stall. `None` when the run is over.
     fn tick(&mut self, k: u64) -> Option<Tick> {
@@ -193,28 +192,24 @@ impl Cycle<'_> {
         Ok(prev_late)
     }
 
-    /// Step 2: the plant's state at t_k; a stale one is a stall, a failed or lost plant a trip.
-    fn latch(&mut self, tick: &Tick) -> Result<Latched, BridgeError> {
+    /// Step 2: the drive's latch at t_k; a stale one is a stall, a fault or a lost plant a trip.
+    fn latch(&mut self, tick: &Tick) -> Result<Latched<JOINTS>, BridgeError> {
         let t = self.timing;
-        let wait_until = tick.target_ns + t.deadline_ns / 2;
-        let Some((plant, fresh, plant_stalled)) =
-            self.latch.at_tick(&self.ports.plant_in, tick.k, tick.t_s, wait_until)?
-        else {
-            return Err(BridgeError::PeerTimeout { peer: "plant-sim", cycle: tick.k, waited_s: 0 });
-        };
-        if !fresh || plant_stalled {
+        let latched = self.drive.latch(DriveTick { k: tick.k, t_tick_ns: tick.target_ns })?;
+        if !latched.fresh || latched.stalled {
             // The plant did not run in time: its state is a tick or more old (or it caught up).
-            let age_ns = (((tick.t_s - plant.t_s) * 1e9) as u64).max(t.period_ns);
-            self.stalls.record(tick.k, age_ns, 0, t.period_ns, t.settle_cycles);
+            self.stalls.record(tick.k, latched.age_ns.max(t.period_ns), 0, t.period_ns, t.settle_cycles);
         }
-        if plant.fault != 0 {
+        if latched.fault {
             self.trip(tick.k, StopCause::PlantFault);
         }
         // No fresh plant state for this many ticks: the plant is lost (dead or hung).
-        if self.latch.stale_ticks >= self.plant_lost_ticks {
+        self.stale_ticks = if latched.fresh { 0 } else { self.stale_ticks + 1 };
+        if self.stale_ticks >= self.plant_lost_ticks {
             self.trip(tick.k, StopCause::PlantLost);
         }
-        Ok(Latched { plant, fresh })
+        self.counts = latched.counts;
+        Ok(latched)
     }
 
     fn trip(&mut self, k: u64, cause: StopCause) {
@@ -225,9 +220,9 @@ impl Cycle<'_> {
 
     /// Step 3: encoder registers from the latched state, the trips on what the drive measures,
     /// and `EncoderFrame{k}` with the previous cycle's DAC read-back.
-    fn publish(&mut self, tick: &Tick, latched: &Latched) -> Result<(), BridgeError> {
+    fn publish(&mut self, tick: &Tick, latched: &Latched<JOINTS>) -> Result<(), BridgeError> {
         let t_latch_ns = monotonic_ns();
-        let counts = self.encoder.latch(&VecN::from(latched.plant.q));
+        let counts = latched.counts;
         let q = self.encoder.angle(&counts.map(i64::from));
         let stopped = matches!(self.monitor.state(), MonitorState::SafeStop { .. });
         let trips = &self.trips;
@@ -282,20 +277,19 @@ impl Cycle<'_> {
         self.monitor.on_deadline(tick.k, arrival)
     }
 
-    /// Step 6: the DAC and `DriveFrame{k}` to the drives.
+    /// Step 6: the monitor's decision to the drive.
     fn apply(
         &mut self,
         tick: &Tick,
         action: Action,
         answered: bool,
         prev_late: bool,
-    ) -> Result<DriveFrame, BridgeError> {
-        let (tau, brake) = match action {
-            Action::Apply(tau) => (VecN::from(tau), false),
-            Action::Hold => (VecN::from(self.applied_prev), false),
-            Action::SafeStop { .. } => (VecN::zeros(), true),
+    ) -> Result<DriveWrite<JOINTS>, BridgeError> {
+        let command = match action {
+            Action::Apply(tau) => DriveCommand::Torque(VecN::from(tau)),
+            Action::Hold => DriveCommand::Torque(VecN::from(self.applied_prev)),
+            Action::SafeStop { .. } => DriveCommand::Brake,
         };
-        let dac_out = self.dac.write(&tau);
         let armed = self.monitor.is_armed();
         let mut extra = self.stalls.flags(tick.k, armed);
         if action == Action::Hold {
@@ -307,9 +301,7 @@ impl Cycle<'_> {
         if prev_late {
             extra |= status::PREV_LATE;
         }
-        let frame = drive_frame(tick.k, tick.target_ns, self.timing.period_s, &dac_out, brake, extra);
-        self.ports.drive_out.send(frame)?;
-        Ok(frame)
+        self.drive.write(DriveTick { k: tick.k, t_tick_ns: tick.target_ns }, command, extra)
     }
 
     /// Step 7, after the drive frame is out: operator requests (they act from the next tick), the
@@ -319,7 +311,7 @@ impl Cycle<'_> {
         tick: &Tick,
         (answer, t_answer_ns): (Option<&TorqueFrame>, u64),
         action: Action,
-        frame: &DriveFrame,
+        written: &DriveWrite<JOINTS>,
         requests: &mut Requests,
     ) {
         let k = tick.k;
@@ -340,7 +332,7 @@ impl Cycle<'_> {
             action,
             opened,
             was_stopped: self.was_stopped,
-            clamped: frame.clamped != 0,
+            clamped: written.dac.clamped.iter().any(|c| *c),
         };
         self.books.record(&record, self.monitor.counts());
         let latency_ns = answer.map(|f| t_answer_ns.saturating_sub(f.t_latch_ns));
@@ -349,9 +341,9 @@ impl Cycle<'_> {
             Sample { k, counts: *self.monitor.counts(), state, latency_ns, jitter_ns: Some(tick.jitter_ns) };
         self.feed.push(sample);
         // What the drive did in cycle k goes to the controller with cycle k+1's frame.
-        self.applied_prev = frame.applied_nm;
+        self.applied_prev = written.dac.applied_nm.into();
         self.status_prev =
-            frame.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP | status::BRAKE);
+            written.status & (status::HOLD | status::CLAMPED | status::SAFE_STOP | status::BRAKE);
         self.law_prev = law;
         self.was_stopped = action.is_safe_stop();
     }
@@ -364,12 +356,11 @@ fn law_of(f: &TorqueFrame) -> Option<LawName> {
 
 /// Runs the config's scenario on the wall clock; returns the deadline report.
 pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
-    let chain = cfg.chain::<JOINTS>()?;
-    let (encoder, dac) = cfg.drive(&chain)?;
-    let rig = &cfg.file.rig.name;
-    let d = &cfg.file.deadline;
+    let (encoder, dac) = cfg.drive();
+    let rig = &cfg.file().rig.name;
+    let d = &cfg.file().deadline;
     let Started { stop, node, refused, heartbeat, .. } = start(cfg, Role::Bridge)?;
-    let (bridge_desk, feed) = desk::desk(cfg.cycles(), cfg.file.rig.rate_hz);
+    let (bridge_desk, feed) = desk::desk(cfg.cycles(), cfg.file().rig.rate_hz);
     let mut requests =
         ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
     let ports = Ports::open(&node)?;
@@ -377,12 +368,12 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     ports.wait_for_peers(&stop)?;
 
     warm_up(&ports.encoder_out, &ports.torque_in, &stop)?;
-    let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
+    let period_ns = (1e9 / cfg.file().rig.rate_hz).round() as u64;
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
-    let spin_ns = u64::from(cfg.file.realtime.spin_us) * 1000;
+    let spin_ns = u64::from(cfg.file().realtime.spin_us) * 1000;
     let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);
     tracing::info!(
-        rig = %rig, cycles = cfg.cycles(), rate_hz = cfg.file.rig.rate_hz, deadline_us = deadline_ns as f64 / 1e3,
+        rig = %rig, cycles = cfg.cycles(), rate_hz = cfg.file().rig.rate_hz, deadline_us = deadline_ns as f64 / 1e3,
         floor_p99_us = floor_jitter.percentiles_us().p99, floor_miss_ratio,
         "hw-bridge: realtime run starts"
     );
@@ -390,8 +381,8 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         RecoveryMode::Manual => Recovery::Manual,
         RecoveryMode::Auto => Recovery::Auto { good_cycles: d.auto_good_cycles },
     };
-    let safety = &cfg.file.safety;
-    let params = cfg.control_params::<JOINTS>().ok();
+    let safety = &cfg.file().safety;
+    let params = cfg.control_params().ok();
     let mut cycle = Cycle {
         timing: Timing {
             t0_ns: monotonic_ns() + 2 * period_ns,
@@ -399,24 +390,31 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             period_s: cfg.period_s(),
             deadline_ns,
             spin_ns,
-            settle_cycles: (d.stall_settle_s * cfg.file.rig.rate_hz).round() as u64,
+            settle_cycles: (d.stall_settle_s * cfg.file().rig.rate_hz).round() as u64,
             cycles: cfg.cycles(),
         },
         ports: &ports,
+        drive: RealtimeFpga::new(
+            (encoder, dac),
+            cfg.period_s(),
+            deadline_ns,
+            &ports.drive_out,
+            &ports.plant_in,
+        ),
         encoder,
-        dac,
         monitor: DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery }),
         plant_lost_ticks: u64::from(d.plant_lost_cycles),
-        latch: Latch::default(),
+        stale_ticks: 0,
+        counts: [0; JOINTS],
         stalls: Stalls::default(),
         trips: TripSetup {
-            chain,
+            chain: cfg.chain().clone(),
             limits: TripLimits {
                 following_error_rad: safety.following_error_rad,
                 joint_limits: safety.joint_limits,
                 velocity_limits: safety.velocity_limits,
             },
-            trajectory: cfg.trajectory::<JOINTS>()?,
+            trajectory: cfg.trajectory().clone(),
             rejoin_s: params.as_ref().map_or(2.0, |p| p.rejoin_s),
         },
         rejoin: None,
@@ -435,10 +433,11 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     cycle.end(k_end)?;
     cycle.books.live.done.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = summary.join();
-    let Cycle { books, monitor, latch, stalls, .. } = cycle;
+    let Cycle { books, monitor, drive, stalls, .. } = cycle;
+    let latch = drive.latch;
     Ok(books.report(ReportInputs {
         counts: *monitor.counts(),
-        rate_hz: cfg.file.rig.rate_hz,
+        rate_hz: cfg.file().rig.rate_hz,
         period_ns,
         deadline_ns,
         floor_cycles: u64::from(d.floor_cycles),
@@ -456,7 +455,7 @@ type Requests = ftc_shared::ipc::channel::Relay<
     ftc_shared::ipc::bridge::BridgeResponse,
 >;
 
-impl Cycle<'_> {
+impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     /// One cycle, its steps in order.
     fn run_one(&mut self, tick: &Tick, requests: &mut Requests) -> Result<(), BridgeError> {
         let prev_late = self.old_answers(tick)?;
@@ -464,8 +463,8 @@ impl Cycle<'_> {
         self.publish(tick, &latched)?;
         let (answer, t_answer_ns) = self.await_torque(tick)?;
         let action = self.decide(tick, answer.as_ref());
-        let frame = self.apply(tick, action, answer.is_some(), prev_late)?;
-        self.book(tick, (answer.as_ref(), t_answer_ns), action, &frame, requests);
+        let written = self.apply(tick, action, answer.is_some(), prev_late)?;
+        self.book(tick, (answer.as_ref(), t_answer_ns), action, &written, requests);
         Ok(())
     }
 
@@ -491,16 +490,13 @@ impl Cycle<'_> {
     /// The run is over or a signal came: the drives go to the safe state first (zero torque,
     /// brake), then the controller hears that the run ended.
     fn end(&mut self, k: u64) -> Result<(), BridgeError> {
-        let safe = self.dac.write(&VecN::zeros());
-        let t = &self.timing;
-        let end = drive_frame(k, t.tick_ns(k), t.period_s, &safe, true, status::SAFE_STOP | status::END);
-        self.ports.drive_out.send(end)?;
-        let counts = self.latch.newest.map_or([0; JOINTS], |p| self.encoder.latch(&VecN::from(p.q)));
+        let tick = DriveTick { k, t_tick_ns: self.timing.tick_ns(k) };
+        self.drive.write(tick, DriveCommand::Brake, status::SAFE_STOP | status::END)?;
         self.ports.encoder_out.send(EncoderFrame {
             k,
             t_latch_ns: monotonic_ns(),
             applied_nm: self.applied_prev,
-            counts,
+            counts: self.counts,
             status: self.status_prev | status::END,
         })?;
         Ok(())

@@ -5,7 +5,7 @@ use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::emulation::plant::{Plant, PlantError};
 use ftc_shared::ipc::frames::PlantFrame;
 use ftc_shared::ipc::plant::{self as plant_channel, code, request, PlantRequest, PlantResponse};
-use ftc_shared::ipc::stream::IpcError;
+use ftc_shared::ipc::IpcError;
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::service::process::StartError;

@@ -107,13 +107,13 @@ pub fn run(
     io: Io<'_>,
     tally: &mut Tally,
 ) -> Result<(), PlantServiceError> {
-    let period_ns = (1e9 / cfg.file.rig.rate_hz).round() as u64;
+    let period_ns = (1e9 / cfg.file().rig.rate_hz).round() as u64;
     let mut em = Emulation {
         plant,
         period_s: cfg.period_s(),
         period_ns,
-        lead_ns: (period_ns as f64 * (1.0 - cfg.file.deadline.fraction) / 2.0) as u64,
-        watchdog_ticks: u64::from(cfg.file.drive.watchdog_cycles),
+        lead_ns: (period_ns as f64 * (1.0 - cfg.file().deadline.fraction) / 2.0) as u64,
+        watchdog_ticks: u64::from(cfg.file().drive.watchdog_cycles),
         // Powered up with the brakes applied, like a real arm, until the bridge drives it.
         held: DriveInput { tau_nm: VecN::zeros(), brake: true },
         phase: Phase::Unclocked,

@@ -14,7 +14,6 @@ use ftc_shared::ipc::plant as plant_channel;
 use ftc_shared::ipc::stream::Stream;
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::service::process::{announce_ready, start, Role, Started};
-use ftc_shared::JOINTS;
 use std::time::Duration;
 
 /// Runs until SIGTERM / SIGINT; writes its part of the report (`plant.json`) to `report` on exit.
@@ -23,7 +22,7 @@ pub fn serve(cfg: &RigConfig, report: Option<&std::path::Path>) -> Result<(), Pl
     let result = run(cfg, &mut tally);
     if let Some(path) = report {
         let part = serde_json::json!({
-            "rig": cfg.file.rig.name,
+            "rig": cfg.file().rig.name,
             "frames": tally.frames,
             "faults_injected": tally.faults_injected,
             "faults_cleared": tally.faults_cleared,
@@ -40,15 +39,14 @@ pub fn serve(cfg: &RigConfig, report: Option<&std::path::Path>) -> Result<(), Pl
 }
 
 fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
-    let chain = cfg.chain::<JOINTS>()?;
-    let mut plant = Plant::new(cfg.plant_params(&chain)?, cfg.initial_state()?);
-    let rig = &cfg.file.rig.name;
+    let mut plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
+    let rig = &cfg.file().rig.name;
     let Started { stop, node, heartbeat, .. } = start(cfg, Role::Plant)?;
     let drive_in = node.inlet::<DriveFrame>(Stream::Drive)?;
     let plant_out = node.outlet::<PlantFrame>(Stream::Plant)?;
     let mut requests = plant_channel::relay(rig, stop.clone()).map_err(PlantServiceError::Relay)?;
-    tracing::info!(rig = %rig, mode = ?cfg.file.rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
-    if cfg.file.rig.mode == ftc_shared::config::Mode::Realtime {
+    tracing::info!(rig = %rig, mode = ?cfg.file().rig.mode, "plant-sim up: reading {}, publishing {}", drive_in.service(), plant_out.service());
+    if cfg.file().rig.mode == ftc_shared::config::Mode::Realtime {
         announce_ready();
         let io = crate::realtime_clock::Io {
             drive_in: &drive_in,
@@ -61,7 +59,7 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
     }
     announce_ready();
     let delay_s = cfg.apply_delay_s();
-    let delay_ns = u64::from(cfg.file.drive.apply_delay_us) * 1000;
+    let delay_ns = u64::from(cfg.file().drive.apply_delay_us) * 1000;
     // The torque acting before each cycle's own arrives: at first none (as `ftcctl sim`).
     let mut held = DriveInput { tau_nm: VecN::zeros(), brake: false };
     let mut frames = 0u64;

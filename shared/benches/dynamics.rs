@@ -10,7 +10,7 @@ use std::path::Path;
 fn benches(c: &mut Criterion) {
     let cfg = RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml"))
         .expect("paper config");
-    let chain = cfg.chain::<3>().expect("urdf");
+    let chain = cfg.chain().clone();
     let q = VecN::<3>::new(-0.2, -0.4, -0.3);
     let qd = VecN::<3>::new(0.1, -0.5, 0.3);
     c.bench_function("mass_matrix_plus_bias", |b| {
@@ -18,8 +18,8 @@ fn benches(c: &mut Criterion) {
     });
     c.bench_function("mass_matrix_crba", |b| b.iter(|| chain.mass_matrix(black_box(&q))));
     c.bench_function("bias_rnea", |b| b.iter(|| chain.bias(black_box(&q), black_box(&qd))));
-    let params = cfg.plant_params(&chain).expect("plant");
-    let mut plant = Plant::new(params, cfg.initial_state::<3>().expect("state"));
+    let params = cfg.plant_params().clone();
+    let mut plant = Plant::new(params, cfg.initial_state());
     let drive = DriveInput { tau_nm: chain.gravity_torque(&q), brake: false };
     // One RK4 sub-step of 0.1 ms: four forward-dynamics evaluations.
     c.bench_function("plant_rk4_substep", |b| {

@@ -1,5 +1,5 @@
 //! ftc's shared layers: what more than one ftc process needs. Bottom to top — a layer imports
-//! only from the layers below it (checked by `tests/layers.rs`):
+//! only from the layers below it (checked by `tests/tests/module_layers.rs`):
 //!
 //! - `platform`: the OS — the monotonic clock, real-time scheduling, the stop flag of signals;
 //! - `model`: the robot from its URDF and its dynamics, the expression vocabulary of trajectories
@@ -9,11 +9,14 @@
 //! - `config`: the rig's TOML, parsed and checked, building the model and emulation from it;
 //! - `ipc`: the rig's iceoryx2 services — frames, publish-subscribe streams, request-response
 //!   channels;
+//! - `drive`: the drive interface (latch the encoders, write the DAC, brake) as a trait, the
+//!   in-process drive, and the lockstep cycle over any drive (it speaks `ipc`'s frames);
 //! - `service`: what every ftc process does around its work — start, readiness, sd_notify.
 //!
 //! `test_support` (feature `test-support`) holds the counting allocator of the no-allocation tests.
 
 pub mod config;
+pub mod drive;
 pub mod emulation;
 pub mod ipc;
 pub mod model;

@@ -34,13 +34,13 @@ fn invalid_key(err: ConfigError) -> String {
 fn the_paper_config_loads_and_evaluates() {
     let cfg = RigConfig::load(&paper_path()).unwrap();
     assert_eq!(cfg.cycles(), 10_000);
-    let traj = cfg.trajectory::<3>().unwrap();
+    let traj = cfg.trajectory().clone();
     let d = traj.at(0.0);
     assert_eq!(d.q, nalgebra::Vector3::zeros());
     let d = traj.at(std::f64::consts::PI);
     assert!((d.q[0] - (0.5 * (std::f64::consts::PI / 2.0).cos() - 0.5)).abs() < 1e-12);
     assert!((d.q[1] - (-0.6)).abs() < 1e-12);
-    let faults = cfg.faults::<3>().unwrap();
+    let faults = cfg.faults().clone();
     assert_eq!(faults.first_onset_s(), Some(5.0));
     assert!((faults.bias_nm::<3>(5.0)[1] + 80.0).abs() < 1e-9);
 }
@@ -105,7 +105,7 @@ fn constant_loss_plus_bias_step_is_accepted_and_total_loss_refused() {
         "f_nm = [{ kind = \"step\", at_s = 8.0, value = 20.0 }]",
     );
     let cfg = RigConfig::parse(&text, &paper_path()).unwrap();
-    let f = cfg.faults::<3>().unwrap();
+    let f = cfg.faults().clone();
     assert_eq!(f.rho::<3>(6.0)[1], 0.3);
     assert_eq!(f.bias_nm::<3>(7.0)[1], 0.0);
     assert_eq!(f.bias_nm::<3>(8.5)[1], 20.0);

@@ -91,7 +91,7 @@ fn ping_pong(cycles: u64) -> f64 {
 
 fn in_process(cfg: &RigConfig) -> f64 {
     let t0 = Instant::now();
-    let rows = simulate::<3>(cfg, LawName::STsmc2, &[], &mut |_, _| {}).unwrap();
+    let rows = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}).unwrap();
     rows.len() as f64 / t0.elapsed().as_secs_f64()
 }
 
@@ -125,11 +125,9 @@ fn main() {
         return; // `cargo bench -- --list` and `cargo test --benches` probe bench binaries.
     }
     let duration = "40"; // 20 000 cycles at 500 Hz
-    let cfg = {
-        let mut c = RigConfig::load(&ftc_tests::config("paper-sim.toml")).unwrap();
-        c.file.rig.duration_s = duration.parse().unwrap();
-        c
-    };
+    let cfg = RigConfig::load(&ftc_tests::config("paper-sim.toml"))
+        .and_then(|c| c.edit(|f| f.rig.duration_s = duration.parse().unwrap()))
+        .unwrap();
     let cycles = cfg.cycles();
     let _ = ftc_tests::bin("ftcctl"); // build before timing
     let mut sim = Vec::new();

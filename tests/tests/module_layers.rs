@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// `shared`'s layers, bottom first.
-const LAYERS: &[&str] = &["platform", "model", "emulation|monitor", "config", "ipc", "service"];
+const LAYERS: &[&str] = &["platform", "model", "emulation|monitor", "config", "ipc", "drive", "service"];
 
 fn rank(module: &str) -> Option<usize> {
     let top = module.split("::").next().unwrap();

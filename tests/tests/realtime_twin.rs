@@ -225,8 +225,7 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
     let (h, rows) = trace(&dir);
     let flags = h.iter().position(|x| x == "flags").unwrap();
     let rig = ftc_shared::config::RigConfig::load(&dir.join("config.toml")).unwrap();
-    let chain = rig.chain::<3>().unwrap();
-    let (encoder, _) = rig.drive(&chain).unwrap();
+    let (encoder, _) = rig.drive();
     let (mut exact, mut checked) = (0, 0);
     let col = |name: &str| h.iter().position(|x| x == name).unwrap();
     let (q, q_true) =

@@ -10,15 +10,19 @@ use std::fmt;
 
 /// The three laws of the paper.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum LawName {
     /// "[23]+ESO": TSMC with the ESO (Eq. 35–36).
     #[serde(rename = "baseline")]
+    #[cfg_attr(feature = "cli", value(name = "baseline"))]
     Baseline,
     /// AFTC S-TSMC1 (Eq. 14–16).
     #[serde(rename = "s-tsmc1")]
+    #[cfg_attr(feature = "cli", value(name = "s-tsmc1"))]
     STsmc1,
     /// AFTC S-TSMC2 (Eq. 26–27).
     #[serde(rename = "s-tsmc2")]
+    #[cfg_attr(feature = "cli", value(name = "s-tsmc2"))]
     STsmc2,
 }
 
@@ -124,18 +128,21 @@ impl fmt::Display for LawName {
     }
 }
 
+/// A law name that is none of the three.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown controller `{0}`; the laws are baseline, s-tsmc1, s-tsmc2")]
+pub struct UnknownLawName(pub String);
+
 impl std::str::FromStr for LawName {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        LawName::ALL
-            .into_iter()
-            .find(|l| l.as_str() == s)
-            .ok_or_else(|| format!("unknown controller `{s}`; the laws are baseline, s-tsmc1, s-tsmc2"))
+    type Err = UnknownLawName;
+    fn from_str(s: &str) -> Result<Self, UnknownLawName> {
+        LawName::ALL.into_iter().find(|l| l.as_str() == s).ok_or_else(|| UnknownLawName(s.to_owned()))
     }
 }
 
 /// How the singular term Λ|x|^(Λ−I)·ẋ is made finite (MODEL.md, "The three control laws").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Guard {
     /// Remark 2: g = Λ·min(|x|^(Λ−I), u_s)·ẋ.
@@ -147,6 +154,7 @@ pub enum Guard {
 
 /// Where ė's velocity comes from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum VelocitySource {
     /// Backward difference of the encoder angle.

@@ -1,7 +1,8 @@
 //! `[realtime]` and `[realtime.<process>]`: each process's scheduling as the config gives it,
 //! resolved per process into the settings `platform::realtime` applies.
 
-use crate::platform::realtime::RealtimeSettings;
+use super::check::{Checker, ConfigError};
+use crate::platform::realtime::{RealtimeSettings, CPU_SETSIZE};
 use serde::{Deserialize, Serialize};
 
 /// `[realtime]`: scheduling of each process's real-time thread. The top-level keys are the
@@ -48,6 +49,40 @@ pub struct RealtimeOverride {
 }
 
 impl RealtimeSection {
+    /// Priorities 0–99, CPUs the kernel can name, a spin within one period at `rate_hz`.
+    pub fn check(&self, c: &Checker<'_>, rate_hz: f64) -> Result<(), ConfigError> {
+        let priority = |key: &str, p: u8| {
+            if p > 99 {
+                Err(c.invalid(key, p, "0 (SCHED_OTHER) or 1 to 99"))
+            } else {
+                Ok(())
+            }
+        };
+        let cpus = |key: &str, cpus: &[usize]| match cpus.iter().find(|cpu| **cpu >= CPU_SETSIZE) {
+            Some(cpu) => Err(c.invalid(
+                key,
+                format!("{cpus:?} (CPU {cpu})"),
+                format!("CPU numbers 0 to {}", CPU_SETSIZE - 1),
+            )),
+            None => Ok(()),
+        };
+        priority("realtime.fifo_priority", self.fifo_priority)?;
+        cpus("realtime.cpus", &self.cpus)?;
+        for (section, o) in self.overrides() {
+            let Some(o) = o else { continue };
+            if let Some(p) = o.fifo_priority {
+                priority(&format!("{section}.fifo_priority"), p)?;
+            }
+            if let Some(list) = &o.cpus {
+                cpus(&format!("{section}.cpus"), list)?;
+            }
+        }
+        if f64::from(self.spin_us) > 1e6 / rate_hz {
+            return Err(c.invalid("realtime.spin_us", self.spin_us, "at most one period"));
+        }
+        Ok(())
+    }
+
     /// The section key of `role`'s override and the override itself.
     pub fn overrides(&self) -> [(&'static str, Option<&RealtimeOverride>); 3] {
         [

@@ -4,7 +4,7 @@
 //! blocking; clients wait a bounded time for the answer. The payload types live in
 //! `bridge_channel`, `control_channel` and `plant_channel`.
 
-use crate::ipc::stream::IpcError;
+use crate::ipc::error::{IpcCause, IpcError};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
@@ -33,7 +33,7 @@ pub fn read_text<const B: usize>(field: &[u8; B]) -> Option<&str> {
 /// `ftc/<rig>/<channel>`.
 pub fn service_name(rig: &str, channel: &str) -> Result<ServiceName, IpcError> {
     let name = format!("ftc/{rig}/{channel}");
-    ServiceName::new(&name).map_err(|e| IpcError::Service { service: name, reason: format!("{e:?}") })
+    ServiceName::new(&name).map_err(|e| IpcError::Service { service: name, cause: e.into() })
 }
 
 /// A request waiting for its answer; it may be kept and answered on a later cycle.
@@ -50,15 +50,15 @@ impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> Channe
     /// Serves `ftc/<rig>/<channel>` (one server, up to 8 clients at once).
     pub fn new(node: &Node<ipc::Service>, rig: &str, channel: &str) -> Result<Self, IpcError> {
         let service = format!("ftc/{rig}/{channel}");
-        let err = |reason: String| IpcError::Service { service: service.clone(), reason };
+        let err = |cause: IpcCause| IpcError::Service { service: service.clone(), cause };
         let rr = node
             .service_builder(&service_name(rig, channel)?)
             .request_response::<Req, Resp>()
             .max_servers(1)
             .max_clients(8)
             .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
-        let server = rr.server_builder().create().map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(e.into()))?;
+        let server = rr.server_builder().create().map_err(|e| err(e.into()))?;
         Ok(ChannelServer { server, service })
     }
 
@@ -66,7 +66,7 @@ impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> Channe
     pub fn receive(&self) -> Result<Option<Pending<Req, Resp>>, IpcError> {
         self.server
             .receive()
-            .map_err(|e| IpcError::Receive { service: self.service.clone(), reason: format!("{e:?}") })
+            .map_err(|e| IpcError::Receive { service: self.service.clone(), cause: e.into() })
     }
 
     /// Answers `request`. A client that gave up meanwhile is not an error of the server.
@@ -76,7 +76,7 @@ impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> Channe
         }
         request
             .send_copy(response)
-            .map_err(|e| IpcError::Send { service: self.service.clone(), reason: format!("{e:?}") })
+            .map_err(|e| IpcError::Send { service: self.service.clone(), cause: e.into() })
     }
 
     /// Answers every waiting request with `handle` (non-blocking); returns how many.
@@ -138,24 +138,19 @@ pub fn call_stamped<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend
     set_log_level_from_env_or(LogLevel::Error);
     let service = format!("ftc/{rig}/{channel}");
     // iceoryx2's files are owner-only: another user's rig shows up as an internal error.
-    let err = |reason: String| IpcError::Service {
-        service: service.clone(),
-        reason: format!(
-            "{reason} (a rig's shared memory is owner-only: run as the user the rig's services run as)"
-        ),
-    };
+    let err = |cause: IpcCause| IpcError::Client { service: service.clone(), cause };
     let node = NodeBuilder::new()
         .config(&Config::default())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| err(format!("{e:?}")))?;
+        .map_err(|e| err(e.into()))?;
     let not_served = || CallError::NotServed { service: service.clone(), role: role(channel) };
     let rr = node
         .service_builder(&service_name(rig, channel)?)
         .request_response::<Req, Resp>()
         .open()
         .map_err(|_| not_served())?;
-    let client = rr.client_builder().create().map_err(|e| err(format!("{e:?}")))?;
+    let client = rr.client_builder().create().map_err(|e| err(e.into()))?;
     let start = Instant::now();
     // A server that is gone leaves the service behind for a moment; wait for one to be there.
     while rr.dynamic_config().number_of_servers() == 0 {
@@ -165,9 +160,9 @@ pub fn call_stamped<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend
         std::thread::sleep(Duration::from_millis(2));
     }
     stamp(&mut request);
-    let pending = client.send_copy(request).map_err(|e| err(format!("{e:?}")))?;
+    let pending = client.send_copy(request).map_err(|e| err(e.into()))?;
     while start.elapsed() < timeout {
-        if let Some(resp) = pending.receive().map_err(|e| err(format!("{e:?}")))? {
+        if let Some(resp) = pending.receive().map_err(|e| err(e.into()))? {
             return Ok(*resp);
         }
         std::thread::sleep(Duration::from_millis(1));
@@ -185,7 +180,7 @@ pub fn running_rigs() -> Result<Vec<String>, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcError::Service { service: "ftc/*/bridge".into(), reason: format!("{e:?}") })?;
+    .map_err(|e| IpcError::Service { service: "ftc/*/bridge".into(), cause: e.into() })?;
     rigs.sort();
     rigs.dedup();
     Ok(rigs)

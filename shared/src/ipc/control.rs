@@ -3,7 +3,7 @@
 //! controller and is refused there with the list of valid ones.
 
 use crate::ipc::channel::{self, read_text, write_text, CallError, ChannelServer, MESSAGE_BYTES};
-use crate::ipc::stream::IpcError;
+use crate::ipc::IpcError;
 use crate::JOINTS;
 use iceoryx2::prelude::*;
 use std::time::Duration;

@@ -5,6 +5,9 @@
 pub mod bridge;
 pub mod channel;
 pub mod control;
+pub mod error;
 pub mod frames;
 pub mod plant;
 pub mod stream;
+
+pub use error::{IpcCause, IpcError};

@@ -113,8 +113,7 @@ pub fn inject(
         return Err(FaultRequestError::Empty);
     }
     // The config's checks, over the faults in force plus the new one.
-    let mut probe = cfg.clone();
-    probe.file.plant.fault = current
+    let mut sections: Vec<FaultSection> = current
         .faults
         .iter()
         .map(|f| FaultSection {
@@ -124,13 +123,13 @@ pub fn inject(
             f_nm: f.bias_nm.clone(),
         })
         .collect();
-    probe.file.plant.fault.push(FaultSection {
+    sections.push(FaultSection {
         joint: req.joint as usize,
         onset_s: now_s.max(0.0),
         rho: live.rho,
         f_nm: live.f_nm,
     });
-    Ok(probe.faults::<{ crate::JOINTS }>()?)
+    Ok(crate::config::sections::faults::<{ crate::JOINTS }>(&cfg.checker(), &sections)?)
 }
 
 /// Serves `ftc/<rig>/plant` from its own thread; the plant's loop answers with `Relay::poll`.

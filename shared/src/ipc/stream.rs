@@ -12,6 +12,7 @@
 //!   control streams and 4096 for the streams that recorders read; readers count gaps by `k`.
 
 use crate::config::Mode;
+use crate::ipc::error::{IpcCause, IpcError};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
@@ -65,23 +66,6 @@ impl Stream {
     }
 }
 
-/// What went wrong talking to iceoryx2.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum IpcError {
-    #[error("cannot create the iceoryx2 node `{node}`: {reason}")]
-    Node { node: String, reason: String },
-    #[error("cannot open or create service {service}: {reason}")]
-    Service { service: String, reason: String },
-    #[error("{service} already has its publisher: another process of this role runs for this rig")]
-    SecondPublisher { service: String },
-    #[error("cannot create a port on {service}: {reason}")]
-    Port { service: String, reason: String },
-    #[error("cannot send on {service}: {reason}")]
-    Send { service: String, reason: String },
-    #[error("cannot receive on {service}: {reason}")]
-    Receive { service: String, reason: String },
-}
-
 /// A stream's name, its data service and its event service.
 type StreamServices<T> = (String, PubSubFactory<ipc::Service, T, ()>, EventFactory<ipc::Service>);
 
@@ -115,14 +99,14 @@ impl RigNode {
     pub fn new(rig: &str, role: &str, mode: Mode) -> Result<Self, IpcError> {
         set_log_level_from_env_or(LogLevel::Warn);
         let node_name = format!("ftc-{rig}-{role}");
-        let err = |reason: String| IpcError::Node { node: node_name.clone(), reason };
-        let name = NodeName::new(&node_name).map_err(|e| err(format!("{e:?}")))?;
+        let err = |cause: IpcCause| IpcError::Node { node: node_name.clone(), cause };
+        let name = NodeName::new(&node_name).map_err(|e| err(e.into()))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(&Config::default())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(e.into()))?;
         Ok(RigNode { node, rig: rig.to_owned(), mode })
     }
 
@@ -144,8 +128,8 @@ impl RigNode {
         stream: Stream,
     ) -> Result<StreamServices<T>, IpcError> {
         let service = stream.service_name(&self.rig);
-        let err = |reason: String| IpcError::Service { service: service.clone(), reason };
-        let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;
+        let err = |cause: IpcCause| IpcError::Service { service: service.clone(), cause };
+        let name = ServiceName::new(&service).map_err(|e| err(e.into()))?;
         let (buffer, overflow) = stream.qos(self.mode);
         let data = self
             .node
@@ -157,7 +141,7 @@ impl RigNode {
             .subscriber_max_buffer_size(buffer)
             .enable_safe_overflow(overflow)
             .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(e.into()))?;
         let event = self
             .node
             .service_builder(&name)
@@ -165,7 +149,7 @@ impl RigNode {
             .max_notifiers(2)
             .max_listeners(6)
             .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(e.into()))?;
         Ok((service, data, event))
     }
 
@@ -175,7 +159,7 @@ impl RigNode {
         stream: Stream,
     ) -> Result<Outlet<T>, IpcError> {
         let (service, data, event) = self.services::<T>(stream)?;
-        let port = |reason: String| IpcError::Port { service: service.clone(), reason };
+        let port = |cause: IpcCause| IpcError::Port { service: service.clone(), cause };
         let backpressure = match self.mode {
             Mode::Lockstep => BackpressureStrategy::RetryUntilDelivered,
             Mode::Realtime => BackpressureStrategy::DiscardData,
@@ -187,9 +171,9 @@ impl RigNode {
                 Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
                     return Err(IpcError::SecondPublisher { service: service.clone() })
                 }
-                Err(e) => return Err(port(format!("{e:?}"))),
+                Err(e) => return Err(port(e.into())),
             };
-        let notifier = event.notifier_builder().create().map_err(|e| port(format!("{e:?}")))?;
+        let notifier = event.notifier_builder().create().map_err(|e| port(e.into()))?;
         Ok(Outlet { service, publisher, notifier })
     }
 
@@ -199,9 +183,9 @@ impl RigNode {
         stream: Stream,
     ) -> Result<Inlet<T>, IpcError> {
         let (service, data, event) = self.services::<T>(stream)?;
-        let port = |reason: String| IpcError::Port { service: service.clone(), reason };
-        let subscriber = data.subscriber_builder().create().map_err(|e| port(format!("{e:?}")))?;
-        let listener = event.listener_builder().create().map_err(|e| port(format!("{e:?}")))?;
+        let port = |cause: IpcCause| IpcError::Port { service: service.clone(), cause };
+        let subscriber = data.subscriber_builder().create().map_err(|e| port(e.into()))?;
+        let listener = event.listener_builder().create().map_err(|e| port(e.into()))?;
         Ok(Inlet { service, factory: data, subscriber, listener })
     }
 }
@@ -209,9 +193,9 @@ impl RigNode {
 impl<T: Debug + Copy + ZeroCopySend + 'static> Outlet<T> {
     /// Publishes a copy of `frame` and wakes the readers (no allocation).
     pub fn send(&self, frame: T) -> Result<(), IpcError> {
-        let err = |reason: String| IpcError::Send { service: self.service.clone(), reason };
-        self.publisher.send_copy(frame).map_err(|e| err(format!("{e:?}")))?;
-        self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
+        let err = |cause: IpcCause| IpcError::Send { service: self.service.clone(), cause };
+        self.publisher.send_copy(frame).map_err(|e| err(e.into()))?;
+        self.notifier.notify().map_err(|e| err(e.into()))?;
         Ok(())
     }
 
@@ -226,7 +210,7 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(*sample)),
             Ok(None) => Ok(None),
-            Err(e) => Err(IpcError::Receive { service: self.service.clone(), reason: format!("{e:?}") }),
+            Err(e) => Err(IpcError::Receive { service: self.service.clone(), cause: e.into() }),
         }
     }
 
@@ -250,9 +234,7 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
                 Ok(_) => {}
                 // A signal woke us: let the caller look at its stop flag.
                 Err(ListenerWaitError::InterruptSignal) => return Ok(None),
-                Err(e) => {
-                    return Err(IpcError::Receive { service: self.service.clone(), reason: format!("{e:?}") })
-                }
+                Err(e) => return Err(IpcError::Receive { service: self.service.clone(), cause: e.into() }),
             }
         }
     }

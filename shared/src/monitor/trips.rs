@@ -74,9 +74,9 @@ mod tests {
     fn a_joint_outside_its_range_trips_unless_it_moves_back() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml");
         let cfg = RigConfig::load(&path).unwrap();
-        let chain = cfg.chain::<JOINTS>().unwrap();
+        let chain = cfg.chain().clone();
         let safety = TripLimits { following_error_rad: 100.0, joint_limits: true, velocity_limits: false };
-        let traj = cfg.trajectory::<JOINTS>().unwrap();
+        let traj = cfg.trajectory().clone();
         let upper = chain.bodies[1].limits.upper_rad;
         let q = |x: f64| VecN::<JOINTS>::new(0.0, x, 0.0);
         let trips = Trips { chain: &chain, limits: &safety, trajectory: &traj, rejoin: None };

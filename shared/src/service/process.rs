@@ -63,12 +63,11 @@ pub fn load_config(
     path: &std::path::Path,
     rig: Option<&str>,
 ) -> Result<crate::config::RigConfig, crate::config::ConfigError> {
-    let mut cfg = crate::config::RigConfig::load(path)?;
-    if let Some(rig) = rig {
-        cfg.file.rig.name = rig.to_owned();
-        cfg.validate()?;
+    let cfg = crate::config::RigConfig::load(path)?;
+    match rig {
+        Some(rig) => cfg.edit(|f| f.rig.name = rig.to_owned()),
+        None => Ok(cfg),
     }
-    Ok(cfg)
 }
 
 /// Why a service could not start.
@@ -79,7 +78,7 @@ pub enum StartError {
     #[error("the config requires real time and the OS refused: {refused}")]
     RealtimeRefused { refused: String },
     #[error(transparent)]
-    Ipc(#[from] crate::ipc::stream::IpcError),
+    Ipc(#[from] crate::ipc::IpcError),
     #[error("systemd notification socket: {0}")]
     Notify(std::io::Error),
 }
@@ -104,14 +103,14 @@ pub fn start(cfg: &crate::config::RigConfig, role: Role) -> Result<Started, Star
     let hangup = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
         .map_err(StartError::Signals)?;
-    let refused = match cfg.file.rig.mode {
+    let refused = match cfg.file().rig.mode {
         crate::config::Mode::Realtime => {
-            crate::platform::realtime::apply_logged(&cfg.file.realtime.for_role(role))
+            crate::platform::realtime::apply_logged(&cfg.file().realtime.for_role(role))
                 .map_err(|refused| StartError::RealtimeRefused { refused })?
         }
         crate::config::Mode::Lockstep => Vec::new(),
     };
-    let node = crate::ipc::stream::RigNode::new(&cfg.file.rig.name, role.as_str(), cfg.file.rig.mode)?;
+    let node = crate::ipc::stream::RigNode::new(&cfg.file().rig.name, role.as_str(), cfg.file().rig.mode)?;
     let heartbeat = crate::service::notify::Heartbeat::default();
     if let Some(interval) = crate::service::notify::watchdog_interval() {
         let notifier =

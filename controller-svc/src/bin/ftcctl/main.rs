@@ -102,11 +102,11 @@ pub struct RunArgs {
     #[arg(long)]
     pub duration: Option<f64>,
     /// Singular-term guard (overrides [controller] guard).
-    #[arg(long, value_parser = ["power", "product"])]
-    pub guard: Option<String>,
+    #[arg(long, value_enum)]
+    pub guard: Option<Guard>,
     /// Velocity for ė (overrides [controller] velocity).
-    #[arg(long, value_parser = ["encoder", "eso"])]
-    pub velocity: Option<String>,
+    #[arg(long, value_enum)]
+    pub velocity: Option<VelocitySource>,
     /// Run folder. Default: runs/<config>-<controller>-<UTC time>.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -140,37 +140,25 @@ pub fn runtime(message: impl ToString) -> Failure {
 }
 
 /// Loads the config and applies the overrides; every check, including the controller's.
-pub fn load(args: &RunArgs, rig: Option<&str>, mode: Option<Mode>) -> Result<RigConfig, Failure> {
-    let mut cfg = RigConfig::load(&args.config).map_err(usage)?;
-    if let Some(r) = args.rate {
-        cfg.file.rig.rate_hz = r;
-    }
-    if let Some(d) = args.duration {
-        cfg.file.rig.duration_s = d;
-    }
-    if let Some(r) = rig {
-        cfg.file.rig.name = r.to_owned();
-    }
-    if let Some(m) = mode {
-        cfg.file.rig.mode = m;
-    }
-    if let Some(d) = args.apply_delay_us {
-        cfg.file.drive.apply_delay_us = d;
-    }
-    if let Some(ctl) = cfg.file.controller.as_mut() {
-        match args.guard.as_deref() {
-            Some("product") => ctl.guard = Guard::Product,
-            Some(_) => ctl.guard = Guard::Power,
-            None => {}
-        }
-        match args.velocity.as_deref() {
-            Some("eso") => ctl.velocity = VelocitySource::Eso,
-            Some(_) => ctl.velocity = VelocitySource::Encoder,
-            None => {}
-        }
-    }
+pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Result<RigConfig, Failure> {
+    let loaded = RigConfig::load(&args.config).map_err(usage)?;
     let overridden = |e: ConfigError| usage(format!("{e} (after the command-line overrides)"));
-    cfg.validate().map_err(overridden)?;
+    let cfg = loaded
+        .edit(|f| {
+            let rig = &mut f.rig;
+            rig.rate_hz = args.rate.unwrap_or(rig.rate_hz);
+            rig.duration_s = args.duration.unwrap_or(rig.duration_s);
+            rig.mode = mode.unwrap_or(rig.mode);
+            if let Some(r) = rig_name {
+                rig.name = r.to_owned();
+            }
+            f.drive.apply_delay_us = args.apply_delay_us.unwrap_or(f.drive.apply_delay_us);
+            if let Some(ctl) = f.controller.as_mut() {
+                ctl.guard = args.guard.unwrap_or(ctl.guard);
+                ctl.velocity = args.velocity.unwrap_or(ctl.velocity);
+            }
+        })
+        .map_err(overridden)?;
     // The checks that need the controller's math: the ESO's discretisation, a singular T.
     Controller::<JOINTS>::from_config(&cfg).map_err(overridden)?;
     Ok(cfg)
@@ -180,8 +168,18 @@ pub fn load(args: &RunArgs, rig: Option<&str>, mode: Option<Mode>) -> Result<Rig
 pub fn law(cfg: &RigConfig, name: Option<&str>) -> Result<LawName, Failure> {
     match name {
         Some(name) => name.parse::<LawName>().map_err(usage),
-        None => Ok(cfg.control_params::<JOINTS>().map_err(usage)?.active),
+        None => Ok(cfg.control_params().map_err(usage)?.active),
     }
+}
+
+/// `cfg` running `law` first (`[controller] active`).
+pub fn with_law(cfg: &RigConfig, law: LawName) -> Result<RigConfig, Failure> {
+    cfg.edit(|f| {
+        if let Some(ctl) = f.controller.as_mut() {
+            ctl.active = law;
+        }
+    })
+    .map_err(usage)
 }
 
 /// The scripted switches, checked against the run: inside it, in order, and each bumpless one
@@ -192,7 +190,7 @@ pub fn switch_script(
     first: LawName,
 ) -> Result<Vec<ScriptedSwitch>, Failure> {
     let script = SwitchScript::new(args.switch_at.clone()).map_err(usage)?;
-    let blend = u64::from(cfg.control_params::<JOINTS>().map_err(usage)?.blend_cycles);
+    let blend = u64::from(cfg.control_params().map_err(usage)?.blend_cycles);
     let mut law = first;
     let mut free_from = 0u64;
     for s in script.entries() {

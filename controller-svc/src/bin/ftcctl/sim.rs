@@ -35,12 +35,11 @@ fn run_one(
             eprintln!(
                 "[{law}] {pct:>3}% (t = {:.1} s of {:.1} s)",
                 k as f64 * cfg.period_s(),
-                cfg.file.rig.duration_s
+                cfg.file().rig.duration_s
             );
         }
     };
-    let rows =
-        simulate::<JOINTS>(cfg, law, script, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
+    let rows = simulate(cfg, law, script, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
     let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64, None)
         .map_err(runtime)?;
     Ok((rep, rows))
@@ -62,8 +61,8 @@ pub fn run(args: &SimArgs) -> Result<(), Failure> {
     if !a.quiet {
         eprintln!(
             "ftcctl sim: {label} at {} Hz for {} s → {}",
-            cfg.file.rig.rate_hz,
-            cfg.file.rig.duration_s,
+            cfg.file().rig.rate_hz,
+            cfg.file().rig.duration_s,
             out.display()
         );
     }

@@ -11,12 +11,11 @@ use controller_svc::sim::simulate;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::monitor::stats::DeadlineReport;
-use ftc_shared::JOINTS;
 use std::path::Path;
 
 /// The twin's delay: the measured median, whole µs, below one period.
 pub fn delay_us(cfg: &RigConfig, d: &DeadlineReport) -> u32 {
-    let period_us = (1e6 / cfg.file.rig.rate_hz).floor() as u32;
+    let period_us = (1e6 / cfg.file().rig.rate_hz).floor() as u32;
     (d.apply_delay_us.p50.round().max(0.0) as u32).min(period_us.saturating_sub(1))
 }
 
@@ -29,18 +28,19 @@ pub fn run(
     d: &DeadlineReport,
     quiet: bool,
 ) -> Result<(), Failure> {
-    let mut twin = cfg.clone();
-    twin.file.rig.mode = Mode::Lockstep;
-    twin.file.drive.apply_delay_us = delay_us(cfg, d);
-    twin.validate().map_err(runtime)?;
-    let delay = twin.file.drive.apply_delay_us;
+    let delay = delay_us(cfg, d);
+    let twin = cfg
+        .edit(|f| {
+            f.rig.mode = Mode::Lockstep;
+            f.drive.apply_delay_us = delay;
+        })
+        .map_err(runtime)?;
     if !quiet {
         eprintln!(
             "ftcctl up: the lockstep twin, torque applied {delay} µs after each tick (the measured median)"
         );
     }
-    let rows =
-        simulate::<JOINTS>(&twin, law, script, &mut |_, _| {}).map_err(|e| runtime(format!("twin: {e}")))?;
+    let rows = simulate(&twin, law, script, &mut |_, _| {}).map_err(|e| runtime(format!("twin: {e}")))?;
     let dir = out.join("twin");
     run_folder::write_run(&dir, &twin, law, "lockstep-in-process", &rows, rows.len() as u64, None)
         .map_err(runtime)?;

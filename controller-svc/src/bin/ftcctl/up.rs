@@ -5,7 +5,7 @@
 //! folder from the telemetry — the same files as `ftcctl sim`.
 
 use crate::supervise::{describe, Supervised};
-use crate::{default_out, law, load, runtime, summary_line, usage, Failure, RunArgs};
+use crate::{default_out, law, load, runtime, summary_line, usage, with_law, Failure, RunArgs};
 use clap::Args;
 use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::run_folder::{self, LawFigures};
@@ -21,8 +21,8 @@ pub struct UpArgs {
     #[command(flatten)]
     pub run: RunArgs,
     /// `lockstep` (deterministic, as fast as the processes answer) or `realtime` (wall clock).
-    #[arg(long, value_parser = ["lockstep", "realtime"])]
-    pub mode: Option<String>,
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
     /// Rig name (overrides [rig] name): services are ftc/<rig>/….
     #[arg(long)]
     pub rig: Option<String>,
@@ -35,13 +35,22 @@ pub struct UpArgs {
     /// `on-failure`: restart plant-sim or controller-svc when it dies, as systemd's
     /// `Restart=on-failure` would (at most 5 restarts); the bridge holds and safe-stops meanwhile.
     /// `no` (default): a dead child ends the run.
-    #[arg(long, value_parser = ["no", "on-failure"], default_value = "no")]
-    pub restart: String,
+    #[arg(long, value_enum, default_value_t = Restart::No)]
+    pub restart: Restart,
     /// Realtime: afterwards run the lockstep twin — the same config and law, each torque applied
     /// the measured median delay after its tick — into RUN/twin, and compare the two
     /// (compare.md, compare.json, report.json `twin`).
     #[arg(long)]
     pub twin: bool,
+}
+
+/// What `up` does when a child dies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Restart {
+    /// A dead child ends the run.
+    No,
+    /// Restart plant-sim or controller-svc (at most 5 times).
+    OnFailure,
 }
 
 /// Restarts `--restart on-failure` allows in one run.
@@ -76,9 +85,9 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     let stop =
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
     let mut children = vec![rig.start("plant-sim")?, rig.start("controller-svc")?];
-    let name = rig.cfg.file.rig.name.clone();
+    let name = rig.cfg.file().rig.name.clone();
     let (_node, mut recorder) =
-        Recorder::new(&name, rig.cfg.file.rig.mode, rig.cfg.cycles()).map_err(runtime)?;
+        Recorder::new(&name, rig.cfg.file().rig.mode, rig.cfg.cycles()).map_err(runtime)?;
     children.push(rig.start("hw-bridge")?);
     let ended = rig.supervise(&mut children, &mut recorder, &stop);
     stop_all(&mut children);
@@ -90,34 +99,27 @@ impl<'a> Rig<'a> {
     /// folder with the resolved config written into it (all three children read the same values).
     fn prepare(args: &'a UpArgs) -> Result<Self, Failure> {
         let a = &args.run;
-        let mode = match args.mode.as_deref() {
-            Some("realtime") => Some(Mode::Realtime),
-            Some(_) => Some(Mode::Lockstep),
-            None => None,
-        };
-        let mut cfg = load(a, args.rig.as_deref(), mode)?;
+        let cfg = load(a, args.rig.as_deref(), args.mode)?;
         if a.controller.as_deref() == Some("all") {
             return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
         }
         let law = law(&cfg, a.controller.as_deref())?;
-        let realtime = cfg.file.rig.mode == Mode::Realtime;
+        let realtime = cfg.file().rig.mode == Mode::Realtime;
         if args.twin && !realtime {
             return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
         }
         let script = crate::switch_script(a, &cfg, law)?;
-        if let Some(ctl) = cfg.file.controller.as_mut() {
-            ctl.active = law;
-        }
+        let cfg = with_law(&cfg, law)?;
         let out = a.out.clone().unwrap_or_else(|| default_out(a, law.as_str()));
         let child_cfg = run_folder::write_config(&out, &cfg, law).map_err(runtime)?;
         let child_cfg = utf8(&child_cfg)?.to_owned();
         if !a.quiet {
             eprintln!(
                 "ftcctl up: rig {}, {law}, {:?}, {} Hz for {} s → {}",
-                cfg.file.rig.name,
-                cfg.file.rig.mode,
-                cfg.file.rig.rate_hz,
-                cfg.file.rig.duration_s,
+                cfg.file().rig.name,
+                cfg.file().rig.mode,
+                cfg.file().rig.rate_hz,
+                cfg.file().rig.duration_s,
                 out.display()
             );
         }
@@ -202,7 +204,7 @@ impl<'a> Rig<'a> {
         restarts: &mut u32,
     ) -> Result<(), Failure> {
         let what = format!("failed: {}", describe(status));
-        if self.args.restart == "on-failure" && child.name != "hw-bridge" && *restarts < MAX_RESTARTS {
+        if self.args.restart == Restart::OnFailure && child.name != "hw-bridge" && *restarts < MAX_RESTARTS {
             *restarts += 1;
             eprintln!(
                 "ftcctl up: {} {what}; restarting it ({restarts} of at most {MAX_RESTARTS})",
