@@ -67,17 +67,28 @@ pub fn realtime_config(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
 
 /// Held while a real-time test runs: real-time tests run one at a time, never beside another on
 /// the two cores (an exclusive `flock` on a file under the target directory, released on drop).
+/// A test that keeps the CPUs busy without a clock of its own (a lockstep run) holds the slot
+/// shared ([`busy_slot`]): such tests run beside each other, never beside a real-time one.
 #[derive(Debug)]
 pub struct RealtimeSlot(#[allow(dead_code)] std::fs::File);
 
-/// Waits for the real-time slot.
+/// Waits for the real-time slot, alone.
 pub fn realtime_slot() -> RealtimeSlot {
+    slot(libc::LOCK_EX)
+}
+
+/// Waits for the real-time slot, shared with other busy tests.
+pub fn busy_slot() -> RealtimeSlot {
+    slot(libc::LOCK_SH)
+}
+
+fn slot(mode: libc::c_int) -> RealtimeSlot {
     use std::os::fd::AsRawFd;
     let dir = root().join("target").join("ftc-test-scratch");
     std::fs::create_dir_all(&dir).expect("scratch dir");
     let file = std::fs::File::create(dir.join("realtime.lock")).expect("lock file");
     // SAFETY: flock on a file descriptor this File owns.
-    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
+    let rc = unsafe { libc::flock(file.as_raw_fd(), mode) };
     assert_eq!(rc, 0, "flock: {}", std::io::Error::last_os_error());
     RealtimeSlot(file)
 }
@@ -119,4 +130,36 @@ pub fn requires(what: &str, have: bool) -> bool {
 pub fn is_root() -> bool {
     // SAFETY: geteuid has no preconditions.
     unsafe { libc::geteuid() == 0 }
+}
+
+/// The bridge's `ftcctl status --json` for `rig`, if a bridge answers.
+pub fn rig_status(rig: &str) -> Option<serde_json::Value> {
+    let o = Command::new(bin("ftcctl"))
+        .args(["status", "--rig", rig, "--json", "--timeout-ms", "500"])
+        .output()
+        .expect("run ftcctl status");
+    serde_json::from_slice(&o.stdout).ok()
+}
+
+/// The bridge's current cycle.
+pub fn rig_cycle(rig: &str) -> Option<u64> {
+    rig_status(rig)?["cycle"].as_u64()
+}
+
+/// Waits until `rig`'s bridge has run cycle `k` (a state of the rig, not a time), for a test
+/// that needs the rig to have gone on for some cycles; its status then. `None` when the bridge
+/// stops answering (the run ended); fails when it answers for a minute without getting there.
+pub fn wait_for_cycle(rig: &str, k: u64) -> Option<serde_json::Value> {
+    let start = std::time::Instant::now();
+    let mut silent = 0;
+    loop {
+        match rig_status(rig) {
+            Some(s) if s["cycle"].as_u64().is_some_and(|c| c >= k) => return Some(s),
+            Some(_) => silent = 0,
+            None if silent >= 20 => return None,
+            None => silent += 1,
+        }
+        assert!(start.elapsed().as_secs() < 60, "rig {rig} never reached cycle {k}");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
 }

@@ -144,16 +144,16 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
     // skipped periods in a stall of this VM, which only delays the stop.
     assert!(since >= first + 2 && since <= first + 2 + 50, "{message}");
     // From the stop on, the drive applies zero torque with the brake.
-    while drive.try_recv().unwrap().is_some() {}
-    std::thread::sleep(Duration::from_millis(200));
+    // (The next 20 drive frames after the stop, as they come: the frames go on in safe stop.)
     let mut seen = 0;
-    while let Some(f) = drive.try_recv().unwrap() {
+    while seen < 20 {
+        let f = drive.recv_timeout(Duration::from_secs(5), Duration::ZERO).unwrap();
+        let f = f.unwrap_or_else(|| panic!("the drive frames stopped after {seen} in safe stop"));
         if f.k > since {
             seen += 1;
             assert!(f.brake != 0 && f.applied_nm == [0.0; 3], "cycle {}: {f:?}", f.k);
         }
     }
-    assert!(seen >= 20, "the drive frames went on ({seen})");
     // A new controller on the dead one's stale shared memory: auto recovery brings the rig back.
     controller = start("controller-svc", &cfg, rig, &dir, &[], &[]);
     let back = wait_state(rig, "running after a new controller came", running);
@@ -165,8 +165,9 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
         safe_stop(s) && s["message"].as_str().is_some_and(|m| m.contains("plant lost"))
     });
     println!("plant killed: {}", lost["message"]);
-    std::thread::sleep(Duration::from_millis(300));
-    assert!(safe_stop(&status(rig).unwrap()), "no auto recovery while the plant is gone");
+    // 150 cycles on (six times the 25 good cycles auto recovery needs), still stopped.
+    let later = ftc_tests::wait_for_cycle(rig, lost["cycle"].as_u64().unwrap() + 150).unwrap();
+    assert!(safe_stop(&later), "no auto recovery while the plant is gone: {later}");
     plant = start("plant-sim", &cfg, rig, &dir, &[], &[]);
     wait_state(rig, "running after a new plant came", running);
 
@@ -194,8 +195,8 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
     let planned = wait_state(rig, "safe stop after the planned stop", safe_stop);
     println!("controller stopped in order: {}", planned["message"]);
     let missed_before = planned["deadline"]["missed"].as_u64().unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let later = status(rig).unwrap();
+    // 150 cycles without a controller.
+    let later = ftc_tests::wait_for_cycle(rig, planned["cycle"].as_u64().unwrap() + 150).unwrap();
     assert_eq!(
         later["deadline"]["missed"].as_u64().unwrap(),
         missed_before,

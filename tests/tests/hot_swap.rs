@@ -52,6 +52,7 @@ fn run(verb: &str, args: &[&str]) -> Output {
 
 #[test]
 fn scripted_switches_in_lockstep_are_exact_and_bumpless() {
+    let _slot = ftc_tests::busy_slot();
     let cfg = config("paper-sim.toml");
     let cfg = cfg.to_str().unwrap();
     // 1500 = 3 s, before the fault at 5 s; 3500 = 7 s, after it.
@@ -197,7 +198,9 @@ fn ftcctl_switches_a_real_time_rig_within_two_cycles() {
         } else {
             println!("switch to {to} refused: {}", c["message"]);
         }
-        std::thread::sleep(Duration::from_millis(150));
+        // The next switch once this one's 25-cycle blend is over: 75 cycles on.
+        let now = ftc_tests::rig_cycle(rig).expect("the rig answers status");
+        ftc_tests::wait_for_cycle(rig, now + 75).expect("the rig runs on");
     }
     assert!(applied.len() >= 3, "only {} of {answers} switches took effect", applied.len());
     assert!(within_two * 2 > applied.len(), "{within_two} of {} within two cycles", applied.len());

@@ -145,8 +145,11 @@ fn resume_rejoins_the_trajectory_without_a_torque_step() {
     // The operator: whenever the rig is in safe stop, wait a moment and resume it.
     let mut resumes = 0;
     while up.try_wait().unwrap().is_none() {
-        if status(rig).is_some_and(|s| s["state"] == "safe stop") {
-            std::thread::sleep(std::time::Duration::from_millis(300));
+        if let Some(stopped) = status(rig).filter(|s| s["state"] == "safe stop") {
+            // The operator takes a moment (150 cycles, 0.3 s) before resuming.
+            if let Some(k) = stopped["cycle"].as_u64() {
+                ftc_tests::wait_for_cycle(rig, k + 150);
+            }
             let o = Command::new(bin("ftcctl")).args(["resume", "--rig", rig]).output().unwrap();
             if o.status.success() {
                 resumes += 1;

@@ -51,6 +51,7 @@ const BEFORE: [(&str, u64); 3] = [
 
 #[test]
 fn lockstep_without_a_delay_is_bit_identical_to_before() {
+    let _slot = ftc_tests::busy_slot();
     let out = scratch("twin-golden");
     let cfg = config("paper-sim.toml");
     ok(&ftcctl(&[
@@ -79,6 +80,7 @@ fn column(header: &[String], rows: &[Vec<String>], name: &str) -> Vec<f64> {
 
 #[test]
 fn a_delay_is_applied_alike_in_process_and_through_the_three_processes_and_compare_shows_it() {
+    let _slot = ftc_tests::busy_slot();
     let out = scratch("twin-delay");
     let cfg = config("paper-sim.toml");
     let c = cfg.to_str().unwrap();

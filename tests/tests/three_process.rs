@@ -96,8 +96,8 @@ fn killing_a_child_fails_up_naming_it_and_leaves_no_process() {
             pids.insert(name.to_owned(), rest.trim_end_matches(')').parse::<u32>().unwrap());
         }
     }
-    // Let the run get going, then kill the controller as a crash would.
-    std::thread::sleep(Duration::from_millis(500));
+    // Once the run is going (cycle 200), kill the controller as a crash would.
+    ftc_tests::wait_for_cycle("test-kill", 200).expect("the lockstep run answers status");
     let victim = pids["controller-svc"];
     assert!(Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap().success());
     let start = Instant::now();

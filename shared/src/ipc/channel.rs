@@ -108,10 +108,11 @@ pub enum CallError {
 
 /// The process that serves each channel, for error messages.
 fn role(channel: &str) -> &'static str {
+    use crate::config::Role;
     match channel {
-        "bridge" => "hw-bridge",
-        "control" => "controller-svc",
-        "plant" => "plant-sim",
+        "bridge" => Role::Bridge.process(),
+        "control" => Role::Controller.process(),
+        "plant" => Role::Plant.process(),
         _ => "its service",
     }
 }

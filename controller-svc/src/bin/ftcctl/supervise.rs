@@ -2,6 +2,7 @@
 //! `ready`, their last stderr lines kept for the error message, stopped with SIGTERM (then SIGKILL)
 //! and always reaped. Each child gets PR_SET_PDEATHSIG, so none outlives a killed ftcctl.
 
+use ftc_shared::config::Role;
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -16,6 +17,8 @@ const TAIL_LINES: usize = 12;
 /// A supervised child.
 #[derive(Debug)]
 pub struct Supervised {
+    pub role: Role,
+    /// The executable (`role.process()`).
     pub name: &'static str,
     child: Child,
     ready: Receiver<()>,
@@ -49,8 +52,9 @@ pub fn describe(status: &ExitStatus) -> String {
 }
 
 impl Supervised {
-    /// Starts `name` with `args`; with `echo`, its stderr is copied to ours, prefixed.
-    pub fn spawn(name: &'static str, args: &[&str], echo: bool) -> Result<Self, String> {
+    /// Starts `role`'s process with `args`; with `echo`, its stderr is copied to ours, prefixed.
+    pub fn spawn(role: Role, args: &[&str], echo: bool) -> Result<Self, String> {
+        let name = role.process();
         let path = sibling(name)?;
         let mut cmd = Command::new(&path);
         cmd.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
@@ -90,7 +94,7 @@ impl Supervised {
                 }
             });
         }
-        Ok(Supervised { name, child, ready, tail, exited: None })
+        Ok(Supervised { role, name, child, ready, tail, exited: None })
     }
 
     pub fn pid(&self) -> u32 {

@@ -11,7 +11,7 @@ use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::telemetry::Recorder;
 use ftc_shared::config::control::LawName;
-use ftc_shared::config::{Mode, RigConfig};
+use ftc_shared::config::{Mode, RigConfig, Role};
 use ftc_shared::platform::stop::StopFlag;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -84,11 +84,11 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     let rig = Rig::prepare(args)?;
     let stop =
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
-    let mut children = vec![rig.start("plant-sim")?, rig.start("controller-svc")?];
+    let mut children = vec![rig.start(Role::Plant)?, rig.start(Role::Controller)?];
     let name = rig.cfg.file().rig.name.clone();
     let (_node, mut recorder) =
         Recorder::new(&name, rig.cfg.file().rig.mode, rig.cfg.cycles()).map_err(runtime)?;
-    children.push(rig.start("hw-bridge")?);
+    children.push(rig.start(Role::Bridge)?);
     let ended = rig.supervise(&mut children, &mut recorder, &stop);
     stop_all(&mut children);
     rig.finish(recorder, ended?)
@@ -128,24 +128,27 @@ impl<'a> Rig<'a> {
     }
 
     /// Starts one child on the run folder's config and waits for its `ready` line.
-    fn start(&self, name: &'static str) -> Result<Supervised, Failure> {
+    fn start(&self, role: Role) -> Result<Supervised, Failure> {
         let mut argv = vec!["--config".to_owned(), self.child_cfg.clone()];
-        if name == "hw-bridge" && self.realtime {
-            argv.extend(["--report".to_owned(), utf8(&self.deadline_path)?.to_owned()]);
-        }
-        if name != "hw-bridge" {
-            argv.extend(["--report-dir".to_owned(), utf8(&self.out)?.to_owned()]);
-        }
-        if name == "controller-svc" {
-            for d in &self.args.inject_delay {
-                argv.extend(["--inject-delay".to_owned(), d.clone()]);
+        match role {
+            Role::Bridge if self.realtime => {
+                argv.extend(["--report".to_owned(), utf8(&self.deadline_path)?.to_owned()]);
             }
-            for s in &self.script {
-                argv.extend(["--switch-at".to_owned(), s.to_string()]);
+            Role::Bridge => {}
+            Role::Plant => argv.extend(["--report-dir".to_owned(), utf8(&self.out)?.to_owned()]),
+            Role::Controller => {
+                argv.extend(["--report-dir".to_owned(), utf8(&self.out)?.to_owned()]);
+                for d in &self.args.inject_delay {
+                    argv.extend(["--inject-delay".to_owned(), d.clone()]);
+                }
+                for s in &self.script {
+                    argv.extend(["--switch-at".to_owned(), s.to_string()]);
+                }
             }
         }
+        let name = role.process();
         let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
-        let mut child = Supervised::spawn(name, &argv, self.args.verbose).map_err(runtime)?;
+        let mut child = Supervised::spawn(role, &argv, self.args.verbose).map_err(runtime)?;
         child.wait_ready(READY_TIMEOUT).map_err(runtime)?;
         if !self.args.run.quiet {
             eprintln!("ftcctl up: {name} ready (pid {})", child.pid());
@@ -170,7 +173,7 @@ impl<'a> Rig<'a> {
             }
             for child in children.iter_mut() {
                 let Some(status) = child.poll() else { continue };
-                if child.name == "hw-bridge" && status.success() {
+                if child.role == Role::Bridge && status.success() {
                     bridge_done.get_or_insert_with(Instant::now);
                     continue;
                 }
@@ -204,13 +207,13 @@ impl<'a> Rig<'a> {
         restarts: &mut u32,
     ) -> Result<(), Failure> {
         let what = format!("failed: {}", describe(status));
-        if self.args.restart == Restart::OnFailure && child.name != "hw-bridge" && *restarts < MAX_RESTARTS {
+        if self.args.restart == Restart::OnFailure && child.role != Role::Bridge && *restarts < MAX_RESTARTS {
             *restarts += 1;
             eprintln!(
                 "ftcctl up: {} {what}; restarting it ({restarts} of at most {MAX_RESTARTS})",
                 child.name
             );
-            return match self.start(child.name) {
+            return match self.start(child.role) {
                 Ok(new) => {
                     *child = new;
                     Ok(())
