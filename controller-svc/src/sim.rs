@@ -9,7 +9,6 @@ use ftc_shared::config::control::LawName;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::drive::in_process::{InProcessDrive, InProcessError};
 use ftc_shared::drive::lockstep::{ControlEnd, LockstepCycle};
-use ftc_shared::drive::{Drive, DriveCommand, DriveTick, DriveWrite, Latched};
 use ftc_shared::emulation::plant::{Plant, PlantError};
 use ftc_shared::ipc::frames::EncoderFrame;
 use ftc_shared::monitor::deadline::Torque;
@@ -33,7 +32,7 @@ pub enum SimError {
 }
 
 /// The in-process controller as the cycle's controller end: the scripted switches at their
-/// cycle, the law, and its output kept for the trace.
+/// cycle, then the law; its whole output is the answer (for the trace).
 struct InProcessControl {
     controller: Controller<JOINTS>,
     script: SwitchScript,
@@ -72,26 +71,6 @@ impl From<InProcessError> for SimError {
     }
 }
 
-/// The in-process drive with its errors as the simulation's.
-struct SimDrive(InProcessDrive<JOINTS>);
-
-impl Drive<JOINTS> for SimDrive {
-    type Error = SimError;
-
-    fn latch(&mut self, tick: DriveTick) -> Result<Latched<JOINTS>, SimError> {
-        Ok(self.0.latch(tick)?)
-    }
-
-    fn write(
-        &mut self,
-        tick: DriveTick,
-        command: DriveCommand<JOINTS>,
-        flags: u32,
-    ) -> Result<DriveWrite<JOINTS>, SimError> {
-        Ok(self.0.write(tick, command, flags)?)
-    }
-}
-
 /// Runs the config's scenario starting with `law`, switching as `script` says, on the lockstep
 /// cycle the bridge runs (`ftc_shared::drive::lockstep`) with the in-process drive;
 /// `progress(k, cycles)` is called every 1000 cycles.
@@ -104,7 +83,7 @@ pub fn simulate(
     let script = SwitchScript::new(script.to_vec()).map_err(SimError::Script)?;
     let (encoder, dac) = cfg.drive();
     let plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
-    let drive = SimDrive(InProcessDrive::new(plant, encoder, dac, cfg.period_s(), cfg.apply_delay_s()));
+    let drive = InProcessDrive::new(plant, encoder, dac, cfg.period_s(), cfg.apply_delay_s());
     let mut controller = Controller::from_config(cfg)?;
     controller.set_active(law);
     let control = InProcessControl { controller, script };
@@ -113,7 +92,7 @@ pub fn simulate(
     let mut rows = Vec::with_capacity(cycles as usize);
     for k in 0..cycles {
         let step = cycle.step(k)?;
-        let plant = cycle.drive.0.last_write();
+        let plant = cycle.drive.last_write();
         let dac = &step.write.dac;
         let clamped = dac.clamped.iter().any(|c| *c);
         rows.push(TraceRow::new(&step.answer, &dac.applied_nm, clamped, &plant.phi_true, &plant.q));

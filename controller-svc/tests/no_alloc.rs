@@ -1,14 +1,19 @@
 //! The cycle path allocates nothing: encoder latch → control cycle (ESO, law, M and h) → DAC,
 //! and the plant's integration step, counted by a global allocator — with hot swaps handed over
-//! from the control thread's end and blends in progress.
+//! from the control thread's end and blends in progress; and the shared lockstep cycle the bridge
+//! and `ftcctl sim` run (`ftc_shared::drive::lockstep`), on the in-process drive.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use controller_svc::control_port::{self, Submitted};
 use controller_svc::controller::{Controller, CycleInput};
 use ftc_shared::config::control::{Guard, LawName, VelocitySource};
 use ftc_shared::config::RigConfig;
+use ftc_shared::drive::in_process::{InProcessDrive, InProcessError};
+use ftc_shared::drive::lockstep::{ControlEnd, LockstepCycle};
 use ftc_shared::emulation::plant::{DriveInput, Plant};
 use ftc_shared::ipc::control::ControlRequest;
+use ftc_shared::ipc::frames::EncoderFrame;
+use ftc_shared::monitor::deadline::Torque;
 use ftc_shared::test_support::alloc_count::{count, CountingAllocator};
 use std::path::Path;
 
@@ -75,4 +80,35 @@ fn a_control_cycle_allocates_nothing() {
     let (v, n) = count(|| std::hint::black_box(vec![1u8; 64]));
     drop(v);
     assert!(n > 0);
+}
+
+/// The controller as a controller end of the shared lockstep cycle, as `ftcctl sim` has it.
+struct Local(Controller<3>);
+
+impl ControlEnd for Local {
+    type Error = InProcessError;
+    type Answer = ();
+
+    fn torque(&mut self, frame: &EncoderFrame) -> Result<(Torque, ()), InProcessError> {
+        Ok((self.0.cycle(&CycleInput::of_frame(frame)).tau_nm.into(), ()))
+    }
+
+    fn end(&mut self, _frame: &EncoderFrame) -> Result<(), InProcessError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_lockstep_cycle_on_the_shared_cycle_allocates_nothing() {
+    let cfg =
+        RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml")).unwrap();
+    let (encoder, dac) = cfg.drive();
+    let plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
+    let drive = InProcessDrive::new(plant, encoder, dac, cfg.period_s(), cfg.apply_delay_s());
+    let mut cycle = LockstepCycle::new(drive, Local(Controller::<3>::from_config(&cfg).unwrap()));
+    // Latch, encoder frame, the law, the monitor's decision, the DAC and the plant's period; the
+    // fault at 5 s (cycle 2500) inside the 3000 cycles.
+    let (steps, n) = count(|| (0..3000).map(|k| cycle.step(k).is_ok()).filter(|ok| *ok).count());
+    assert_eq!(steps, 3000);
+    assert_eq!(n, 0, "the lockstep cycle allocated");
 }

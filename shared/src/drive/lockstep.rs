@@ -46,7 +46,10 @@ pub struct LockstepCycle<D, C> {
     status_prev: u32,
 }
 
-impl<D: Drive<JOINTS>, C: ControlEnd<Error = D::Error>> LockstepCycle<D, C> {
+impl<D: Drive<JOINTS>, C: ControlEnd> LockstepCycle<D, C>
+where
+    C::Error: From<D::Error>,
+{
     /// Lockstep never misses a deadline; its monitor still decides on faults, trips and the
     /// operator's stop and resume (manual recovery).
     pub fn new(drive: D, control: C) -> Self {
@@ -64,7 +67,7 @@ impl<D: Drive<JOINTS>, C: ControlEnd<Error = D::Error>> LockstepCycle<D, C> {
     }
 
     /// Cycle k: latch, the controller's torque, the monitor's decision, the drive.
-    pub fn step(&mut self, k: u64) -> Result<LockstepStep<C::Answer>, D::Error> {
+    pub fn step(&mut self, k: u64) -> Result<LockstepStep<C::Answer>, C::Error> {
         let tick = DriveTick { k, t_tick_ns: 0 };
         let latched = self.drive.latch(tick)?;
         if latched.fault {
@@ -91,7 +94,7 @@ impl<D: Drive<JOINTS>, C: ControlEnd<Error = D::Error>> LockstepCycle<D, C> {
     }
 
     /// After the last cycle, k: the controller hears the run ended, with the counts at k.
-    pub fn finish(&mut self, k: u64) -> Result<(), D::Error> {
+    pub fn finish(&mut self, k: u64) -> Result<(), C::Error> {
         let latched = self.drive.latch(DriveTick { k, t_tick_ns: 0 })?;
         let frame = EncoderFrame {
             k,

@@ -92,9 +92,9 @@ pub struct RunArgs {
     /// The rig config (TOML), e.g. config/paper-sim.toml.
     #[arg(long)]
     pub config: PathBuf,
-    /// The law: baseline, s-tsmc1 or s-tsmc2 (`sim` also takes `all`). Default: [controller] active.
-    #[arg(long)]
-    pub controller: Option<String>,
+    /// The law (`sim` also takes `all`). Default: [controller] active.
+    #[arg(long, value_enum)]
+    pub controller: Option<LawChoice>,
     /// Control rate in Hz (overrides [rig] rate_hz).
     #[arg(long)]
     pub rate: Option<f64>,
@@ -122,6 +122,31 @@ pub struct RunArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `--controller`: one law, or (for `sim`) all three.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LawChoice {
+    #[value(name = "baseline")]
+    Baseline,
+    #[value(name = "s-tsmc1")]
+    STsmc1,
+    #[value(name = "s-tsmc2")]
+    STsmc2,
+    /// The three side by side (`sim` only).
+    All,
+}
+
+impl LawChoice {
+    /// The one law chosen; `None` for `all`.
+    pub fn law(self) -> Option<LawName> {
+        match self {
+            LawChoice::Baseline => Some(LawName::Baseline),
+            LawChoice::STsmc1 => Some(LawName::STsmc1),
+            LawChoice::STsmc2 => Some(LawName::STsmc2),
+            LawChoice::All => None,
+        }
+    }
 }
 
 /// A failure, and the exit code it deserves.
@@ -164,10 +189,11 @@ pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Resul
     Ok(cfg)
 }
 
-/// The law named on the command line, or the config's.
-pub fn law(cfg: &RigConfig, name: Option<&str>) -> Result<LawName, Failure> {
-    match name {
-        Some(name) => name.parse::<LawName>().map_err(usage),
+/// The law chosen on the command line, or the config's; `all` is refused (`what` says why).
+pub fn law(cfg: &RigConfig, choice: Option<LawChoice>, what: &str) -> Result<LawName, Failure> {
+    match choice.map(LawChoice::law) {
+        Some(Some(law)) => Ok(law),
+        Some(None) => Err(usage(what)),
         None => Ok(cfg.control_params().map_err(usage)?.active),
     }
 }

@@ -1,6 +1,6 @@
 //! `ftcctl sim`: plant and controller in one process.
 
-use crate::{default_out, law, load, runtime, summary_line, usage, Failure, RunArgs};
+use crate::{default_out, law, load, runtime, summary_line, usage, Failure, LawChoice, RunArgs};
 use clap::Args;
 use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::report::Report;
@@ -48,9 +48,9 @@ fn run_one(
 pub fn run(args: &SimArgs) -> Result<(), Failure> {
     let a = &args.run;
     let cfg = load(a, None, None)?;
-    let laws: Vec<LawName> = match a.controller.as_deref() {
-        Some("all") => LawName::ALL.to_vec(),
-        name => vec![law(&cfg, name).map_err(|f| usage(format!("{}, or all", f.message)))?],
+    let laws: Vec<LawName> = match a.controller {
+        Some(LawChoice::All) => LawName::ALL.to_vec(),
+        choice => vec![law(&cfg, choice, "")?],
     };
     if laws.len() > 1 && !a.switch_at.is_empty() {
         return Err(usage("--switch-at runs one scenario; choose the starting law with --controller"));

@@ -100,10 +100,8 @@ impl<'a> Rig<'a> {
     fn prepare(args: &'a UpArgs) -> Result<Self, Failure> {
         let a = &args.run;
         let cfg = load(a, args.rig.as_deref(), args.mode)?;
-        if a.controller.as_deref() == Some("all") {
-            return Err(usage("`up` runs one law; `ftcctl sim --controller all` compares the three"));
-        }
-        let law = law(&cfg, a.controller.as_deref())?;
+        let law =
+            law(&cfg, a.controller, "`up` runs one law; `ftcctl sim --controller all` compares the three")?;
         let realtime = cfg.file().rig.mode == Mode::Realtime;
         if args.twin && !realtime {
             return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
