@@ -14,6 +14,7 @@ pub mod run_folder;
 pub mod service;
 pub mod sim;
 pub mod sliding_surface;
+pub mod sweep;
 pub mod sync_error;
 pub mod telemetry;
 pub mod trace;

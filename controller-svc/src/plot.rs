@@ -32,7 +32,7 @@ pub struct Panel {
 
 const MAX_POINTS: usize = 4000;
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The bytes are a valid TTF shipped inside the dejavu crate.

@@ -6,6 +6,7 @@
 mod client;
 mod sim;
 mod supervise;
+mod sweep;
 mod twin;
 mod up;
 
@@ -32,6 +33,9 @@ enum Command {
     /// Plant and controller in one process, lockstep, through the same drive emulation as the
     /// bridge; writes trace.csv, report.json, report.md, config.toml and plots.
     Sim(sim::SimArgs),
+    /// Each law's fault tolerance over fault size, joint, onset, rate and guard, in process on every
+    /// core: sweep.csv, sweep.json, sweep.md and ρ × f maps.
+    Sweep(sweep::SweepArgs),
     /// Start plant-sim, controller-svc and hw-bridge, run the scenario through iceoryx2 shared
     /// memory, gather the telemetry into a run folder, and stop them.
     Up(up::UpArgs),
@@ -263,6 +267,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Up(args) => up::run(args),
         Command::Status(args) => client::bridge(request::STATUS, args),
         Command::Report(args) => client::bridge(request::REPORT, args),

@@ -1,0 +1,172 @@
+//! `ftcctl sweep`: a 2 × 2 map gives its rows, the same whatever `--jobs`; a point repeated with
+//! `ftcctl sim` gives the same trace byte for byte; bad input exits 2 before any run.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use ftc_tests::{bin, config, scratch};
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn ftcctl(args: &[&str]) -> Output {
+    Command::new(bin("ftcctl")).args(args).output().unwrap()
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// A 2 × 2 sweep of the paper scenario cut to 6 s (the fault at 5 s), into `out`.
+fn small_sweep(out: &Path, jobs: &str, extra: &[&str]) -> Output {
+    let cfg = config("paper-sim.toml");
+    let mut args = vec!["sweep", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend(["--rho", "0,0.5", "--f-nm", "-40,40", "--duration", "6", "--jobs", jobs, "--quiet"]);
+    args.extend(extra);
+    ftcctl(&args)
+}
+
+#[test]
+fn a_two_by_two_sweep_gives_four_rows_per_law_whatever_the_jobs() {
+    let _slot = ftc_tests::busy_slot();
+    let (one, two) = (scratch("sweep-jobs1"), scratch("sweep-jobs2"));
+    ok(&small_sweep(&one, "1", &[]));
+    ok(&small_sweep(&two, "2", &[]));
+    let a = std::fs::read_to_string(one.join("sweep.csv")).unwrap();
+    let b = std::fs::read_to_string(two.join("sweep.csv")).unwrap();
+    assert!(a == b, "--jobs 1 and --jobs 2 wrote different sweep.csv");
+    let header: Vec<&str> = a.lines().next().unwrap().split(',').collect();
+    for col in [
+        "controller",
+        "joint",
+        "rho",
+        "f_nm",
+        "onset_s",
+        "rate_hz",
+        "guard",
+        "post_fault_peak_rad_1",
+        "settle_s_3",
+        "max_sync_spread_rad",
+        "lost",
+    ] {
+        assert!(header.contains(&col), "no column {col}: {header:?}");
+    }
+    let rows: Vec<Vec<&str>> = a.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    for law in ["baseline", "s-tsmc1", "s-tsmc2"] {
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == law).collect();
+        assert_eq!(mine.len(), 4, "{law}");
+        let cells: Vec<(&str, &str)> = mine.iter().map(|r| (r[2], r[3])).collect();
+        assert_eq!(cells, [("0", "-40"), ("0", "40"), ("0.5", "-40"), ("0.5", "40")], "{law}");
+    }
+    // A larger fault, a larger peak: ρ = 0.5 with f = 40 is worse than no ρ, for every law.
+    let peak = |r: &Vec<&str>| -> f64 { r[11].parse().unwrap() };
+    for law in ["baseline", "s-tsmc1", "s-tsmc2"] {
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == law).collect();
+        assert!(peak(mine[3]) > peak(mine[1]), "{law}: {} vs {}", peak(mine[3]), peak(mine[1]));
+    }
+    for f in
+        ["sweep.json", "sweep.md", "heatmap_j2_onset5_500hz_power.png", "boundary_j2_onset5_500hz_power.png"]
+    {
+        assert!(one.join(f).is_file(), "no {f}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().unwrap().len(), 12);
+}
+
+#[test]
+fn a_point_is_a_sim_run_of_the_same_fault_byte_for_byte() {
+    let _slot = ftc_tests::busy_slot();
+    let out = scratch("sweep-vs-sim");
+    let cfg = config("paper-sim.toml");
+    ok(&ftcctl(&[
+        "sweep",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.join("sweep").to_str().unwrap(),
+        "--controller",
+        "s-tsmc2",
+        "--joint",
+        "2",
+        "--rho",
+        "0.3",
+        "--f-nm",
+        "-40",
+        "--onset",
+        "5",
+        "--duration",
+        "6",
+        "--keep-traces",
+        "--quiet",
+    ]));
+    // The same fault written into the config by hand, run by `sim`.
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("urdf = \"fara_at2_3dof.urdf\"", &format!("urdf = {:?}", config("fara_at2_3dof.urdf")))
+        .replace("duration_s = 20.0", "duration_s = 6.0")
+        .replace(
+            "rho = [{ kind = \"sin\", amplitude = 0.4, omega = \"pi\" }]",
+            "rho = [{ kind = \"constant\", value = 0.3 }]",
+        )
+        .replace(
+            "f_nm = [{ kind = \"sin\", amplitude = -80.0, omega = \"pi/2\" }]",
+            "f_nm = [{ kind = \"constant\", value = -40.0 }]",
+        );
+    assert!(
+        text.contains("value = 0.3") && text.contains("value = -40.0"),
+        "the paper's fault lines changed"
+    );
+    let by_hand = out.join("constant-fault.toml");
+    std::fs::write(&by_hand, text).unwrap();
+    ok(&ftcctl(&[
+        "sim",
+        "--config",
+        by_hand.to_str().unwrap(),
+        "--controller",
+        "s-tsmc2",
+        "--quiet",
+        "--out",
+        out.join("sim").to_str().unwrap(),
+    ]));
+    let sweep = std::fs::read(out.join("sweep/traces/p00000-s-tsmc2/trace.csv")).unwrap();
+    let sim = std::fs::read(out.join("sim/trace.csv")).unwrap();
+    assert_eq!(sweep.len(), sim.len());
+    assert!(sweep == sim, "the sweep's trace differs from sim's for the same fault");
+}
+
+#[test]
+fn bad_input_exits_2_before_any_run() {
+    let cfg = config("paper-sim.toml");
+    let cfg = cfg.to_str().unwrap();
+    let base = scratch("sweep-bad");
+    let full = scratch("sweep-bad-full");
+    std::fs::write(full.join("something"), "x").unwrap();
+    let cases: Vec<(&str, Vec<&str>, &str)> = vec![
+        ("an empty list", vec!["--rho", ""], "empty"),
+        ("a malformed list", vec!["--f-nm", "a,b"], "--f-nm"),
+        ("a malformed range", vec!["--f-nm", "-100:100"], "start:stop:n"),
+        ("ρ reaching 1", vec!["--rho", "0.5,1.0"], "ρ(t) < 1"),
+        ("a joint out of range", vec!["--joint", "4"], "joint"),
+        ("a rate the ESO refuses", vec!["--rate", "300"], "ESO"),
+        ("too many points", vec!["--rho", "0:0.5:101", "--f-nm", "-100:100:100"], "--yes"),
+        ("an unknown guard", vec!["--guard", "pid"], "power, product"),
+        ("tolerance above lost", vec!["--tolerance-rad", "0.5", "--lost-rad", "0.1"], "tolerance"),
+    ];
+    for (what, extra, says) in cases {
+        let mut args = vec!["sweep", "--config", cfg, "--out", base.to_str().unwrap(), "--quiet"];
+        args.extend(extra);
+        let o = ftcctl(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains(says), "{what}: the message should say `{says}`: {err}");
+        assert!(!base.join("sweep.csv").exists(), "{what}: a run happened");
+    }
+    let o = ftcctl(&["sweep", "--config", cfg, "--out", full.to_str().unwrap(), "--rho", "0", "--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--force"), "{err}");
+}
