@@ -170,3 +170,31 @@ fn bad_input_exits_2_before_any_run() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("--force"), "{err}");
 }
+
+#[test]
+fn ctrl_c_keeps_the_finished_runs_and_writes_them() {
+    let _slot = ftc_tests::busy_slot();
+    let out = scratch("sweep-interrupt");
+    let cfg = config("paper-sim.toml");
+    let mut child = Command::new(bin("ftcctl"))
+        .args(["sweep", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(["--rho", "0:0.9:10", "--f-nm", "-100:100:5", "--quiet"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // SIGINT once the sweep is under way (its progress is internal: give it two seconds).
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    // SAFETY: kill with our own child's pid and a valid signal.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let finished = json["finished"].as_u64().unwrap();
+    assert!(json["interrupted"].as_bool().unwrap());
+    assert!(finished < 150, "{finished} of 150 runs: the signal came after the end");
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u64, finished + 1, "one row per finished run");
+    assert!(std::fs::read_to_string(out.join("sweep.md")).unwrap().contains("interrupted"));
+}
