@@ -211,6 +211,13 @@ fn draw_boundaries(path: &Path, g: &Grid, sweep: &Sweep, o: &Outcome) -> Result<
                 right.push((b, rho));
             }
         }
+        // The band between the edges, lightly filled, so overlapping laws stay readable.
+        let band: Vec<(f64, f64)> = left.iter().chain(right.iter().rev()).copied().collect();
+        if band.len() >= 3 {
+            chart
+                .draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15).filled())))
+                .map_err(|e| err(e.to_string()))?;
+        }
         chart
             .draw_series(LineSeries::new(left, colour.stroke_width(2)))
             .map_err(|e| err(e.to_string()))?

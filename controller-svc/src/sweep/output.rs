@@ -240,12 +240,17 @@ fn groups(
         };
         out[i].2 += 1;
         if pick(r) {
-            out[i].1.push(p.f_nm.short());
+            // A named point's f is a signal: say so rather than repeat its name.
+            out[i].1.push(if p.f_nm.constant().is_some() { p.f_nm.short() } else { "its signal".to_owned() });
         }
     }
     out.into_iter()
         .map(|(k, fs, total)| {
-            let v = if fs.is_empty() { "none".to_owned() } else { format!("f = {} N·m", fs.join(", ")) };
+            let v = match fs.as_slice() {
+                [] => "none".to_owned(),
+                [one] if one == "its signal" => "within".to_owned(),
+                _ => format!("f = {} N·m", fs.join(", ")),
+            };
             (k, format!("{v} ({} of {total})", fs.len()))
         })
         .collect()
