@@ -154,6 +154,7 @@ fn bad_input_exits_2_before_any_run() {
         ("a rate the ESO refuses", vec!["--rate", "300"], "ESO"),
         ("too many points", vec!["--rho", "0:0.5:101", "--f-nm", "-100:100:100"], "--yes"),
         ("an unknown guard", vec!["--guard", "pid"], "power, product"),
+        ("an onset after the end", vec!["--onset", "30"], "before the run's end"),
         ("tolerance above lost", vec!["--tolerance-rad", "0.5", "--lost-rad", "0.1"], "tolerance"),
     ];
     for (what, extra, says) in cases {

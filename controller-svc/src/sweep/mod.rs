@@ -66,6 +66,12 @@ pub fn point_config(base: &RigConfig, index: usize, p: &Point) -> Result<RigConf
             }
         })
         .map_err(fail)?;
+    // A fault at or after the end leaves no cycle to judge: it would read as within tolerance.
+    let end_s = cfg.rig().duration_s;
+    if p.onset_s >= end_s {
+        let why = format!("an onset before the run's end (duration_s = {end_s})");
+        return Err(fail(cfg.checker().invalid("plant.fault[0].onset_s", p.onset_s, why)));
+    }
     Controller::from_config(&cfg).map_err(fail)?;
     Ok(cfg)
 }
