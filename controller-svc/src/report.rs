@@ -404,6 +404,10 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
         "\nStalls of the machine: {} (longest {:.1} ms, {} periods skipped, {} stale latches); {} cycles flagged `stall`.",
         st.count, st.longest_ms, st.skipped_periods, st.stale_latches, st.cycles_affected
     );
+    if !d.safe_stops_by_code.is_empty() {
+        let by: Vec<String> = d.safe_stops_by_code.iter().map(|(code, n)| format!("{code} {n}")).collect();
+        let _ = writeln!(s, "\nSafe stops by cause: {}.", by.join(", "));
+    }
     if (d.safe_stop_events.len() as u64) < d.safe_stops {
         let _ = writeln!(s, "\nThe first {} of {} safe stops:", d.safe_stop_events.len(), d.safe_stops);
     }

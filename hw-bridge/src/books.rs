@@ -42,6 +42,7 @@ impl StopRecord {
             cycle: self.cycle,
             t: self.cycle as f64 * period_ns as f64 / 1e9,
             cause: self.cause.to_string(),
+            code: self.cause.code().to_owned(),
             first_missed: match self.cause {
                 StopCause::Missed { first } => Some(first),
                 _ => None,
@@ -98,6 +99,8 @@ pub struct Books {
     compute: Durations,
     per_law: PerLaw<LawStats>,
     events: Vec<StopRecord>,
+    /// Every stop opened, by `StopCause::index` (a fixed array: no allocation on the cycle).
+    stops_by_code: [u64; StopCause::CODES.len()],
     clamped_cycles: u64,
     pub live: Arc<Live>,
 }
@@ -111,6 +114,7 @@ impl Default for Books {
             per_law: Default::default(),
             // Room for the first safe stops, allocated here, not on the cycle.
             events: Vec::with_capacity(MAX_RECORDED_STOPS),
+            stops_by_code: [0; StopCause::CODES.len()],
             clamped_cycles: 0,
             live: Arc::new(Live::default()),
         }
@@ -160,6 +164,9 @@ impl Books {
         } else if c.armed {
             stats.figures.missed += 1;
         }
+        if let Some(cause) = c.opened {
+            self.stops_by_code[cause.index()] += 1;
+        }
         if let Some(cause) = c.opened.filter(|_| self.events.len() < self.events.capacity()) {
             self.events.push(StopRecord { cycle: c.k, cause, recovered_at: None });
             self.live.last_stop_cycle.store(c.k, Ordering::Relaxed);
@@ -207,6 +214,12 @@ impl Books {
             non_finite: c.non_finite,
             clamped_cycles: self.clamped_cycles,
             safe_stops: c.safe_stops,
+            safe_stops_by_code: StopCause::CODES
+                .iter()
+                .zip(self.stops_by_code)
+                .filter(|(_, n)| *n > 0)
+                .map(|(code, n)| ((*code).to_owned(), n))
+                .collect(),
             safe_stop_events: self.events.iter().map(|e| e.event(run.period_ns)).collect(),
             floor_cycles: run.floor_cycles,
             floor_miss_ratio: run.floor_miss_ratio,

@@ -42,6 +42,19 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
 
     // Counts add up.
     assert_eq!(n("on_time") + n("late") + n("missed") + n("non_finite"), n("cycles"));
+    // Every stop is counted by its cause's code; the injected delays stop on missing answers, and
+    // each event carries its code.
+    let by_code = d["safe_stops_by_code"].as_object().unwrap();
+    assert_eq!(by_code.values().map(|v| v.as_u64().unwrap()).sum::<u64>(), n("safe_stops"), "{by_code:?}");
+    assert!(
+        by_code.get("controller_missing").and_then(|v| v.as_u64()).is_some_and(|c| c >= 1),
+        "{by_code:?}"
+    );
+    for e in events {
+        let code = e["code"].as_str().unwrap();
+        assert!(by_code.contains_key(code), "{e}");
+        assert_eq!(code == "controller_missing", e["first_missed"].is_u64(), "{e}");
+    }
     // Each 100 ms delay leaves the ~50 cycles during it unanswered: three of them at least 120
     // together (periods the bridge itself skipped in a stall of the machine are not counted).
     assert!(n("late") + n("missed") >= 120, "three 100 ms delays at 500 Hz: {d}");

@@ -99,6 +99,41 @@ pub enum StopCause {
     Planned,
 }
 
+impl StopCause {
+    /// The codes of the causes, in [`StopCause::index`] order: what a report counts stops by.
+    pub const CODES: [&'static str; 9] = [
+        "controller_missing",
+        "non_finite_torque",
+        "plant_fault",
+        "following_error",
+        "joint_limit",
+        "velocity_limit",
+        "operator",
+        "plant_lost",
+        "planned",
+    ];
+
+    /// The cause's place in [`StopCause::CODES`].
+    pub fn index(&self) -> usize {
+        match self {
+            StopCause::Missed { .. } => 0,
+            StopCause::NonFiniteTorque => 1,
+            StopCause::PlantFault => 2,
+            StopCause::FollowingError { .. } => 3,
+            StopCause::JointLimit { .. } => 4,
+            StopCause::VelocityLimit { .. } => 5,
+            StopCause::Operator => 6,
+            StopCause::PlantLost => 7,
+            StopCause::Planned => 8,
+        }
+    }
+
+    /// A code without the cycle or joint numbers the sentence carries, for counting.
+    pub fn code(&self) -> &'static str {
+        Self::CODES[self.index()]
+    }
+}
+
 impl std::fmt::Display for StopCause {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -362,6 +397,25 @@ impl DeadlineMonitor {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn each_cause_has_its_own_code() {
+        let causes = [
+            StopCause::Missed { first: 7 },
+            StopCause::NonFiniteTorque,
+            StopCause::PlantFault,
+            StopCause::FollowingError { joint: 2 },
+            StopCause::JointLimit { joint: 1 },
+            StopCause::VelocityLimit { joint: 3 },
+            StopCause::Operator,
+            StopCause::PlantLost,
+            StopCause::Planned,
+        ];
+        let idx: Vec<usize> = causes.iter().map(StopCause::index).collect();
+        assert_eq!(idx, (0..StopCause::CODES.len()).collect::<Vec<_>>());
+        assert_eq!(StopCause::Missed { first: 99 }.code(), "controller_missing");
+        assert_eq!(StopCause::JointLimit { joint: 3 }.code(), StopCause::JointLimit { joint: 1 }.code());
+    }
+
     use super::*;
 
     const ON: Arrival = Arrival::OnTime([0.0; crate::JOINTS]);

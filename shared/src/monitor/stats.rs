@@ -87,6 +87,9 @@ pub struct SafeStopEvent {
     pub cycle: u64,
     pub t: f64,
     pub cause: String,
+    /// The cause's code (`controller_missing`, `plant_lost`, …: `StopCause::CODES`).
+    #[serde(default)]
+    pub code: String,
     /// For a stop on missing answers: the first unanswered cycle of the streak.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_missed: Option<u64>,
@@ -147,6 +150,10 @@ pub struct DeadlineReport {
     pub non_finite: u64,
     pub clamped_cycles: u64,
     pub safe_stops: u64,
+    /// Every safe stop of the run counted by its cause's code (the events list only the first
+    /// 1024).
+    #[serde(default)]
+    pub safe_stops_by_code: BTreeMap<String, u64>,
     pub safe_stop_events: Vec<SafeStopEvent>,
     pub floor_cycles: u64,
     /// The floor loop's share of wakes later than the deadline.
