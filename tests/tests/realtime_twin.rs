@@ -293,7 +293,18 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
 fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
     let _slot = realtime_slot();
     let out = scratch("twin-sigstop");
-    let cfg = ftc_tests::realtime_config(&out, &[("duration_s = 20.0", "duration_s = 5.0")]);
+    // The arm runs open loop on its held torque through the freeze. On the light joint 3 that can
+    // drift towards the default 0.1 rad following-error limit when the bridge comes back a few ms
+    // after the plant (seen once: 0.087 rad, then a trip), a physical consequence rather than a
+    // timing one. This test is about the timing trips (missing answers, plant lost, watchdog), so
+    // its following-error limit has room.
+    let cfg = ftc_tests::realtime_config(
+        &out,
+        &[
+            ("duration_s = 20.0", "duration_s = 5.0"),
+            ("[controller]", "[safety]\nfollowing_error_rad = 0.25\n\n[controller]"),
+        ],
+    );
     let rig = "test-sigstop";
     let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", rig], |pids| {
         let start = std::time::Instant::now();
