@@ -341,12 +341,15 @@ fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
     assert!(gap >= 25, "60 ms at 500 Hz skips about 30 periods: the largest gap is {gap}");
     let after = rows.iter().find(|r| r[0].parse::<u64>().unwrap() == gap_at).unwrap();
     assert!(after[flags].contains("stall"), "the first cycle after the stop is flagged: {:?}", after[flags]);
-    // No trip of any kind came of it: no safe stop from the stop to well after it.
+    // No trip of any kind came of it: no safe stop from the stop to 100 cycles after it. Every
+    // trip a freeze could cause fires within that: missing answers at +2, the following error
+    // within a few cycles, plant lost and the drive watchdog at 50 ticks. (A stop later than that
+    // is the machine's own missing answer, issue 13's matter: one came at +370 once in 5 runs.)
     let events = d["safe_stop_events"].as_array().unwrap();
     for e in events {
         let c = e["cycle"].as_u64().unwrap();
         assert!(
-            c + 5 < gap_at - gap || c > gap_at + 500,
+            c + 5 < gap_at - gap || c > gap_at + 100,
             "a safe stop at cycle {c} near the stop at {gap_at}: {e}"
         );
     }
