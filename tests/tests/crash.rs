@@ -82,19 +82,11 @@ impl Service {
     }
 }
 
-fn status(rig: &str) -> Option<serde_json::Value> {
-    let o = Command::new(bin("ftcctl"))
-        .args(["status", "--rig", rig, "--json", "--timeout-ms", "500"])
-        .output()
-        .unwrap();
-    serde_json::from_slice(&o.stdout).ok()
-}
-
 /// Waits until the bridge's state satisfies `want`; returns the status.
 fn wait_state(rig: &str, what: &str, want: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
     let start = Instant::now();
     loop {
-        if let Some(s) = status(rig) {
+        if let Some(s) = ftc_tests::rig_status(rig) {
             if want(&s) {
                 return s;
             }
@@ -128,7 +120,7 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
     wait_state(rig, "running", running);
 
     // 1. controller-svc killed.
-    let before = status(rig).unwrap()["cycle"].as_u64().unwrap();
+    let before = ftc_tests::rig_status(rig).unwrap()["cycle"].as_u64().unwrap();
     controller.kill9();
     let stopped = wait_state(rig, "safe stop after the controller died", |s| {
         safe_stop(s) && s["message"].as_str().is_some_and(|m| m.contains("controller answers missing"))
@@ -183,7 +175,7 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(status(rig).is_none(), "no bridge answers");
+    assert!(ftc_tests::rig_status(rig).is_none(), "no bridge answers");
     bridge = start("hw-bridge", &cfg, rig, &dir, &["--report", report.to_str().unwrap()], &[]);
     wait_state(rig, "running with a new bridge", running);
     assert!(plant.log().contains("drive frames again"), "{}", plant.log());

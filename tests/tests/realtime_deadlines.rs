@@ -127,14 +127,6 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
     assert_eq!(checked, injected.len(), "every injection is checked");
 }
 
-fn status(rig: &str) -> Option<serde_json::Value> {
-    let o = Command::new(bin("ftcctl"))
-        .args(["status", "--rig", rig, "--json", "--timeout-ms", "500"])
-        .output()
-        .ok()?;
-    serde_json::from_slice(&o.stdout).ok()
-}
-
 #[test]
 fn resume_rejoins_the_trajectory_without_a_torque_step() {
     let _slot = ftc_tests::realtime_slot();
@@ -158,7 +150,7 @@ fn resume_rejoins_the_trajectory_without_a_torque_step() {
     // The operator: whenever the rig is in safe stop, wait a moment and resume it.
     let mut resumes = 0;
     while up.try_wait().unwrap().is_none() {
-        if let Some(stopped) = status(rig).filter(|s| s["state"] == "safe stop") {
+        if let Some(stopped) = ftc_tests::rig_status(rig).filter(|s| s["state"] == "safe stop") {
             // The operator takes a moment (150 cycles, 0.3 s) before resuming.
             if let Some(k) = stopped["cycle"].as_u64() {
                 ftc_tests::wait_for_cycle(rig, k + 150);

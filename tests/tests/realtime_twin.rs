@@ -205,13 +205,6 @@ fn realtime_up(
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// The rig's cycle, from `ftcctl status`.
-fn cycle(rig: &str) -> Option<u64> {
-    let o = ftcctl(&["status", "--rig", rig, "--json", "--timeout-ms", "500"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).ok()?;
-    v["cycle"].as_u64()
-}
-
 #[test]
 fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_time() {
     let _slot = realtime_slot();
@@ -308,7 +301,7 @@ fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
     let rig = "test-sigstop";
     let stdout = realtime_up(&cfg, &out.join("run"), &["--rig", rig], |pids| {
         let start = std::time::Instant::now();
-        while cycle(rig).is_none_or(|c| c < 1000) {
+        while ftc_tests::rig_cycle(rig).is_none_or(|c| c < 1000) {
             assert!(start.elapsed().as_secs() < 60, "the rig never reached cycle 1000");
             std::thread::sleep(std::time::Duration::from_millis(20));
         }

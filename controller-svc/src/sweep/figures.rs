@@ -79,7 +79,7 @@ impl RunFigures {
         self.worst_peak_rad() <= th.tolerance_rad
     }
 
-    /// Some joint beyond the lost threshold after the onset.
+    /// Some joint beyond the lost threshold after the onset (a NaN peak counts as lost).
     pub fn lost(&self, th: Thresholds) -> bool {
         !(self.worst_peak_rad() <= th.lost_rad)
     }

@@ -4,6 +4,7 @@
 //! smallest and the largest f that keep every joint within tolerance.
 
 use super::figures::Thresholds;
+use super::output::guard_name;
 use super::spec::Point;
 use super::{Outcome, Sweep};
 use crate::plot::{register_font, PlotError};
@@ -29,22 +30,21 @@ fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
 
 /// The grids of the sweep's constant-fault points with at least two ρ and two f values.
 fn grids(points: &[Point]) -> Vec<Grid> {
-    let mut keys: Vec<(usize, u64, u64, &'static str)> = Vec::new();
+    let axes = |p: &Point| (p.joint, p.onset_s.to_bits(), p.rate_hz.to_bits(), p.guard);
+    let mut keys = Vec::new();
     for p in points.iter().filter(|p| p.name.is_empty()) {
-        let guard = if p.guard == ftc_shared::config::control::Guard::Power { "power" } else { "product" };
-        let key = (p.joint, p.onset_s.to_bits(), p.rate_hz.to_bits(), guard);
-        if !keys.contains(&key) {
-            keys.push(key);
+        if !keys.contains(&axes(p)) {
+            keys.push(axes(p));
         }
     }
     let mut out = Vec::new();
-    for (joint, onset, rate, guard) in keys {
-        let (onset, rate) = (f64::from_bits(onset), f64::from_bits(rate));
+    for key in keys {
+        let (joint, onset, rate, guard) =
+            (key.0, f64::from_bits(key.1), f64::from_bits(key.2), guard_name(key.3));
         let mine: Vec<(usize, f64, f64)> = points
             .iter()
             .enumerate()
-            .filter(|(_, p)| p.name.is_empty() && p.joint == joint && p.onset_s == onset && p.rate_hz == rate)
-            .filter(|(_, p)| (p.guard == ftc_shared::config::control::Guard::Power) == (guard == "power"))
+            .filter(|(_, p)| p.name.is_empty() && axes(p) == key)
             .filter_map(|(i, p)| Some((i, p.rho.constant()?, p.f_nm.constant()?)))
             .collect();
         let rho = sorted_unique(mine.iter().map(|m| m.1).collect());

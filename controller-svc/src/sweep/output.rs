@@ -11,7 +11,8 @@ use ftc_shared::JOINTS;
 use std::fmt::Write as _;
 use std::path::Path;
 
-fn guard_name(g: Guard) -> &'static str {
+/// The guard as the command line and the CSV name it.
+pub fn guard_name(g: Guard) -> &'static str {
     match g {
         Guard::Power => "power",
         Guard::Product => "product",
