@@ -166,6 +166,21 @@ fn bad_input_exits_2_before_any_run() {
         assert!(err.contains(says), "{what}: the message should say `{says}`: {err}");
         assert!(!base.join("sweep.csv").exists(), "{what}: a run happened");
     }
+    // A sweep file's joints are checked as the command line's.
+    let spec = base.join("half-joint.toml");
+    std::fs::write(&spec, "joint = [1.5]\nrho = [0.1]\n").unwrap();
+    let o = ftcctl(&[
+        "sweep",
+        "--config",
+        cfg,
+        "--out",
+        base.join("out").to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("whole numbers"), "{err}");
     let o = ftcctl(&["sweep", "--config", cfg, "--out", full.to_str().unwrap(), "--rho", "0", "--quiet"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");

@@ -79,17 +79,13 @@ pub fn short(v: f64) -> String {
 
 /// A list of whole numbers (joints, 1-based).
 pub fn parse_joints(text: &str) -> Result<Vec<usize>, SpecError> {
-    let bad = |why| SpecError::List { axis: "joint", text: text.to_owned(), why };
-    let v = parse_list("joint", text)?;
-    v.iter()
-        .map(|x| {
-            if x.fract() == 0.0 && *x >= 0.0 {
-                Ok(*x as usize)
-            } else {
-                Err(bad("joints are whole numbers"))
-            }
-        })
-        .collect()
+    whole_joints(text, &parse_list("joint", text)?)
+}
+
+/// Joint values as whole numbers; `text` is what the user wrote, for the error.
+fn whole_joints(text: &str, v: &[f64]) -> Result<Vec<usize>, SpecError> {
+    let bad = || SpecError::List { axis: "joint", text: text.to_owned(), why: "joints are whole numbers" };
+    v.iter().map(|x| if x.fract() == 0.0 && *x >= 0.0 { Ok(*x as usize) } else { Err(bad()) }).collect()
 }
 
 /// `power,product`.
@@ -301,7 +297,10 @@ impl SpecFile {
         let f: SweepFile =
             toml::from_str(&text).map_err(|e| SpecError::Parse { file, message: e.message().to_owned() })?;
         let joints = match &f.joint {
-            Some(l) => Some(l.values("joint")?.iter().map(|x| *x as usize).collect()),
+            Some(l) => {
+                let v = l.values("joint")?;
+                Some(whole_joints(&format!("{v:?} (in the sweep file)"), &v)?)
+            }
             None => None,
         };
         let any = f.joint.is_some()
