@@ -1,11 +1,10 @@
 //! Allocations on the IPC hops of the cycle path, through real iceoryx2 shared memory, counted by
 //! a global allocator once the ports are up.
 //!
-//! Receiving (`try_recv`, the deadline wait `recv_until`) and notifying allocate nothing. Sending
-//! allocates exactly one small block per frame *inside iceoryx2 0.10*: every loaned sample gets a
-//! new `Arc` for its shared state (`ChunkMutSharedState::new`), whatever publisher API is used
-//! (`send_copy`, `loan_uninit`). This test pins that number, so any allocation of ours on these
-//! hops fails it; removing the library's own is an open issue.
+//! Receiving (`try_recv`, the deadline wait `recv_until`), sending and notifying allocate nothing.
+//! Stock iceoryx2 0.10 allocates one `Rc` per sent sample (`ChunkMutSharedState::new`); the
+//! workspace carries a patched `Publisher::send_copy` without it (patches/README.md), and this
+//! test fails if that patch is lost or any allocation of ours comes onto these hops.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_shared::config::Mode;
@@ -19,7 +18,7 @@ use std::time::Duration;
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
-fn receiving_allocates_nothing_and_sending_only_what_iceoryx2_itself_does() {
+fn sending_and_receiving_a_frame_allocate_nothing() {
     for mode in [Mode::Lockstep, Mode::Realtime] {
         let rig = format!("test-noalloc-{}-{:?}", std::process::id(), mode).to_lowercase();
         let node = RigNode::new(&rig, "test", mode).unwrap();
@@ -55,6 +54,6 @@ fn receiving_allocates_nothing_and_sending_only_what_iceoryx2_itself_does() {
         assert_eq!(received, 2000);
         assert!(none.is_none());
         assert_eq!(on_receive, 0, "{mode:?}: receiving allocated");
-        assert_eq!(on_send, 2000, "{mode:?}: exactly iceoryx2's one allocation per sent frame");
+        assert_eq!(on_send, 0, "{mode:?}: sending allocated (is patches/iceoryx2 in use?)");
     }
 }
