@@ -6,7 +6,9 @@
 use crate::control_port;
 use crate::control_port::CycleSide;
 use crate::controller::{Controller, CycleInput};
+use crate::frame_clock::FrameClock;
 use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
+use crate::lateness::{Lateness, RunDelay, Wake};
 use crate::telemetry;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
@@ -90,6 +92,14 @@ struct Service<'a> {
     port: CycleSide,
     realtime: bool,
     dt_s: f64,
+    /// How long the wait for a due encoder frame polls before it blocks (`poll_us`).
+    poll: Duration,
+    /// Real time: when the next encoder frame is due, the wake-up before the frame in hand, and
+    /// the books of both.
+    frame_clock: FrameClock,
+    wake: Option<Wake>,
+    lateness: Lateness,
+    run_delay: RunDelay,
     /// The bridge ended the run.
     ended: bool,
     /// When the last encoder frame came, and whether the lost bridge has been reported.
@@ -121,6 +131,12 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         port,
         realtime: cfg.file().rig.mode == Mode::Realtime,
         dt_s: cfg.period_s(),
+        poll: cfg.file().realtime.poll(ftc_shared::config::Role::Controller),
+        frame_clock: FrameClock::new((1e9 / cfg.file().rig.rate_hz).round() as u64),
+        wake: None,
+        run_delay: RunDelay::of_this_thread(),
+        // A frame seen half the deadline after its latch leaves the answer half its time.
+        lateness: Lateness::new((cfg.file().deadline.fraction * cfg.period_s() * 0.5e9) as u64),
         ended: false,
         last_frame: std::time::Instant::now(),
         lost_reported: false,
@@ -161,6 +177,7 @@ impl Service<'_> {
             return Ok(());
         };
         if f.status & status::END != 0 {
+            self.frame_clock.forget();
             if !self.ended {
                 tracing::info!(cycles = self.tally.cycles, "the bridge ended the run");
             }
@@ -172,16 +189,24 @@ impl Service<'_> {
         if f.status & status::WARMUP != 0 {
             return self.warm_up(&f);
         }
+        self.frame_clock.observe(f.k, f.t_latch_ns);
         self.cycle(&f)
     }
 
-    /// The next encoder frame within 100 ms; on the wall clock only the newest matters, lockstep
-    /// takes every frame.
+    /// The next encoder frame within 100 ms, polled for `poll` (in real time from half of it
+    /// before the frame is due, slept until then); on the wall clock only the newest matters,
+    /// lockstep takes every frame.
     fn next_frame(&mut self) -> Result<Option<EncoderFrame>, ControllerServiceError> {
-        let Some(mut f) =
-            self.encoder_in.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))?
-        else {
-            return Ok(None);
+        self.wake = None;
+        let mut f = match self.encoder_in.try_recv()? {
+            Some(f) => f,
+            None => {
+                self.wake = self.sleep_until_due();
+                let Some(f) = self.encoder_in.recv_timeout(Duration::from_millis(100), self.poll)? else {
+                    return Ok(None);
+                };
+                f
+            }
         };
         self.last_frame = std::time::Instant::now();
         if self.lost_reported {
@@ -194,6 +219,20 @@ impl Service<'_> {
             }
         }
         Ok(Some(f))
+    }
+
+    /// Real time: sleeps until half the polling stretch before the next frame is due (at most a
+    /// period, so a stop request is seen). The wake-up, when it slept.
+    fn sleep_until_due(&self) -> Option<Wake> {
+        let due_ns = self.frame_clock.next_due_ns().filter(|_| self.realtime)?;
+        let now = monotonic_ns();
+        let target_ns = due_ns.saturating_sub(self.poll.as_nanos() as u64 / 2);
+        let period_ns = (self.dt_s * 1e9) as u64;
+        (now < target_ns && target_ns - now <= period_ns).then(|| {
+            let run_delay_ns = self.run_delay.now_ns().unwrap_or(0);
+            let woke_ns = ftc_shared::platform::realtime::sleep_until(target_ns, 0);
+            Wake { target_ns, woke_ns, due_ns, run_delay_ns }
+        })
     }
 
     /// No frame came: the control thread's commands, and a bridge gone for [`BRIDGE_LOST`].
@@ -256,6 +295,10 @@ impl Service<'_> {
             controller_id: u32::from(out.law.id()),
             _reserved: 0,
         })?;
+        if self.realtime {
+            let run_delay = &self.run_delay;
+            self.lateness.record((f.k, f.t_latch_ns, t0), self.wake, || run_delay.now_ns(), t1 - t0);
+        }
         let latency_ns = out.switch.and_then(|m| m.requested_ns).map(|t| t1.saturating_sub(t));
         self.telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;
         let t = &mut self.tally;
@@ -297,6 +340,7 @@ impl Service<'_> {
             "switches": t.switches,
             "reloads": t.reloads,
             "bridge_lost": t.bridge_lost,
+            "lateness": self.realtime.then(|| self.lateness.report()),
         })
     }
 }

@@ -233,6 +233,7 @@ impl Books {
             stalls,
             apply_delay_us: run.latch.apply_delay.percentiles_us(),
             latch_age_us: run.latch.age.percentiles_us(),
+            cpu: ftc_shared::platform::cpu::used(),
         }
     }
 }

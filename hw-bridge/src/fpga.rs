@@ -15,6 +15,7 @@ use ftc_shared::model::dynamics::VecN;
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::platform::stop::StopFlag;
 use ftc_shared::JOINTS;
+use std::time::Duration;
 
 /// The registers both clocks share: encoders, DAC, and the drive frame's stream.
 #[derive(Debug)]
@@ -72,6 +73,8 @@ pub struct LockstepFpga<'a> {
     /// The plant's state at the coming tick.
     plant: PlantFrame,
     stop: StopFlag,
+    /// How long a wait for the plant's answer polls before it blocks.
+    poll: Duration,
     /// Plant frames older than the one waited for (discarded).
     pub stale_frames: u64,
 }
@@ -83,7 +86,7 @@ impl<'a> LockstepFpga<'a> {
         period_s: f64,
         drive_out: &'a Outlet<DriveFrame>,
         plant_in: &'a Inlet<PlantFrame>,
-        stop: StopFlag,
+        (stop, poll): (StopFlag, Duration),
     ) -> Result<Self, BridgeError> {
         let start = DriveFrame {
             k: 0,
@@ -100,9 +103,10 @@ impl<'a> LockstepFpga<'a> {
         };
         drive_out.send(start)?;
         let mut stale_frames = 0;
-        let plant = wait_for(plant_in, "plant-sim", 0, |f| f.k, &mut stale_frames, &stop)?;
+        let plant =
+            wait_for(plant_in, "plant-sim", (0, |f: &PlantFrame| f.k), &mut stale_frames, (&stop, poll))?;
         let regs = Registers { encoder, dac, period_s, drive_out };
-        Ok(LockstepFpga { regs, plant_in, plant, stop, stale_frames })
+        Ok(LockstepFpga { regs, plant_in, plant, stop, poll, stale_frames })
     }
 }
 
@@ -123,7 +127,14 @@ impl Drive<JOINTS> for LockstepFpga<'_> {
     ) -> Result<DriveWrite<JOINTS>, BridgeError> {
         let written = self.regs.write(tick, command, flags)?;
         let next = tick.k + 1;
-        self.plant = wait_for(self.plant_in, "plant-sim", next, |f| f.k, &mut self.stale_frames, &self.stop)?;
+        let waiting = (&self.stop, self.poll);
+        self.plant = wait_for(
+            self.plant_in,
+            "plant-sim",
+            (next, |f: &PlantFrame| f.k),
+            &mut self.stale_frames,
+            waiting,
+        )?;
         Ok(written)
     }
 }

@@ -44,7 +44,7 @@ impl Latch {
             take(self, f);
         }
         while !self.newest.as_ref().is_some_and(current) {
-            match plant_in.recv_until(wait_until_ns, Duration::from_micros(10))? {
+            match plant_in.recv_until(wait_until_ns, Duration::ZERO, Duration::from_micros(10))? {
                 Some(f) => take(self, f),
                 None => break,
             }

@@ -38,6 +38,7 @@ struct ControllerLink<'a> {
     encoder_out: &'a Outlet<EncoderFrame>,
     torque_in: &'a Inlet<TorqueFrame>,
     stop: StopFlag,
+    poll: std::time::Duration,
     /// Torque frames older than the one waited for (discarded).
     stale_frames: u64,
 }
@@ -48,8 +49,13 @@ impl ControlEnd for ControllerLink<'_> {
 
     fn torque(&mut self, frame: &EncoderFrame) -> Result<(Torque, TorqueFrame), BridgeError> {
         self.encoder_out.send(*frame)?;
-        let answer =
-            wait_for(self.torque_in, "controller-svc", frame.k, |f| f.k, &mut self.stale_frames, &self.stop)?;
+        let answer = wait_for(
+            self.torque_in,
+            "controller-svc",
+            (frame.k, |f: &TorqueFrame| f.k),
+            &mut self.stale_frames,
+            (&self.stop, self.poll),
+        )?;
         Ok((answer.tau_nm, answer))
     }
 
@@ -63,18 +69,18 @@ impl ControlEnd for ControllerLink<'_> {
 pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
     let rig = &cfg.rig().name;
     let Started { stop, node, heartbeat, .. } = start(cfg, Role::Bridge)?;
-    let ports = Ports::open(&node)?;
+    let ports = Ports::open(&node, cfg.file().realtime.poll(ftc_shared::config::Role::Bridge))?;
     let (bridge_desk, mut feed) = desk::desk(cfg.cycles(), cfg.rig().rate_hz);
     let mut requests =
         ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
-    let Ports { encoder_out, drive_out, torque_in, plant_in } = &ports;
+    let Ports { encoder_out, drive_out, torque_in, plant_in, poll } = &ports;
     announce_ready();
     ports.wait_for_peers(&stop)?;
     let cycles = cfg.cycles();
     tracing::info!(rig = %rig, cycles, rate_hz = cfg.rig().rate_hz, "hw-bridge: lockstep run starts");
 
-    let fpga = LockstepFpga::start(cfg.drive(), cfg.period_s(), drive_out, plant_in, stop.clone())?;
-    let link = ControllerLink { encoder_out, torque_in, stop: stop.clone(), stale_frames: 0 };
+    let fpga = LockstepFpga::start(cfg.drive(), cfg.period_s(), drive_out, plant_in, (stop.clone(), *poll))?;
+    let link = ControllerLink { encoder_out, torque_in, stop: stop.clone(), poll: *poll, stale_frames: 0 };
     let mut cycle = LockstepCycle::new(fpga, link);
     let mut summary = RunSummary::default();
     for k in 0..cycles {

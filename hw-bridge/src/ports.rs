@@ -14,15 +14,18 @@ pub struct Ports {
     pub drive_out: Outlet<DriveFrame>,
     pub torque_in: Inlet<TorqueFrame>,
     pub plant_in: Inlet<PlantFrame>,
+    /// How long a wait for a due frame polls before it blocks (`[realtime.bridge] poll_us`).
+    pub poll: Duration,
 }
 
 impl Ports {
-    pub fn open(node: &RigNode) -> Result<Self, BridgeError> {
+    pub fn open(node: &RigNode, poll: Duration) -> Result<Self, BridgeError> {
         Ok(Ports {
             encoder_out: node.outlet(Stream::Encoder)?,
             drive_out: node.outlet(Stream::Drive)?,
             torque_in: node.inlet(Stream::Torque)?,
             plant_in: node.inlet(Stream::Plant)?,
+            poll,
         })
     }
 
@@ -67,21 +70,21 @@ fn wait_for_publisher<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySen
 /// How long a peer may take to answer one lockstep cycle before the bridge gives up.
 const PEER_TIMEOUT: Duration = Duration::from_secs(10);
 
-/// Waits for the frame of cycle `k`, discarding (and counting) older ones.
+/// Waits for the frame of cycle `k` (polling for `poll` first), discarding (and counting) older
+/// ones.
 pub fn wait_for<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
     inlet: &Inlet<T>,
     peer: &'static str,
-    k: u64,
-    frame_k: impl Fn(&T) -> u64,
+    (k, frame_k): (u64, impl Fn(&T) -> u64),
     stale: &mut u64,
-    stop: &StopFlag,
+    (stop, poll): (&StopFlag, Duration),
 ) -> Result<T, BridgeError> {
     let start = Instant::now();
     loop {
         if stop.is_set() {
             return Err(BridgeError::Stopped { cycle: k });
         }
-        match inlet.recv_timeout(Duration::from_millis(100), Duration::from_micros(20))? {
+        match inlet.recv_timeout(Duration::from_millis(100), poll)? {
             Some(f) if frame_k(&f) == k => return Ok(f),
             Some(f) if frame_k(&f) < k => *stale += 1,
             Some(f) => return Err(BridgeError::FutureFrame { peer, expected: k, got: frame_k(&f) }),

@@ -55,11 +55,8 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
 
 /// Round trips through the controller before the clock starts, so the first timed cycles do not
 /// pay for iceoryx2's lazy mapping of shared memory or cold caches.
-fn warm_up(
-    encoder_out: &ftc_shared::ipc::stream::Outlet<EncoderFrame>,
-    torque_in: &ftc_shared::ipc::stream::Inlet<TorqueFrame>,
-    stop: &StopFlag,
-) -> Result<(), BridgeError> {
+fn warm_up(ports: &Ports, stop: &StopFlag) -> Result<(), BridgeError> {
+    let Ports { encoder_out, torque_in, poll, .. } = ports;
     const ROUND_TRIPS: u64 = 50;
     for i in 0..ROUND_TRIPS {
         let frame = EncoderFrame {
@@ -75,7 +72,7 @@ fn warm_up(
             if stop.is_set() {
                 return Err(BridgeError::Stopped { cycle: 0 });
             }
-            if torque_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)?.is_some() {
+            if torque_in.recv_timeout(Duration::from_millis(100), *poll)?.is_some() {
                 break;
             }
             if start.elapsed() > Duration::from_secs(10) {
@@ -258,11 +255,13 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
         Ok(self.ports.encoder_out.send(frame)?)
     }
 
-    /// Step 4: `TorqueFrame{k}` until t_k + deadline; older frames are stale. Returns the answer
-    /// and when the wait ended (the encoder → torque latency ends there).
+    /// Step 4: `TorqueFrame{k}` until t_k + deadline, polled for (`[realtime.bridge] poll_us`)
+    /// and then looked for every 10 µs; older frames are stale. Returns the answer and when the
+    /// wait ended (the encoder → torque latency ends there).
     fn await_torque(&mut self, tick: &Tick) -> Result<(Option<TorqueFrame>, u64), BridgeError> {
         let deadline = tick.target_ns + self.timing.deadline_ns;
-        while let Some(f) = self.ports.torque_in.recv_until(deadline, Duration::from_micros(10))? {
+        let (torque_in, poll) = (&self.ports.torque_in, self.ports.poll);
+        while let Some(f) = torque_in.recv_until(deadline, poll, Duration::from_micros(10))? {
             if f.k == tick.k {
                 return Ok((Some(f), monotonic_ns()));
             }
@@ -363,11 +362,11 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let (bridge_desk, feed) = desk::desk(cfg.cycles(), cfg.file().rig.rate_hz);
     let mut requests =
         ftc_shared::ipc::bridge::relay(rig, stop.clone(), bridge_desk).map_err(BridgeError::Relay)?;
-    let ports = Ports::open(&node)?;
+    let ports = Ports::open(&node, cfg.file().realtime.poll(ftc_shared::config::Role::Bridge))?;
     announce_ready();
     ports.wait_for_peers(&stop)?;
 
-    warm_up(&ports.encoder_out, &ports.torque_in, &stop)?;
+    warm_up(&ports, &stop)?;
     let period_ns = (1e9 / cfg.file().rig.rate_hz).round() as u64;
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file().realtime.spin_us) * 1000;

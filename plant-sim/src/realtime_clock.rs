@@ -39,11 +39,12 @@ pub struct Io<'a> {
     pub heartbeat: &'a Heartbeat,
 }
 
-/// How finely the plant looks for a drive frame while one is due.
+/// How finely the plant looks for a drive frame while one is due, after its polling stretch.
 const POLL: Duration = Duration::from_micros(10);
-/// The plant sleeps through this share of the smallest recent apply delay before it polls: the
-/// drive frame cannot come before the controller has answered, and a poller that wakes earlier
-/// takes a CPU the controller needs (two CPUs, three processes).
+/// The drive frame is expected this share of the smallest recent apply delay after the tick: it
+/// cannot come before the controller has answered, and a poller that wakes earlier takes a CPU the
+/// controller may need (two CPUs, three processes). The plant wakes half its polling stretch
+/// before then, since a wake-up itself takes tens of µs on an idle vCPU.
 const SLEEP_SHARE: f64 = 0.75;
 
 /// The rig's clock as a drive frame gives it: tick k at `t0_ns + k·period_ns`.
@@ -98,6 +99,8 @@ struct Emulation<'a> {
     last_loop_ns: u64,
     /// The smallest apply delay of the recent cycles (decays towards the newest), ns.
     recent_delay_ns: f64,
+    /// How long the plant polls for a due drive frame (`[realtime.plant] poll_us`).
+    poll: Duration,
 }
 
 /// Runs the real-time plant until SIGTERM / SIGINT.
@@ -121,6 +124,7 @@ pub fn run(
         watchdog_tripped: false,
         last_loop_ns: monotonic_ns(),
         recent_delay_ns: 0.0,
+        poll: cfg.file().realtime.poll(ftc_shared::config::Role::Plant),
     };
     let Io { drive_in, plant_out, requests, stop, heartbeat } = io;
     while !stop.is_set() {
@@ -191,7 +195,7 @@ impl Emulation<'_> {
         self.plant.set_time(t);
         self.publish(out, 0, &VecN::zeros(), 0, plant_flags::UNCLOCKED)?;
         let until = monotonic_ns() + self.period_ns;
-        while let Some(d) = drive_in.recv_until(until, Duration::from_micros(100))? {
+        while let Some(d) = drive_in.recv_until(until, Duration::ZERO, Duration::from_micros(100))? {
             let Some(clock) = RigClock::of(&d, self.period_ns).filter(|_| d.kind == drive_kind::APPLY) else {
                 continue;
             };
@@ -211,8 +215,9 @@ impl Emulation<'_> {
         tally: &mut Tally,
     ) -> Result<(), PlantServiceError> {
         // No drive frame for tick `at` comes before that tick and the controller's answer: sleep
-        // until shortly before it is due.
-        let due = clock.tick_ns(at) + (self.recent_delay_ns * SLEEP_SHARE) as u64;
+        // until shortly before it is due, and poll from there.
+        let expected = clock.tick_ns(at) + (self.recent_delay_ns * SLEEP_SHARE) as u64;
+        let due = expected.saturating_sub(self.poll.as_nanos() as u64 / 2);
         if monotonic_ns() < due {
             if let Some(d) = drive_in.try_recv()? {
                 return self.arrived(clock, d, out, tally);
@@ -220,7 +225,7 @@ impl Emulation<'_> {
             ftc_shared::platform::realtime::sleep_until(due, 0);
         }
         let give_up = clock.tick_ns(at + 1).saturating_sub(self.lead_ns);
-        if let Some(d) = drive_in.recv_until(give_up, POLL)? {
+        if let Some(d) = drive_in.recv_until(give_up, self.poll, POLL)? {
             return self.arrived(clock, d, out, tally);
         }
         // No drive frame in time: the state at the next tick (or, after a stall of the plant,

@@ -59,6 +59,7 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
     }
     announce_ready();
     let delay_s = cfg.apply_delay_s();
+    let poll = cfg.file().realtime.poll(ftc_shared::config::Role::Plant);
     let delay_ns = u64::from(cfg.file().drive.apply_delay_us) * 1000;
     // The torque acting before each cycle's own arrives: at first none (as `ftcctl sim`).
     let mut held = DriveInput { tau_nm: VecN::zeros(), brake: false };
@@ -67,7 +68,7 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
         heartbeat.beat(frames);
         // Requests are taken between drive frames; in lockstep they land at a cycle boundary.
         requests.poll(|r| answer(cfg, &mut plant, r, tally));
-        let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), Duration::ZERO)? else { continue };
+        let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), poll)? else { continue };
         match d.kind {
             drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false, 0, 0))?,
             drive_kind::APPLY => {

@@ -41,15 +41,22 @@ fn sending_and_receiving_a_frame_allocate_nothing() {
                 if k % 2 == 0 {
                     inp.try_recv().unwrap()
                 } else {
-                    inp.recv_until(monotonic_ns() + 1_000_000, Duration::from_micros(10)).unwrap()
+                    inp.recv_until(
+                        monotonic_ns() + 1_000_000,
+                        Duration::from_micros(50),
+                        Duration::from_micros(10),
+                    )
+                    .unwrap()
                 }
             });
             on_receive += n;
             received += u64::from(got.is_some());
         }
         // A wait that ends at its deadline with nothing there.
-        let (none, n) =
-            count(|| inp.recv_until(monotonic_ns() + 200_000, Duration::from_micros(10)).unwrap());
+        let (none, n) = count(|| {
+            inp.recv_until(monotonic_ns() + 200_000, Duration::from_micros(50), Duration::from_micros(10))
+                .unwrap()
+        });
         on_receive += n;
         assert_eq!(received, 2000);
         assert!(none.is_none());

@@ -52,6 +52,15 @@ const CASES: &[(&str, &str, &str, &str)] = &[
         "[realtime.bridge]\nfifo_priority = 80\nspin_us = 5",
         "unknown field `spin_us`",
     ),
+    ("poll beyond a period", "poll_us = 200 ", "poll_us = 2500 ", "realtime.poll_us"),
+    ("negative poll", "poll_us = 200 ", "poll_us = -5 ", "poll_us = -5"),
+    ("NaN poll", "poll_us = 200 ", "poll_us = nan ", "poll_us = nan"),
+    (
+        "per-process poll beyond a period",
+        "[realtime.bridge]\nfifo_priority = 80",
+        "[realtime.bridge]\nfifo_priority = 80\npoll_us = 2001",
+        "realtime.bridge.poll_us",
+    ),
     (
         "apply delay of a whole period",
         "volts_full_scale = 10.0",

@@ -235,3 +235,42 @@ fn resume_rejoins_the_trajectory_without_a_torque_step() {
     }
     assert!(checked >= 1, "a resume with both neighbouring cycles in the trace");
 }
+
+/// The paper config's own waits and CPU plan (every process polls while its frame is due; the
+/// bridge alone on CPU 1, the controller above the plant on CPU 0) must not livelock: a poller at
+/// SCHED_FIFO could keep a peer off a shared CPU for good. The run completes its cycles with the
+/// controller answering, and the report says what each process used and what the controller saw.
+#[test]
+fn a_real_time_run_with_the_default_waits_completes_its_cycles() {
+    let _slot = ftc_tests::realtime_slot();
+    let out = scratch("realtime-default-waits");
+    let cfg = ftc_tests::realtime_config(&out, &[]);
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    assert!(text.contains("poll_us = 200") && text.contains("cpus = [1]"), "the paper config polls and pins");
+    let o = Command::new(bin("ftcctl"))
+        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "3", "--quiet"])
+        .args(["--rig", "test-default-waits", "--out", out.join("run").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "up failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
+    println!("{stdout}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run/report.json")).unwrap()).unwrap();
+    let d = &rep["deadline"];
+    let n = |key: &str| d[key].as_u64().unwrap();
+    // 1500 ticks: each one monitored, before the first answer, or skipped in a stall of the machine.
+    assert!(n("cycles") + n("startup_cycles") + n("overruns") >= 1500, "{d}");
+    // The controller answered on time nearly always (a livelock answers never).
+    assert!(n("on_time") * 10 >= n("cycles") * 9, "on time {} of {}", n("on_time"), n("cycles"));
+    let ctl = &rep["services"]["controller"];
+    assert!(ctl["cycles"].as_u64().unwrap() * 10 >= n("cycles") * 9, "{ctl}");
+    // The report's accounts: CPU per process, and the controller's view of its own lateness.
+    for share in [&d["cpu"]["share"], &ctl["cpu"]["share"], &rep["services"]["plant"]["cpu"]["share"]] {
+        assert!(share.as_f64().is_some_and(|s| s > 0.0), "{share}");
+    }
+    let l = &ctl["lateness"];
+    let causes: u64 = ["machine", "starved", "not_waiting"].iter().map(|c| l[c].as_u64().unwrap()).sum();
+    assert_eq!(causes, l["late_cycles"].as_u64().unwrap(), "{l}");
+    assert!(std::fs::read_to_string(out.join("run/report.md")).unwrap().contains("CPU share over the run"));
+}

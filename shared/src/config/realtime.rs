@@ -26,6 +26,14 @@ pub struct RealtimeSection {
     /// The bridge spins this long before each tick instead of sleeping (µs), for lower jitter.
     #[serde(default)]
     pub spin_us: u32,
+    /// How long a process polls for a frame that is due before it blocks on the frame's event
+    /// (µs; 0: block at once). Each polling turn yields the CPU. Where the stretch starts is the
+    /// process's: in lockstep every wait is for an answer due at once; in real time the
+    /// controller wakes half a stretch before its encoder frame is due, the bridge polls for the
+    /// torque from its encoder frame on (up to the deadline), the plant for the drive frame after
+    /// the tick (`ipc::stream::Inlet::recv_timeout`, `recv_until`). Applies in both modes.
+    #[serde(default)]
+    pub poll_us: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bridge: Option<RealtimeOverride>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -46,10 +54,12 @@ pub struct RealtimeOverride {
     pub lock_memory: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub require: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poll_us: Option<u32>,
 }
 
 impl RealtimeSection {
-    /// Priorities 0–99, CPUs the kernel can name, a spin within one period at `rate_hz`.
+    /// Priorities 0–99, CPUs the kernel can name, a spin and polls within one period at `rate_hz`.
     pub fn check(&self, c: &Checker<'_>, rate_hz: f64) -> Result<(), ConfigError> {
         let priority = |key: &str, p: u8| {
             if p > 99 {
@@ -66,8 +76,17 @@ impl RealtimeSection {
             )),
             None => Ok(()),
         };
+        let period_us = 1e6 / rate_hz;
+        let within_period = |key: &str, us: u32| {
+            if f64::from(us) > period_us {
+                Err(c.invalid(key, us, format!("at most one period ({period_us} us at {rate_hz} Hz)")))
+            } else {
+                Ok(())
+            }
+        };
         priority("realtime.fifo_priority", self.fifo_priority)?;
         cpus("realtime.cpus", &self.cpus)?;
+        within_period("realtime.poll_us", self.poll_us)?;
         for (section, o) in self.overrides() {
             let Some(o) = o else { continue };
             if let Some(p) = o.fifo_priority {
@@ -76,11 +95,11 @@ impl RealtimeSection {
             if let Some(list) = &o.cpus {
                 cpus(&format!("{section}.cpus"), list)?;
             }
+            if let Some(us) = o.poll_us {
+                within_period(&format!("{section}.poll_us"), us)?;
+            }
         }
-        if f64::from(self.spin_us) > 1e6 / rate_hz {
-            return Err(c.invalid("realtime.spin_us", self.spin_us, "at most one period"));
-        }
-        Ok(())
+        within_period("realtime.spin_us", self.spin_us)
     }
 
     /// The section key of `role`'s override and the override itself.
@@ -92,14 +111,23 @@ impl RealtimeSection {
         ]
     }
 
-    /// The settings of `role`: its override's keys, the shared ones elsewhere.
-    pub fn for_role(&self, role: crate::config::Role) -> RealtimeSettings {
-        let o = match role {
+    /// How long `role` polls for a due frame before it blocks (`poll_us`, its override first).
+    pub fn poll(&self, role: crate::config::Role) -> std::time::Duration {
+        let us = self.role_override(role).and_then(|o| o.poll_us).unwrap_or(self.poll_us);
+        std::time::Duration::from_micros(u64::from(us))
+    }
+
+    fn role_override(&self, role: crate::config::Role) -> Option<&RealtimeOverride> {
+        match role {
             crate::config::Role::Bridge => self.bridge.as_ref(),
             crate::config::Role::Controller => self.controller.as_ref(),
             crate::config::Role::Plant => self.plant.as_ref(),
-        };
-        let o = o.cloned().unwrap_or_default();
+        }
+    }
+
+    /// The settings of `role`: its override's keys, the shared ones elsewhere.
+    pub fn for_role(&self, role: crate::config::Role) -> RealtimeSettings {
+        let o = self.role_override(role).cloned().unwrap_or_default();
         RealtimeSettings {
             fifo_priority: o.fifo_priority.unwrap_or(self.fifo_priority),
             cpus: o.cpus.unwrap_or_else(|| self.cpus.clone()),
@@ -131,5 +159,21 @@ mod tests {
         assert_eq!((plant.fifo_priority, plant.cpus.as_slice(), plant.lock_memory), (60, &[0][..], true));
         let bridge = s.for_role(Role::Bridge);
         assert_eq!((bridge.fifo_priority, bridge.cpus.as_slice()), (70, &[1][..]));
+    }
+
+    #[test]
+    fn a_process_polls_as_its_section_says_or_as_the_shared_key() {
+        use crate::config::Role;
+        use std::time::Duration;
+        let s = RealtimeSection {
+            poll_us: 200,
+            bridge: Some(RealtimeOverride { poll_us: Some(1000), ..Default::default() }),
+            plant: Some(RealtimeOverride { fifo_priority: Some(60), ..Default::default() }),
+            ..RealtimeSection::default()
+        };
+        assert_eq!(s.poll(Role::Bridge), Duration::from_micros(1000));
+        assert_eq!(s.poll(Role::Plant), Duration::from_micros(200));
+        assert_eq!(s.poll(Role::Controller), Duration::from_micros(200));
+        assert_eq!(RealtimeSection::default().poll(Role::Bridge), Duration::ZERO);
     }
 }

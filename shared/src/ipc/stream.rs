@@ -214,8 +214,12 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
         }
     }
 
-    /// The oldest unread frame, waiting up to `timeout` for one (spinning for `spin` first).
-    pub fn recv_timeout(&self, timeout: Duration, spin: Duration) -> Result<Option<T>, IpcError> {
+    /// The oldest unread frame, waiting up to `timeout` for one: polling for the first `poll`
+    /// (`[realtime] poll_us`), then blocking on the stream's event. Each polling turn yields the
+    /// CPU, so a poller never keeps the process that is to answer it off a shared core (three
+    /// processes, two CPUs); a poller answers within a microsecond or two, a blocked reader
+    /// pays the event's wake-up (50–65 µs on an idle vCPU here).
+    pub fn recv_timeout(&self, timeout: Duration, poll: Duration) -> Result<Option<T>, IpcError> {
         let start = Instant::now();
         loop {
             if let Some(frame) = self.try_recv()? {
@@ -225,8 +229,8 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
             if waited >= timeout {
                 return Ok(None);
             }
-            if waited < spin {
-                std::hint::spin_loop();
+            if waited < poll {
+                std::thread::yield_now();
                 continue;
             }
             // A notification that came after the receive above is still pending: no lost wake-up.
@@ -239,20 +243,32 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
         }
     }
 
-    /// The oldest unread frame, waiting until `deadline_ns` (CLOCK_MONOTONIC) for one, looking
-    /// every `poll`. For waits that must end on time: the listener's own timeout rounds up to the
-    /// kernel's tick (4 ms here), while `clock_nanosleep` with 1 ns timer slack does not.
-    pub fn recv_until(&self, deadline_ns: u64, poll: Duration) -> Result<Option<T>, IpcError> {
-        let poll_ns = poll.as_nanos() as u64;
+    /// The oldest unread frame, waiting until `deadline_ns` (CLOCK_MONOTONIC) for one: polling
+    /// for the first `poll` (yielding each turn), then looking every `every`. For waits that must
+    /// end on time: the listener's own timeout rounds up to the kernel's tick (4 ms here), while
+    /// `clock_nanosleep` with 1 ns timer slack does not.
+    pub fn recv_until(
+        &self,
+        deadline_ns: u64,
+        poll: Duration,
+        every: Duration,
+    ) -> Result<Option<T>, IpcError> {
+        let now = crate::platform::clock::monotonic_ns;
+        let poll_until = now().saturating_add(poll.as_nanos() as u64).min(deadline_ns);
+        let every_ns = every.as_nanos() as u64;
         loop {
             if let Some(frame) = self.try_recv()? {
                 return Ok(Some(frame));
             }
-            let now = crate::platform::clock::monotonic_ns();
-            if now >= deadline_ns {
+            let t = now();
+            if t >= deadline_ns {
                 return Ok(None);
             }
-            crate::platform::realtime::sleep_until((now + poll_ns).min(deadline_ns), 0);
+            if t < poll_until {
+                std::thread::yield_now();
+                continue;
+            }
+            crate::platform::realtime::sleep_until((t + every_ns).min(deadline_ns), 0);
         }
     }
 

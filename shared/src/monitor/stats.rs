@@ -176,6 +176,9 @@ pub struct DeadlineReport {
     /// state at the tick was there).
     #[serde(default)]
     pub latch_age_us: Percentiles,
+    /// The bridge process's CPU use over its run.
+    #[serde(default)]
+    pub cpu: crate::platform::cpu::CpuUse,
 }
 
 #[cfg(test)]

@@ -37,8 +37,13 @@ pub fn state_file(name: &str) -> Option<std::path::PathBuf> {
 }
 
 /// Writes a service's part of the report (JSON) to `path`, logging what happened.
+/// The process's CPU use (`cpu`) is added to it.
 pub fn write_part(path: &std::path::Path, part: &serde_json::Value) {
-    let text = serde_json::to_string_pretty(part).unwrap_or_default();
+    let mut part = part.clone();
+    if let Some(map) = part.as_object_mut() {
+        map.insert("cpu".to_owned(), serde_json::json!(crate::platform::cpu::used()));
+    }
+    let text = serde_json::to_string_pretty(&part).unwrap_or_default();
     match std::fs::write(path, text) {
         Ok(()) => tracing::info!("wrote {}", path.display()),
         Err(e) => tracing::error!("cannot write {}: {e}", path.display()),
@@ -99,6 +104,7 @@ pub struct Started {
 /// The start-up every service shares: the stop flag, the real-time settings of the calling
 /// (cycle) thread in realtime mode, and the iceoryx2 node `ftc-<rig>-<role>`.
 pub fn start(cfg: &crate::config::RigConfig, role: Role) -> Result<Started, StartError> {
+    crate::platform::cpu::mark_start();
     let stop = StopFlag::install().map_err(StartError::Signals)?;
     let hangup = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))

@@ -242,8 +242,9 @@ impl<'a> Rig<'a> {
         }
         let rep =
             run_folder::write_run(out, cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
-        merge_parts(out);
+        let services = merge_parts(out, rep.deadline.as_ref());
         print_summary(&rep, rows.len(), gaps, &ended);
+        print!("{services}");
         if self.args.twin && self.realtime {
             if let Some(d) = &rep.deadline {
                 crate::twin::run(cfg, law, &self.script, out, d, self.args.run.quiet)?;
@@ -293,13 +294,17 @@ fn utf8(p: &std::path::Path) -> Result<&str, Failure> {
 }
 
 /// Adds the services' own parts (controller.json, plant.json, written on their exit) to
-/// report.json under `services`.
-fn merge_parts(out: &std::path::Path) {
+/// report.json under `services`, and what they say of CPU use and the controller's lateness to
+/// report.md; returns that markdown.
+fn merge_parts(
+    out: &std::path::Path,
+    deadline: Option<&ftc_shared::monitor::stats::DeadlineReport>,
+) -> String {
     let path = out.join("report.json");
     let Ok(Ok(mut rep)) =
         std::fs::read_to_string(&path).map(|t| serde_json::from_str::<serde_json::Value>(&t))
     else {
-        return;
+        return String::new();
     };
     let mut services = serde_json::Map::new();
     for (key, file) in [("controller", "controller.json"), ("plant", "plant.json")] {
@@ -307,10 +312,57 @@ fn merge_parts(out: &std::path::Path) {
             services.insert(key.to_owned(), v);
         }
     }
+    let markdown = services_markdown(&services, deadline);
     rep["services"] = serde_json::Value::Object(services);
     if let Ok(text) = serde_json::to_string_pretty(&rep) {
         let _ = std::fs::write(&path, text);
     }
+    let md = out.join("report.md");
+    if let Ok(mut text) = std::fs::read_to_string(&md) {
+        text.push_str(&markdown);
+        let _ = std::fs::write(&md, text);
+    }
+    markdown
+}
+
+/// CPU share per process and, in real time, the controller's own account of the frames it saw late.
+fn services_markdown(
+    services: &serde_json::Map<String, serde_json::Value>,
+    deadline: Option<&ftc_shared::monitor::stats::DeadlineReport>,
+) -> String {
+    use std::fmt::Write;
+    let share = |v: Option<&serde_json::Value>| v.and_then(|c| c["share"].as_f64());
+    let shares = [
+        ("hw-bridge", deadline.map(|d| d.cpu.share).filter(|s| *s > 0.0)),
+        ("controller-svc", share(services.get("controller").map(|c| &c["cpu"]))),
+        ("plant-sim", share(services.get("plant").map(|c| &c["cpu"]))),
+    ];
+    let mut s = String::new();
+    let listed: Vec<String> =
+        shares.iter().filter_map(|(p, v)| v.map(|v| format!("{p} {:.1} %", v * 100.0))).collect();
+    if !listed.is_empty() {
+        let _ = writeln!(s, "\nCPU share over the run (100 % = one CPU): {}.", listed.join(", "));
+    }
+    let l = services.get("controller").map(|c| &c["lateness"]).filter(|l| l.is_object());
+    if let Some(l) = l {
+        let n = |key: &str| l[key].as_u64().unwrap_or(0);
+        let p = |key: &str, q: &str| l[key][q].as_f64().unwrap_or(0.0);
+        let _ = writeln!(
+            s,
+            "\nThe controller saw {} frames {:.0} µs or more after their latch: {} the machine (late, though no other task held its CPU), {} starved (runnable while another task held its CPU), {} not waiting (behind, or blocked on the event). Its wake-ups came p50 {:.1} / p99 {:.1} / max {:.1} µs late; frames were seen p50 {:.1} / p99 {:.1} µs after the latch.",
+            n("late_cycles"),
+            l["late_after_us"].as_f64().unwrap_or(0.0),
+            n("machine"),
+            n("starved"),
+            n("not_waiting"),
+            p("wake_late_us", "p50"),
+            p("wake_late_us", "p99"),
+            p("wake_late_us", "max"),
+            p("seen_after_latch_us", "p50"),
+            p("seen_after_latch_us", "p99"),
+        );
+    }
+    s
 }
 
 /// The bridge's deadline report, if it wrote one.
