@@ -1,9 +1,10 @@
-//! Lockstep throughput, three figures measured side by side in one run:
+//! Lockstep throughput, measured side by side in one run:
 //! 1. `ftcctl sim`'s loop in process (no IPC at all),
-//! 2. `ftcctl up`: the three real processes through iceoryx2,
+//! 2. `ftcctl up`: the three real processes through iceoryx2, with event-only waits
+//!    (`poll_us = 0`) and with the paper config's polling waits (`poll_us`, default 200 µs),
 //! 3. the floor: a bare iceoryx2 ping-pong with two peer processes doing the same four hops per
 //!    cycle (bridge → controller → bridge → plant → bridge) with a frame as large as our largest
-//!    (PlantFrame, 104 bytes) and the same wait policy, but no work.
+//!    (PlantFrame, 104 bytes) and each of the two waits, but no work.
 //!
 //! `cargo bench -p ftc-tests --bench lockstep_throughput`; the peers are this binary re-run with
 //! `--peer`.
@@ -27,33 +28,36 @@ struct PingFrame {
     data: [f64; 12],
 }
 
-const SPIN: Duration = Duration::from_micros(20);
 const REPEATS: usize = 3;
 
 fn leak(s: String) -> &'static str {
     Box::leak(s.into_boxed_str())
 }
 
-/// A peer: echo every ping on `ping-<id>` back on `pong-<id>`.
-fn peer(rig: &str, id: &str) {
+/// A peer: echo every ping on `ping-<id>` back on `pong-<id>`, polling for `poll` before it blocks.
+fn peer(rig: &str, id: &str, poll: Duration) {
     let stop = StopFlag::install().unwrap();
     let node = RigNode::new(rig, &format!("peer-{id}"), Mode::Lockstep).unwrap();
     let ping = node.inlet::<PingFrame>(Stream::Named(leak(format!("ping-{id}")))).unwrap();
     let pong = node.outlet::<PingFrame>(Stream::Named(leak(format!("pong-{id}")))).unwrap();
     announce_ready();
     while !stop.is_set() {
-        if let Some(f) = ping.recv_timeout(Duration::from_millis(100), SPIN).unwrap() {
+        if let Some(f) = ping.recv_timeout(Duration::from_millis(100), poll).unwrap() {
             pong.send(f).unwrap();
         }
     }
 }
 
-fn ping_pong(cycles: u64) -> f64 {
-    let rig = format!("bench-{}", std::process::id());
+fn ping_pong(cycles: u64, poll: Duration) -> f64 {
+    let rig = format!("bench-{}-{}", std::process::id(), poll.as_micros());
     let me = std::env::current_exe().unwrap();
     let mut peers = Vec::new();
     for id in ["a", "b"] {
-        let mut child = Command::new(&me).args(["--peer", &rig, id]).stdout(Stdio::piped()).spawn().unwrap();
+        let mut child = Command::new(&me)
+            .args(["--peer", &rig, id, &poll.as_micros().to_string()])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
         assert_eq!(line.trim(), "ready");
@@ -77,7 +81,7 @@ fn ping_pong(cycles: u64) -> f64 {
         frame.k = k;
         for (out, inp) in &ports {
             out.send(frame).unwrap();
-            let back = inp.recv_timeout(Duration::from_secs(5), SPIN).unwrap().expect("peer answered");
+            let back = inp.recv_timeout(Duration::from_secs(5), poll).unwrap().expect("peer answered");
             assert_eq!(back.k, k);
         }
     }
@@ -95,12 +99,33 @@ fn in_process(cfg: &RigConfig) -> f64 {
     rows.len() as f64 / t0.elapsed().as_secs_f64()
 }
 
-fn three_process(duration_s: &str, run: usize) -> f64 {
-    let out = ftc_tests::scratch(&format!("bench-up-{run}"));
+/// The paper config with `[realtime] poll_us` set to `poll_us`, in `dir`.
+fn config_with_poll(dir: &std::path::Path, poll_us: u64) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(ftc_tests::config("paper-sim.toml")).unwrap();
+    let line = text.lines().find(|l| l.starts_with("poll_us = ")).expect("the paper config sets poll_us");
+    let text = text.replacen(line, &format!("poll_us = {poll_us}"), 1).replace(
+        "urdf = \"fara_at2_3dof.urdf\"",
+        &format!("urdf = {:?}", ftc_tests::config("fara_at2_3dof.urdf")),
+    );
+    let path = dir.join(format!("poll-{poll_us}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The paper config's own poll (µs).
+fn default_poll_us() -> u64 {
+    let text = std::fs::read_to_string(ftc_tests::config("paper-sim.toml")).unwrap();
+    let line = text.lines().find(|l| l.starts_with("poll_us = ")).expect("the paper config sets poll_us");
+    line["poll_us = ".len()..].split_whitespace().next().unwrap().parse().unwrap()
+}
+
+fn three_process(duration_s: &str, run: usize, poll_us: u64) -> f64 {
+    let out = ftc_tests::scratch(&format!("bench-up-{run}-{poll_us}"));
+    let cfg = config_with_poll(&out, poll_us);
     let o = Command::new(ftc_tests::bin("ftcctl"))
-        .args(["up", "--config", ftc_tests::config("paper-sim.toml").to_str().unwrap(), "--quiet"])
+        .args(["up", "--config", cfg.to_str().unwrap(), "--quiet"])
         .args(["--duration", duration_s, "--rig", &format!("bench-up-{}", std::process::id())])
-        .args(["--out", out.to_str().unwrap()])
+        .args(["--out", out.join("run").to_str().unwrap()])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -119,7 +144,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("--peer") {
-        return peer(&args[2], &args[3]);
+        return peer(&args[2], &args[3], Duration::from_micros(args[4].parse().unwrap()));
     }
     if args.iter().any(|a| a == "--list") {
         return; // `cargo bench -- --list` and `cargo test --benches` probe bench binaries.
@@ -130,23 +155,36 @@ fn main() {
         .unwrap();
     let cycles = cfg.cycles();
     let _ = ftc_tests::bin("ftcctl"); // build before timing
-    let mut sim = Vec::new();
-    let mut up = Vec::new();
-    let mut floor = Vec::new();
+    let poll_us = default_poll_us();
+    let polled = Duration::from_micros(poll_us);
+    let (mut sim, mut up_event, mut up_poll, mut floor_event, mut floor_poll) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for run in 0..REPEATS {
         sim.push(in_process(&cfg));
-        up.push(three_process(duration, run));
-        floor.push(ping_pong(cycles));
+        up_event.push(three_process(duration, run, 0));
+        up_poll.push(three_process(duration, run, poll_us));
+        floor_event.push(ping_pong(cycles, Duration::ZERO));
+        floor_poll.push(ping_pong(cycles, polled));
     }
-    let (sim, up, floor) = (median(sim), median(up), median(floor));
+    let sim = median(sim);
+    let (up_event, up_poll) = (median(up_event), median(up_poll));
+    let (floor_event, floor_poll) = (median(floor_event), median(floor_poll));
     println!("lockstep throughput, {cycles} cycles, median of {REPEATS}:");
-    println!("  in-process ftcctl sim      {sim:>9.0} cycles/s");
-    println!("  three processes (ftcctl up){up:>9.0} cycles/s   = {:.1}× real time at 500 Hz", up / 500.0);
-    println!("  iceoryx2 ping-pong floor   {floor:>9.0} cycles/s   (4 hops, 104-byte frames, no work)");
+    println!("  in-process ftcctl sim                 {sim:>9.0} cycles/s");
+    println!("  ftcctl up, event-only waits           {up_event:>9.0} cycles/s");
     println!(
-        "  ratios: up / floor = {:.2}, up / sim = {:.3}, sim / floor = {:.1}",
-        up / floor,
-        up / sim,
-        sim / floor
+        "  ftcctl up, poll {poll_us} µs then event    {up_poll:>9.0} cycles/s   = {:.1}× real time at 500 Hz",
+        up_poll / 500.0
+    );
+    println!("  ping-pong floor, event-only           {floor_event:>9.0} cycles/s   (4 hops, 104-byte frames, no work)");
+    println!("  ping-pong floor, poll {poll_us} µs           {floor_poll:>9.0} cycles/s");
+    println!(
+        "  ratios: up / sim = {:.3} polling, {:.3} event-only; polling / event-only = {:.2} (up), {:.2} (floor); up / floor = {:.2} polling, {:.2} event-only",
+        up_poll / sim,
+        up_event / sim,
+        up_poll / up_event,
+        floor_poll / floor_event,
+        up_poll / floor_poll,
+        up_event / floor_event
     );
 }

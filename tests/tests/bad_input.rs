@@ -42,7 +42,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     ),
     (
         "per-process CPUs",
-        "[realtime.controller]\nfifo_priority = 75",
+        "[realtime.controller]\nfifo_priority = 75\ncpus = [0]",
         "[realtime.controller]\nfifo_priority = 75\ncpus = [5000]",
         "realtime.controller.cpus",
     ),

@@ -385,4 +385,13 @@ fn the_real_time_rig_stays_near_its_lockstep_twin() {
         println!("{key}: real time / lockstep with {delay} µs = {r:.3}");
         assert!(r <= 3.0, "{key} ratio {r} over the unflagged cycles");
     }
+    // And against the zero-delay twin, the law as the paper simulated it.
+    assert!(dir.join("twin-0/trace.csv").is_file() && dir.join("twin-0/compare.md").is_file());
+    let zero = &twin["zero_delay"]["comparison"]["phases"][0];
+    assert_eq!(zero["name"], "before_fault");
+    for key in ["median_abs_e_rad", "median_abs_dtau_nm"] {
+        let r = zero["worst_joint"][key]["ratio"].as_f64().unwrap();
+        println!("{key}: real time / zero-delay lockstep = {r:.3}");
+        assert!(r <= 3.0, "{key} ratio {r} against the zero-delay twin");
+    }
 }
