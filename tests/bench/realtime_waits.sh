@@ -3,8 +3,9 @@
 # three processes at 500 Hz and 5 kHz, with event-only waits (`poll_us = 0`) and with the default
 # polling waits (`poll_us` of config/paper-sim.toml), on an idle machine and under
 # `stress-ng --cpu 2`. Prints encoder → torque latency and tick → torque-applied delay
-# percentiles, the miss ratio beside the machine's floor, the controller's late frames by cause,
-# and the CPU share of each process.
+# percentiles, the miss ratio beside the machine's floor (a bare loop of the same period and
+# scheduling, timed before each run for as many cycles as the run has), the controller's late
+# frames by cause, and the CPU share of each process.
 # Usage: tests/bench/realtime_waits.sh [DURATION_S] [OUT_DIR]   (after cargo build --release)
 # stress-ng is installed from Debian's packages when missing (needs root).
 set -euo pipefail
@@ -18,17 +19,18 @@ if ! command -v stress-ng > /dev/null; then
   apt-get install -y stress-ng > "$out/apt.log" 2>&1 || { apt-get update > /dev/null 2>&1 && apt-get install -y stress-ng >> "$out/apt.log" 2>&1; }
 fi
 default_poll=$(sed -n 's/^poll_us = \([0-9]*\).*/\1/p' "$root/config/paper-sim.toml")
-config() { # config POLL_US → a copy of the paper config with that poll
-  local f="$out/poll-$1.toml"
+config() { # config POLL_US RATE → a copy of the paper config with that poll, and a floor as long as the run
+  local f="$out/poll-$1-$2.toml"
   sed -e "s/^poll_us = [0-9]*/poll_us = $1/" \
+      -e "s/^floor_cycles = [0-9]*/floor_cycles = $(( $2 * duration ))/" \
       -e "s|urdf = \"fara_at2_3dof.urdf\"|urdf = \"$root/config/fara_at2_3dof.urdf\"|" \
       "$root/config/paper-sim.toml" > "$f"
   echo "$f"
 }
 run() { # run LABEL RATE POLL LOAD
   local label=$1 rate=$2 poll=$3 load=$4 stress=""
-  if [[ $load == stress ]]; then stress-ng --cpu 2 --timeout $((duration + 30))s > /dev/null 2>&1 & stress=$!; sleep 1; fi
-  "$bin/ftcctl" up --config "$(config "$poll")" --mode realtime --rate "$rate" --duration "$duration" \
+  if [[ $load == stress ]]; then stress-ng --cpu 2 --timeout $((2 * duration + 30))s > /dev/null 2>&1 & stress=$!; sleep 1; fi
+  "$bin/ftcctl" up --config "$(config "$poll" "$rate")" --mode realtime --rate "$rate" --duration "$duration" \
       --rig "bench-$label" --out "$out/$label" --quiet > "$out/$label.log" 2>&1 || echo "$label: up failed (see $out/$label.log)" >&2
   if [[ -n $stress ]]; then kill "$stress" 2> /dev/null || true; wait "$stress" 2> /dev/null || true; fi
 }

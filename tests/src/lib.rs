@@ -102,6 +102,15 @@ pub fn trace(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     (header, rows)
 }
 
+/// Runs `cmd` (an `ftcctl up` or `sim`), which must succeed; returns its stdout, also printed.
+pub fn run_ok(cmd: &mut std::process::Command) -> String {
+    let o = cmd.output().expect("the command starts");
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{cmd:?} failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
+    println!("{stdout}");
+    stdout
+}
+
 /// A run folder's report.json.
 pub fn report(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report.json"))

@@ -23,12 +23,8 @@ fn injected_late_answers_hold_then_safe_stop_as_the_policy_predicts() {
     for k in injected {
         cmd.args(["--inject-delay", &format!("{k}:100")]);
     }
-    let o = cmd.output().unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "up failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
-    println!("{stdout}");
-    let rep: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("run/report.json")).unwrap()).unwrap();
+    ftc_tests::run_ok(&mut cmd);
+    let rep = ftc_tests::report(&out.join("run"));
     let d = &rep["deadline"];
     let n = |key: &str| d[key].as_u64().unwrap();
     let events = d["safe_stop_events"].as_array().unwrap();
@@ -247,16 +243,21 @@ fn a_real_time_run_with_the_default_waits_completes_its_cycles() {
     let cfg = ftc_tests::realtime_config(&out, &[]);
     let text = std::fs::read_to_string(&cfg).unwrap();
     assert!(text.contains("poll_us = 200") && text.contains("cpus = [1]"), "the paper config polls and pins");
-    let o = Command::new(bin("ftcctl"))
-        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "3", "--quiet"])
-        .args(["--rig", "test-default-waits", "--out", out.join("run").to_str().unwrap()])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "up failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
-    println!("{stdout}");
-    let rep: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("run/report.json")).unwrap()).unwrap();
+    ftc_tests::run_ok(
+        Command::new(bin("ftcctl"))
+            .args([
+                "up",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--mode",
+                "realtime",
+                "--duration",
+                "3",
+                "--quiet",
+            ])
+            .args(["--rig", "test-default-waits", "--out", out.join("run").to_str().unwrap()]),
+    );
+    let rep = ftc_tests::report(&out.join("run"));
     let d = &rep["deadline"];
     let n = |key: &str| d[key].as_u64().unwrap();
     // 1500 ticks: each one monitored, before the first answer, or skipped in a stall of the machine.
