@@ -42,8 +42,9 @@ pub struct Io<'a> {
 /// How finely the plant looks for a drive frame while one is due, after its polling stretch.
 const POLL: Duration = Duration::from_micros(10);
 /// The drive frame is expected this share of the smallest recent apply delay after the tick: it
-/// cannot come before the controller has answered, and a poller that wakes earlier takes a CPU the
-/// controller may need (two CPUs, three processes). The plant wakes half its polling stretch
+/// cannot come before the controller has answered, and a poller that wakes earlier may take a CPU
+/// the controller needs (two CPUs, three processes, in another CPU plan than the paper's). The
+/// plant wakes half its polling stretch
 /// before then, since a wake-up itself takes tens of µs on an idle vCPU.
 const SLEEP_SHARE: f64 = 0.75;
 

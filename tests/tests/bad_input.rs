@@ -42,8 +42,8 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     ),
     (
         "per-process CPUs",
-        "[realtime.controller]\nfifo_priority = 75\ncpus = [0]",
-        "[realtime.controller]\nfifo_priority = 75\ncpus = [5000]",
+        "[realtime.controller]\nfifo_priority = 80\ncpus = [1]",
+        "[realtime.controller]\nfifo_priority = 80\ncpus = [5000]",
         "realtime.controller.cpus",
     ),
     (

@@ -233,8 +233,8 @@ fn resume_rejoins_the_trajectory_without_a_torque_step() {
 }
 
 /// The paper config's own waits and CPU plan (every process polls while its frame is due; the
-/// bridge alone on CPU 1, the controller above the plant on CPU 0) must not livelock: a poller at
-/// SCHED_FIFO could keep a peer off a shared CPU for good. The run completes its cycles with the
+/// bridge and the controller share CPU 1 at one priority and hand it over by yielding, the plant
+/// has CPU 0) must not livelock: a poller at SCHED_FIFO could keep a peer off a shared CPU for good. The run completes its cycles with the
 /// controller answering, and the report says what each process used and what the controller saw.
 #[test]
 fn a_real_time_run_with_the_default_waits_completes_its_cycles() {
