@@ -296,6 +296,9 @@ impl Service<'_> {
             _reserved: 0,
         })?;
         if self.realtime {
+            // The bridge polls for this answer, in the paper's CPU plan on this CPU at this
+            // priority: let it take the answer now, before the telemetry and the books.
+            std::thread::yield_now();
             let run_delay = &self.run_delay;
             self.lateness.record((f.k, f.t_latch_ns, t0), self.wake, || run_delay.now_ns(), t1 - t0);
         }
