@@ -34,6 +34,10 @@ impl FrameClock {
         self.phase = None;
     }
 
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
     /// When the frame after the newest is due (CLOCK_MONOTONIC ns), once a frame has come.
     pub fn next_due_ns(&self) -> Option<u64> {
         self.phase.map(|(offset, k)| offset + (k + 1) * self.period_ns)

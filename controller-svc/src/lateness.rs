@@ -9,13 +9,13 @@
 //! Kept in fixed-size histograms and a preallocated list: nothing allocates on the cycle.
 
 use ftc_shared::monitor::stats::{Durations, Percentiles};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How many late cycles are listed one by one (all are counted).
 const LISTED: usize = 256;
 
 /// Why the controller saw a frame late.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LateCause {
     /// It waited for the frame and was not kept off its CPU by another task for most of the
@@ -29,7 +29,7 @@ pub enum LateCause {
 }
 
 /// One cycle seen late.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct LateCycle {
     pub k: u64,
     pub cause: LateCause,
@@ -90,7 +90,7 @@ pub struct Lateness {
 }
 
 /// What goes into `controller.json`.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, Deserialize)]
 pub struct LatenessReport {
     pub late_after_us: f64,
     pub wake_late_us: Percentiles,
@@ -100,6 +100,26 @@ pub struct LatenessReport {
     pub starved: u64,
     pub not_waiting: u64,
     pub listed: Vec<LateCycle>,
+}
+
+impl LatenessReport {
+    /// One sentence for `report.md`.
+    pub fn summary(&self) -> String {
+        let (w, s) = (&self.wake_late_us, &self.seen_after_latch_us);
+        format!(
+            "The controller saw {} frames {:.0} µs or more after their latch: {} the machine (late, though no other task held its CPU), {} starved (runnable while another task held its CPU), {} not waiting (behind, or blocked on the event). Its wake-ups came p50 {:.1} / p99 {:.1} / max {:.1} µs late; frames were seen p50 {:.1} / p99 {:.1} µs after the latch.",
+            self.late_cycles,
+            self.late_after_us,
+            self.machine,
+            self.starved,
+            self.not_waiting,
+            w.p50,
+            w.p99,
+            w.max,
+            s.p50,
+            s.p99,
+        )
+    }
 }
 
 impl Lateness {

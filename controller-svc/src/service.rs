@@ -132,7 +132,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         realtime: cfg.file().rig.mode == Mode::Realtime,
         dt_s: cfg.period_s(),
         poll: cfg.file().realtime.poll(ftc_shared::config::Role::Controller),
-        frame_clock: FrameClock::new((1e9 / cfg.file().rig.rate_hz).round() as u64),
+        frame_clock: FrameClock::new(cfg.period_ns()),
         wake: None,
         run_delay: RunDelay::of_this_thread(),
         // A frame seen half the deadline after its latch leaves the answer half its time.
@@ -153,7 +153,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
     }
     tracing::info!(cycles = svc.tally.cycles, "controller-svc stopping on signal");
     if let Some(path) = &options.report {
-        ftc_shared::service::process::write_part(path, &svc.report_part(rig));
+        ftc_shared::service::process::write_part(path, svc.report_part(rig));
     }
     // A planned stop: the bridge brings the drives to the safe state, reported as planned.
     if svc.tally.cycles > 0 && !svc.ended {
@@ -227,8 +227,7 @@ impl Service<'_> {
         let due_ns = self.frame_clock.next_due_ns().filter(|_| self.realtime)?;
         let now = monotonic_ns();
         let target_ns = due_ns.saturating_sub(self.poll.as_nanos() as u64 / 2);
-        let period_ns = (self.dt_s * 1e9) as u64;
-        (now < target_ns && target_ns - now <= period_ns).then(|| {
+        (now < target_ns && target_ns - now <= self.frame_clock.period_ns()).then(|| {
             let run_delay_ns = self.run_delay.now_ns().unwrap_or(0);
             let woke_ns = ftc_shared::platform::realtime::sleep_until(target_ns, 0);
             Wake { target_ns, woke_ns, due_ns, run_delay_ns }

@@ -367,7 +367,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     ports.wait_for_peers(&stop)?;
 
     warm_up(&ports, &stop)?;
-    let period_ns = (1e9 / cfg.file().rig.rate_hz).round() as u64;
+    let period_ns = cfg.period_ns();
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file().realtime.spin_us) * 1000;
     let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);

@@ -111,7 +111,7 @@ pub fn run(
     io: Io<'_>,
     tally: &mut Tally,
 ) -> Result<(), PlantServiceError> {
-    let period_ns = (1e9 / cfg.file().rig.rate_hz).round() as u64;
+    let period_ns = cfg.period_ns();
     let mut em = Emulation {
         plant,
         period_s: cfg.period_s(),

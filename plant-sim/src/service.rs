@@ -33,7 +33,7 @@ pub fn serve(cfg: &RigConfig, report: Option<&std::path::Path>) -> Result<(), Pl
             "clocks": tally.clocks,
             "error": result.as_ref().err().map(|e| e.to_string()),
         });
-        ftc_shared::service::process::write_part(path, &part);
+        ftc_shared::service::process::write_part(path, part);
     }
     result
 }

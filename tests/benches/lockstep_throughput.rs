@@ -99,11 +99,18 @@ fn in_process(cfg: &RigConfig) -> f64 {
     rows.len() as f64 / t0.elapsed().as_secs_f64()
 }
 
-/// The paper config with `[realtime] poll_us` set to `poll_us`, in `dir`.
-fn config_with_poll(dir: &std::path::Path, poll_us: u64) -> std::path::PathBuf {
+/// The paper config's text and its `[realtime] poll_us` line.
+fn paper_and_poll_line() -> (String, String) {
     let text = std::fs::read_to_string(ftc_tests::config("paper-sim.toml")).unwrap();
     let line = text.lines().find(|l| l.starts_with("poll_us = ")).expect("the paper config sets poll_us");
-    let text = text.replacen(line, &format!("poll_us = {poll_us}"), 1).replace(
+    let line = line.to_owned();
+    (text, line)
+}
+
+/// The paper config with `[realtime] poll_us` set to `poll_us`, in `dir`.
+fn config_with_poll(dir: &std::path::Path, poll_us: u64) -> std::path::PathBuf {
+    let (text, line) = paper_and_poll_line();
+    let text = text.replacen(&line, &format!("poll_us = {poll_us}"), 1).replace(
         "urdf = \"fara_at2_3dof.urdf\"",
         &format!("urdf = {:?}", ftc_tests::config("fara_at2_3dof.urdf")),
     );
@@ -114,8 +121,7 @@ fn config_with_poll(dir: &std::path::Path, poll_us: u64) -> std::path::PathBuf {
 
 /// The paper config's own poll (µs).
 fn default_poll_us() -> u64 {
-    let text = std::fs::read_to_string(ftc_tests::config("paper-sim.toml")).unwrap();
-    let line = text.lines().find(|l| l.starts_with("poll_us = ")).expect("the paper config sets poll_us");
+    let (_, line) = paper_and_poll_line();
     line["poll_us = ".len()..].split_whitespace().next().unwrap().parse().unwrap()
 }
 

@@ -207,6 +207,11 @@ impl RigConfig {
         1.0 / self.file.rig.rate_hz
     }
 
+    /// Control period (ns), as the real-time clocks count it.
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.file.rig.rate_hz).round() as u64
+    }
+
     /// Number of control cycles in the run.
     pub fn cycles(&self) -> u64 {
         (self.file.rig.duration_s * self.file.rig.rate_hz).round() as u64

@@ -38,8 +38,7 @@ pub fn state_file(name: &str) -> Option<std::path::PathBuf> {
 
 /// Writes a service's part of the report (JSON) to `path`, logging what happened.
 /// The process's CPU use (`cpu`) is added to it.
-pub fn write_part(path: &std::path::Path, part: &serde_json::Value) {
-    let mut part = part.clone();
+pub fn write_part(path: &std::path::Path, mut part: serde_json::Value) {
     if let Some(map) = part.as_object_mut() {
         map.insert("cpu".to_owned(), serde_json::json!(crate::platform::cpu::used()));
     }

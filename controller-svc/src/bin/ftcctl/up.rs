@@ -331,36 +331,29 @@ fn services_markdown(
     deadline: Option<&ftc_shared::monitor::stats::DeadlineReport>,
 ) -> String {
     use std::fmt::Write;
-    let share = |v: Option<&serde_json::Value>| v.and_then(|c| c["share"].as_f64());
+    // A service's part, typed (`None` when it is missing or from another version).
+    fn part<T: serde::de::DeserializeOwned>(
+        services: &serde_json::Map<String, serde_json::Value>,
+        service: &str,
+        key: &str,
+    ) -> Option<T> {
+        serde_json::from_value(services.get(service)?.get(key)?.clone()).ok()
+    }
+    let cpu = |service: &str| part::<ftc_shared::platform::cpu::CpuUse>(services, service, "cpu");
     let shares = [
-        ("hw-bridge", deadline.map(|d| d.cpu.share).filter(|s| *s > 0.0)),
-        ("controller-svc", share(services.get("controller").map(|c| &c["cpu"]))),
-        ("plant-sim", share(services.get("plant").map(|c| &c["cpu"]))),
+        ("hw-bridge", deadline.map(|d| d.cpu).filter(|c| c.share > 0.0)),
+        ("controller-svc", cpu("controller")),
+        ("plant-sim", cpu("plant")),
     ];
     let mut s = String::new();
     let listed: Vec<String> =
-        shares.iter().filter_map(|(p, v)| v.map(|v| format!("{p} {:.1} %", v * 100.0))).collect();
+        shares.iter().filter_map(|(p, c)| c.map(|c| format!("{p} {:.1} %", c.share * 100.0))).collect();
     if !listed.is_empty() {
         let _ = writeln!(s, "\nCPU share over the run (100 % = one CPU): {}.", listed.join(", "));
     }
-    let l = services.get("controller").map(|c| &c["lateness"]).filter(|l| l.is_object());
-    if let Some(l) = l {
-        let n = |key: &str| l[key].as_u64().unwrap_or(0);
-        let p = |key: &str, q: &str| l[key][q].as_f64().unwrap_or(0.0);
-        let _ = writeln!(
-            s,
-            "\nThe controller saw {} frames {:.0} µs or more after their latch: {} the machine (late, though no other task held its CPU), {} starved (runnable while another task held its CPU), {} not waiting (behind, or blocked on the event). Its wake-ups came p50 {:.1} / p99 {:.1} / max {:.1} µs late; frames were seen p50 {:.1} / p99 {:.1} µs after the latch.",
-            n("late_cycles"),
-            l["late_after_us"].as_f64().unwrap_or(0.0),
-            n("machine"),
-            n("starved"),
-            n("not_waiting"),
-            p("wake_late_us", "p50"),
-            p("wake_late_us", "p99"),
-            p("wake_late_us", "max"),
-            p("seen_after_latch_us", "p50"),
-            p("seen_after_latch_us", "p99"),
-        );
+    let lateness = part::<controller_svc::lateness::LatenessReport>(services, "controller", "lateness");
+    if let Some(l) = lateness {
+        let _ = writeln!(s, "\n{}", l.summary());
     }
     s
 }
