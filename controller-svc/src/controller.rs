@@ -209,6 +209,22 @@ impl Controller<JOINTS> {
     }
 }
 
+impl Controller<JOINTS> {
+    /// The answer to an encoder frame as its status asks: in safe stop the controller stands
+    /// by, on a stale latch it coasts, else the law runs. The service, `ftcctl sim` and
+    /// `ftcctl replay` all answer through here, so they agree frame for frame.
+    pub fn answer(&mut self, f: &EncoderFrame) -> CycleOutput<JOINTS> {
+        let input = CycleInput::of_frame(f);
+        if f.status & status::SAFE_STOP != 0 {
+            self.standby(&input)
+        } else if f.status & status::STALE_STATE != 0 {
+            self.coast(&input)
+        } else {
+            self.cycle(&input)
+        }
+    }
+}
+
 impl<const N: usize> Controller<N> {
     pub fn active(&self) -> LawName {
         self.active

@@ -11,6 +11,8 @@ pub mod hot_swap;
 pub mod lateness;
 pub mod law;
 pub mod plot;
+pub mod recording;
+pub mod replay;
 pub mod report;
 pub mod run_folder;
 pub mod service;

@@ -5,13 +5,13 @@
 
 use crate::control_port;
 use crate::control_port::CycleSide;
-use crate::controller::{Controller, CycleInput};
+use crate::controller::Controller;
 use crate::frame_clock::FrameClock;
 use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
 use crate::lateness::{Lateness, RunDelay, Wake};
 use crate::telemetry;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
-use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{status, torque_flags, EncoderFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{Inlet, Outlet, Stream};
 use ftc_shared::ipc::IpcError;
 use ftc_shared::platform::clock::monotonic_ns;
@@ -258,7 +258,7 @@ impl Service<'_> {
             compute_ns: 0,
             tau_nm: [0.0; JOINTS],
             controller_id: u32::from(self.controller.active().id()),
-            _reserved: 0,
+            flags: torque_flags::WARMUP,
         })?;
         Ok(())
     }
@@ -267,7 +267,6 @@ impl Service<'_> {
     /// and the telemetry out, then the switch's outcome to the control thread.
     fn cycle(&mut self, f: &EncoderFrame) -> Result<(), ControllerServiceError> {
         let t0 = monotonic_ns();
-        let input = CycleInput::of_frame(f);
         // The operator's switch, if one has come, starts at this cycle boundary (a wait-free pop).
         self.port.take_commands(&mut self.controller);
         let controller = &mut self.controller;
@@ -276,13 +275,7 @@ impl Service<'_> {
             (s, controller.request_switch(req))
         });
         // In safe stop the controller stands by; leaving it, the next cycle rejoins smoothly.
-        let out = if f.status & status::SAFE_STOP != 0 {
-            controller.standby(&input)
-        } else if f.status & status::STALE_STATE != 0 {
-            controller.coast(&input)
-        } else {
-            controller.cycle(&input)
-        };
+        let out = controller.answer(f);
         self.injected_delay(f.k);
         let t1 = monotonic_ns();
         self.torque_out.send(TorqueFrame {
@@ -292,7 +285,7 @@ impl Service<'_> {
             compute_ns: t1 - t0,
             tau_nm: out.tau_nm.into(),
             controller_id: u32::from(out.law.id()),
-            _reserved: 0,
+            flags: 0,
         })?;
         if self.realtime {
             // The bridge polls for this answer, in the paper's CPU plan on this CPU at this

@@ -3,16 +3,20 @@
 //! `PlantFrame{k+1}` (which carries φ of cycle k) into the same trace rows `ftcctl sim` writes.
 //! In real time it also waits for the next drive frame, whose status tells a late answer from a
 //! missed one. Frames carry their cycle; a cycle with a missing part is counted as a gap, never
-//! invented.
+//! invented. With a recording ([`Tap`]) it also records the five streams into `run.mcap` as the
+//! frames come, the encoder and torque streams included.
 
 use crate::controller::CycleOutput;
 use crate::hot_swap::{SwitchMark, Transfer};
+use crate::recording::tap::Tap;
+use crate::recording::{McapLog, RecordError};
 use crate::trace::CycleFlags;
 use crate::trace::TraceRow;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{
-    plant_flags, status, telemetry_flags, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH,
+    plant_flags, status, telemetry_flags, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame,
+    NO_SWITCH,
 };
 use ftc_shared::ipc::stream::{Inlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
@@ -193,16 +197,32 @@ pub struct Recorder {
     rows: Vec<TraceRow<JOINTS>>,
     /// Frames for cycles outside the run.
     pub unexpected: u64,
+    /// The recording, with the streams only it reads.
+    mcap: Option<(Tap, Inlet<EncoderFrame>, Inlet<TorqueFrame>)>,
 }
 
 impl Recorder {
-    /// A recorder for a run of `cycles` cycles on `rig`.
-    pub fn new(rig: &str, mode: Mode, cycles: u64) -> Result<(RigNode, Recorder), IpcError> {
+    /// A recorder for a run of `cycles` cycles on `rig`, recording into `mcap` when given.
+    pub fn new(
+        rig: &str,
+        mode: Mode,
+        cycles: u64,
+        mcap: Option<McapLog>,
+    ) -> Result<(RigNode, Recorder), IpcError> {
         let node = RigNode::new(rig, "recorder", mode)?;
+        let mcap = match mcap {
+            Some(log) => Some((
+                Tap::new(log, mode, Some(cycles)),
+                node.tap(Stream::Encoder)?,
+                node.tap(Stream::Torque)?,
+            )),
+            None => None,
+        };
         let rec = Recorder {
-            telemetry_in: node.inlet(Stream::Telemetry)?,
-            drive_in: node.inlet(Stream::Drive)?,
-            plant_in: node.inlet(Stream::Plant)?,
+            mcap,
+            telemetry_in: node.tap(Stream::Telemetry)?,
+            drive_in: node.tap(Stream::Drive)?,
+            plant_in: node.tap(Stream::Plant)?,
             cycles,
             mode,
             newest_plant: None,
@@ -274,12 +294,28 @@ impl Recorder {
     /// Takes every frame waiting; returns how many.
     pub fn poll(&mut self) -> Result<usize, IpcError> {
         let mut n = 0;
+        if let Some((tap, encoder_in, torque_in)) = self.mcap.as_mut() {
+            while let Some(f) = encoder_in.try_recv()? {
+                tap.encoder(&f);
+                n += 1;
+            }
+            while let Some(f) = torque_in.try_recv()? {
+                tap.torque(&f);
+                n += 1;
+            }
+        }
         while let Some(f) = self.telemetry_in.try_recv()? {
+            if let Some((tap, ..)) = self.mcap.as_mut() {
+                tap.telemetry(&f);
+            }
             self.update(f.k, |p| p.telemetry = Some(f));
             n += 1;
         }
         while let Some(f) = self.plant_in.try_recv()? {
             n += 1;
+            if let Some((tap, ..)) = self.mcap.as_mut() {
+                tap.plant(&f);
+            }
             self.newest_plant = Some(f);
             // PlantFrame{k} is cycle k's true state and carries cycle k−1's true φ.
             if f.k < self.cycles {
@@ -295,6 +331,9 @@ impl Recorder {
         while let Some(f) = self.drive_in.try_recv()? {
             n += 1;
             // The lockstep START frame carries no cycle of its own.
+            if let Some((tap, ..)) = self.mcap.as_mut() {
+                tap.drive(&f);
+            }
             if f.kind != ftc_shared::ipc::frames::drive_kind::APPLY {
                 continue;
             }
@@ -313,7 +352,20 @@ impl Recorder {
 
     /// The trace rows in cycle order, and the number of cycles missing a part (gaps). In real
     /// time the cycles still waiting for a later frame are completed with what there is.
-    pub fn into_rows(mut self) -> (Vec<TraceRow<JOINTS>>, u64) {
+    pub fn into_rows(self) -> (Vec<TraceRow<JOINTS>>, u64) {
+        let (rows, gaps, _) = self.finish();
+        (rows, gaps)
+    }
+
+    /// As [`Recorder::into_rows`], with the recording (to be finished with its attachments) or
+    /// why it failed.
+    pub fn finish(mut self) -> (Vec<TraceRow<JOINTS>>, u64, Option<Result<McapLog, RecordError>>) {
+        let mcap = self.mcap.take().map(|(tap, ..)| tap.finish());
+        let (rows, gaps) = self.rows_and_gaps();
+        (rows, gaps, mcap)
+    }
+
+    fn rows_and_gaps(mut self) -> (Vec<TraceRow<JOINTS>>, u64) {
         if self.mode == Mode::Realtime {
             let newest = self.newest_plant;
             for part in std::mem::take(&mut self.pending).into_values() {

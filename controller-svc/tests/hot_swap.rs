@@ -24,7 +24,7 @@ fn req(to: LawName, transfer: Transfer) -> SwitchRequest {
 /// The inputs of a closed-loop run with s-tsmc2, replayed open-loop into other controllers: they
 /// all see the same measurements and applied torques, so their differences are theirs.
 fn recorded(cfg: &RigConfig, cycles: usize) -> Vec<CycleInput<3>> {
-    let rows: Vec<TraceRow<3>> = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}).unwrap();
+    let rows: Vec<TraceRow<3>> = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}, None).unwrap();
     let (encoder, _) = cfg.drive();
     let mut prev = VecN::<3>::zeros();
     rows.iter()
@@ -118,7 +118,7 @@ fn scripted_switches_show_in_the_trace_from_their_cycle() {
     let cfg = cfg();
     let script = ["400:s-tsmc1".parse().unwrap(), "900:baseline:hard".parse().unwrap()];
     let cfg4 = cfg.edit(|f| f.rig.duration_s = 2.4).unwrap();
-    let rows = simulate(&cfg4, LawName::STsmc2, &script, &mut |_, _| {}).unwrap();
+    let rows = simulate(&cfg4, LawName::STsmc2, &script, &mut |_, _| {}, None).unwrap();
     let law = |k: usize| rows[k].law;
     assert_eq!(
         (law(399), law(400), law(899), law(900)),

@@ -12,7 +12,7 @@ fn paper() -> RigConfig {
 }
 
 fn figures(cfg: &RigConfig, law: LawName) -> LawFigures {
-    let rows = simulate(cfg, law, &[], &mut |_, _| {}).unwrap();
+    let rows = simulate(cfg, law, &[], &mut |_, _| {}, None).unwrap();
     assert_eq!(rows.len() as u64, cfg.cycles());
     for r in &rows {
         assert!(

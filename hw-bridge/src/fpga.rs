@@ -7,8 +7,8 @@
 use crate::error::BridgeError;
 use crate::latch::Latch;
 use crate::ports::wait_for;
-use ftc_shared::drive::{clamped_mask, write_status, Drive, DriveCommand, DriveTick, DriveWrite, Latched};
-use ftc_shared::emulation::drive::{Dac, DacOutput, Encoder};
+use ftc_shared::drive::{drive_frame, Drive, DriveCommand, DriveTick, DriveWrite, Latched};
+use ftc_shared::emulation::drive::{Dac, Encoder};
 use ftc_shared::ipc::frames::{drive_kind, DriveFrame, PlantFrame};
 use ftc_shared::ipc::stream::{Inlet, Outlet};
 use ftc_shared::model::dynamics::VecN;
@@ -39,29 +39,6 @@ impl Registers<'_> {
         let frame = drive_frame(tick, self.period_s, &dac, brake, flags);
         self.drive_out.send(frame)?;
         Ok(DriveWrite { dac, status: frame.status })
-    }
-}
-
-/// Cycle k's drive frame: the DAC's output, the status bits, the tick (0 in lockstep).
-pub fn drive_frame(
-    tick: DriveTick,
-    period_s: f64,
-    dac: &DacOutput<JOINTS>,
-    brake: bool,
-    flags: u32,
-) -> DriveFrame {
-    DriveFrame {
-        k: tick.k,
-        t_sent_ns: monotonic_ns(),
-        t_tick_ns: tick.t_tick_ns,
-        period_s,
-        applied_nm: dac.applied_nm.into(),
-        kind: drive_kind::APPLY,
-        brake: u32::from(brake),
-        clamped: clamped_mask(dac),
-        status: write_status(dac, brake, flags),
-        dac_codes: dac.codes,
-        _reserved: [0],
     }
 }
 

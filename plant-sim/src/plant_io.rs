@@ -7,7 +7,6 @@ use ftc_shared::ipc::frames::PlantFrame;
 use ftc_shared::ipc::plant::{self as plant_channel, code, request, PlantRequest, PlantResponse};
 use ftc_shared::ipc::IpcError;
 use ftc_shared::model::dynamics::VecN;
-use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::service::process::StartError;
 use ftc_shared::JOINTS;
 
@@ -35,20 +34,7 @@ pub fn frame(
     apply_delay_ns: u64,
     flags: u32,
 ) -> PlantFrame {
-    let s = plant.state();
-    PlantFrame {
-        k,
-        t_sent_ns: monotonic_ns(),
-        apply_delay_ns,
-        t_s: s.t,
-        q: s.q.into(),
-        qd: s.qd.into(),
-        phi_prev: (*phi_prev).into(),
-        locked: u32::from(plant.is_locked()),
-        fault: u32::from(fault),
-        flags,
-        _reserved: 0,
-    }
+    PlantFrame::of_plant(k, plant, phi_prev, fault, apply_delay_ns, flags)
 }
 
 /// One fault request (test rigs): inject from now on, clear, or list.

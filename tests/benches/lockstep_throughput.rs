@@ -95,7 +95,7 @@ fn ping_pong(cycles: u64, poll: Duration) -> f64 {
 
 fn in_process(cfg: &RigConfig) -> f64 {
     let t0 = Instant::now();
-    let rows = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}).unwrap();
+    let rows = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}, None).unwrap();
     rows.len() as f64 / t0.elapsed().as_secs_f64()
 }
 

@@ -153,7 +153,7 @@ pub fn run(
                 }
                 let (point, law) = (i / sweep.laws.len(), sweep.laws[i % sweep.laws.len()]);
                 let cfg = &sweep.configs[point];
-                let rows = simulate(cfg, law, &[], &mut |_, _| {});
+                let rows = simulate(cfg, law, &[], &mut |_, _| {}, None);
                 if let (Some(dir), Ok(rows)) = (keep_traces, &rows) {
                     if let Err(e) = keep_trace(dir, point, law, rows) {
                         failed_io.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(e);

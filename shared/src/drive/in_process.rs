@@ -49,6 +49,11 @@ impl<const N: usize> InProcessDrive<N> {
     pub fn last_write(&self) -> &Written<N> {
         &self.last
     }
+
+    /// The plant: after a write, integrated to the next tick.
+    pub fn plant(&self) -> &Plant<N> {
+        &self.plant
+    }
 }
 
 impl<const N: usize> Drive<N> for InProcessDrive<N> {

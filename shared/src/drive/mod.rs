@@ -11,8 +11,10 @@ pub mod in_process;
 pub mod lockstep;
 
 use crate::emulation::drive::DacOutput;
-use crate::ipc::frames::status;
+use crate::ipc::frames::{drive_kind, status, DriveFrame};
 use crate::model::dynamics::VecN;
+use crate::platform::clock::monotonic_ns;
+use crate::JOINTS;
 
 /// The tick of cycle k: when its encoders are latched (CLOCK_MONOTONIC ns; 0 in lockstep, which
 /// has no wall clock).
@@ -98,4 +100,29 @@ pub fn write_status<const N: usize>(dac: &DacOutput<N>, brake: bool, flags: u32)
 /// The clamped joints as a bit mask (bit i: joint i).
 pub fn clamped_mask<const N: usize>(dac: &DacOutput<N>) -> u32 {
     dac.clamped.iter().enumerate().fold(0u32, |m, (i, c)| m | (u32::from(*c) << i))
+}
+
+/// Cycle k's drive frame, stamped now: the DAC's output, the status bits, the tick (0 in
+/// lockstep). The bridge sends it to the plant; the in-process drive of `ftcctl sim` makes the
+/// same frame for its recording.
+pub fn drive_frame(
+    tick: DriveTick,
+    period_s: f64,
+    dac: &DacOutput<JOINTS>,
+    brake: bool,
+    flags: u32,
+) -> DriveFrame {
+    DriveFrame {
+        k: tick.k,
+        t_sent_ns: monotonic_ns(),
+        t_tick_ns: tick.t_tick_ns,
+        period_s,
+        applied_nm: dac.applied_nm.into(),
+        kind: drive_kind::APPLY,
+        brake: u32::from(brake),
+        clamped: clamped_mask(dac),
+        status: write_status(dac, brake, flags),
+        dac_codes: dac.codes,
+        _reserved: [0],
+    }
 }

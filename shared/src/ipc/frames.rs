@@ -1,7 +1,12 @@
 //! The payloads exchanged through iceoryx2 (DESIGN.md, "Processes"): `#[repr(C)]`, fixed-size,
 //! `Copy`, with explicit versioned type names that every process agrees on. Every frame carries
-//! the cycle number `k` and CLOCK_MONOTONIC timestamps (ns). Fields are ordered to leave no padding.
+//! the cycle number `k` and CLOCK_MONOTONIC timestamps (ns). Fields are ordered to leave no
+//! padding, which `bytemuck::Pod` checks at compile time: a frame's bytes can be recorded and
+//! read back (`run.mcap`).
 
+use crate::emulation::plant::Plant;
+use crate::model::dynamics::VecN;
+use crate::platform::clock::monotonic_ns;
 use crate::JOINTS;
 use iceoryx2::prelude::*;
 
@@ -46,7 +51,7 @@ pub mod plant_flags {
 
 /// Bridge → controller, cycle k: the encoder registers latched at t_k and, like a DAC read-back,
 /// the torque applied during cycle k−1.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::EncoderFrame/v1")]
 pub struct EncoderFrame {
@@ -58,9 +63,9 @@ pub struct EncoderFrame {
 }
 
 /// Controller → bridge, cycle k.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
-#[type_name("ftc::TorqueFrame/v1")]
+#[type_name("ftc::TorqueFrame/v2")]
 pub struct TorqueFrame {
     pub k: u64,
     /// The encoder latch time of cycle k, echoed (encoder → torque latency).
@@ -71,7 +76,14 @@ pub struct TorqueFrame {
     pub tau_nm: [f64; JOINTS],
     /// `LawName::id` of the law that produced the torque.
     pub controller_id: u32,
-    pub _reserved: u32,
+    /// [`torque_flags`] bits.
+    pub flags: u32,
+}
+
+/// `TorqueFrame::flags`.
+pub mod torque_flags {
+    /// The answer to a `WARMUP` encoder frame (before the run; recorders leave it out).
+    pub const WARMUP: u32 = 1;
 }
 
 /// `DriveFrame::kind`.
@@ -85,7 +97,7 @@ pub mod drive_kind {
 /// Bridge → plant, cycle k: the torque the drives apply (after DAC, clamp, hold or safe stop).
 /// `t_tick_ns` is the tick t_k = t_0 + k·T on CLOCK_MONOTONIC (realtime; 0 in lockstep): the plant
 /// runs on the rig's clock from it, so its time at tick k is k·T.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::DriveFrame/v2")]
 pub struct DriveFrame {
@@ -110,7 +122,7 @@ pub struct DriveFrame {
 /// k−1 (Eq. 7, at its start, under its drive) rides along for telemetry only; the controller
 /// never reads this service. `apply_delay_ns`: tick k−1 → the plant applying cycle k−1's torque
 /// (realtime, stamped by the plant; the configured delay in lockstep).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::PlantFrame/v2")]
 pub struct PlantFrame {
@@ -130,11 +142,40 @@ pub struct PlantFrame {
     pub _reserved: u32,
 }
 
+impl PlantFrame {
+    /// The plant's state as `PlantFrame{k}`, stamped now; `phi_prev` is cycle k−1's true φ,
+    /// `apply_delay_ns` and `flags` say how the plant got here. plant-sim publishes it, and the
+    /// in-process drive of `ftcctl sim` makes the same frame for its recording.
+    pub fn of_plant(
+        k: u64,
+        plant: &Plant<JOINTS>,
+        phi_prev: &VecN<JOINTS>,
+        fault: bool,
+        apply_delay_ns: u64,
+        flags: u32,
+    ) -> Self {
+        let s = plant.state();
+        PlantFrame {
+            k,
+            t_sent_ns: monotonic_ns(),
+            apply_delay_ns,
+            t_s: s.t,
+            q: s.q.into(),
+            qd: s.qd.into(),
+            phi_prev: (*phi_prev).into(),
+            locked: u32::from(plant.is_locked()),
+            fault: u32::from(fault),
+            flags,
+            _reserved: 0,
+        }
+    }
+}
+
 /// `TelemetryFrame::switch_from` when the cycle is not the first under a new law.
 pub const NO_SWITCH: u32 = u32::MAX;
 
 /// Controller → readers, cycle k: everything the controller computed.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::TelemetryFrame/v3")]
 pub struct TelemetryFrame {

@@ -8,8 +8,9 @@
 //!   same rig is refused with [`IpcError::SecondPublisher`];
 //! - lockstep: no safe overflow and `RetryUntilDelivered`, so no frame is ever lost (a slow reader
 //!   slows the rig, which lockstep tolerates); buffers of 256 frames;
-//! - realtime: safe overflow (the newest frame wins, nothing blocks the cycle), 8 frames for the
-//!   control streams and 4096 for the streams that recorders read; readers count gaps by `k`.
+//! - realtime: safe overflow (the newest frame wins, nothing blocks the cycle); a control reader
+//!   (the controller on `encoder`, the bridge on `torque`) keeps 8 frames, a recorder's tap
+//!   ([`RigNode::tap`]) and every reader of the other streams 4096; readers count gaps by `k`.
 
 use crate::config::Mode;
 use crate::ipc::error::{IpcCause, IpcError};
@@ -52,19 +53,32 @@ impl Stream {
         format!("ftc/{rig}/{}", self.as_str())
     }
 
-    fn recorded(self) -> bool {
-        matches!(self, Stream::Drive | Stream::Plant | Stream::Telemetry)
+    /// A stream whose reader is on the cycle path: the controller's encoder frames, the bridge's
+    /// torques.
+    fn control(self) -> bool {
+        matches!(self, Stream::Encoder | Stream::Torque | Stream::Named(_))
     }
 
-    /// (subscriber buffer, safe overflow) for this stream in this mode.
+    /// (largest subscriber buffer, safe overflow) for this stream in this mode.
     fn qos(self, mode: Mode) -> (usize, bool) {
         match mode {
             Mode::Lockstep => (256, false),
-            Mode::Realtime if self.recorded() => (4096, true),
-            Mode::Realtime => (8, true),
+            Mode::Realtime if matches!(self, Stream::Named(_)) => (CONTROL_BUFFER, true),
+            Mode::Realtime => (4096, true),
+        }
+    }
+
+    /// The buffer of a reader on the cycle path.
+    fn reader_buffer(self, mode: Mode) -> usize {
+        match mode {
+            Mode::Realtime if self.control() => CONTROL_BUFFER,
+            _ => self.qos(mode).0,
         }
     }
 }
+
+/// A real-time control reader's buffer: a late reader finds at most this many old frames.
+const CONTROL_BUFFER: usize = 8;
 
 /// A stream's name, its data service and its event service.
 type StreamServices<T> = (String, PubSubFactory<ipc::Service, T, ()>, EventFactory<ipc::Service>);
@@ -177,14 +191,33 @@ impl RigNode {
         Ok(Outlet { service, publisher, notifier })
     }
 
-    /// A reading end of `stream`.
+    /// A reading end of `stream`, as the process on the cycle path reads it.
     pub fn inlet<T: Debug + Copy + ZeroCopySend + 'static>(
         &self,
         stream: Stream,
     ) -> Result<Inlet<T>, IpcError> {
+        self.reader(stream, stream.reader_buffer(self.mode))
+    }
+
+    /// A recorder's reading end of `stream`: the largest buffer the stream allows (4096 frames
+    /// in real time, seconds of the rig), so a recorder that polls every few milliseconds keeps
+    /// every frame.
+    pub fn tap<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        stream: Stream,
+    ) -> Result<Inlet<T>, IpcError> {
+        self.reader(stream, stream.qos(self.mode).0)
+    }
+
+    fn reader<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        stream: Stream,
+        buffer: usize,
+    ) -> Result<Inlet<T>, IpcError> {
         let (service, data, event) = self.services::<T>(stream)?;
         let port = |cause: IpcCause| IpcError::Port { service: service.clone(), cause };
-        let subscriber = data.subscriber_builder().create().map_err(|e| port(e.into()))?;
+        let subscriber =
+            data.subscriber_builder().buffer_size(buffer).create().map_err(|e| port(e.into()))?;
         let listener = event.listener_builder().create().map_err(|e| port(e.into()))?;
         Ok(Inlet { service, factory: data, subscriber, listener })
     }

@@ -4,6 +4,9 @@
 //!   scenario through iceoryx2 shared memory, and writes the same run folder from the telemetry.
 
 mod client;
+mod mcap_info;
+mod record;
+mod replay;
 mod sim;
 mod supervise;
 mod sweep;
@@ -57,6 +60,13 @@ enum Command {
     /// Test rigs: inject, clear or list actuator faults in the running plant.
     #[command(subcommand)]
     Fault(client::FaultCommand),
+    /// Record a running rig's five streams into an MCAP file, from a process of its own.
+    Record(record::RecordArgs),
+    /// Feed a recording's encoder frames into a controller (in process, or controller-svc with
+    /// --through-service) and compare its torques with the recorded ones. The plant does not react.
+    Replay(replay::ReplayArgs),
+    /// A recording's channels, message counts, time range and gaps.
+    McapInfo(mcap_info::McapInfoArgs),
     /// Compare two run folders of one scenario (typically a real-time run against its lockstep
     /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
     /// into RUN_B.
@@ -126,6 +136,9 @@ pub struct RunArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Leave run.mcap out of the run folder.
+    #[arg(long)]
+    pub no_mcap: bool,
 }
 
 /// `--controller`: one law, or (for `sim`) all three.
@@ -278,6 +291,9 @@ fn main() -> ExitCode {
         Command::Reload(args) => client::reload(args),
         Command::Fault(cmd) => client::fault(cmd),
         Command::Compare(args) => compare(args),
+        Command::Record(args) => record::run(args),
+        Command::Replay(args) => replay::run(args),
+        Command::McapInfo(args) => mcap_info::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 use crate::{default_out, law, load, runtime, summary_line, usage, Failure, LawChoice, RunArgs};
 use clap::Args;
 use controller_svc::hot_swap::ScriptedSwitch;
+use controller_svc::recording::{self, McapLog, RunInfo};
 use controller_svc::report::Report;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::sim::simulate;
@@ -25,7 +26,7 @@ fn run_one(
     law: LawName,
     script: &[ScriptedSwitch],
     dir: &Path,
-    quiet: bool,
+    (quiet, mcap): (bool, bool),
 ) -> Result<Run, Failure> {
     let mut next_pct = 10;
     let mut progress = |k: u64, n: u64| {
@@ -39,9 +40,25 @@ fn run_one(
             );
         }
     };
-    let rows = simulate(cfg, law, script, &mut progress).map_err(|e| runtime(format!("{law}: {e}")))?;
+    let mut log = if mcap {
+        std::fs::create_dir_all(dir).map_err(|e| runtime(format!("cannot create {}: {e}", dir.display())))?;
+        let info = RunInfo::of(cfg, law.as_str(), "lockstep-in-process");
+        Some(McapLog::create(&dir.join(recording::FILE), &info).map_err(runtime)?)
+    } else {
+        None
+    };
+    let rows = match simulate(cfg, law, script, &mut progress, log.as_mut()) {
+        Ok(rows) => rows,
+        Err(e) => {
+            log.map(McapLog::abandon);
+            return Err(runtime(format!("{law}: {e}")));
+        }
+    };
     let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64, None)
         .map_err(runtime)?;
+    if let Some(log) = log {
+        log.finish(&recording::folder_attachments(dir, cfg)).map_err(runtime)?;
+    }
     Ok((rep, rows))
 }
 
@@ -67,14 +84,14 @@ pub fn run(args: &SimArgs) -> Result<(), Failure> {
         );
     }
     let results: Vec<Result<Run, Failure>> = if laws.len() == 1 {
-        vec![run_one(&cfg, laws[0], &script, &out, a.quiet)]
+        vec![run_one(&cfg, laws[0], &script, &out, (a.quiet, !a.no_mcap))]
     } else {
         std::thread::scope(|s| {
             let handles: Vec<_> = laws
                 .iter()
                 .map(|&law| {
                     let (cfg, dir) = (&cfg, out.join(law.as_str()));
-                    s.spawn(move || run_one(cfg, law, &[], &dir, a.quiet))
+                    s.spawn(move || run_one(cfg, law, &[], &dir, (a.quiet, !a.no_mcap)))
                 })
                 .collect();
             handles

@@ -63,7 +63,8 @@ fn twin(
             f.drive.apply_delay_us = delay;
         })
         .map_err(runtime)?;
-    let rows = simulate(&twin, law, script, &mut |_, _| {}).map_err(|e| runtime(format!("twin: {e}")))?;
+    let rows =
+        simulate(&twin, law, script, &mut |_, _| {}, None).map_err(|e| runtime(format!("twin: {e}")))?;
     let dir = out.join(name);
     run_folder::write_run(&dir, &twin, law, "lockstep-in-process", &rows, rows.len() as u64, None)
         .map_err(runtime)?;

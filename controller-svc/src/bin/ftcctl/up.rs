@@ -8,6 +8,7 @@ use crate::supervise::{describe, Supervised};
 use crate::{default_out, law, load, runtime, summary_line, usage, with_law, Failure, RunArgs};
 use clap::Args;
 use controller_svc::hot_swap::ScriptedSwitch;
+use controller_svc::recording::{self, McapLog, RunInfo};
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::telemetry::Recorder;
 use ftc_shared::config::control::LawName;
@@ -86,8 +87,9 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
     let mut children = vec![rig.start(Role::Plant)?, rig.start(Role::Controller)?];
     let name = rig.cfg.file().rig.name.clone();
+    let mcap = rig.mcap_log()?;
     let (_node, mut recorder) =
-        Recorder::new(&name, rig.cfg.file().rig.mode, rig.cfg.cycles()).map_err(runtime)?;
+        Recorder::new(&name, rig.cfg.file().rig.mode, rig.cfg.cycles(), mcap).map_err(runtime)?;
     children.push(rig.start(Role::Bridge)?);
     let ended = rig.supervise(&mut children, &mut recorder, &stop);
     stop_all(&mut children);
@@ -123,6 +125,16 @@ impl<'a> Rig<'a> {
         }
         let deadline_path = out.join("deadline.json");
         Ok(Rig { args, cfg, law, script, out, child_cfg, deadline_path, realtime })
+    }
+
+    /// `run.mcap`, unless `--no-mcap`.
+    fn mcap_log(&self) -> Result<Option<McapLog>, Failure> {
+        if self.args.run.no_mcap {
+            return Ok(None);
+        }
+        let mode = if self.realtime { "realtime" } else { "lockstep" };
+        let info = RunInfo::of(&self.cfg, self.law.as_str(), mode);
+        McapLog::create(&self.out.join(recording::FILE), &info).map(Some).map_err(runtime)
     }
 
     /// Starts one child on the run folder's config and waits for its `ready` line.
@@ -225,12 +237,13 @@ impl<'a> Rig<'a> {
     /// Writes the run folder from the recorded frames and says what happened.
     fn finish(&self, recorder: Recorder, ended: Supervision) -> Result<(), Failure> {
         let (cfg, law, out, cycles) = (&self.cfg, self.law, &self.out, self.cfg.cycles());
-        let (rows, gaps) = recorder.into_rows();
+        let (rows, gaps, mcap) = recorder.finish();
         let mode_name = if self.realtime { "realtime" } else { "lockstep" };
         let deadline = if self.realtime { read_deadline(&self.deadline_path) } else { None };
         if ended.interrupted {
             let done = rows.len() as u64;
             run_folder::write_run(out, cfg, law, mode_name, &rows, done, deadline).map_err(runtime)?;
+            finish_mcap(out, cfg, mcap)?;
             let message = format!("interrupted after {done} of {cycles} cycles; the rig was stopped and the partial run written to {}", out.display());
             return Err(Failure { code: 130, message });
         }
@@ -243,6 +256,7 @@ impl<'a> Rig<'a> {
         let rep =
             run_folder::write_run(out, cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
         let services = merge_parts(out, rep.deadline.as_ref());
+        finish_mcap(out, cfg, mcap)?;
         print_summary(&rep, rows.len(), gaps, &ended);
         print!("{services}");
         if self.args.twin && self.realtime {
@@ -258,6 +272,28 @@ impl<'a> Rig<'a> {
         }
         Ok(())
     }
+}
+
+/// Finishes `run.mcap` with the run folder's files attached; says what it holds.
+fn finish_mcap(
+    out: &std::path::Path,
+    cfg: &RigConfig,
+    mcap: Option<Result<McapLog, controller_svc::recording::RecordError>>,
+) -> Result<(), Failure> {
+    let Some(log) = mcap else { return Ok(()) };
+    let log = log.map_err(|e| runtime(format!("run.mcap was not kept: {e}")))?;
+    let counts = log.counts();
+    let path = log.finish(&recording::folder_attachments(out, cfg)).map_err(runtime)?;
+    println!(
+        "recorded {}: encoder {}, torque {}, drive {}, plant {}, telemetry {} frames",
+        path.display(),
+        counts[0],
+        counts[1],
+        counts[2],
+        counts[3],
+        counts[4]
+    );
+    Ok(())
 }
 
 /// The run's figures on stdout: tracking, what it left out, deadlines, speed, restarts.

@@ -1,0 +1,462 @@
+//! How each frame is stored in `run.mcap`: its exact `#[repr(C)]` bytes (the `raw` channel, for
+//! replay) and a flat JSON object (the `json` channel, for Foxglove and any language). Both are
+//! derived from one description per frame, so the layout text, the JSON schema and the messages
+//! cannot drift apart.
+//!
+//! - Raw: message encoding [`RAW_ENCODING`]; the schema is named by the frame's iceoryx2 type
+//!   name (`ftc::EncoderFrame/v1`…), encoding [`LAYOUT_ENCODING`], and holds the layout as JSON:
+//!   size, byte order and each field's name, type, count and offset.
+//! - JSON: message encoding `json`, schema encoding `jsonschema`. Fields are named like
+//!   `trace.csv`'s columns (`e_1`, `tau_1`, …), numbers in Rust's shortest round-trip form.
+//!   JSON has no NaN or infinity: such a value is written as the string `"NaN"`, `"Infinity"` or
+//!   `"-Infinity"` (what Python's `json` module reads back as floats).
+
+use ftc_shared::config::control::LawName;
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame, NO_SWITCH};
+use ftc_shared::ipc::stream::Stream;
+use ftc_shared::JOINTS;
+use iceoryx2::prelude::ZeroCopySend;
+use std::fmt::Write;
+use std::mem::offset_of;
+
+/// Message encoding of the raw channels: the frame's `#[repr(C)]` bytes, little-endian.
+pub const RAW_ENCODING: &str = "ftc.repr_c";
+/// Schema encoding of the raw channels: the layout as JSON ([`layout_json`]).
+pub const LAYOUT_ENCODING: &str = "ftc.repr_c.layout";
+
+/// One field of a frame's `#[repr(C)]` layout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Field {
+    pub name: &'static str,
+    /// `u64`, `u32`, `i32`, `i16` or `f64`.
+    pub ty: &'static str,
+    pub count: usize,
+    pub offset: usize,
+}
+
+impl Field {
+    /// Bytes the field takes.
+    pub fn size(&self) -> usize {
+        let one = match self.ty {
+            "u64" | "f64" => 8,
+            "u32" | "i32" => 4,
+            _ => 2,
+        };
+        one * self.count
+    }
+}
+
+macro_rules! layout {
+    ($t:ty { $($f:ident : $ty:literal * $n:expr),* $(,)? }) => {
+        &[$(Field { name: stringify!($f), ty: $ty, count: $n, offset: offset_of!($t, $f) }),*]
+    };
+}
+
+/// Where a JSON message's fields go: the message itself, or the schema that describes it.
+pub trait JsonSink {
+    fn int(&mut self, name: &str, v: u64);
+    fn num(&mut self, name: &str, v: f64);
+    fn text(&mut self, name: &str, v: &str);
+    /// `group_1` … `group_N`.
+    fn joints(&mut self, group: &str, v: &[f64; JOINTS]) {
+        for (i, x) in v.iter().enumerate() {
+            self.num(&format!("{group}_{}", i + 1), *x);
+        }
+    }
+    fn joint_ints<T: Copy + Into<i64>>(&mut self, group: &str, v: &[T; JOINTS]) {
+        for (i, x) in v.iter().enumerate() {
+            self.signed(&format!("{group}_{}", i + 1), (*x).into());
+        }
+    }
+    fn signed(&mut self, name: &str, v: i64);
+}
+
+/// A frame as recorded: its stream, its layout, its cycle and its JSON fields.
+pub trait Recorded: Copy + std::fmt::Debug + ZeroCopySend + bytemuck::Pod + 'static {
+    const STREAM: Stream;
+    const LAYOUT: &'static [Field];
+    fn cycle(&self) -> u64;
+    /// The frame's JSON fields after `cycle` and `t`; `t_s` is the cycle's time from the start.
+    fn json_fields(&self, out: &mut impl JsonSink);
+    /// The frame's own time (s) where it has one, else the cycle's tick time `k·T`.
+    fn time_s(&self, tick_s: f64) -> f64 {
+        tick_s
+    }
+}
+
+/// The frame's iceoryx2 type name (`ftc::EncoderFrame/v1`).
+pub fn type_name<F: Recorded>() -> &'static str {
+    // SAFETY: `type_name` only returns the name given by `#[type_name]`; the unsafety of the
+    // trait is about implementing it, not calling it.
+    unsafe { <F as ZeroCopySend>::type_name() }
+}
+
+/// The raw channel's schema text: the layout as JSON.
+pub fn layout_json<F: Recorded>() -> String {
+    let fields: Vec<serde_json::Value> = F::LAYOUT
+        .iter()
+        .map(|f| serde_json::json!({"name": f.name, "type": f.ty, "count": f.count, "offset": f.offset}))
+        .collect();
+    serde_json::json!({
+        "type_name": type_name::<F>(),
+        "size": std::mem::size_of::<F>(),
+        "byte_order": "little",
+        "fields": fields,
+    })
+    .to_string()
+}
+
+/// The frame's bytes, as they travel through shared memory.
+pub fn raw<F: Recorded>(frame: &F) -> &[u8] {
+    bytemuck::bytes_of(frame)
+}
+
+/// A frame from its recorded bytes; `None` when the length is not the frame's.
+pub fn from_raw<F: Recorded>(bytes: &[u8]) -> Option<F> {
+    bytemuck::try_pod_read_unaligned(bytes).ok()
+}
+
+/// Writes one JSON message into a reused buffer.
+#[derive(Debug, Default)]
+pub struct JsonWriter {
+    pub buf: String,
+}
+
+impl JsonWriter {
+    fn comma(&mut self) {
+        if self.buf.len() > 1 {
+            self.buf.push(',');
+        }
+    }
+
+    fn key(&mut self, name: &str) {
+        self.comma();
+        let _ = write!(self.buf, "\"{name}\":");
+    }
+
+    fn value(&mut self, v: f64) {
+        if v.is_finite() {
+            let _ = write!(self.buf, "{v:?}");
+        } else if v.is_nan() {
+            self.buf.push_str("\"NaN\"");
+        } else if v > 0.0 {
+            self.buf.push_str("\"Infinity\"");
+        } else {
+            self.buf.push_str("\"-Infinity\"");
+        }
+    }
+
+    /// `{"cycle":k,"t":t,…}` for `frame` at tick time `tick_s`.
+    pub fn message<F: Recorded>(&mut self, frame: &F, tick_s: f64) -> &[u8] {
+        self.buf.clear();
+        self.buf.push('{');
+        self.int("cycle", frame.cycle());
+        self.num("t", frame.time_s(tick_s));
+        frame.json_fields(self);
+        self.buf.push('}');
+        self.buf.as_bytes()
+    }
+}
+
+impl JsonSink for JsonWriter {
+    fn int(&mut self, name: &str, v: u64) {
+        self.key(name);
+        let _ = write!(self.buf, "{v}");
+    }
+    fn signed(&mut self, name: &str, v: i64) {
+        self.key(name);
+        let _ = write!(self.buf, "{v}");
+    }
+    fn num(&mut self, name: &str, v: f64) {
+        self.key(name);
+        self.value(v);
+    }
+    fn text(&mut self, name: &str, v: &str) {
+        self.key(name);
+        let _ = write!(self.buf, "{}", serde_json::Value::from(v));
+    }
+    // The recorder's hot path: the joint keys without a `format!` each.
+    fn joints(&mut self, group: &str, v: &[f64; JOINTS]) {
+        for (i, x) in v.iter().enumerate() {
+            self.comma();
+            let _ = write!(self.buf, "\"{group}_{}\":", i + 1);
+            self.value(*x);
+        }
+    }
+    fn joint_ints<T: Copy + Into<i64>>(&mut self, group: &str, v: &[T; JOINTS]) {
+        for (i, x) in v.iter().enumerate() {
+            self.comma();
+            let _ = write!(self.buf, "\"{group}_{}\":{}", i + 1, (*x).into());
+        }
+    }
+}
+
+/// Collects the JSON schema of a frame's messages.
+#[derive(Debug, Default)]
+struct SchemaSink {
+    properties: serde_json::Map<String, serde_json::Value>,
+}
+
+impl JsonSink for SchemaSink {
+    fn int(&mut self, name: &str, _v: u64) {
+        self.properties.insert(name.into(), serde_json::json!({"type": "integer"}));
+    }
+    fn signed(&mut self, name: &str, _v: i64) {
+        self.properties.insert(name.into(), serde_json::json!({"type": "integer"}));
+    }
+    fn num(&mut self, name: &str, _v: f64) {
+        let non_finite = serde_json::json!({"type": "string", "enum": ["NaN", "Infinity", "-Infinity"]});
+        self.properties.insert(name.into(), serde_json::json!({"anyOf": [{"type": "number"}, non_finite]}));
+    }
+    fn text(&mut self, name: &str, _v: &str) {
+        self.properties.insert(name.into(), serde_json::json!({"type": "string"}));
+    }
+}
+
+/// The JSON schema (draft 2020-12) of a frame's JSON messages.
+pub fn json_schema<F: Recorded>() -> String {
+    let mut sink = SchemaSink::default();
+    sink.int("cycle", 0);
+    sink.num("t", 0.0);
+    let zero: F = bytemuck::Zeroable::zeroed();
+    zero.json_fields(&mut sink);
+    let required: Vec<&String> = sink.properties.keys().collect();
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": type_name::<F>(),
+        "type": "object",
+        "properties": sink.properties,
+        "required": required,
+    })
+    .to_string()
+}
+
+fn law_name(id: u32) -> &'static str {
+    u8::try_from(id).ok().and_then(LawName::from_id).map(LawName::as_str).unwrap_or("unknown")
+}
+
+impl Recorded for EncoderFrame {
+    const STREAM: Stream = Stream::Encoder;
+    const LAYOUT: &'static [Field] = layout!(EncoderFrame {
+        k: "u64" * 1,
+        t_latch_ns: "u64" * 1,
+        applied_nm: "f64" * JOINTS,
+        counts: "i32" * JOINTS,
+        status: "u32" * 1,
+    });
+    fn cycle(&self) -> u64 {
+        self.k
+    }
+    fn json_fields(&self, out: &mut impl JsonSink) {
+        out.joint_ints("counts", &self.counts);
+        out.joints("tau_applied_prev", &self.applied_nm);
+        out.int("status", u64::from(self.status));
+        out.int("t_latch_ns", self.t_latch_ns);
+    }
+}
+
+impl Recorded for TorqueFrame {
+    const STREAM: Stream = Stream::Torque;
+    const LAYOUT: &'static [Field] = layout!(TorqueFrame {
+        k: "u64" * 1,
+        t_latch_ns: "u64" * 1,
+        t_sent_ns: "u64" * 1,
+        compute_ns: "u64" * 1,
+        tau_nm: "f64" * JOINTS,
+        controller_id: "u32" * 1,
+        flags: "u32" * 1,
+    });
+    fn cycle(&self) -> u64 {
+        self.k
+    }
+    fn json_fields(&self, out: &mut impl JsonSink) {
+        out.text("controller", law_name(self.controller_id));
+        out.joints("tau", &self.tau_nm);
+        out.num("compute_us", self.compute_ns as f64 / 1e3);
+        out.int("flags", u64::from(self.flags));
+        out.int("t_latch_ns", self.t_latch_ns);
+        out.int("t_sent_ns", self.t_sent_ns);
+    }
+}
+
+impl Recorded for DriveFrame {
+    const STREAM: Stream = Stream::Drive;
+    const LAYOUT: &'static [Field] = layout!(DriveFrame {
+        k: "u64" * 1,
+        t_sent_ns: "u64" * 1,
+        t_tick_ns: "u64" * 1,
+        period_s: "f64" * 1,
+        applied_nm: "f64" * JOINTS,
+        kind: "u32" * 1,
+        brake: "u32" * 1,
+        clamped: "u32" * 1,
+        status: "u32" * 1,
+        dac_codes: "i16" * JOINTS,
+        _reserved: "i16" * 1,
+    });
+    fn cycle(&self) -> u64 {
+        self.k
+    }
+    fn json_fields(&self, out: &mut impl JsonSink) {
+        out.joints("tau_applied", &self.applied_nm);
+        out.joint_ints("dac", &self.dac_codes);
+        out.int("clamped", u64::from(self.clamped != 0));
+        out.int("clamped_joints", u64::from(self.clamped));
+        out.int("brake", u64::from(self.brake));
+        out.int("status", u64::from(self.status));
+        out.int("t_tick_ns", self.t_tick_ns);
+        out.int("t_sent_ns", self.t_sent_ns);
+    }
+}
+
+impl Recorded for PlantFrame {
+    const STREAM: Stream = Stream::Plant;
+    const LAYOUT: &'static [Field] = layout!(PlantFrame {
+        k: "u64" * 1,
+        t_sent_ns: "u64" * 1,
+        apply_delay_ns: "u64" * 1,
+        t_s: "f64" * 1,
+        q: "f64" * JOINTS,
+        qd: "f64" * JOINTS,
+        phi_prev: "f64" * JOINTS,
+        locked: "u32" * 1,
+        fault: "u32" * 1,
+        flags: "u32" * 1,
+        _reserved: "u32" * 1,
+    });
+    fn cycle(&self) -> u64 {
+        self.k
+    }
+    fn time_s(&self, _tick_s: f64) -> f64 {
+        self.t_s
+    }
+    fn json_fields(&self, out: &mut impl JsonSink) {
+        out.joints("q_true", &self.q);
+        out.joints("qd_true", &self.qd);
+        out.joints("phi_true_prev", &self.phi_prev);
+        out.int("locked", u64::from(self.locked));
+        out.int("fault", u64::from(self.fault));
+        out.int("flags", u64::from(self.flags));
+        out.num("apply_delay_us", self.apply_delay_ns as f64 / 1e3);
+        out.int("t_sent_ns", self.t_sent_ns);
+    }
+}
+
+impl Recorded for TelemetryFrame {
+    const STREAM: Stream = Stream::Telemetry;
+    const LAYOUT: &'static [Field] = layout!(TelemetryFrame {
+        k: "u64" * 1,
+        t_s: "f64" * 1,
+        compute_ns: "u64" * 1,
+        blend: "f64" * 1,
+        switch_latency_ns: "u64" * 1,
+        q_des: "f64" * JOINTS,
+        q: "f64" * JOINTS,
+        qd: "f64" * JOINTS,
+        e: "f64" * JOINTS,
+        ed: "f64" * JOINTS,
+        sync: "f64" * JOINTS,
+        surface: "f64" * JOINTS,
+        phi_hat: "f64" * JOINTS,
+        tau_nm: "f64" * JOINTS,
+        controller_id: "u32" * 1,
+        fault_bits: "u32" * 1,
+        switch_from: "u32" * 1,
+        switch_transfer: "u32" * 1,
+        blend_cycles: "u32" * 1,
+        flags: "u32" * 1,
+    });
+    fn cycle(&self) -> u64 {
+        self.k
+    }
+    fn time_s(&self, _tick_s: f64) -> f64 {
+        self.t_s
+    }
+    fn json_fields(&self, out: &mut impl JsonSink) {
+        out.text("controller", law_name(self.controller_id));
+        out.joints("q_des", &self.q_des);
+        out.joints("q", &self.q);
+        out.joints("qd", &self.qd);
+        out.joints("e", &self.e);
+        out.joints("ed", &self.ed);
+        out.joints("sync", &self.sync);
+        out.joints("s", &self.surface);
+        out.joints("phi_hat", &self.phi_hat);
+        out.joints("tau", &self.tau_nm);
+        out.int("fault_detected", u64::from(self.fault_bits != 0));
+        out.int("fault_bits", u64::from(self.fault_bits));
+        out.num("blend", self.blend);
+        out.text("switch_from", if self.switch_from == NO_SWITCH { "" } else { law_name(self.switch_from) });
+        out.text("switch_transfer", if self.switch_transfer == 1 { "hard" } else { "bumpless" });
+        out.int("blend_cycles", u64::from(self.blend_cycles));
+        let latency = self.switch_latency_ns;
+        out.num("switch_latency_us", if latency == u64::MAX { f64::NAN } else { latency as f64 / 1e3 });
+        out.num("compute_us", self.compute_ns as f64 / 1e3);
+        out.int("flags", u64::from(self.flags));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn covers<F: Recorded>() {
+        let mut end = 0;
+        for f in F::LAYOUT {
+            assert_eq!(
+                f.offset,
+                end,
+                "{}: field {} does not follow the one before",
+                type_name::<F>(),
+                f.name
+            );
+            end += f.size();
+        }
+        assert_eq!(end, std::mem::size_of::<F>(), "{}: the layout misses fields", type_name::<F>());
+    }
+
+    #[test]
+    fn every_layout_covers_its_frame_without_gaps() {
+        covers::<EncoderFrame>();
+        covers::<TorqueFrame>();
+        covers::<DriveFrame>();
+        covers::<PlantFrame>();
+        covers::<TelemetryFrame>();
+    }
+
+    #[test]
+    fn json_messages_parse_and_match_their_schema_keys() {
+        let mut f: TelemetryFrame = bytemuck::Zeroable::zeroed();
+        f.k = 7;
+        f.e = [0.1, -1e-7, f64::NAN];
+        f.tau_nm = [f64::INFINITY, f64::NEG_INFINITY, 2.5];
+        f.switch_from = NO_SWITCH;
+        let mut w = JsonWriter::default();
+        let msg: serde_json::Value = serde_json::from_slice(w.message(&f, 0.014)).unwrap();
+        assert_eq!(msg["cycle"], 7);
+        assert_eq!(msg["e_1"], 0.1);
+        assert_eq!(msg["e_2"], -1e-7);
+        assert_eq!(msg["e_3"], "NaN");
+        assert_eq!(msg["tau_1"], "Infinity");
+        assert_eq!(msg["tau_2"], "-Infinity");
+        assert_eq!(msg["switch_latency_us"], "NaN");
+        let schema: serde_json::Value = serde_json::from_str(&json_schema::<TelemetryFrame>()).unwrap();
+        let keys: Vec<&String> = schema["properties"].as_object().unwrap().keys().collect();
+        let mut got: Vec<&String> = msg.as_object().unwrap().keys().collect();
+        let mut want = keys.clone();
+        got.sort();
+        want.sort();
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn raw_bytes_read_back_to_the_same_frame() {
+        let mut f: EncoderFrame = bytemuck::Zeroable::zeroed();
+        f.k = 42;
+        f.counts = [-5, 7, i32::MAX];
+        f.applied_nm = [1.5, f64::NAN, -0.0];
+        let back: EncoderFrame = from_raw(raw(&f)).unwrap();
+        assert_eq!(bytemuck::bytes_of(&back), bytemuck::bytes_of(&f));
+        assert!(from_raw::<EncoderFrame>(&raw(&f)[1..]).is_none());
+    }
+}

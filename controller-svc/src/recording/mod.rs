@@ -1,0 +1,48 @@
+//! `run.mcap`: every run as an MCAP file (the robotics recording format that Foxglove and
+//! rosbag2 read), and the recordings read back for `ftcctl replay` and `ftcctl mcap-info`.
+//! [`codec`] says how a frame is stored, [`writer`] writes a run as it goes, [`reader`] reads it.
+
+pub mod codec;
+pub mod reader;
+pub mod tap;
+pub mod writer;
+
+pub use reader::{ReadError, Recording};
+pub use writer::{McapLog, RecordError, RunInfo};
+
+use ftc_shared::config::RigConfig;
+use std::path::Path;
+
+/// `run.mcap`'s name in a run folder.
+pub const FILE: &str = "run.mcap";
+
+impl RunInfo {
+    /// The run `cfg` describes, with `law` first, in `mode` (`lockstep`, `realtime`,
+    /// `lockstep-in-process`, `replay`).
+    pub fn of(cfg: &RigConfig, law: &str, mode: &str) -> Self {
+        RunInfo {
+            rig: cfg.file().rig.name.clone(),
+            mode: mode.to_owned(),
+            law: law.to_owned(),
+            rate_hz: cfg.file().rig.rate_hz,
+            cycles: cfg.cycles(),
+            start_wall_ns: 0,
+        }
+    }
+}
+
+/// The run folder's files a recording carries: `config.toml`, the URDF it names and the reports
+/// (those that exist), so a recording alone can be replayed.
+pub fn folder_attachments(dir: &Path, cfg: &RigConfig) -> Vec<(String, &'static str, Vec<u8>)> {
+    let urdf = cfg.urdf_path().file_name().map(|n| n.to_string_lossy().into_owned());
+    let mut files = vec![("config.toml".to_owned(), "application/toml")];
+    if let Some(u) = urdf {
+        files.push((u, "application/xml"));
+    }
+    files.push(("report.json".to_owned(), "application/json"));
+    files.push(("report.md".to_owned(), "text/markdown"));
+    files
+        .into_iter()
+        .filter_map(|(name, media)| std::fs::read(dir.join(&name)).ok().map(|data| (name, media, data)))
+        .collect()
+}

@@ -1,0 +1,214 @@
+//! Writes `run.mcap` as a run goes: two channels per stream (`/encoder/raw` and `/encoder`, …),
+//! lz4-compressed chunks of about 1 MiB flushed as they fill (memory stays bounded on a day-long
+//! run), and at the end the attachments (config, URDF, report), the metadata and the summary and
+//! index sections, so a reader can seek. The file is written as `run.mcap.part` and renamed when
+//! it is complete: a file named `.mcap` is always whole.
+
+use super::codec::{self, JsonWriter, Recorded, LAYOUT_ENCODING, RAW_ENCODING};
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// Target uncompressed chunk size.
+const CHUNK_BYTES: u64 = 1 << 20;
+
+/// Writing the recording failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RecordError {
+    #[error("cannot write {path}: {reason}")]
+    Io { path: String, reason: String },
+    #[error("{path}: MCAP writer: {reason}")]
+    Mcap { path: String, reason: String },
+}
+
+/// What the file says about its run (its `ftc` metadata record).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunInfo {
+    pub rig: String,
+    /// `lockstep`, `realtime`, `lockstep-in-process`, `replay`.
+    pub mode: String,
+    pub law: String,
+    pub rate_hz: f64,
+    /// The run's cycles (0: unknown, an attached recorder).
+    pub cycles: u64,
+    /// Wall-clock time of tick 0 (ns since the Unix epoch; 0 in lockstep, whose log times are
+    /// k·T from 0).
+    pub start_wall_ns: u64,
+}
+
+/// One stream's two channels and their sequence numbers.
+#[derive(Clone, Copy, Debug, Default)]
+struct Channels {
+    raw: u16,
+    json: u16,
+    sequence: u32,
+    messages: u64,
+}
+
+/// The recording of one run.
+pub struct McapLog {
+    writer: mcap::Writer<BufWriter<File>>,
+    path: PathBuf,
+    part: PathBuf,
+    period_ns: u64,
+    start_wall_ns: u64,
+    /// Per stream, in `Stream` order: encoder, torque, drive, plant, telemetry.
+    channels: [Channels; 5],
+    json: JsonWriter,
+}
+
+impl std::fmt::Debug for McapLog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("McapLog").field("path", &self.path).finish_non_exhaustive()
+    }
+}
+
+fn slot(stream: ftc_shared::ipc::stream::Stream) -> usize {
+    use ftc_shared::ipc::stream::Stream::*;
+    match stream {
+        Encoder => 0,
+        Torque => 1,
+        Drive => 2,
+        Plant => 3,
+        _ => 4,
+    }
+}
+
+impl McapLog {
+    /// Starts `path` (written as `path.part` until [`McapLog::finish`]).
+    pub fn create(path: &Path, info: &RunInfo) -> Result<Self, RecordError> {
+        let part = path.with_extension("mcap.part");
+        let p = path.display().to_string();
+        let file =
+            File::create(&part).map_err(|e| RecordError::Io { path: p.clone(), reason: e.to_string() })?;
+        let mcap_err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Lz4))
+            .chunk_size(Some(CHUNK_BYTES))
+            .profile("")
+            .library(concat!("ftc ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(mcap_err)?;
+        let mut channels = [Channels::default(); 5];
+        add::<EncoderFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
+        add::<TorqueFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
+        add::<DriveFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
+        add::<PlantFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
+        add::<TelemetryFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
+        let period_ns = (1e9 / info.rate_hz).round() as u64;
+        let metadata = BTreeMap::from([
+            ("rig".to_owned(), info.rig.clone()),
+            ("mode".to_owned(), info.mode.clone()),
+            ("law".to_owned(), info.law.clone()),
+            ("rate_hz".to_owned(), format!("{:?}", info.rate_hz)),
+            ("period_ns".to_owned(), period_ns.to_string()),
+            ("cycles".to_owned(), info.cycles.to_string()),
+            ("joints".to_owned(), ftc_shared::JOINTS.to_string()),
+            ("start_wall_ns".to_owned(), info.start_wall_ns.to_string()),
+            ("ftc_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
+        ]);
+        writer.write_metadata(&mcap::records::Metadata { name: "ftc".into(), metadata }).map_err(mcap_err)?;
+        Ok(McapLog {
+            writer,
+            path: path.to_owned(),
+            part,
+            period_ns,
+            start_wall_ns: info.start_wall_ns,
+            channels,
+            json: JsonWriter::default(),
+        })
+    }
+
+    /// The file this becomes.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Wall-clock time of tick 0 (real time: set once the first frame tells the rig's phase).
+    pub fn set_start_wall_ns(&mut self, ns: u64) {
+        self.start_wall_ns = ns;
+    }
+
+    /// Log time of cycle k: k·T from the run's start, plus its wall-clock time in real time.
+    pub fn log_time_ns(&self, k: u64) -> u64 {
+        self.start_wall_ns.saturating_add(k.saturating_mul(self.period_ns))
+    }
+
+    /// Records `frame` on its stream's two channels; `published_ns` is when it was sent (wall
+    /// clock, ns) or 0 to use the log time.
+    pub fn record<F: Recorded>(&mut self, frame: &F, published_ns: u64) -> Result<(), RecordError> {
+        let k = frame.cycle();
+        let log_time = self.log_time_ns(k);
+        let publish_time = if published_ns == 0 { log_time } else { published_ns };
+        let ch = &mut self.channels[slot(F::STREAM)];
+        let sequence = ch.sequence;
+        ch.sequence = ch.sequence.wrapping_add(1);
+        ch.messages += 1;
+        let (raw, json) = (ch.raw, ch.json);
+        let tick_s = k as f64 * self.period_ns as f64 / 1e9;
+        let header =
+            |channel_id| mcap::records::MessageHeader { channel_id, sequence, log_time, publish_time };
+        let p = &self.path;
+        let err =
+            |e: mcap::McapError| RecordError::Mcap { path: p.display().to_string(), reason: e.to_string() };
+        self.writer.write_to_known_channel(&header(raw), codec::raw(frame)).map_err(err)?;
+        let body = self.json.message(frame, tick_s);
+        self.writer.write_to_known_channel(&header(json), body).map_err(err)
+    }
+
+    /// Messages recorded per stream (encoder, torque, drive, plant, telemetry).
+    pub fn counts(&self) -> [u64; 5] {
+        self.channels.map(|c| c.messages)
+    }
+
+    /// Attaches `files` (name, media type, bytes), writes the summary and index sections and
+    /// renames the file into place.
+    pub fn finish(mut self, files: &[(String, &str, Vec<u8>)]) -> Result<PathBuf, RecordError> {
+        let p = self.path.display().to_string();
+        let err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        for (name, media_type, data) in files {
+            let attachment = mcap::Attachment {
+                log_time: self.start_wall_ns,
+                create_time: now,
+                name: name.clone(),
+                media_type: (*media_type).to_owned(),
+                data: std::borrow::Cow::Borrowed(data),
+            };
+            self.writer.attach(&attachment).map_err(err)?;
+        }
+        self.writer.finish().map_err(err)?;
+        drop(self.writer);
+        std::fs::rename(&self.part, &self.path)
+            .map_err(|e| RecordError::Io { path: p.clone(), reason: e.to_string() })?;
+        Ok(self.path)
+    }
+
+    /// Leaves no half-written file behind (an interrupted run keeps what `finish` was given).
+    pub fn abandon(self) {
+        let part = self.part.clone();
+        drop(self);
+        let _ = std::fs::remove_file(part);
+    }
+}
+
+/// Adds `F`'s two channels.
+fn add<F: Recorded>(
+    writer: &mut mcap::Writer<BufWriter<File>>,
+    channels: &mut [Channels; 5],
+) -> Result<(), mcap::McapError> {
+    let stream = F::STREAM.as_str();
+    let type_name = codec::type_name::<F>();
+    let raw_schema = writer.add_schema(type_name, LAYOUT_ENCODING, codec::layout_json::<F>().as_bytes())?;
+    let json_schema = writer.add_schema(type_name, "jsonschema", codec::json_schema::<F>().as_bytes())?;
+    let meta = BTreeMap::from([("ftc_stream".to_owned(), stream.to_owned())]);
+    let raw = writer.add_channel(raw_schema, &format!("/{stream}/raw"), RAW_ENCODING, &meta)?;
+    let json = writer.add_channel(json_schema, &format!("/{stream}"), "json", &meta)?;
+    channels[slot(F::STREAM)] = Channels { raw, json, sequence: 0, messages: 0 };
+    Ok(())
+}
