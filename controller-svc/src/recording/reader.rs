@@ -73,6 +73,11 @@ impl Recording {
         let map = unsafe { memmap2::Mmap::map(&file) }
             .map_err(|e| ReadError::Io { path: p.clone(), reason: e.to_string() })?;
         let rec = Recording { path: path.to_owned(), map };
+        if !rec.map.ends_with(MAGIC) || !rec.map.starts_with(MAGIC) {
+            let reason = "it does not begin and end with MCAP's magic bytes".to_owned();
+            return Err(ReadError::Truncated { path: p, reason });
+        }
+        scan(&rec.map).map_err(|reason| ReadError::Corrupt { path: p.clone(), reason })?;
         rec.summary()?;
         Ok(rec)
     }
@@ -245,4 +250,77 @@ impl Recording {
     fn corrupt(&self, e: mcap::McapError) -> ReadError {
         ReadError::Corrupt { path: self.p(), reason: e.to_string() }
     }
+}
+
+/// MCAP's magic, at both ends of a complete file.
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// MCAP's record opcode of a chunk.
+const CHUNK: u8 = 0x06;
+
+/// The largest uncompressed chunk a reader will inflate (ftc writes 1 MiB chunks).
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// Walks the file's top-level records before the MCAP library parses them: every length must
+/// fit in the file, and every chunk must inflate to its stated size and CRC. The library trusts
+/// the lengths inside a chunk before it checks the chunk's CRC, so a corrupt one would be a huge
+/// allocation there; here it is an error.
+fn scan(bytes: &[u8]) -> Result<(), String> {
+    let le64 = |at: usize| bytes.get(at..at + 8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])));
+    let mut at = MAGIC.len();
+    while at + 9 <= bytes.len().saturating_sub(MAGIC.len()) {
+        let op = bytes[at];
+        let len = le64(at + 1).unwrap_or(u64::MAX);
+        let body = at + 9;
+        let room = (bytes.len() - body) as u64;
+        if len > room {
+            return Err(format!("record 0x{op:02x} at byte {at} claims {len} bytes; {room} remain"));
+        }
+        if op == CHUNK {
+            check_chunk(&bytes[body..body + len as usize])
+                .map_err(|e| format!("the chunk at byte {at}: {e}"))?;
+        }
+        at = body + len as usize;
+    }
+    Ok(())
+}
+
+/// A chunk record's body: message_start_time, message_end_time, uncompressed_size (u64 each),
+/// uncompressed_crc (u32), compression (u32 length + text), records (u64 length + bytes).
+fn check_chunk(body: &[u8]) -> Result<(), String> {
+    let u64_at = |at: usize| body.get(at..at + 8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])));
+    let u32_at = |at: usize| body.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap_or([0; 4])));
+    let short = || "shorter than its header".to_owned();
+    let size = u64_at(16).ok_or_else(short)?;
+    let crc = u32_at(24).ok_or_else(short)?;
+    let name_len = u32_at(28).ok_or_else(short)? as usize;
+    let name = body.get(32..32 + name_len).ok_or_else(short)?;
+    let records_len = u64_at(32 + name_len).ok_or_else(short)?;
+    let records = usize::try_from(records_len)
+        .ok()
+        .and_then(|n| body.get(40 + name_len..40 + name_len + n))
+        .ok_or_else(|| format!("its records claim {records_len} bytes"))?;
+    if size > MAX_CHUNK_BYTES {
+        return Err(format!("it claims {size} bytes uncompressed"));
+    }
+    let inflated = match name {
+        b"" => records.to_vec(),
+        b"lz4" => {
+            use std::io::Read;
+            let mut out = Vec::with_capacity(size as usize);
+            let decoder = lz4::Decoder::new(records).map_err(|e| format!("lz4: {e}"))?;
+            decoder.take(size + 1).read_to_end(&mut out).map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => {
+            return Err(format!("compression `{}` (ftc reads lz4 and none)", String::from_utf8_lossy(other)))
+        }
+    };
+    if inflated.len() as u64 != size {
+        return Err(format!("it inflates to {} bytes, not the {size} it states", inflated.len()));
+    }
+    if crc != 0 && crc32fast::hash(&inflated) != crc {
+        return Err("its CRC does not match its contents".to_owned());
+    }
+    Ok(())
 }

@@ -30,9 +30,18 @@ pub struct Tap {
     wall_minus_mono: i128,
     started: bool,
     error: Option<RecordError>,
+    /// Frames of cycles before this are left out (a recorder attached to a running rig starts
+    /// every stream at one cycle: [`Tap::start_after`]).
+    from: u64,
 }
 
 impl Tap {
+    /// Attached mid-run: leave out every cycle up to `k`, the newest any stream showed before
+    /// recording, so all streams start at the same cycle.
+    pub fn start_after(&mut self, k: Option<u64>) {
+        self.from = k.map_or(0, |k| k + 1);
+    }
+
     pub fn new(log: McapLog, mode: Mode, cycles: Option<u64>) -> Self {
         Tap {
             log,
@@ -44,6 +53,7 @@ impl Tap {
             wall_minus_mono: wall_minus_mono(),
             started: false,
             error: None,
+            from: 0,
         }
     }
 
@@ -113,7 +123,7 @@ impl Tap {
         let k = f.cycle();
         // The plant's stream also has the state after the last cycle.
         let past = self.cycles.is_some_and(|n| if slot == 3 { k > n } else { k >= n });
-        if past || self.newest[slot].is_some_and(|n| k <= n) || self.error.is_some() {
+        if past || k < self.from || self.newest[slot].is_some_and(|n| k <= n) || self.error.is_some() {
             return;
         }
         let expected = self.newest[slot].map_or(0, |n| n + 1);

@@ -54,6 +54,7 @@ pub struct McapLog {
     part: PathBuf,
     period_ns: u64,
     start_wall_ns: u64,
+    info: RunInfo,
     /// Per stream, in `Stream` order: encoder, torque, drive, plant, telemetry.
     channels: [Channels; 5],
     json: JsonWriter,
@@ -98,6 +99,21 @@ impl McapLog {
         add::<PlantFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
         add::<TelemetryFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
         let period_ns = (1e9 / info.rate_hz).round() as u64;
+        Ok(McapLog {
+            writer,
+            path: path.to_owned(),
+            part,
+            period_ns,
+            start_wall_ns: info.start_wall_ns,
+            info: info.clone(),
+            channels,
+            json: JsonWriter::default(),
+        })
+    }
+
+    /// The `ftc` metadata record, written at the end (real time learns tick 0's wall time late).
+    fn metadata(&self) -> mcap::records::Metadata {
+        let (info, period_ns) = (&self.info, self.period_ns);
         let metadata = BTreeMap::from([
             ("rig".to_owned(), info.rig.clone()),
             ("mode".to_owned(), info.mode.clone()),
@@ -106,19 +122,10 @@ impl McapLog {
             ("period_ns".to_owned(), period_ns.to_string()),
             ("cycles".to_owned(), info.cycles.to_string()),
             ("joints".to_owned(), ftc_shared::JOINTS.to_string()),
-            ("start_wall_ns".to_owned(), info.start_wall_ns.to_string()),
+            ("start_wall_ns".to_owned(), self.start_wall_ns.to_string()),
             ("ftc_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
         ]);
-        writer.write_metadata(&mcap::records::Metadata { name: "ftc".into(), metadata }).map_err(mcap_err)?;
-        Ok(McapLog {
-            writer,
-            path: path.to_owned(),
-            part,
-            period_ns,
-            start_wall_ns: info.start_wall_ns,
-            channels,
-            json: JsonWriter::default(),
-        })
+        mcap::records::Metadata { name: "ftc".into(), metadata }
     }
 
     /// The file this becomes.
@@ -172,6 +179,8 @@ impl McapLog {
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
+        let metadata = self.metadata();
+        self.writer.write_metadata(&metadata).map_err(err)?;
         for (name, media_type, data) in files {
             let attachment = mcap::Attachment {
                 log_time: self.start_wall_ns,

@@ -84,6 +84,30 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
     let telemetry_in = node.tap::<TelemetryFrame>(Stream::Telemetry).map_err(runtime)?;
     let log = McapLog::create(&args.out, &info).map_err(runtime)?;
     let mut tap = Tap::new(log, mode, None);
+    // The taps opened one after another while the rig ran: what they hold already starts at
+    // different cycles. Set it aside; every stream is recorded from the cycle after its newest.
+    let mut newest = None::<u64>;
+    let mut seen = |k: u64| newest = Some(newest.map_or(k, |n: u64| n.max(k)));
+    let setup = (|| -> Result<(), ftc_shared::ipc::IpcError> {
+        while let Some(f) = encoder_in.try_recv()? {
+            seen(f.k);
+        }
+        while let Some(f) = torque_in.try_recv()? {
+            seen(f.k);
+        }
+        while let Some(f) = telemetry_in.try_recv()? {
+            seen(f.k);
+        }
+        while let Some(f) = plant_in.try_recv()? {
+            seen(f.k.saturating_sub(1));
+        }
+        while let Some(f) = drive_in.try_recv()? {
+            seen(f.k);
+        }
+        Ok(())
+    })();
+    setup.map_err(runtime)?;
+    tap.start_after(newest);
     eprintln!(
         "ftcctl record: rig {rig} ({}, {law}, {} Hz) → {}; Ctrl-C ends it",
         info.mode,
@@ -161,7 +185,10 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
     if lost > 0 {
         let per: Vec<String> =
             STREAMS.iter().zip(gaps).filter(|(_, g)| *g > 0).map(|(s, g)| format!("{s} {g}")).collect();
-        println!("could not keep {lost} frames (gaps by cycle): {}", per.join(", "));
+        println!(
+            "{lost} cycles missing between recorded frames (gaps by cycle): {} — cycles the rig skipped (stalls) or never answered, or frames this recorder could not keep; the rig's own report tells which",
+            per.join(", ")
+        );
     } else {
         println!("no gaps: every cycle between the first and the last recorded on every stream");
     }
