@@ -209,11 +209,10 @@ impl Difference {
             };
             seen += 1;
             let mut differs = false;
-            for j in 0..JOINTS {
-                let delta = t.tau_nm[j] - r.tau_nm[j];
-                differs |= t.tau_nm[j].to_bits() != r.tau_nm[j].to_bits();
+            for (j, (x, y)) in t.tau_nm.iter().zip(&r.tau_nm).enumerate() {
+                differs |= x.to_bits() != y.to_bits();
                 // A NaN on one side is as different as it gets.
-                let a = if delta.is_nan() { f64::INFINITY } else { delta.abs() };
+                let a = if (x - y).is_nan() { f64::INFINITY } else { (x - y).abs() };
                 d.max_abs_nm[j] = d.max_abs_nm[j].max(a);
                 sq[j] += a * a;
             }

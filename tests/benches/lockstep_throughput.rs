@@ -2,6 +2,8 @@
 //! 1. `ftcctl sim`'s loop in process (no IPC at all),
 //! 2. `ftcctl up`: the three real processes through iceoryx2, with event-only waits
 //!    (`poll_us = 0`) and with the paper config's polling waits (`poll_us`, default 200 µs),
+//!    each recording `run.mcap` (the default), and with polling waits and `--no-mcap`: what the
+//!    recording costs the lockstep rig (and `sim` likewise),
 //! 3. the floor: a bare iceoryx2 ping-pong with two peer processes doing the same four hops per
 //!    cycle (bridge → controller → bridge → plant → bridge) with a frame as large as our largest
 //!    (PlantFrame, 104 bytes) and each of the two waits, but no work.
@@ -28,7 +30,7 @@ struct PingFrame {
     data: [f64; 12],
 }
 
-const REPEATS: usize = 3;
+const REPEATS: usize = 5;
 
 fn leak(s: String) -> &'static str {
     Box::leak(s.into_boxed_str())
@@ -93,9 +95,16 @@ fn ping_pong(cycles: u64, poll: Duration) -> f64 {
     rate
 }
 
-fn in_process(cfg: &RigConfig) -> f64 {
+fn in_process(cfg: &RigConfig, mcap: bool) -> f64 {
+    let dir = ftc_tests::scratch("bench-sim-mcap");
+    let info = controller_svc::recording::RunInfo::of(cfg, "s-tsmc2", "lockstep-in-process");
+    let mut log =
+        mcap.then(|| controller_svc::recording::McapLog::create(&dir.join("run.mcap"), &info).unwrap());
     let t0 = Instant::now();
-    let rows = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}, None).unwrap();
+    let rows = simulate(cfg, LawName::STsmc2, &[], &mut |_, _| {}, log.as_mut()).unwrap();
+    if let Some(log) = log {
+        log.finish(&[]).unwrap();
+    }
     rows.len() as f64 / t0.elapsed().as_secs_f64()
 }
 
@@ -125,11 +134,12 @@ fn default_poll_us() -> u64 {
     line["poll_us = ".len()..].split_whitespace().next().unwrap().parse().unwrap()
 }
 
-fn three_process(duration_s: &str, run: usize, poll_us: u64) -> f64 {
-    let out = ftc_tests::scratch(&format!("bench-up-{run}-{poll_us}"));
+fn three_process(duration_s: &str, run: usize, poll_us: u64, mcap: bool) -> f64 {
+    let out = ftc_tests::scratch(&format!("bench-up-{run}-{poll_us}-{mcap}"));
     let cfg = config_with_poll(&out, poll_us);
     let o = Command::new(ftc_tests::bin("ftcctl"))
         .args(["up", "--config", cfg.to_str().unwrap(), "--quiet"])
+        .args(if mcap { &[][..] } else { &["--no-mcap"][..] })
         .args(["--duration", duration_s, "--rig", &format!("bench-up-{}", std::process::id())])
         .args(["--out", out.join("run").to_str().unwrap()])
         .output()
@@ -165,22 +175,33 @@ fn main() {
     let polled = Duration::from_micros(poll_us);
     let (mut sim, mut up_event, mut up_poll, mut floor_event, mut floor_poll) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut sim_mcap, mut up_no_mcap) = (Vec::new(), Vec::new());
     for run in 0..REPEATS {
-        sim.push(in_process(&cfg));
-        up_event.push(three_process(duration, run, 0));
-        up_poll.push(three_process(duration, run, poll_us));
+        sim.push(in_process(&cfg, false));
+        sim_mcap.push(in_process(&cfg, true));
+        up_event.push(three_process(duration, run, 0, true));
+        up_poll.push(three_process(duration, run, poll_us, true));
+        up_no_mcap.push(three_process(duration, run, poll_us, false));
         floor_event.push(ping_pong(cycles, Duration::ZERO));
         floor_poll.push(ping_pong(cycles, polled));
     }
-    let sim = median(sim);
+    let (sim, sim_mcap, up_no_mcap) = (median(sim), median(sim_mcap), median(up_no_mcap));
     let (up_event, up_poll) = (median(up_event), median(up_poll));
     let (floor_event, floor_poll) = (median(floor_event), median(floor_poll));
-    println!("lockstep throughput, {cycles} cycles, median of {REPEATS}:");
-    println!("  in-process ftcctl sim                 {sim:>9.0} cycles/s");
+    println!("lockstep throughput, {cycles} cycles, median of {REPEATS} (ftcctl up records run.mcap unless --no-mcap):");
+    println!("  in-process ftcctl sim, --no-mcap      {sim:>9.0} cycles/s");
+    println!(
+        "  in-process ftcctl sim, run.mcap       {sim_mcap:>9.0} cycles/s   = {:.3} of --no-mcap",
+        sim_mcap / sim
+    );
     println!("  ftcctl up, event-only waits           {up_event:>9.0} cycles/s");
     println!(
         "  ftcctl up, poll {poll_us} µs then event    {up_poll:>9.0} cycles/s   = {:.1}× real time at 500 Hz",
         up_poll / 500.0
+    );
+    println!(
+        "  ftcctl up, poll, --no-mcap            {up_no_mcap:>9.0} cycles/s   run.mcap costs {:.1} % of the cycles/s",
+        (1.0 - up_poll / up_no_mcap) * 100.0
     );
     println!("  ping-pong floor, event-only           {floor_event:>9.0} cycles/s   (4 hops, 104-byte frames, no work)");
     println!("  ping-pong floor, poll {poll_us} µs           {floor_poll:>9.0} cycles/s");

@@ -123,7 +123,8 @@ fn comparable(rec: &Recording) -> Vec<(String, u64, u32, Vec<u8>)> {
     rec.messages()
         .unwrap()
         .into_iter()
-        .map(|(topic, log_time, seq, data)| {
+        .map(|m| {
+            let (topic, log_time, seq, data) = (m.topic, m.log_time, m.sequence, m.data);
             let data = match topic.as_str() {
                 "/encoder/raw" => stampless::<EncoderFrame>(&data, |f| f.t_latch_ns = 0),
                 "/torque/raw" => stampless::<TorqueFrame>(&data, |f| {

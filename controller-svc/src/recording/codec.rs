@@ -7,7 +7,7 @@
 //!   name (`ftc::EncoderFrame/v1`…), encoding [`LAYOUT_ENCODING`], and holds the layout as JSON:
 //!   size, byte order and each field's name, type, count and offset.
 //! - JSON: message encoding `json`, schema encoding `jsonschema`. Fields are named like
-//!   `trace.csv`'s columns (`e_1`, `tau_1`, …), numbers in Rust's shortest round-trip form.
+//!   `trace.csv`'s columns (`e_1`, `tau_1`, …), numbers in their shortest round-trip form (ryu).
 //!   JSON has no NaN or infinity: such a value is written as the string `"NaN"`, `"Infinity"` or
 //!   `"-Infinity"` (what Python's `json` module reads back as floats).
 
@@ -117,9 +117,17 @@ pub fn from_raw<F: Recorded>(bytes: &[u8]) -> Option<F> {
 }
 
 /// Writes one JSON message into a reused buffer.
-#[derive(Debug, Default)]
+#[derive(Default)]
 pub struct JsonWriter {
     pub buf: String,
+    floats: ryu::Buffer,
+    ints: itoa::Buffer,
+}
+
+impl std::fmt::Debug for JsonWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("JsonWriter").field("buf", &self.buf).finish_non_exhaustive()
+    }
 }
 
 impl JsonWriter {
@@ -129,14 +137,27 @@ impl JsonWriter {
         }
     }
 
+    // The recorder's hot path writes every cycle's ~80 numbers: keys and numbers are pushed
+    // directly (ryu, itoa), never through `format!`.
     fn key(&mut self, name: &str) {
         self.comma();
-        let _ = write!(self.buf, "\"{name}\":");
+        self.buf.push('"');
+        self.buf.push_str(name);
+        self.buf.push_str("\":");
+    }
+
+    fn joint_key(&mut self, group: &str, i: usize) {
+        self.comma();
+        self.buf.push('"');
+        self.buf.push_str(group);
+        self.buf.push('_');
+        self.buf.push_str(self.ints.format(i + 1));
+        self.buf.push_str("\":");
     }
 
     fn value(&mut self, v: f64) {
         if v.is_finite() {
-            let _ = write!(self.buf, "{v:?}");
+            self.buf.push_str(self.floats.format_finite(v));
         } else if v.is_nan() {
             self.buf.push_str("\"NaN\"");
         } else if v > 0.0 {
@@ -161,11 +182,11 @@ impl JsonWriter {
 impl JsonSink for JsonWriter {
     fn int(&mut self, name: &str, v: u64) {
         self.key(name);
-        let _ = write!(self.buf, "{v}");
+        self.buf.push_str(self.ints.format(v));
     }
     fn signed(&mut self, name: &str, v: i64) {
         self.key(name);
-        let _ = write!(self.buf, "{v}");
+        self.buf.push_str(self.ints.format(v));
     }
     fn num(&mut self, name: &str, v: f64) {
         self.key(name);
@@ -175,18 +196,16 @@ impl JsonSink for JsonWriter {
         self.key(name);
         let _ = write!(self.buf, "{}", serde_json::Value::from(v));
     }
-    // The recorder's hot path: the joint keys without a `format!` each.
     fn joints(&mut self, group: &str, v: &[f64; JOINTS]) {
         for (i, x) in v.iter().enumerate() {
-            self.comma();
-            let _ = write!(self.buf, "\"{group}_{}\":", i + 1);
+            self.joint_key(group, i);
             self.value(*x);
         }
     }
     fn joint_ints<T: Copy + Into<i64>>(&mut self, group: &str, v: &[T; JOINTS]) {
         for (i, x) in v.iter().enumerate() {
-            self.comma();
-            let _ = write!(self.buf, "\"{group}_{}\":{}", i + 1, (*x).into());
+            self.joint_key(group, i);
+            self.buf.push_str(self.ints.format((*x).into()));
         }
     }
 }

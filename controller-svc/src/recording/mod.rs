@@ -8,7 +8,7 @@ pub mod tap;
 pub mod writer;
 
 pub use reader::{ReadError, Recording};
-pub use writer::{McapLog, RecordError, RunInfo};
+pub use writer::{AttachedFile, McapLog, RecordError, RunInfo};
 
 use ftc_shared::config::RigConfig;
 use std::path::Path;
@@ -33,7 +33,7 @@ impl RunInfo {
 
 /// The run folder's files a recording carries: `config.toml`, the URDF it names and the reports
 /// (those that exist), so a recording alone can be replayed.
-pub fn folder_attachments(dir: &Path, cfg: &RigConfig) -> Vec<(String, &'static str, Vec<u8>)> {
+pub fn folder_attachments(dir: &Path, cfg: &RigConfig) -> Vec<AttachedFile> {
     let urdf = cfg.urdf_path().file_name().map(|n| n.to_string_lossy().into_owned());
     let mut files = vec![("config.toml".to_owned(), "application/toml")];
     if let Some(u) = urdf {

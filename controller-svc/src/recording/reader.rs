@@ -41,6 +41,15 @@ pub struct ChannelInfo {
     pub messages: u64,
 }
 
+/// One message as read back.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RecordedMessage {
+    pub topic: String,
+    pub log_time: u64,
+    pub sequence: u32,
+    pub data: Vec<u8>,
+}
+
 /// An opened recording.
 pub struct Recording {
     path: PathBuf,
@@ -237,12 +246,17 @@ impl Recording {
         Ok(out)
     }
 
-    /// Every message as (topic, log time, sequence, data), in the order written.
-    pub fn messages(&self) -> Result<Vec<(String, u64, u32, Vec<u8>)>, ReadError> {
+    /// Every message, in the order written.
+    pub fn messages(&self) -> Result<Vec<RecordedMessage>, ReadError> {
         let mut out = Vec::new();
         for m in mcap::MessageStream::new(&self.map).map_err(|e| self.corrupt(e))? {
             let m = m.map_err(|e| self.corrupt(e))?;
-            out.push((m.channel.topic.clone(), m.log_time, m.sequence, m.data.into_owned()));
+            out.push(RecordedMessage {
+                topic: m.channel.topic.clone(),
+                log_time: m.log_time,
+                sequence: m.sequence,
+                data: m.data.into_owned(),
+            });
         }
         Ok(out)
     }

@@ -23,6 +23,9 @@ pub enum RecordError {
     Mcap { path: String, reason: String },
 }
 
+/// A file attached to a recording: name, media type, bytes.
+pub type AttachedFile = (String, &'static str, Vec<u8>);
+
 /// What the file says about its run (its `ftc` metadata record).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunInfo {
@@ -58,6 +61,9 @@ pub struct McapLog {
     /// Per stream, in `Stream` order: encoder, torque, drive, plant, telemetry.
     channels: [Channels; 5],
     json: JsonWriter,
+    /// The JSON channels are derived from the raw ones when the run is done
+    /// ([`McapLog::json_after_run`]).
+    json_after: bool,
 }
 
 impl std::fmt::Debug for McapLog {
@@ -108,6 +114,7 @@ impl McapLog {
             info: info.clone(),
             channels,
             json: JsonWriter::default(),
+            json_after: false,
         })
     }
 
@@ -161,8 +168,61 @@ impl McapLog {
         let err =
             |e: mcap::McapError| RecordError::Mcap { path: p.display().to_string(), reason: e.to_string() };
         self.writer.write_to_known_channel(&header(raw), codec::raw(frame)).map_err(err)?;
+        if self.json_after {
+            return Ok(());
+        }
         let body = self.json.message(frame, tick_s);
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
+    }
+
+    /// While the run goes, write the raw channels only; [`McapLog::finish`] then derives every
+    /// JSON message from its raw one (same cycle, log time, publish time and sequence) by reading
+    /// the file back, chunk by chunk. For a lockstep rig, whose processes poll and keep both CPUs
+    /// busy: the recorder's JSON and most of its compression stay off them while they run.
+    pub fn json_after_run(&mut self) {
+        self.json_after = true;
+    }
+
+    /// The JSON channels from the raw ones written so far.
+    fn derive_json(&mut self) -> Result<(), RecordError> {
+        let p = self.path.display().to_string();
+        let err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
+        let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
+        self.writer.flush().map_err(err)?;
+        let file = File::open(&self.part).map_err(io)?;
+        // SAFETY: read-only map of this writer's own file, which only grows past the mapped
+        // length while the map lives.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        let raw_ids: Vec<u16> = self.channels.iter().map(|c| c.raw).collect();
+        for m in mcap::MessageStream::new(&map).map_err(err)? {
+            // The file has no footer yet: the stream ends in an error after the last chunk.
+            let Ok(m) = m else { break };
+            let Some(slot) = raw_ids.iter().position(|id| *id == m.channel.id) else { continue };
+            let header = mcap::records::MessageHeader {
+                channel_id: self.channels[slot].json,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            };
+            let data = &m.data;
+            let body = match slot {
+                0 => self.json_of::<EncoderFrame>(data),
+                1 => self.json_of::<TorqueFrame>(data),
+                2 => self.json_of::<DriveFrame>(data),
+                3 => self.json_of::<PlantFrame>(data),
+                _ => self.json_of::<TelemetryFrame>(data),
+            };
+            let Some(body) = body else { continue };
+            let body = body.to_vec();
+            self.writer.write_to_known_channel(&header, &body).map_err(err)?;
+        }
+        Ok(())
+    }
+
+    fn json_of<F: Recorded>(&mut self, raw: &[u8]) -> Option<&[u8]> {
+        let frame: F = codec::from_raw(raw)?;
+        let tick_s = frame.cycle() as f64 * self.period_ns as f64 / 1e9;
+        Some(self.json.message(&frame, tick_s))
     }
 
     /// Messages recorded per stream (encoder, torque, drive, plant, telemetry).
@@ -172,13 +232,16 @@ impl McapLog {
 
     /// Attaches `files` (name, media type, bytes), writes the summary and index sections and
     /// renames the file into place.
-    pub fn finish(mut self, files: &[(String, &str, Vec<u8>)]) -> Result<PathBuf, RecordError> {
+    pub fn finish(mut self, files: &[AttachedFile]) -> Result<PathBuf, RecordError> {
         let p = self.path.display().to_string();
         let err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
+        if self.json_after {
+            self.derive_json()?;
+        }
         let metadata = self.metadata();
         self.writer.write_metadata(&metadata).map_err(err)?;
         for (name, media_type, data) in files {

@@ -7,7 +7,7 @@
 //! - one publisher per stream (`max_publishers(1)`): a second controller, bridge or plant for the
 //!   same rig is refused with [`IpcError::SecondPublisher`];
 //! - lockstep: no safe overflow and `RetryUntilDelivered`, so no frame is ever lost (a slow reader
-//!   slows the rig, which lockstep tolerates); buffers of 256 frames;
+//!   slows the rig, which lockstep tolerates); buffers of 256 frames, 4096 for a recorder's tap;
 //! - realtime: safe overflow (the newest frame wins, nothing blocks the cycle); a control reader
 //!   (the controller on `encoder`, the bridge on `torque`) keeps 8 frames, a recorder's tap
 //!   ([`RigNode::tap`]) and every reader of the other streams 4096; readers count gaps by `k`.
@@ -62,7 +62,7 @@ impl Stream {
     /// (largest subscriber buffer, safe overflow) for this stream in this mode.
     fn qos(self, mode: Mode) -> (usize, bool) {
         match mode {
-            Mode::Lockstep => (256, false),
+            Mode::Lockstep => (4096, false),
             Mode::Realtime if matches!(self, Stream::Named(_)) => (CONTROL_BUFFER, true),
             Mode::Realtime => (4096, true),
         }
@@ -71,11 +71,18 @@ impl Stream {
     /// The buffer of a reader on the cycle path.
     fn reader_buffer(self, mode: Mode) -> usize {
         match mode {
+            Mode::Lockstep => LOCKSTEP_BUFFER,
             Mode::Realtime if self.control() => CONTROL_BUFFER,
-            _ => self.qos(mode).0,
+            Mode::Realtime => self.qos(mode).0,
         }
     }
 }
+
+/// A lockstep reader's buffer on the cycle path (a tap takes the stream's largest, 4096).
+const LOCKSTEP_BUFFER: usize = 256;
+
+/// How long a tap's wait sleeps between looks.
+const TAP_NAP: Duration = Duration::from_micros(500);
 
 /// A real-time control reader's buffer: a late reader finds at most this many old frames.
 const CONTROL_BUFFER: usize = 8;
@@ -105,7 +112,9 @@ pub struct Inlet<T: Debug + Copy + ZeroCopySend + 'static> {
     service: String,
     factory: PubSubFactory<ipc::Service, T, ()>,
     subscriber: Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
+    /// `None` for a recorder's tap, which polls: a listener costs every publish of the stream a
+    /// notification (a syscall on the cycle path) that a poller never waits for.
+    listener: Option<Listener<ipc::Service>>,
 }
 
 impl RigNode {
@@ -196,29 +205,32 @@ impl RigNode {
         &self,
         stream: Stream,
     ) -> Result<Inlet<T>, IpcError> {
-        self.reader(stream, stream.reader_buffer(self.mode))
+        self.reader(stream, stream.reader_buffer(self.mode), true)
     }
 
     /// A recorder's reading end of `stream`: the largest buffer the stream allows (4096 frames
     /// in real time, seconds of the rig), so a recorder that polls every few milliseconds keeps
-    /// every frame.
+    /// every frame; and no listener, so the stream's publisher never notifies it (its waits
+    /// sleep-poll).
     pub fn tap<T: Debug + Copy + ZeroCopySend + 'static>(
         &self,
         stream: Stream,
     ) -> Result<Inlet<T>, IpcError> {
-        self.reader(stream, stream.qos(self.mode).0)
+        self.reader(stream, stream.qos(self.mode).0, false)
     }
 
     fn reader<T: Debug + Copy + ZeroCopySend + 'static>(
         &self,
         stream: Stream,
         buffer: usize,
+        wakes: bool,
     ) -> Result<Inlet<T>, IpcError> {
         let (service, data, event) = self.services::<T>(stream)?;
         let port = |cause: IpcCause| IpcError::Port { service: service.clone(), cause };
         let subscriber =
             data.subscriber_builder().buffer_size(buffer).create().map_err(|e| port(e.into()))?;
-        let listener = event.listener_builder().create().map_err(|e| port(e.into()))?;
+        let listener =
+            if wakes { Some(event.listener_builder().create().map_err(|e| port(e.into()))?) } else { None };
         Ok(Inlet { service, factory: data, subscriber, listener })
     }
 }
@@ -267,7 +279,11 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
                 continue;
             }
             // A notification that came after the receive above is still pending: no lost wake-up.
-            match self.listener.timed_wait(|_| {}, timeout - waited) {
+            let Some(listener) = &self.listener else {
+                std::thread::sleep((timeout - waited).min(TAP_NAP));
+                continue;
+            };
+            match listener.timed_wait(|_| {}, timeout - waited) {
                 Ok(_) => {}
                 // A signal woke us: let the caller look at its stop flag.
                 Err(ListenerWaitError::InterruptSignal) => return Ok(None),

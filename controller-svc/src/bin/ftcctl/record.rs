@@ -3,12 +3,12 @@
 //! own (never a cycle thread), and writes them as they come until `--duration`, the run's end, the
 //! rig's going, or Ctrl-C. In real time its taps hold seconds of frames and overflow safely, so it
 //! never slows the rig: what it could not keep is counted by cycle (gaps) and said at the end. In
-//! lockstep a tap loses nothing, and the rig waits for a recorder that falls 256 frames behind.
+//! lockstep a tap loses nothing, and the rig waits for a recorder that falls 4096 frames behind.
 
 use crate::{runtime, usage, Failure};
 use clap::Args;
 use controller_svc::recording::tap::{Tap, STREAMS};
-use controller_svc::recording::{McapLog, RunInfo};
+use controller_svc::recording::{AttachedFile, McapLog, RunInfo};
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::ipc::frames::{status, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
@@ -199,7 +199,7 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
 }
 
 /// The config (as a run folder holds it: the URDF named beside it) and the URDF.
-fn config_files(cfg: &RigConfig) -> Result<Vec<(String, &'static str, Vec<u8>)>, Failure> {
+fn config_files(cfg: &RigConfig) -> Result<Vec<AttachedFile>, Failure> {
     let urdf_name = cfg
         .urdf_path()
         .file_name()

@@ -50,7 +50,9 @@ fn run_one(
     let rows = match simulate(cfg, law, script, &mut progress, log.as_mut()) {
         Ok(rows) => rows,
         Err(e) => {
-            log.map(McapLog::abandon);
+            if let Some(log) = log {
+                log.abandon();
+            }
             return Err(runtime(format!("{law}: {e}")));
         }
     };

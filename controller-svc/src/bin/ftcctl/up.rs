@@ -134,7 +134,12 @@ impl<'a> Rig<'a> {
         }
         let mode = if self.realtime { "realtime" } else { "lockstep" };
         let info = RunInfo::of(&self.cfg, self.law.as_str(), mode);
-        McapLog::create(&self.out.join(recording::FILE), &info).map(Some).map_err(runtime)
+        let mut log = McapLog::create(&self.out.join(recording::FILE), &info).map_err(runtime)?;
+        if !self.realtime {
+            // The lockstep rig's processes keep both CPUs busy: JSON after the run.
+            log.json_after_run();
+        }
+        Ok(Some(log))
     }
 
     /// Starts one child on the run folder's config and waits for its `ready` line.
