@@ -450,6 +450,7 @@ mod tests {
         f.e = [0.1, -1e-7, f64::NAN];
         f.tau_nm = [f64::INFINITY, f64::NEG_INFINITY, 2.5];
         f.switch_from = NO_SWITCH;
+        f.switch_latency_ns = u64::MAX;
         let mut w = JsonWriter::default();
         let msg: serde_json::Value = serde_json::from_slice(w.message(&f, 0.014)).unwrap();
         assert_eq!(msg["cycle"], 7);
