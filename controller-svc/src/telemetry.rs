@@ -352,13 +352,7 @@ impl Recorder {
 
     /// The trace rows in cycle order, and the number of cycles missing a part (gaps). In real
     /// time the cycles still waiting for a later frame are completed with what there is.
-    pub fn into_rows(self) -> (Vec<TraceRow<JOINTS>>, u64) {
-        let (rows, gaps, _) = self.finish();
-        (rows, gaps)
-    }
-
-    /// As [`Recorder::into_rows`], with the recording (to be finished with its attachments) or
-    /// why it failed.
+    /// With them the recording, to be finished with its attachments, or why it failed.
     pub fn finish(mut self) -> (Vec<TraceRow<JOINTS>>, u64, Option<Result<McapLog, RecordError>>) {
         let mcap = self.mcap.take().map(|(tap, ..)| tap.finish());
         let (rows, gaps) = self.rows_and_gaps();

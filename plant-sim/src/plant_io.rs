@@ -3,10 +3,8 @@
 
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::emulation::plant::{Plant, PlantError};
-use ftc_shared::ipc::frames::PlantFrame;
 use ftc_shared::ipc::plant::{self as plant_channel, code, request, PlantRequest, PlantResponse};
 use ftc_shared::ipc::IpcError;
-use ftc_shared::model::dynamics::VecN;
 use ftc_shared::service::process::StartError;
 use ftc_shared::JOINTS;
 
@@ -23,18 +21,6 @@ pub enum PlantServiceError {
     Relay(std::io::Error),
     #[error("drive frame {k}: {source}")]
     Physics { k: u64, source: PlantError },
-}
-
-/// The plant's state as `PlantFrame{k}`; `apply_delay_ns` and `flags` describe how it got there.
-pub fn frame(
-    k: u64,
-    plant: &Plant<JOINTS>,
-    phi_prev: &VecN<JOINTS>,
-    fault: bool,
-    apply_delay_ns: u64,
-    flags: u32,
-) -> PlantFrame {
-    PlantFrame::of_plant(k, plant, phi_prev, fault, apply_delay_ns, flags)
 }
 
 /// One fault request (test rigs): inject from now on, clear, or list.

@@ -15,7 +15,7 @@
 //! to the newest tick (`STALL`) and does not count the stall against the bridge: the drive
 //! watchdog counts ticks the plant lived through without a drive frame, not wall time.
 
-use crate::plant_io::{answer, frame, PlantServiceError, Tally};
+use crate::plant_io::{answer, PlantServiceError, Tally};
 use ftc_shared::config::RigConfig;
 use ftc_shared::emulation::plant::{DriveInput, Plant};
 use ftc_shared::ipc::channel::Relay;
@@ -168,13 +168,13 @@ impl Emulation<'_> {
         delay_ns: u64,
         flags: u32,
     ) -> Result<(), PlantServiceError> {
-        Ok(out.send(frame(k, self.plant, phi, false, delay_ns, flags))?)
+        Ok(out.send(PlantFrame::of_plant(k, self.plant, phi, false, delay_ns, flags))?)
     }
 
     /// Integrates to `t_s` with the held drive; a physics failure is published and ends the run.
     fn advance(&mut self, out: &Outlet<PlantFrame>, k: u64, t_s: f64) -> Result<(), PlantServiceError> {
         if let Err(source) = self.plant.step_to(&self.held, t_s) {
-            out.send(frame(k, self.plant, &VecN::zeros(), true, 0, 0))?;
+            out.send(PlantFrame::of_plant(k, self.plant, &VecN::zeros(), true, 0, 0))?;
             return Err(PlantServiceError::Physics { k, source });
         }
         Ok(())

@@ -6,7 +6,7 @@
 //! at t_(k+1) before that tick, so the bridge latches the arm's state at its tick exactly. It also
 //! publishes the true lumped disturbance, for telemetry only.
 
-use crate::plant_io::{answer, frame, PlantServiceError, Tally};
+use crate::plant_io::{answer, PlantServiceError, Tally};
 use ftc_shared::config::RigConfig;
 use ftc_shared::emulation::plant::{DriveInput, Plant};
 use ftc_shared::ipc::frames::{drive_kind, DriveFrame, PlantFrame};
@@ -70,7 +70,9 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
         requests.poll(|r| answer(cfg, &mut plant, r, tally));
         let Some(d) = drive_in.recv_timeout(Duration::from_millis(100), poll)? else { continue };
         match d.kind {
-            drive_kind::START => plant_out.send(frame(0, &plant, &VecN::zeros(), false, 0, 0))?,
+            drive_kind::START => {
+                plant_out.send(PlantFrame::of_plant(0, &plant, &VecN::zeros(), false, 0, 0))?
+            }
             drive_kind::APPLY => {
                 let drive = DriveInput { tau_nm: VecN::from(d.applied_nm), brake: d.brake != 0 };
                 let step = plant
@@ -78,9 +80,18 @@ fn run(cfg: &RigConfig, tally: &mut Tally) -> Result<(), PlantServiceError> {
                     .and_then(|phi| plant.step_period(&held, &drive, delay_s, d.period_s).map(|()| phi));
                 held = drive;
                 match step {
-                    Ok(phi) => plant_out.send(frame(d.k + 1, &plant, &phi, false, delay_ns, 0))?,
+                    Ok(phi) => {
+                        plant_out.send(PlantFrame::of_plant(d.k + 1, &plant, &phi, false, delay_ns, 0))?
+                    }
                     Err(source) => {
-                        plant_out.send(frame(d.k + 1, &plant, &VecN::zeros(), true, delay_ns, 0))?;
+                        plant_out.send(PlantFrame::of_plant(
+                            d.k + 1,
+                            &plant,
+                            &VecN::zeros(),
+                            true,
+                            delay_ns,
+                            0,
+                        ))?;
                         return Err(PlantServiceError::Physics { k: d.k, source });
                     }
                 }

@@ -11,6 +11,7 @@ use ftc_shared::ipc::frames::{
     drive_kind, plant_flags, status, torque_flags, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame,
     TorqueFrame,
 };
+use ftc_shared::ipc::stream::Stream;
 use ftc_shared::platform::clock::monotonic_ns;
 
 /// The streams in recording order: encoder, torque, drive, plant, telemetry.
@@ -59,7 +60,7 @@ impl Tap {
 
     pub fn encoder(&mut self, f: &EncoderFrame) {
         if f.status & (status::WARMUP | status::END) == 0 {
-            self.record(f, 0, f.t_latch_ns);
+            self.record(f, f.t_latch_ns);
         }
     }
 
@@ -67,14 +68,14 @@ impl Tap {
         if f.flags & torque_flags::WARMUP == 0 {
             // The first stamp sets tick 0's wall time: the latch the torque echoes is exact.
             let stamp = if self.started { f.t_sent_ns } else { f.t_latch_ns };
-            self.record(f, 1, stamp);
+            self.record(f, stamp);
         }
     }
 
     pub fn drive(&mut self, f: &DriveFrame) {
         if f.kind == drive_kind::APPLY {
             let stamp = if self.mode == Mode::Realtime { f.t_tick_ns } else { f.t_sent_ns };
-            self.record(f, 2, stamp);
+            self.record(f, stamp);
         }
     }
 
@@ -84,14 +85,14 @@ impl Tap {
             return;
         }
         if let Some(u) = self.unclocked.take().filter(|u| u.k < f.k) {
-            self.record(&u, 3, u.t_sent_ns);
+            self.record(&u, u.t_sent_ns);
         }
-        self.record(f, 3, f.t_sent_ns);
+        self.record(f, f.t_sent_ns);
     }
 
     pub fn telemetry(&mut self, f: &TelemetryFrame) {
         // Telemetry carries no send stamp: its arrival stands in.
-        self.record(f, 4, monotonic_ns());
+        self.record(f, monotonic_ns());
     }
 
     /// Cycles missing between recorded frames, per stream ([`STREAMS`] order).
@@ -108,7 +109,7 @@ impl Tap {
     /// is removed).
     pub fn finish(mut self) -> Result<McapLog, RecordError> {
         if let Some(u) = self.unclocked.take() {
-            self.record(&u, 3, u.t_sent_ns);
+            self.record(&u, u.t_sent_ns);
         }
         match self.error {
             Some(e) => {
@@ -119,10 +120,11 @@ impl Tap {
         }
     }
 
-    fn record<F: Recorded>(&mut self, f: &F, slot: usize, mono_ns: u64) {
+    fn record<F: Recorded>(&mut self, f: &F, mono_ns: u64) {
+        let slot = super::writer::slot(F::STREAM);
         let k = f.cycle();
         // The plant's stream also has the state after the last cycle.
-        let past = self.cycles.is_some_and(|n| if slot == 3 { k > n } else { k >= n });
+        let past = self.cycles.is_some_and(|n| if F::STREAM == Stream::Plant { k > n } else { k >= n });
         if past || k < self.from || self.newest[slot].is_some_and(|n| k <= n) || self.error.is_some() {
             return;
         }

@@ -72,7 +72,8 @@ impl std::fmt::Debug for McapLog {
     }
 }
 
-fn slot(stream: ftc_shared::ipc::stream::Stream) -> usize {
+/// A stream's place in the recording order (encoder, torque, drive, plant, telemetry).
+pub(super) fn slot(stream: ftc_shared::ipc::stream::Stream) -> usize {
     use ftc_shared::ipc::stream::Stream::*;
     match stream {
         Encoder => 0,
