@@ -2,8 +2,11 @@
 //! 1. `ftcctl sim`'s loop in process (no IPC at all),
 //! 2. `ftcctl up`: the three real processes through iceoryx2, with event-only waits
 //!    (`poll_us = 0`) and with the paper config's polling waits (`poll_us`, default 200 µs),
-//!    each recording `run.mcap` (the default), and with polling waits and `--no-mcap`: what the
-//!    recording costs the lockstep rig (and `sim` likewise),
+//!    each recording `run.mcap` (the default); and what the recording costs the lockstep rig:
+//!    `MCAP_PAIRS` pairs of polling runs with and without `--no-mcap`, back to back, each pair in
+//!    the other order than the one before (a single run's rate varies by ±30 % on this VM, so the
+//!    figure is the median of the pairs' ratios, with its quartiles, and ftcctl's own CPU time per
+//!    cycle, which varies far less), and `sim` likewise,
 //! 3. the floor: a bare iceoryx2 ping-pong with two peer processes doing the same four hops per
 //!    cycle (bridge → controller → bridge → plant → bridge) with a frame as large as our largest
 //!    (PlantFrame, 104 bytes) and each of the two waits, but no work.
@@ -31,6 +34,9 @@ struct PingFrame {
 }
 
 const REPEATS: usize = 5;
+
+/// Pairs of lockstep `up` runs with and without `run.mcap`.
+const MCAP_PAIRS: usize = 15;
 
 fn leak(s: String) -> &'static str {
     Box::leak(s.into_boxed_str())
@@ -134,7 +140,9 @@ fn default_poll_us() -> u64 {
     line["poll_us = ".len()..].split_whitespace().next().unwrap().parse().unwrap()
 }
 
-fn three_process(duration_s: &str, run: usize, poll_us: u64, mcap: bool) -> f64 {
+/// One `ftcctl up` run: its cycles/s and ftcctl's own CPU time per cycle (µs: supervisor,
+/// relays, recorder).
+fn three_process(duration_s: &str, run: usize, poll_us: u64, mcap: bool) -> (f64, f64) {
     let out = ftc_tests::scratch(&format!("bench-up-{run}-{poll_us}-{mcap}"));
     let cfg = config_with_poll(&out, poll_us);
     let o = Command::new(ftc_tests::bin("ftcctl"))
@@ -149,7 +157,17 @@ fn three_process(duration_s: &str, run: usize, poll_us: u64, mcap: bool) -> f64 
     // "N cycles through three processes in S s (R cycles/s)"
     let line = stdout.lines().find(|l| l.contains("cycles/s")).expect("up prints its throughput");
     let rate = line.split('(').nth(1).and_then(|s| s.split_whitespace().next()).expect("rate");
-    rate.parse().expect("a number")
+    let rate: f64 = rate.parse().expect("a number");
+    // "CPU share over the run (100 % = one CPU): …, ftcctl (supervisor, recorder) X %."
+    let own = stdout.split("ftcctl (supervisor, recorder) ").nth(1).expect("up prints its own CPU share");
+    let share: f64 = own.split_whitespace().next().and_then(|x| x.parse().ok()).expect("a share");
+    (rate, share / 100.0 / rate * 1e6)
+}
+
+fn quartiles(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.25), at(0.5), at(0.75))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -175,17 +193,30 @@ fn main() {
     let polled = Duration::from_micros(poll_us);
     let (mut sim, mut up_event, mut up_poll, mut floor_event, mut floor_poll) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut sim_mcap, mut up_no_mcap) = (Vec::new(), Vec::new());
+    let mut sim_mcap = Vec::new();
     for run in 0..REPEATS {
         sim.push(in_process(&cfg, false));
         sim_mcap.push(in_process(&cfg, true));
-        up_event.push(three_process(duration, run, 0, true));
-        up_poll.push(three_process(duration, run, poll_us, true));
-        up_no_mcap.push(three_process(duration, run, poll_us, false));
+        up_event.push(three_process(duration, run, 0, true).0);
+        up_poll.push(three_process(duration, run, poll_us, true).0);
         floor_event.push(ping_pong(cycles, Duration::ZERO));
         floor_poll.push(ping_pong(cycles, polled));
     }
-    let (sim, sim_mcap, up_no_mcap) = (median(sim), median(sim_mcap), median(up_no_mcap));
+    let (mut with, mut without, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for pair in 0..MCAP_PAIRS {
+        let run = REPEATS + pair;
+        let (a, b) = if pair % 2 == 0 {
+            let a = three_process(duration, run, poll_us, true);
+            (a, three_process(duration, run, poll_us, false))
+        } else {
+            let b = three_process(duration, run, poll_us, false);
+            (three_process(duration, run, poll_us, true), b)
+        };
+        ratios.push(a.0 / b.0);
+        with.push(a);
+        without.push(b);
+    }
+    let (sim, sim_mcap) = (median(sim), median(sim_mcap));
     let (up_event, up_poll) = (median(up_event), median(up_poll));
     let (floor_event, floor_poll) = (median(floor_event), median(floor_poll));
     println!("lockstep throughput, {cycles} cycles, median of {REPEATS} (ftcctl up records run.mcap unless --no-mcap):");
@@ -199,9 +230,22 @@ fn main() {
         "  ftcctl up, poll {poll_us} µs then event    {up_poll:>9.0} cycles/s   = {:.1}× real time at 500 Hz",
         up_poll / 500.0
     );
+    let rates = |v: &[(f64, f64)]| median(v.iter().map(|r| r.0).collect());
+    let cpu = |v: &[(f64, f64)]| median(v.iter().map(|r| r.1).collect());
     println!(
-        "  ftcctl up, poll, --no-mcap            {up_no_mcap:>9.0} cycles/s   run.mcap costs {:.1} % of the cycles/s",
-        (1.0 - up_poll / up_no_mcap) * 100.0
+        "  ftcctl up, poll, run.mcap / --no-mcap  {:>9.0} / {:.0} cycles/s (medians of {MCAP_PAIRS} pairs)",
+        rates(&with),
+        rates(&without)
+    );
+    let (q1, q2, q3) = quartiles(ratios);
+    println!(
+        "    run.mcap costs {:.1} % of the cycles/s (median pair ratio {q2:.3}, quartiles {q1:.3} … {q3:.3})",
+        (1.0 - q2) * 100.0
+    );
+    println!(
+        "    ftcctl's own CPU per cycle: {:.2} µs with run.mcap, {:.2} µs without (medians)",
+        cpu(&with),
+        cpu(&without)
     );
     println!("  ping-pong floor, event-only           {floor_event:>9.0} cycles/s   (4 hops, 104-byte frames, no work)");
     println!("  ping-pong floor, poll {poll_us} µs           {floor_poll:>9.0} cycles/s");

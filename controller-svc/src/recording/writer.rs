@@ -3,16 +3,24 @@
 //! run), and at the end the attachments (config, URDF, report), the metadata and the summary and
 //! index sections, so a reader can seek. The file is written as `run.mcap.part` and renamed when
 //! it is complete: a file named `.mcap` is always whole.
+//!
+//! A lockstep rig keeps both CPUs busy, and every microsecond the recorder spends there is taken
+//! from the chain; so it can [spool](McapLog::spool_until_finish) instead: while the run goes each
+//! frame's bytes are appended to `run.mcap.spool` (a copy, no encoding or compression), and
+//! [`McapLog::finish`] writes the MCAP file from it, the same messages in the same order.
 
 use super::codec::{self, JsonWriter, Recorded, LAYOUT_ENCODING, RAW_ENCODING};
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// Target uncompressed chunk size.
 const CHUNK_BYTES: u64 = 1 << 20;
+
+/// The spool's write buffer: the recorder touches the disk once per this many bytes.
+const SPOOL_BUFFER: usize = 1 << 20;
 
 /// Writing the recording failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -61,9 +69,15 @@ pub struct McapLog {
     /// Per stream, in `Stream` order: encoder, torque, drive, plant, telemetry.
     channels: [Channels; 5],
     json: JsonWriter,
-    /// The JSON channels are derived from the raw ones when the run is done
-    /// ([`McapLog::json_after_run`]).
-    json_after: bool,
+    /// Frames kept for [`McapLog::finish`] ([`McapLog::spool_until_finish`]).
+    spool: Option<Spool>,
+}
+
+/// Frames appended as they come, each as its stream's slot (1 byte), its publish time (8 bytes,
+/// little-endian) and its raw bytes (the slot says how many).
+struct Spool {
+    path: PathBuf,
+    file: BufWriter<File>,
 }
 
 impl std::fmt::Debug for McapLog {
@@ -115,7 +129,7 @@ impl McapLog {
             info: info.clone(),
             channels,
             json: JsonWriter::default(),
-            json_after: false,
+            spool: None,
         })
     }
 
@@ -154,13 +168,25 @@ impl McapLog {
     /// Records `frame` on its stream's two channels; `published_ns` is when it was sent (wall
     /// clock, ns) or 0 to use the log time.
     pub fn record<F: Recorded>(&mut self, frame: &F, published_ns: u64) -> Result<(), RecordError> {
+        let slot = slot(F::STREAM);
+        self.channels[slot].messages += 1;
+        let Some(spool) = &mut self.spool else { return self.write(frame, published_ns) };
+        let file = &mut spool.file;
+        let written = file
+            .write_all(&[slot as u8])
+            .and_then(|()| file.write_all(&published_ns.to_le_bytes()))
+            .and_then(|()| file.write_all(codec::raw(frame)));
+        written.map_err(|e| RecordError::Io { path: spool.path.display().to_string(), reason: e.to_string() })
+    }
+
+    /// Writes `frame`'s two messages.
+    fn write<F: Recorded>(&mut self, frame: &F, published_ns: u64) -> Result<(), RecordError> {
         let k = frame.cycle();
         let log_time = self.log_time_ns(k);
         let publish_time = if published_ns == 0 { log_time } else { published_ns };
         let ch = &mut self.channels[slot(F::STREAM)];
         let sequence = ch.sequence;
         ch.sequence = ch.sequence.wrapping_add(1);
-        ch.messages += 1;
         let (raw, json) = (ch.raw, ch.json);
         let tick_s = k as f64 * self.period_ns as f64 / 1e9;
         let header =
@@ -169,61 +195,60 @@ impl McapLog {
         let err =
             |e: mcap::McapError| RecordError::Mcap { path: p.display().to_string(), reason: e.to_string() };
         self.writer.write_to_known_channel(&header(raw), codec::raw(frame)).map_err(err)?;
-        if self.json_after {
-            return Ok(());
-        }
         let body = self.json.message(frame, tick_s);
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
     }
 
-    /// While the run goes, write the raw channels only; [`McapLog::finish`] then derives every
-    /// JSON message from its raw one (same cycle, log time, publish time and sequence) by reading
-    /// the file back, chunk by chunk. For a lockstep rig, whose processes poll and keep both CPUs
-    /// busy: the recorder's JSON and most of its compression stay off them while they run.
-    pub fn json_after_run(&mut self) {
-        self.json_after = true;
-    }
-
-    /// The JSON channels from the raw ones written so far.
-    fn derive_json(&mut self) -> Result<(), RecordError> {
-        let p = self.path.display().to_string();
-        let err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
-        let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
-        self.writer.flush().map_err(err)?;
-        let file = File::open(&self.part).map_err(io)?;
-        // SAFETY: read-only map of this writer's own file, which only grows past the mapped
-        // length while the map lives.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-        let raw_ids: Vec<u16> = self.channels.iter().map(|c| c.raw).collect();
-        for m in mcap::MessageStream::new(&map).map_err(err)? {
-            // The file has no footer yet: the stream ends in an error after the last chunk.
-            let Ok(m) = m else { break };
-            let Some(slot) = raw_ids.iter().position(|id| *id == m.channel.id) else { continue };
-            let header = mcap::records::MessageHeader {
-                channel_id: self.channels[slot].json,
-                sequence: m.sequence,
-                log_time: m.log_time,
-                publish_time: m.publish_time,
-            };
-            let data = &m.data;
-            let body = match slot {
-                0 => self.json_of::<EncoderFrame>(data),
-                1 => self.json_of::<TorqueFrame>(data),
-                2 => self.json_of::<DriveFrame>(data),
-                3 => self.json_of::<PlantFrame>(data),
-                _ => self.json_of::<TelemetryFrame>(data),
-            };
-            let Some(body) = body else { continue };
-            let body = body.to_vec();
-            self.writer.write_to_known_channel(&header, &body).map_err(err)?;
-        }
+    /// From now on, keep the frames in `run.mcap.spool` and write the MCAP file in
+    /// [`McapLog::finish`]: for a lockstep rig, whose processes poll and keep both CPUs busy, the
+    /// recorder only copies bytes while it runs. Memory stays bounded (a 1 MiB buffer); the spool
+    /// is removed when the file is done.
+    pub fn spool_until_finish(&mut self) -> Result<(), RecordError> {
+        let path = self.path.with_extension("mcap.spool");
+        let io =
+            |e: std::io::Error| RecordError::Io { path: path.display().to_string(), reason: e.to_string() };
+        let file = BufWriter::with_capacity(SPOOL_BUFFER, File::create(&path).map_err(io)?);
+        self.spool = Some(Spool { path, file });
         Ok(())
     }
 
-    fn json_of<F: Recorded>(&mut self, raw: &[u8]) -> Option<&[u8]> {
-        let frame: F = codec::from_raw(raw)?;
-        let tick_s = frame.cycle() as f64 * self.period_ns as f64 / 1e9;
-        Some(self.json.message(&frame, tick_s))
+    /// Writes the spooled frames, in the order they came.
+    fn write_spool(&mut self, spool: Spool) -> Result<(), RecordError> {
+        let p = spool.path.display().to_string();
+        let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
+        let file = spool.file.into_inner().map_err(|e| io(e.into_error()))?;
+        drop(file);
+        let mut from = BufReader::with_capacity(SPOOL_BUFFER, File::open(&spool.path).map_err(io)?);
+        let mut bytes = [0u8; 1 + 8 + MAX_FRAME];
+        loop {
+            match from.read_exact(&mut bytes[..1]) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
+                Err(e) => return Err(io(e)),
+            }
+            let slot = usize::from(bytes[0]);
+            let size =
+                FRAME_SIZES.get(slot).copied().ok_or_else(|| io(std::io::ErrorKind::InvalidData.into()))?;
+            from.read_exact(&mut bytes[1..9 + size]).map_err(io)?;
+            let published_ns = u64::from_le_bytes(bytes[1..9].try_into().unwrap_or_default());
+            let raw = &bytes[9..9 + size];
+            match slot {
+                0 => self.write_raw::<EncoderFrame>(raw, published_ns)?,
+                1 => self.write_raw::<TorqueFrame>(raw, published_ns)?,
+                2 => self.write_raw::<DriveFrame>(raw, published_ns)?,
+                3 => self.write_raw::<PlantFrame>(raw, published_ns)?,
+                _ => self.write_raw::<TelemetryFrame>(raw, published_ns)?,
+            }
+        }
+        std::fs::remove_file(&spool.path).map_err(io)
+    }
+
+    fn write_raw<F: Recorded>(&mut self, raw: &[u8], published_ns: u64) -> Result<(), RecordError> {
+        let frame: F = codec::from_raw(raw).ok_or_else(|| RecordError::Io {
+            path: self.path.display().to_string(),
+            reason: "a spooled frame has the wrong size".to_owned(),
+        })?;
+        self.write(&frame, published_ns)
     }
 
     /// Messages recorded per stream (encoder, torque, drive, plant, telemetry).
@@ -240,8 +265,8 @@ impl McapLog {
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
-        if self.json_after {
-            self.derive_json()?;
+        if let Some(spool) = self.spool.take() {
+            self.write_spool(spool)?;
         }
         let metadata = self.metadata();
         self.writer.write_metadata(&metadata).map_err(err)?;
@@ -265,10 +290,35 @@ impl McapLog {
     /// Leaves no half-written file behind (an interrupted run keeps what `finish` was given).
     pub fn abandon(self) {
         let part = self.part.clone();
+        let spool = self.spool.as_ref().map(|s| s.path.clone());
         drop(self);
         let _ = std::fs::remove_file(part);
+        if let Some(spool) = spool {
+            let _ = std::fs::remove_file(spool);
+        }
     }
 }
+
+/// Bytes of each stream's frame, by slot.
+const FRAME_SIZES: [usize; 5] = [
+    size_of::<EncoderFrame>(),
+    size_of::<TorqueFrame>(),
+    size_of::<DriveFrame>(),
+    size_of::<PlantFrame>(),
+    size_of::<TelemetryFrame>(),
+];
+
+/// The largest frame.
+const MAX_FRAME: usize = {
+    let (mut max, mut i) = (0, 0);
+    while i < FRAME_SIZES.len() {
+        if FRAME_SIZES[i] > max {
+            max = FRAME_SIZES[i];
+        }
+        i += 1;
+    }
+    max
+};
 
 /// Adds `F`'s two channels.
 fn add<F: Recorded>(
@@ -284,4 +334,85 @@ fn add<F: Recorded>(
     let json = writer.add_channel(json_schema, &format!("/{stream}"), "json", &meta)?;
     channels[slot(F::STREAM)] = Channels { raw, json, sequence: 0, messages: 0 };
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::reader::Recording;
+    use bytemuck::Zeroable;
+
+    fn info() -> RunInfo {
+        RunInfo {
+            rig: "writer-test".into(),
+            mode: "lockstep".into(),
+            law: "s-tsmc2".into(),
+            rate_hz: 500.0,
+            cycles: 3,
+            start_wall_ns: 0,
+        }
+    }
+
+    /// Three cycles of every stream, some with a publish time of their own.
+    fn fill(log: &mut McapLog) {
+        for k in 0..3u64 {
+            let mut e = EncoderFrame::zeroed();
+            (e.k, e.counts[1]) = (k, 100 + k as i32);
+            log.record(&e, 0).unwrap();
+            let mut t = TorqueFrame::zeroed();
+            (t.k, t.tau_nm[0]) = (k, -1.5 * k as f64);
+            log.record(&t, 1_000 + k).unwrap();
+            let mut d = DriveFrame::zeroed();
+            d.k = k;
+            log.record(&d, 0).unwrap();
+            let mut p = PlantFrame::zeroed();
+            (p.k, p.q[2]) = (k, f64::NAN);
+            log.record(&p, 0).unwrap();
+            let mut m = TelemetryFrame::zeroed();
+            m.k = k;
+            log.record(&m, 0).unwrap();
+        }
+    }
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("ftc-writer-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn a_spooled_recording_has_the_same_messages_as_one_written_as_it_goes() {
+        let d = dir("spool");
+        let mut direct = McapLog::create(&d.join("direct.mcap"), &info()).unwrap();
+        fill(&mut direct);
+        let mut spooled = McapLog::create(&d.join("spooled.mcap"), &info()).unwrap();
+        spooled.spool_until_finish().unwrap();
+        fill(&mut spooled);
+        assert!(d.join("spooled.mcap.spool").exists());
+        assert_eq!(spooled.counts(), direct.counts());
+        let (a, b) = (direct.finish(&[]).unwrap(), spooled.finish(&[]).unwrap());
+        assert!(!d.join("spooled.mcap.spool").exists(), "the spool is removed once the file is done");
+        let messages = |p: &Path| {
+            let rec = Recording::open(p).unwrap();
+            rec.messages()
+                .unwrap()
+                .into_iter()
+                .map(|m| (m.topic, m.log_time, m.sequence, m.data))
+                .collect::<Vec<_>>()
+        };
+        let (a, b) = (messages(&a), messages(&b));
+        assert_eq!(a.len(), 30);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn an_abandoned_spooled_recording_leaves_no_file() {
+        let d = dir("abandon");
+        let mut log = McapLog::create(&d.join("run.mcap"), &info()).unwrap();
+        log.spool_until_finish().unwrap();
+        fill(&mut log);
+        log.abandon();
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
+    }
 }

@@ -22,6 +22,16 @@ pub struct CpuUse {
     pub share: f64,
 }
 
+impl CpuUse {
+    /// What was used between `earlier` and `self` (two readings of [`used`]).
+    pub fn since(self, earlier: CpuUse) -> CpuUse {
+        let (user_s, system_s) = (self.user_s - earlier.user_s, self.system_s - earlier.system_s);
+        let wall_s = self.wall_s - earlier.wall_s;
+        let share = if wall_s > 0.0 { (user_s + system_s) / wall_s } else { 0.0 };
+        CpuUse { user_s, system_s, wall_s, share }
+    }
+}
+
 /// What the process used so far.
 pub fn used() -> CpuUse {
     // SAFETY: getrusage fills the zeroed struct it is given.
@@ -48,5 +58,15 @@ mod tests {
         }
         let u = used();
         assert!(u.user_s + u.system_s > 0.0 && u.wall_s > 0.0 && u.share > 0.0, "{u:?}");
+    }
+
+    #[test]
+    fn an_interval_is_the_difference_of_two_readings() {
+        let a = CpuUse { user_s: 1.0, system_s: 0.5, wall_s: 10.0, share: 0.15 };
+        let b = CpuUse { user_s: 1.5, system_s: 1.0, wall_s: 12.0, share: 0.2 };
+        let d = b.since(a);
+        assert_eq!((d.user_s, d.system_s, d.wall_s), (0.5, 0.5, 2.0));
+        assert!((d.share - 0.5).abs() < 1e-12, "{d:?}");
+        assert_eq!(a.since(a).share, 0.0);
     }
 }

@@ -277,6 +277,7 @@ pub fn summary_line(f: &LawFigures) -> String {
 }
 
 fn main() -> ExitCode {
+    ftc_shared::platform::cpu::mark_start();
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Sim(args) => sim::run(args),

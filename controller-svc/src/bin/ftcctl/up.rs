@@ -13,6 +13,7 @@ use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::telemetry::Recorder;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{Mode, RigConfig, Role};
+use ftc_shared::platform::cpu::{self, CpuUse};
 use ftc_shared::platform::stop::StopFlag;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -79,6 +80,8 @@ struct Supervision {
     interrupted: bool,
     restarts: u32,
     wall_s: f64,
+    /// ftcctl's own CPU over the run: supervisor, relays and the recorder.
+    cpu: CpuUse,
 }
 
 pub fn run(args: &UpArgs) -> Result<(), Failure> {
@@ -136,8 +139,8 @@ impl<'a> Rig<'a> {
         let info = RunInfo::of(&self.cfg, self.law.as_str(), mode);
         let mut log = McapLog::create(&self.out.join(recording::FILE), &info).map_err(runtime)?;
         if !self.realtime {
-            // The lockstep rig's processes keep both CPUs busy: JSON after the run.
-            log.json_after_run();
+            // The lockstep rig's processes keep both CPUs busy: the file is written after the run.
+            log.spool_until_finish().map_err(runtime)?;
         }
         Ok(Some(log))
     }
@@ -179,7 +182,7 @@ impl<'a> Rig<'a> {
         recorder: &mut Recorder,
         stop: &StopFlag,
     ) -> Result<Supervision, Failure> {
-        let (t0, cycles) = (Instant::now(), self.cfg.cycles());
+        let (t0, cycles, cpu0) = (Instant::now(), self.cfg.cycles(), cpu::used());
         let (mut restarts, mut last_progress, mut bridge_done) = (0u32, Instant::now(), None::<Instant>);
         let interrupted = loop {
             let got = recorder.poll().map_err(runtime)?;
@@ -203,14 +206,15 @@ impl<'a> Rig<'a> {
                 eprintln!("ftcctl up: {complete} of {cycles} cycles recorded ({share:.1} %)");
                 last_progress = Instant::now();
             }
-            // Lockstep waits on this reader; on the wall clock the buffers hold seconds of frames,
-            // so poll rarely and leave the CPUs to the loop.
-            if got == 0 {
-                let nap = if self.realtime { Duration::from_millis(5) } else { Duration::from_micros(200) };
-                std::thread::sleep(nap);
+            // The taps hold 4096 frames: seconds of frames on the wall clock, a third of a second
+            // at lockstep's fastest. A lockstep run keeps both CPUs busy, so the recorder takes
+            // its frames in batches and wakes seldom (each wake-up takes a CPU from the chain).
+            if got == 0 || !self.realtime {
+                std::thread::sleep(Duration::from_millis(5));
             }
         };
-        Ok(Supervision { interrupted, restarts, wall_s: t0.elapsed().as_secs_f64() })
+        let cpu = cpu::used().since(cpu0);
+        Ok(Supervision { interrupted, restarts, wall_s: t0.elapsed().as_secs_f64(), cpu })
     }
 
     /// A child failed: restarted in its place (`--restart on-failure`, at most `MAX_RESTARTS`;
@@ -260,7 +264,7 @@ impl<'a> Rig<'a> {
         }
         let rep =
             run_folder::write_run(out, cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
-        let services = merge_parts(out, rep.deadline.as_ref());
+        let services = merge_parts(out, rep.deadline.as_ref(), ended.cpu);
         finish_mcap(out, cfg, mcap)?;
         print_summary(&rep, rows.len(), gaps, &ended);
         print!("{services}");
@@ -340,6 +344,7 @@ fn utf8(p: &std::path::Path) -> Result<&str, Failure> {
 fn merge_parts(
     out: &std::path::Path,
     deadline: Option<&ftc_shared::monitor::stats::DeadlineReport>,
+    own: CpuUse,
 ) -> String {
     let path = out.join("report.json");
     let Ok(Ok(mut rep)) =
@@ -353,6 +358,7 @@ fn merge_parts(
             services.insert(key.to_owned(), v);
         }
     }
+    services.insert("ftcctl".to_owned(), serde_json::json!({ "cpu": own }));
     let markdown = services_markdown(&services, deadline);
     rep["services"] = serde_json::Value::Object(services);
     if let Ok(text) = serde_json::to_string_pretty(&rep) {
@@ -380,11 +386,12 @@ fn services_markdown(
     ) -> Option<T> {
         serde_json::from_value(services.get(service)?.get(key)?.clone()).ok()
     }
-    let cpu = |service: &str| part::<ftc_shared::platform::cpu::CpuUse>(services, service, "cpu");
+    let cpu = |service: &str| part::<CpuUse>(services, service, "cpu");
     let shares = [
         ("hw-bridge", deadline.map(|d| d.cpu).filter(|c| c.share > 0.0)),
         ("controller-svc", cpu("controller")),
         ("plant-sim", cpu("plant")),
+        ("ftcctl (supervisor, recorder)", cpu("ftcctl")),
     ];
     let mut s = String::new();
     let listed: Vec<String> =
