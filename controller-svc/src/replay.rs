@@ -211,8 +211,9 @@ impl Difference {
             let mut differs = false;
             for (j, (x, y)) in t.tau_nm.iter().zip(&r.tau_nm).enumerate() {
                 differs |= x.to_bits() != y.to_bits();
+                let delta = x - y;
                 // A NaN on one side is as different as it gets.
-                let a = if (x - y).is_nan() { f64::INFINITY } else { (x - y).abs() };
+                let a = if delta.is_nan() { f64::INFINITY } else { delta.abs() };
                 d.max_abs_nm[j] = d.max_abs_nm[j].max(a);
                 sq[j] += a * a;
             }

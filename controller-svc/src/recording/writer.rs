@@ -216,8 +216,8 @@ impl McapLog {
     fn write_spool(&mut self, spool: Spool) -> Result<(), RecordError> {
         let p = spool.path.display().to_string();
         let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
-        let file = spool.file.into_inner().map_err(|e| io(e.into_error()))?;
-        drop(file);
+        // Flushed and closed before it is read back.
+        spool.file.into_inner().map_err(|e| io(e.into_error()))?;
         let mut from = BufReader::with_capacity(SPOOL_BUFFER, File::open(&spool.path).map_err(io)?);
         let mut bytes = [0u8; 1 + 8 + MAX_FRAME];
         loop {
@@ -393,14 +393,7 @@ mod tests {
         assert_eq!(spooled.counts(), direct.counts());
         let (a, b) = (direct.finish(&[]).unwrap(), spooled.finish(&[]).unwrap());
         assert!(!d.join("spooled.mcap.spool").exists(), "the spool is removed once the file is done");
-        let messages = |p: &Path| {
-            let rec = Recording::open(p).unwrap();
-            rec.messages()
-                .unwrap()
-                .into_iter()
-                .map(|m| (m.topic, m.log_time, m.sequence, m.data))
-                .collect::<Vec<_>>()
-        };
+        let messages = |p: &Path| Recording::open(p).unwrap().messages().unwrap();
         let (a, b) = (messages(&a), messages(&b));
         assert_eq!(a.len(), 30);
         assert_eq!(a, b);
