@@ -21,6 +21,9 @@ pub struct Sample {
     pub latency_ns: Option<u64>,
     /// Wake-up jitter (real time).
     pub jitter_ns: Option<u64>,
+    /// A cause present this cycle that holds the safe stop back from recovery, when it is not
+    /// the stop's first cause ([`DeadlineMonitor::held_by`]).
+    pub held_by: Option<StopCause>,
 }
 
 /// Samples the ring holds while the desk is away (4 s at 500 Hz).
@@ -90,7 +93,10 @@ impl BridgeDesk {
         };
         if r.message().is_empty() {
             if let MonitorState::SafeStop { since, cause, .. } = s.state {
-                r.set_message(&format!("safe stop since cycle {since}: {cause}"));
+                r.set_message(&match s.held_by {
+                    Some(now) => format!("safe stop since cycle {since}: {cause}; held now by {now}"),
+                    None => format!("safe stop since cycle {since}: {cause}"),
+                });
             }
         }
         r
@@ -186,6 +192,7 @@ mod tests {
                 state: m.state(),
                 latency_ns: Some(100_000),
                 jitter_ns: Some(1000),
+                held_by: m.held_by(k),
             });
         }
         let s = desk.answer_here(&req(request::STATUS)).unwrap();
@@ -193,7 +200,14 @@ mod tests {
         assert!((s.latency_p50_us - 100.0).abs() < 0.1, "{}", s.latency_p50_us);
         assert!(desk.answer_here(&req(request::STOP)).is_none(), "a stop goes to the loop");
         let loop_answer = apply(&req(request::STOP), &mut m, 10);
-        feed.push(Sample { k: 10, counts: *m.counts(), state: m.state(), latency_ns: None, jitter_ns: None });
+        feed.push(Sample {
+            k: 10,
+            counts: *m.counts(),
+            state: m.state(),
+            latency_ns: None,
+            jitter_ns: None,
+            held_by: None,
+        });
         let r = desk.finish(&req(request::STOP), loop_answer);
         assert_eq!((r.code, r.state), (code::OK, drive_state::SAFE_STOP));
         assert_eq!(r.message(), "operator stop at cycle 10: zero torque, brake applied");

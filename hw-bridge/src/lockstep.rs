@@ -97,6 +97,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             state: monitor.state(),
             latency_ns: None,
             jitter_ns: None,
+            held_by: monitor.held_by(k),
         });
     }
     cycle.finish(cycles)?;

@@ -336,8 +336,14 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
         self.books.record(&record, self.monitor.counts());
         let latency_ns = answer.map(|f| t_answer_ns.saturating_sub(f.t_latch_ns));
         let state = self.monitor.state();
-        let sample =
-            Sample { k, counts: *self.monitor.counts(), state, latency_ns, jitter_ns: Some(tick.jitter_ns) };
+        let sample = Sample {
+            k,
+            counts: *self.monitor.counts(),
+            state,
+            latency_ns,
+            jitter_ns: Some(tick.jitter_ns),
+            held_by: self.monitor.held_by(k),
+        };
         self.feed.push(sample);
         // What the drive did in cycle k goes to the controller with cycle k+1's frame.
         self.applied_prev = written.dac.applied_nm.into();

@@ -151,10 +151,15 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
     let back = wait_state(rig, "running after a new controller came", running);
     println!("a new controller: running again at cycle {}", back["cycle"]);
 
-    // 2. plant-sim killed: no fresh plant frames, the safe state holds while it is gone.
+    // 2. plant-sim killed: no fresh plant frames, the safe state holds while it is gone. The
+    // stop's cause is the lost plant, or, when a stall of this VM stopped the rig first, the status
+    // names the lost plant as what holds the stop now.
     plant.kill9();
     let lost = wait_state(rig, "plant lost", |s| {
-        safe_stop(s) && s["message"].as_str().is_some_and(|m| m.contains("plant lost"))
+        safe_stop(s)
+            && s["message"].as_str().is_some_and(|m| {
+                m.contains(": plant lost: no fresh plant frame") || m.contains("held now by plant lost")
+            })
     });
     println!("plant killed: {}", lost["message"]);
     // 150 cycles on (six times the 25 good cycles auto recovery needs), still stopped.

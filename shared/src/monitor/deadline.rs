@@ -212,8 +212,8 @@ pub struct DeadlineMonitor {
     unanswered: Option<u64>,
     /// The controller announced its planned stop and has not answered since.
     planned: bool,
-    /// The cycle of the latest trip: its answer does not count as a good cycle.
-    tripped_at: Option<u64>,
+    /// The latest trip (cycle, cause): its cycle's answer does not count as a good cycle.
+    last_trip: Option<(u64, StopCause)>,
 }
 
 /// A resume was asked for when there is nothing to resume.
@@ -230,12 +230,28 @@ impl DeadlineMonitor {
             streak: 0,
             unanswered: None,
             planned: false,
-            tripped_at: None,
+            last_trip: None,
         }
     }
 
     pub fn state(&self) -> MonitorState {
         self.state
+    }
+
+    fn tripped_at(&self, k: u64) -> bool {
+        self.last_trip.is_some_and(|(at, _)| at == k)
+    }
+
+    /// What holds a safe stop back from recovery at cycle `k`: a trip of this cycle whose cause
+    /// is not the one that opened the stop (a plant lost while stopped for missing answers). The
+    /// operator sees it beside the stop's first cause.
+    pub fn held_by(&self, k: u64) -> Option<StopCause> {
+        match (self.state, self.last_trip) {
+            (MonitorState::SafeStop { cause, .. }, Some((at, trip))) if at == k && trip != cause => {
+                Some(trip)
+            }
+            _ => None,
+        }
     }
 
     pub fn counts(&self) -> &Counts {
@@ -291,7 +307,7 @@ impl DeadlineMonitor {
                     }
                     MonitorState::SafeStop { since, cause, good } => {
                         // A cycle in which a trip's cause was present is not a good one.
-                        let good = if self.tripped_at == Some(k) { 0 } else { good + 1 };
+                        let good = if self.tripped_at(k) { 0 } else { good + 1 };
                         match self.policy.recovery {
                             Recovery::Auto { good_cycles }
                                 if good >= good_cycles && cause != StopCause::Operator =>
@@ -366,7 +382,7 @@ impl DeadlineMonitor {
     /// cause is gone.
     pub fn trip(&mut self, k: u64, cause: StopCause) -> Option<StopCause> {
         self.planned |= cause == StopCause::Planned;
-        self.tripped_at = Some(k);
+        self.last_trip = Some((k, cause));
         match self.state {
             MonitorState::SafeStop { since, cause: first, .. } => {
                 self.state = MonitorState::SafeStop { since, cause: first, good: 0 };
@@ -603,6 +619,21 @@ mod tests {
         let after: Vec<Kind> = (10..13).map(|k| kind(m.on_deadline(k, ON))).collect();
         assert_eq!(after, [Kind::SafeStop, Kind::SafeStop, Kind::Apply], "3 good cycles once it is back");
         assert_eq!(m.counts().safe_stops, 1);
+    }
+
+    #[test]
+    fn a_cause_that_comes_during_a_stop_is_shown_as_what_holds_it() {
+        let mut m =
+            DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Auto { good_cycles: 3 } });
+        kind(m.on_deadline(0, ON));
+        kind(m.on_deadline(1, NO));
+        assert_eq!(m.held_by(1), None, "the stop's own cause is not shown twice");
+        m.trip(2, StopCause::PlantLost);
+        kind(m.on_deadline(2, ON));
+        assert!(matches!(m.state(), MonitorState::SafeStop { cause: StopCause::Missed { first: 1 }, .. }));
+        assert_eq!(m.held_by(2), Some(StopCause::PlantLost), "the lost plant holds the stop now");
+        kind(m.on_deadline(3, ON));
+        assert_eq!(m.held_by(3), None, "a cycle without the trip");
     }
 
     #[test]
