@@ -71,6 +71,8 @@ struct Snapshot {
     blend_from: LawName,
     blend_cycles: u32,
     phi_hat: [f64; JOINTS],
+    e: [f64; JOINTS],
+    gap_cycles: u64,
 }
 
 /// Cycle thread → control thread.
@@ -111,9 +113,10 @@ pub struct CycleSide {
     /// The operator's switch scheduled in the controller: its id and when it was taken.
     scheduled: Option<(u64, u64)>,
     ended: bool,
+    seen: Seen,
 }
 
-fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64) -> Snapshot {
+fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64, seen: &Seen) -> Snapshot {
     let blend = controller.blend();
     let state = match (controller.last_cycle(), controller.is_standing_by(), blend) {
         (None, _, _) => state::IDLE,
@@ -131,7 +134,16 @@ fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64) -> Snapshot
         blend_from: blend.map_or(controller.active(), |b| b.from),
         blend_cycles: blend.map_or(0, |b| b.cycles),
         phi_hat: controller.disturbance_estimate().into(),
+        e: seen.e,
+        gap_cycles: seen.gap_cycles,
     }
+}
+
+/// What the cycle side keeps of the cycles for the status: the latest error, the gaps so far.
+#[derive(Clone, Copy, Debug, Default)]
+struct Seen {
+    e: [f64; JOINTS],
+    gap_cycles: u64,
 }
 
 impl CycleSide {
@@ -212,7 +224,9 @@ impl CycleSide {
                 _ => {}
             }
         }
-        let s = snapshot(controller, false, dt_s);
+        self.seen.e = out.e.into();
+        self.seen.gap_cycles += out.elapsed_cycles.saturating_sub(1);
+        let s = snapshot(controller, false, dt_s, &self.seen);
         self.send(Event::Status(s));
     }
 
@@ -231,7 +245,7 @@ impl CycleSide {
                 self.finish(controller.last_cycle().unwrap_or(0), Outcome::Withdrawn(why));
             }
         }
-        let s = snapshot(controller, self.ended, dt_s);
+        let s = snapshot(controller, self.ended, dt_s, &self.seen);
         self.send(Event::Status(s));
     }
 }
@@ -246,11 +260,21 @@ pub fn ring(cfg: &RigConfig, controller: &Controller<JOINTS>) -> (ControlEnd, Cy
         params: controller.params().clone(),
         commands: command_tx,
         events: event_rx,
-        status: snapshot(controller, false, cfg.period_s()),
+        status: snapshot(controller, false, cfg.period_s(), &Seen::default()),
+        switches: [0; control_channel::SWITCH_KINDS],
         next_id: 1,
         in_flight: BTreeMap::new(),
     };
-    (end, CycleSide { commands: command_rx, events: event_tx, scheduled: None, ended: false })
+    (
+        end,
+        CycleSide {
+            commands: command_rx,
+            events: event_tx,
+            scheduled: None,
+            ended: false,
+            seen: Seen::default(),
+        },
+    )
 }
 
 /// Spawns the control thread serving `ftc/<rig>/control` until `stop` is set; the cycle thread
@@ -341,6 +365,8 @@ pub struct ControlEnd {
     next_id: u64,
     /// Switches on their way to the cycle, and the controller's cycle when each arrived.
     in_flight: BTreeMap<u64, u64>,
+    /// Switches that took effect, at `control_channel::switch_index`.
+    switches: [u64; control_channel::SWITCH_KINDS],
 }
 
 impl ControlEnd {
@@ -352,7 +378,11 @@ impl ControlEnd {
                 Event::Status(s) => self.status = s,
                 Event::Reloaded { cycle } => tracing::info!(cycle, "reloaded law parameters in force"),
                 Event::Retired(old) => drop(old),
-                Event::Switched { cycle, mark, to, latency_ns } => tracing::info!(
+                Event::Switched { cycle, mark, to, latency_ns } => {
+                    let hard =
+                        if mark.transfer == Transfer::Hard { transfer::HARD } else { transfer::BUMPLESS };
+                    self.switches[control_channel::switch_index(to.id(), hard)] += 1;
+                    tracing::info!(
                     cycle,
                     from = %mark.from,
                     to = %to,
@@ -360,7 +390,8 @@ impl ControlEnd {
                     blend_cycles = mark.blend_cycles,
                     latency_us = latency_ns.map(|l| l as f64 / 1e3),
                     "switched law"
-                ),
+                    )
+                }
                 Event::ScriptRefused { cycle, switch, reason } => {
                     tracing::warn!(cycle, "scripted switch {switch} refused: {reason}")
                 }
@@ -414,6 +445,9 @@ impl ControlEnd {
         r.cycle = s.cycle.unwrap_or(0);
         r.t_s = s.t_s;
         r.phi_hat = s.phi_hat;
+        r.e = s.e;
+        r.gap_cycles = s.gap_cycles;
+        r.switches = self.switches;
         r.blend = s.blend;
         r.active = u32::from(s.active.id());
         r.from = u32::from(s.blend_from.id());

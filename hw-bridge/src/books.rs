@@ -147,6 +147,11 @@ impl Books {
         f.late += 1;
     }
 
+    /// Cycles so far in which the DAC clamped a joint's torque.
+    pub fn clamped_cycles(&self) -> u64 {
+        self.clamped_cycles
+    }
+
     /// Books one cycle (no allocation: records go into preallocated room).
     pub fn record(&mut self, c: &CycleRecord<'_>, counts: &Counts) {
         self.jitter.record(c.jitter_ns);

@@ -5,11 +5,20 @@
 //! the drive (resume, stop, planned stop) go to the loop, which applies them at a cycle boundary
 //! and answers with a code; the desk words the answer. So the cycle never formats a message or
 //! computes a percentile for a client.
+//!
+//! A status is the rig's live snapshot (`ftcctl status`, `top`, `metrics` alike): besides the
+//! counts and percentiles since the start, the percentiles of the last `RECENT_S` seconds, the
+//! latency histogram's buckets, the safe stops by cause and the latest ones, and the machine's
+//! floor, which the loop hands over once it has timed it.
 
-use ftc_shared::ipc::bridge::{code, drive_state, request, BridgeRequest, BridgeResponse};
+use ftc_shared::ipc::bridge::{
+    code, drive_state, request, BridgeRequest, BridgeResponse, LATENCY_BOUNDS_US, RECENT_S, RECENT_STOPS,
+};
 use ftc_shared::ipc::channel::Desk;
 use ftc_shared::monitor::deadline::{Counts, DeadlineMonitor, MonitorState, StopCause};
 use ftc_shared::monitor::stats::Durations;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// One cycle as the desk sees it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,6 +33,8 @@ pub struct Sample {
     /// A cause present this cycle that holds the safe stop back from recovery, when it is not
     /// the stop's first cause ([`DeadlineMonitor::held_by`]).
     pub held_by: Option<StopCause>,
+    /// Cycles so far in which the DAC clamped a joint's torque.
+    pub clamped_cycles: u64,
 }
 
 /// Samples the ring holds while the desk is away (4 s at 500 Hz).
@@ -31,11 +42,51 @@ const SAMPLES: usize = 2048;
 
 /// The loop's end: pushes a sample per cycle (wait-free; a full ring drops it).
 #[derive(Debug)]
-pub struct DeskFeed(rtrb::Producer<Sample>);
+pub struct DeskFeed(rtrb::Producer<Sample>, Arc<Floor>);
+
+/// The floor's figures as f64 bits, set once before the run (NaN until then).
+#[derive(Debug)]
+struct Floor {
+    wake_jitter_p99_us: AtomicU64,
+    miss_ratio: AtomicU64,
+}
 
 impl DeskFeed {
     pub fn push(&mut self, sample: Sample) {
         let _ = self.0.push(sample);
+    }
+
+    /// The machine's floor, timed before the run.
+    pub fn floor(&self, wake_jitter_p99_us: f64, miss_ratio: f64) {
+        self.1.wake_jitter_p99_us.store(wake_jitter_p99_us.to_bits(), Ordering::Relaxed);
+        self.1.miss_ratio.store(miss_ratio.to_bits(), Ordering::Relaxed);
+    }
+}
+
+/// The latencies of the last `RECENT_S` seconds, in two half windows: the one being filled and
+/// the one before (so a status covers the last 2.5 to 5 s).
+#[derive(Debug)]
+struct Recent {
+    half_cycles: u64,
+    start_k: u64,
+    current: Durations,
+    previous: Durations,
+}
+
+impl Recent {
+    fn record(&mut self, k: u64, ns: u64) {
+        if k >= self.start_k + self.half_cycles {
+            std::mem::swap(&mut self.current, &mut self.previous);
+            self.current.reset();
+            self.start_k = k - (k - self.start_k) % self.half_cycles;
+        }
+        self.current.record(ns);
+    }
+
+    fn window(&self) -> Durations {
+        let mut both = self.previous.clone();
+        both.add(&self.current);
+        both
     }
 }
 
@@ -45,7 +96,11 @@ pub struct BridgeDesk {
     samples: rtrb::Consumer<Sample>,
     latency: Durations,
     jitter: Durations,
+    recent: Recent,
+    /// The latest safe stops, newest first: (since, cause).
+    stops: [Option<(u64, StopCause)>; RECENT_STOPS],
     last: Option<Sample>,
+    floor: Arc<Floor>,
     cycles_total: u64,
     rate_hz: f64,
 }
@@ -53,15 +108,27 @@ pub struct BridgeDesk {
 /// A desk and its feed, for a run of `cycles_total` cycles at `rate_hz`.
 pub fn desk(cycles_total: u64, rate_hz: f64) -> (BridgeDesk, DeskFeed) {
     let (tx, rx) = rtrb::RingBuffer::new(SAMPLES);
+    let floor = Arc::new(Floor {
+        wake_jitter_p99_us: AtomicU64::new(f64::NAN.to_bits()),
+        miss_ratio: AtomicU64::new(f64::NAN.to_bits()),
+    });
     let desk = BridgeDesk {
         samples: rx,
         latency: Durations::new(),
         jitter: Durations::new(),
+        recent: Recent {
+            half_cycles: (RECENT_S * rate_hz / 2.0).round().max(1.0) as u64,
+            start_k: 0,
+            current: Durations::new(),
+            previous: Durations::new(),
+        },
+        stops: [None; RECENT_STOPS],
         last: None,
+        floor: Arc::clone(&floor),
         cycles_total,
         rate_hz,
     };
-    (desk, DeskFeed(tx))
+    (desk, DeskFeed(tx, floor))
 }
 
 impl BridgeDesk {
@@ -73,6 +140,19 @@ impl BridgeDesk {
         r.rate_hz = self.rate_hz;
         (r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.wake_jitter_p99_us) =
             (l.p50, l.p99, l.max, j.p99);
+        let recent = self.recent.window().percentiles_us();
+        (r.recent_latency_p50_us, r.recent_latency_p99_us, r.recent_latency_max_us) =
+            (recent.p50, recent.p99, recent.max);
+        for (le, bound_us) in r.latency_le.iter_mut().zip(LATENCY_BOUNDS_US) {
+            *le = self.latency.count_at_or_below((bound_us * 1e3) as u64);
+        }
+        (r.latency_count, r.latency_sum_us) = (self.latency.count(), self.latency.sum_us());
+        r.floor_wake_jitter_p99_us = f64::from_bits(self.floor.wake_jitter_p99_us.load(Ordering::Relaxed));
+        r.floor_miss_ratio = f64::from_bits(self.floor.miss_ratio.load(Ordering::Relaxed));
+        for (i, (since, cause)) in self.stops.iter().flatten().enumerate() {
+            r.recent_stop_cycle[i] = *since;
+            r.recent_stop_cause[i] = cause.index() as u32 + 1;
+        }
         let Some(s) = self.last else {
             r.state = drive_state::STARTING;
             if r.message().is_empty() {
@@ -85,6 +165,7 @@ impl BridgeDesk {
         (r.on_time, r.late, r.missed, r.hold_cycles, r.safe_stops, r.overruns) =
             (c.on_time, c.late, c.missed, c.hold_cycles, c.safe_stops, c.overruns);
         r.miss_ratio = c.miss_ratio();
+        (r.stops_by_cause, r.clamped_cycles) = (c.stops_by_cause, s.clamped_cycles);
         r.state = match s.state {
             MonitorState::Startup => drive_state::STARTING,
             MonitorState::Running => drive_state::RUNNING,
@@ -108,6 +189,13 @@ impl Desk<BridgeRequest, BridgeResponse> for BridgeDesk {
         while let Ok(s) = self.samples.pop() {
             if let Some(l) = s.latency_ns {
                 self.latency.record(l);
+                self.recent.record(s.k, l);
+            }
+            if let MonitorState::SafeStop { since, cause, .. } = s.state {
+                if self.stops[0].is_none_or(|(newest, _)| newest != since) {
+                    self.stops.rotate_right(1);
+                    self.stops[0] = Some((since, cause));
+                }
             }
             if let Some(j) = s.jitter_ns {
                 self.jitter.record(j);
@@ -193,6 +281,7 @@ mod tests {
                 latency_ns: Some(100_000),
                 jitter_ns: Some(1000),
                 held_by: m.held_by(k),
+                clamped_cycles: 0,
             });
         }
         let s = desk.answer_here(&req(request::STATUS)).unwrap();
@@ -207,6 +296,7 @@ mod tests {
             latency_ns: None,
             jitter_ns: None,
             held_by: None,
+            clamped_cycles: 0,
         });
         let r = desk.finish(&req(request::STOP), loop_answer);
         assert_eq!((r.code, r.state), (code::OK, drive_state::SAFE_STOP));
@@ -221,5 +311,51 @@ mod tests {
         );
         assert_eq!(refused.code, code::REFUSED);
         assert_eq!(desk.answer_here(&req(99)).unwrap().code, code::UNKNOWN_REQUEST);
+    }
+
+    #[test]
+    fn the_live_snapshot_has_buckets_recent_figures_stops_by_cause_and_the_floor() {
+        use ftc_shared::monitor::deadline::Arrival;
+        let (mut desk, mut feed) = desk(10_000, 500.0);
+        let before = desk.answer_here(&req(request::STATUS)).unwrap();
+        assert!(before.floor_miss_ratio.is_nan(), "no floor timed yet");
+        feed.floor(12.5, 0.001);
+        let mut m =
+            DeadlineMonitor::new(Policy { max_hold_cycles: 0, recovery: Recovery::Auto { good_cycles: 1 } });
+        // 400 µs answers for 2 s (1000 cycles), then 40 µs ones; misses at 3000 and 3100.
+        for k in 0..5000u64 {
+            let missed = k == 3000 || k == 3100;
+            m.on_deadline(
+                k,
+                if missed { Arrival::NotYet } else { Arrival::OnTime([0.0; ftc_shared::JOINTS]) },
+            );
+            let latency_ns = (!missed).then_some(if k < 1000 { 400_000 } else { 40_000 });
+            feed.push(Sample {
+                k,
+                counts: *m.counts(),
+                state: m.state(),
+                latency_ns,
+                jitter_ns: Some(1000),
+                held_by: None,
+                clamped_cycles: k / 100,
+            });
+            if k % 1000 == 0 {
+                desk.tick();
+            }
+        }
+        let s = desk.answer_here(&req(request::STATUS)).unwrap();
+        assert_eq!(s.latency_count, 4998);
+        assert_eq!(s.latency_le[..4], [0, 3998, 3998, 3998], "≤ 20, ≤ 50, ≤ 100, ≤ 200 µs");
+        assert_eq!(s.latency_le[4], 4998, "≤ 500 µs: all");
+        assert!((s.latency_sum_us - (3998.0 * 40.0 + 1000.0 * 400.0)).abs() < 600.0, "{}", s.latency_sum_us);
+        assert!((s.latency_max_us - 400.0).abs() < 1.0, "since the start: {}", s.latency_max_us);
+        assert!(
+            (s.recent_latency_max_us - 40.0).abs() < 0.1,
+            "the last seconds: {}",
+            s.recent_latency_max_us
+        );
+        assert_eq!(s.stops_by_cause[StopCause::Missed { first: 0 }.index()], 2);
+        assert_eq!((s.recent_stop_cycle, s.recent_stop_cause), ([3100, 3000, 0, 0], [1, 1, 0, 0]));
+        assert_eq!((s.floor_wake_jitter_p99_us, s.floor_miss_ratio, s.clamped_cycles), (12.5, 0.001, 49));
     }
 }

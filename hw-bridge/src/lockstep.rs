@@ -98,6 +98,7 @@ pub fn run(cfg: &RigConfig) -> Result<RunSummary, BridgeError> {
             latency_ns: None,
             jitter_ns: None,
             held_by: monitor.held_by(k),
+            clamped_cycles: summary.clamped_cycles,
         });
     }
     cycle.finish(cycles)?;

@@ -343,6 +343,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
             latency_ns,
             jitter_ns: Some(tick.jitter_ns),
             held_by: self.monitor.held_by(k),
+            clamped_cycles: self.books.clamped_cycles(),
         };
         self.feed.push(sample);
         // What the drive did in cycle k goes to the controller with cycle k+1's frame.
@@ -377,6 +378,7 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let deadline_ns = (period_ns as f64 * d.fraction).round() as u64;
     let spin_ns = u64::from(cfg.file().realtime.spin_us) * 1000;
     let (floor_jitter, floor_miss_ratio) = floor(d.floor_cycles, period_ns, deadline_ns, spin_ns);
+    feed.floor(floor_jitter.percentiles_us().p99, floor_miss_ratio);
     tracing::info!(
         rig = %rig, cycles = cfg.cycles(), rate_hz = cfg.file().rig.rate_hz, deadline_us = deadline_ns as f64 / 1e3,
         floor_p99_us = floor_jitter.percentiles_us().p99, floor_miss_ratio,

@@ -2,6 +2,8 @@
 //! Test support: a failed setup step should stop the test loudly, so `expect` is the right tool.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+pub mod service;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -171,4 +173,29 @@ pub fn wait_for_cycle(rig: &str, k: u64) -> Option<serde_json::Value> {
         assert!(start.elapsed().as_secs() < 60, "rig {rig} never reached cycle {k}");
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
+}
+
+/// A Python virtual environment with the independent readers of `tests/python/requirements.txt`
+/// (MCAP's own library, the Prometheus client's text parser), pinned, made once under the target
+/// directory.
+pub fn python() -> PathBuf {
+    let venv = root().join("target").join("py-readers");
+    let py = venv.join("bin").join("python");
+    if !py.exists() {
+        let ok = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().unwrap().success();
+        assert!(ok, "python3 -m venv failed");
+    }
+    let req = root().join("tests/python/requirements.txt");
+    let pip = Command::new(&py)
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
+        .arg(&req)
+        .output()
+        .unwrap();
+    assert!(
+        pip.status.success(),
+        "pip install -r {}: {}",
+        req.display(),
+        String::from_utf8_lossy(&pip.stderr)
+    );
+    py
 }

@@ -14,73 +14,12 @@
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::DriveFrame;
 use ftc_shared::ipc::stream::{RigNode, Stream};
+use ftc_tests::service::start;
 use ftc_tests::{bin, scratch};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-struct Service {
-    name: &'static str,
-    child: Child,
-    log: PathBuf,
-}
-
-/// Starts one service and waits for its `ready` line; its log goes to a file.
-fn start(
-    name: &'static str,
-    cfg: &Path,
-    rig: &str,
-    dir: &Path,
-    extra: &[&str],
-    env: &[(&str, &str)],
-) -> Service {
-    let log =
-        dir.join(format!("{name}-{}.log", Instant::now().elapsed().as_nanos() ^ std::process::id() as u128));
-    let mut child = Command::new(bin(name))
-        .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
-        .args(extra)
-        .envs(env.iter().copied())
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    assert_eq!(lines.next().map(|l| l.unwrap()), Some("ready".to_owned()), "{name} did not start");
-    Service { name, child, log }
-}
-
-/// A failing test leaves no process behind.
-impl Drop for Service {
-    fn drop(&mut self) {
-        self.kill9();
-    }
-}
-
-impl Service {
-    fn kill9(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    fn terminate(&mut self) {
-        let _ = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status();
-        let start = Instant::now();
-        while self.child.try_wait().unwrap().is_none() {
-            if start.elapsed() > Duration::from_secs(5) {
-                self.kill9();
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-}
 
 /// Waits until the bridge's state satisfies `want`; returns the status.
 fn wait_state(rig: &str, what: &str, want: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {

@@ -290,35 +290,11 @@ fn truncated_corrupt_and_foreign_recordings_exit_2_and_write_nothing() {
     );
 }
 
-/// A Python virtual environment with MCAP's own library (tests/python/requirements.txt), made
-/// once under the target directory.
-fn python() -> PathBuf {
-    let venv = ftc_tests::root().join("target").join("py-mcap");
-    let py = venv.join("bin").join("python");
-    if !py.exists() {
-        let ok = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().unwrap().success();
-        assert!(ok, "python3 -m venv failed");
-    }
-    let req = ftc_tests::root().join("tests/python/requirements.txt");
-    let pip = Command::new(&py)
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
-        .arg(&req)
-        .output()
-        .unwrap();
-    assert!(
-        pip.status.success(),
-        "pip install -r {}: {}",
-        req.display(),
-        String::from_utf8_lossy(&pip.stderr)
-    );
-    py
-}
-
 #[test]
 fn mcaps_own_python_library_reads_the_recording() {
     let dir = run("sim");
     let script = ftc_tests::root().join("tests/python/read_mcap.py");
-    let o = Command::new(python()).arg(script).arg(dir.join("run.mcap")).output().unwrap();
+    let o = Command::new(ftc_tests::python()).arg(script).arg(dir.join("run.mcap")).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["message_count"], (CYCLES * 10 + 2) as u64);

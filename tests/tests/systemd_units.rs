@@ -72,9 +72,15 @@ fn systemd_accepts_the_units() {
         return;
     }
     let dir = scratch("systemd-units");
-    for file in ["ftc-plant@.service", "ftc-bridge@.service", "ftc-controller@.service", "ftc@.target"] {
+    for file in [
+        "ftc-plant@.service",
+        "ftc-bridge@.service",
+        "ftc-controller@.service",
+        "ftc-metrics@.service",
+        "ftc@.target",
+    ] {
         let mut text = std::fs::read_to_string(root().join("config/systemd").join(file)).unwrap();
-        for b in ["plant-sim", "hw-bridge", "controller-svc"] {
+        for b in ["plant-sim", "hw-bridge", "controller-svc", "ftcctl"] {
             text = text.replace(&format!("/usr/local/bin/{b}"), bin(b).to_str().unwrap());
         }
         std::fs::write(dir.join(file), text).unwrap();
@@ -86,6 +92,7 @@ fn systemd_accepts_the_units() {
             "ftc-plant@rig.service",
             "ftc-bridge@rig.service",
             "ftc-controller@rig.service",
+            "ftc-metrics@rig.service",
             "ftc@rig.target",
         ])
         .output()

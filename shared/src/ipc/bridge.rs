@@ -1,6 +1,10 @@
 //! The bridge's own request-response service, `ftc/<rig>/bridge` (DESIGN.md, "Processes"):
 //! status, report, resume, stop. Fixed-size `#[repr(C)]` requests and responses with a status
 //! code and a human-readable message. The bridge answers between cycles, without blocking.
+//!
+//! A status is the rig's live snapshot, made off the cycle thread by the bridge's desk: counts,
+//! state, latency percentiles (since the start and over the last [`RECENT_S`] s), the latency
+//! histogram's buckets, safe stops by cause and the latest ones, and the machine's floor.
 
 use crate::ipc::channel::{self, CallError, Relay};
 use iceoryx2::prelude::*;
@@ -42,9 +46,19 @@ pub struct BridgeRequest {
 
 const MESSAGE_BYTES: usize = 160;
 
+/// Upper bounds (µs) of the encoder → torque latency histogram's buckets (`+Inf` is the count).
+pub const LATENCY_BOUNDS_US: [f64; 10] =
+    [20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0];
+/// The window of the `recent_latency_*` percentiles, seconds.
+pub const RECENT_S: f64 = 5.0;
+/// How many of the latest safe stops a status carries.
+pub const RECENT_STOPS: usize = 4;
+/// Safe-stop causes (`StopCause::CODES`).
+pub const STOP_CAUSES: usize = crate::monitor::deadline::StopCause::CODES.len();
+
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ftc::BridgeResponse/v1")]
+#[type_name("ftc::BridgeResponse/v2")]
 pub struct BridgeResponse {
     pub cycle: u64,
     pub cycles_total: u64,
@@ -60,6 +74,26 @@ pub struct BridgeResponse {
     pub latency_max_us: f64,
     pub wake_jitter_p99_us: f64,
     pub rate_hz: f64,
+    /// Percentiles of the latencies of the last [`RECENT_S`] s (of the one before while the
+    /// current window is young).
+    pub recent_latency_p50_us: f64,
+    pub recent_latency_p99_us: f64,
+    pub recent_latency_max_us: f64,
+    /// The on-time latencies the desk saw: cumulative counts at or below [`LATENCY_BOUNDS_US`],
+    /// their count and sum (µs; the sum from the histogram's mean, within 0.1 %).
+    pub latency_le: [u64; LATENCY_BOUNDS_US.len()],
+    pub latency_count: u64,
+    pub latency_sum_us: f64,
+    /// The machine's floor as the bridge timed it before the run (real time; NaN in lockstep).
+    pub floor_wake_jitter_p99_us: f64,
+    pub floor_miss_ratio: f64,
+    /// Cycles in which the DAC clamped a joint's torque.
+    pub clamped_cycles: u64,
+    /// Safe stops opened, by `StopCause::index`.
+    pub stops_by_cause: [u64; STOP_CAUSES],
+    /// The latest safe stops, newest first: their cycle, and `StopCause::index` + 1 (0: none).
+    pub recent_stop_cycle: [u64; RECENT_STOPS],
+    pub recent_stop_cause: [u32; RECENT_STOPS],
     pub state: u32,
     pub code: u32,
     pub message: [u8; MESSAGE_BYTES],
@@ -83,6 +117,18 @@ impl BridgeResponse {
             latency_max_us: 0.0,
             wake_jitter_p99_us: 0.0,
             rate_hz: 0.0,
+            recent_latency_p50_us: 0.0,
+            recent_latency_p99_us: 0.0,
+            recent_latency_max_us: 0.0,
+            latency_le: [0; LATENCY_BOUNDS_US.len()],
+            latency_count: 0,
+            latency_sum_us: 0.0,
+            floor_wake_jitter_p99_us: f64::NAN,
+            floor_miss_ratio: f64::NAN,
+            clamped_cycles: 0,
+            stops_by_cause: [0; STOP_CAUSES],
+            recent_stop_cycle: [0; RECENT_STOPS],
+            recent_stop_cause: [0; RECENT_STOPS],
             state: 0,
             code,
             message: [0; MESSAGE_BYTES],

@@ -32,6 +32,15 @@ pub mod code {
 }
 
 /// `ControlRequest::transfer`.
+/// Kinds of switch counted: each law as the incoming one, bumpless or hard.
+pub const SWITCH_KINDS: usize = 6;
+
+/// The place of a switch to the law with wire code `law_id` by `transfer` in
+/// [`ControlResponse::switches`].
+pub fn switch_index(law_id: u8, transfer: u32) -> usize {
+    usize::from(law_id) * 2 + usize::from(transfer == transfer::HARD)
+}
+
 pub mod transfer {
     /// The torque is blended from the outgoing to the incoming law.
     pub const BUMPLESS: u32 = 0;
@@ -94,7 +103,7 @@ impl ControlRequest {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ftc::ControlResponse/v1")]
+#[type_name("ftc::ControlResponse/v2")]
 pub struct ControlResponse {
     /// The controller's latest cycle; for a switch, the first cycle under the new law.
     pub cycle: u64,
@@ -105,8 +114,15 @@ pub struct ControlResponse {
     pub t_s: f64,
     /// φ̂, the ESO's estimate of the lumped disturbance of Eq. 7 (rad/s²).
     pub phi_hat: [f64; JOINTS],
+    /// e = q_d − q of the latest cycle (rad).
+    pub e: [f64; JOINTS],
     /// Weight of the active law's torque (1 outside a blend).
     pub blend: f64,
+    /// Switches that took effect since the controller started (scripted and asked for), at
+    /// [`switch_index`]`(to, transfer)`.
+    pub switches: [u64; SWITCH_KINDS],
+    /// Periods the controller saw no frame for (skipped or dropped), since it started.
+    pub gap_cycles: u64,
     pub code: u32,
     /// `LawName::id` of the active law (after a switch: the incoming one).
     pub active: u32,
@@ -127,7 +143,10 @@ impl ControlResponse {
             received_cycle: 0,
             t_s: 0.0,
             phi_hat: [0.0; JOINTS],
+            e: [0.0; JOINTS],
             blend: 1.0,
+            switches: [0; SWITCH_KINDS],
+            gap_cycles: 0,
             code,
             active: 0,
             from: 0,

@@ -188,6 +188,8 @@ pub struct Counts {
     pub planned_idle: u64,
     /// Cycles before the controller's first answer (not counted in `cycles`).
     pub startup: u64,
+    /// The safe stops opened, by [`StopCause::index`].
+    pub stops_by_cause: [u64; StopCause::CODES.len()],
 }
 
 impl Counts {
@@ -268,6 +270,7 @@ impl DeadlineMonitor {
         let opened = !matches!(self.state, MonitorState::SafeStop { .. });
         if opened {
             self.counts.safe_stops += 1;
+            self.counts.stops_by_cause[cause.index()] += 1;
         }
         self.state = MonitorState::SafeStop { since: k, cause, good: 0 };
         opened.then_some(cause)
@@ -599,6 +602,13 @@ mod tests {
         m.resume().unwrap();
         assert_eq!(kind(m.on_deadline(20, ON)), Kind::Apply);
         assert_eq!(m.counts().safe_stops, 2);
+        let by_cause = m.counts().stops_by_cause;
+        assert_eq!(
+            (by_cause[StopCause::FollowingError { joint: 1 }.index()], by_cause[StopCause::Operator.index()]),
+            (1, 1),
+            "each stop under its first cause; the joint limit came during a stop"
+        );
+        assert_eq!(by_cause.iter().sum::<u64>(), 2);
     }
 
     #[test]

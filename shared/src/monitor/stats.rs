@@ -44,6 +44,25 @@ impl Durations {
         self.0.len()
     }
 
+    /// Recorded values at or below `ns`.
+    pub fn count_at_or_below(&self, ns: u64) -> u64 {
+        self.0.count_between(0, ns)
+    }
+
+    /// The sum of the recorded values in µs (from the mean: within the histogram's precision).
+    pub fn sum_us(&self) -> f64 {
+        self.0.mean() * self.0.len() as f64 / 1e3
+    }
+
+    pub fn reset(&mut self) {
+        self.0.reset();
+    }
+
+    /// Adds `other`'s values to these (same bounds: cannot fail).
+    pub fn add(&mut self, other: &Durations) {
+        let _ = self.0.add(&other.0);
+    }
+
     /// Share of recorded values above `ns`.
     pub fn share_above(&self, ns: u64) -> f64 {
         if self.0.is_empty() {

@@ -11,6 +11,7 @@ use ftc_shared::ipc::bridge::{self as bridge_channel, drive_state, request, Brid
 use ftc_shared::ipc::channel::choose_rig;
 use ftc_shared::ipc::control::{self as control_channel, ControlRequest, ControlResponse};
 use ftc_shared::ipc::plant::{self as plant_channel, PlantRequest};
+use ftc_shared::monitor::deadline::StopCause;
 use std::time::Duration;
 
 #[derive(Args, Debug)]
@@ -115,9 +116,53 @@ fn bridge_json(r: &BridgeResponse) -> serde_json::Value {
             "on_time": r.on_time, "late": r.late, "missed": r.missed, "miss_ratio": r.miss_ratio,
             "hold_cycles": r.hold_cycles, "safe_stops": r.safe_stops, "overruns": r.overruns,
             "latency_us": { "p50": r.latency_p50_us, "p99": r.latency_p99_us, "max": r.latency_max_us },
+            "recent_latency_us": {
+                "window_s": bridge_channel::RECENT_S,
+                "p50": r.recent_latency_p50_us, "p99": r.recent_latency_p99_us, "max": r.recent_latency_max_us,
+            },
+            "latency_histogram_us": {
+                "le": bridge_channel::LATENCY_BOUNDS_US, "counts": r.latency_le,
+                "count": r.latency_count, "sum": r.latency_sum_us,
+            },
             "wake_jitter_us": { "p99": r.wake_jitter_p99_us },
+            "floor_wake_jitter_p99_us": finite(r.floor_wake_jitter_p99_us),
+            "floor_miss_ratio": finite(r.floor_miss_ratio),
+            "clamped_cycles": r.clamped_cycles,
+            "safe_stops_by_cause": stops_by_cause(r),
+            "recent_safe_stops": recent_stops(r),
         },
     })
+}
+
+/// A figure that is not measured (NaN) is `null`.
+fn finite(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// `{code: count}` of the causes with stops.
+pub fn stops_by_cause(r: &BridgeResponse) -> serde_json::Map<String, serde_json::Value> {
+    StopCause::CODES
+        .iter()
+        .zip(r.stops_by_cause)
+        .filter(|(_, n)| *n > 0)
+        .map(|(code, n)| ((*code).to_owned(), serde_json::json!(n)))
+        .collect()
+}
+
+/// The latest safe stops, newest first: `[{cycle, code}]`.
+pub fn recent_stops(r: &BridgeResponse) -> Vec<serde_json::Value> {
+    r.recent_stop_cycle
+        .iter()
+        .zip(r.recent_stop_cause)
+        .filter_map(|(k, c)| {
+            let code = StopCause::CODES.get(usize::try_from(c).ok()?.checked_sub(1)?)?;
+            Some(serde_json::json!({ "cycle": k, "code": code }))
+        })
+        .collect()
 }
 
 fn control_json(r: &ControlResponse) -> serde_json::Value {
@@ -132,6 +177,14 @@ fn control_json(r: &ControlResponse) -> serde_json::Value {
         "cycle": r.cycle,
         "t_s": r.t_s,
         "phi_hat": r.phi_hat,
+        "e": r.e,
+        "gap_cycles": r.gap_cycles,
+        "switches": LawName::ALL.iter().map(|l| {
+            let n = |t| r.switches[control_channel::switch_index(l.id(), t)];
+            (l.as_str().to_owned(), serde_json::json!({
+                "bumpless": n(control_channel::transfer::BUMPLESS), "hard": n(control_channel::transfer::HARD),
+            }))
+        }).collect::<serde_json::Map<_, _>>(),
         "blend": r.blend,
         "from": law_name(r.from),
         "blend_cycles": r.blend_cycles,
@@ -160,6 +213,26 @@ fn bridge_human(rig: &str, r: &BridgeResponse, detail: bool) -> String {
             "\n  encoder → torque latency p50 {:.1} µs · p99 {:.1} µs · max {:.1} µs · wake-up jitter p99 {:.1} µs",
             r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.wake_jitter_p99_us
         ));
+        s.push_str(&format!(
+            "\n  the last {:.0} s: p50 {:.1} µs · p99 {:.1} µs · max {:.1} µs",
+            bridge_channel::RECENT_S,
+            r.recent_latency_p50_us,
+            r.recent_latency_p99_us,
+            r.recent_latency_max_us
+        ));
+        if r.floor_miss_ratio.is_finite() {
+            s.push_str(&format!(
+                "\n  the machine's floor: wake-up jitter p99 {:.1} µs · miss ratio {:.2e}",
+                r.floor_wake_jitter_p99_us, r.floor_miss_ratio
+            ));
+        }
+        let recent: Vec<String> = recent_stops(r)
+            .iter()
+            .map(|v| format!("{} at cycle {}", v["code"].as_str().unwrap_or("?"), v["cycle"]))
+            .collect();
+        if !recent.is_empty() {
+            s.push_str(&format!("\n  latest safe stops: {}", recent.join(", ")));
+        }
     }
     s
 }

@@ -5,6 +5,7 @@
 
 mod client;
 mod mcap_info;
+mod metrics;
 mod record;
 mod replay;
 mod sim;
@@ -67,6 +68,9 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// A recording's channels, message counts, time range and gaps.
     McapInfo(mcap_info::McapInfoArgs),
+    /// Serve the rig's live figures as Prometheus metrics (GET /metrics), from a process of its
+    /// own that reads no stream: each scrape asks the bridge and the controller.
+    Metrics(metrics::MetricsArgs),
     /// Compare two run folders of one scenario (typically a real-time run against its lockstep
     /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
     /// into RUN_B.
@@ -295,6 +299,7 @@ fn main() -> ExitCode {
         Command::Record(args) => record::run(args),
         Command::Replay(args) => replay::run(args),
         Command::McapInfo(args) => mcap_info::run(args),
+        Command::Metrics(args) => metrics::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

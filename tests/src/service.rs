@@ -1,0 +1,73 @@
+//! One ftc service started on its own, as systemd would start it (`--config`, `--rig`), for the
+//! tests that kill, restart or watch services one by one. Its stderr goes to a log file.
+
+use crate::bin;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// A running service; killed (SIGKILL) and reaped when dropped, so a failing test leaves no
+/// process behind.
+#[derive(Debug)]
+pub struct Service {
+    pub name: &'static str,
+    pub child: Child,
+    log: PathBuf,
+}
+
+/// Starts one service and waits for its `ready` line.
+pub fn start(
+    name: &'static str,
+    cfg: &Path,
+    rig: &str,
+    dir: &Path,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> Service {
+    static STARTED: AtomicU32 = AtomicU32::new(0);
+    let log = dir.join(format!("{name}-{}.log", STARTED.fetch_add(1, Ordering::Relaxed)));
+    let mut child = Command::new(bin(name))
+        .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
+        .args(extra)
+        .envs(env.iter().copied())
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().map(|l| l.unwrap()), Some("ready".to_owned()), "{name} did not start");
+    Service { name, child, log }
+}
+
+impl Drop for Service {
+    fn drop(&mut self) {
+        self.kill9();
+    }
+}
+
+impl Service {
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// SIGTERM, then SIGKILL after 5 s.
+    pub fn terminate(&mut self) {
+        let _ = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status();
+        let start = Instant::now();
+        while self.child.try_wait().unwrap().is_none() {
+            if start.elapsed() > Duration::from_secs(5) {
+                self.kill9();
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// What it wrote to stderr so far.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
