@@ -71,8 +71,7 @@ struct Snapshot {
     blend_from: LawName,
     blend_cycles: u32,
     phi_hat: [f64; JOINTS],
-    e: [f64; JOINTS],
-    gap_cycles: u64,
+    seen: Seen,
 }
 
 /// Cycle thread → control thread.
@@ -134,15 +133,19 @@ fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64, seen: &Seen
         blend_from: blend.map_or(controller.active(), |b| b.from),
         blend_cycles: blend.map_or(0, |b| b.cycles),
         phi_hat: controller.disturbance_estimate().into(),
-        e: seen.e,
-        gap_cycles: seen.gap_cycles,
+        seen: *seen,
     }
 }
 
-/// What the cycle side keeps of the cycles for the status: the latest error, the gaps so far.
-#[derive(Clone, Copy, Debug, Default)]
+/// What the cycle side keeps of the cycles for the status: the latest cycle's joints, the gaps
+/// so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Seen {
+    q_des: [f64; JOINTS],
+    q: [f64; JOINTS],
     e: [f64; JOINTS],
+    tau_nm: [f64; JOINTS],
+    tau_applied_nm: [f64; JOINTS],
     gap_cycles: u64,
 }
 
@@ -188,6 +191,11 @@ impl CycleSide {
         }
     }
 
+    /// The drive's read-back in this cycle's frame: the torque applied in the cycle before.
+    pub fn read_back(&mut self, applied_nm: [f64; JOINTS]) {
+        self.seen.tau_applied_nm = applied_nm;
+    }
+
     /// After a cycle: what became of the scheduled switch, and the status.
     pub fn after_cycle(
         &mut self,
@@ -224,8 +232,10 @@ impl CycleSide {
                 _ => {}
             }
         }
-        self.seen.e = out.e.into();
-        self.seen.gap_cycles += out.elapsed_cycles.saturating_sub(1);
+        let seen = &mut self.seen;
+        (seen.q_des, seen.q, seen.e, seen.tau_nm) =
+            (out.desired.q.into(), out.q.into(), out.e.into(), out.tau_nm.into());
+        seen.gap_cycles += out.elapsed_cycles.saturating_sub(1);
         let s = snapshot(controller, false, dt_s, &self.seen);
         self.send(Event::Status(s));
     }
@@ -445,8 +455,13 @@ impl ControlEnd {
         r.cycle = s.cycle.unwrap_or(0);
         r.t_s = s.t_s;
         r.phi_hat = s.phi_hat;
-        r.e = s.e;
-        r.gap_cycles = s.gap_cycles;
+        let seen = &s.seen;
+        (r.q_des, r.q, r.e, r.tau_nm, r.tau_applied_nm) =
+            (seen.q_des, seen.q, seen.e, seen.tau_nm, seen.tau_applied_nm);
+        r.gap_cycles = seen.gap_cycles;
+        let eso = &self.params.eso;
+        r.phi_upper = eso.fault_upper.map_or([f64::NAN; JOINTS], Into::into);
+        r.phi_lower = eso.fault_lower.map_or([f64::NAN; JOINTS], Into::into);
         r.switches = self.switches;
         r.blend = s.blend;
         r.active = u32::from(s.active.id());

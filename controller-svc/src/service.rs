@@ -303,6 +303,7 @@ impl Service<'_> {
         t.standby_cycles += u64::from(f.status & status::SAFE_STOP != 0);
         // Between cycles: the switch's outcome to the control thread (its commands are taken at
         // the next cycle boundary, above).
+        self.port.read_back(f.applied_nm);
         self.port.after_cycle(&mut self.controller, &out, latency_ns, self.dt_s);
         if let Some((s, Err(reason))) = scripted {
             self.port.script_refused(f.k, s, reason);

@@ -114,8 +114,17 @@ pub struct ControlResponse {
     pub t_s: f64,
     /// φ̂, the ESO's estimate of the lumped disturbance of Eq. 7 (rad/s²).
     pub phi_hat: [f64; JOINTS],
-    /// e = q_d − q of the latest cycle (rad).
+    /// The latest cycle's reference q_d, measured q and e = q_d − q (rad).
+    pub q_des: [f64; JOINTS],
+    pub q: [f64; JOINTS],
     pub e: [f64; JOINTS],
+    /// The latest cycle's commanded torque, and what the drive applied in the cycle before (its
+    /// DAC read-back), N·m.
+    pub tau_nm: [f64; JOINTS],
+    pub tau_applied_nm: [f64; JOINTS],
+    /// The ESO's fault-detection thresholds on φ̂ (`[eso] fault_upper / fault_lower`; NaN unset).
+    pub phi_upper: [f64; JOINTS],
+    pub phi_lower: [f64; JOINTS],
     /// Weight of the active law's torque (1 outside a blend).
     pub blend: f64,
     /// Switches that took effect since the controller started (scripted and asked for), at
@@ -143,7 +152,13 @@ impl ControlResponse {
             received_cycle: 0,
             t_s: 0.0,
             phi_hat: [0.0; JOINTS],
+            q_des: [0.0; JOINTS],
+            q: [0.0; JOINTS],
             e: [0.0; JOINTS],
+            tau_nm: [0.0; JOINTS],
+            tau_applied_nm: [0.0; JOINTS],
+            phi_upper: [f64::NAN; JOINTS],
+            phi_lower: [f64::NAN; JOINTS],
             blend: 1.0,
             switches: [0; SWITCH_KINDS],
             gap_cycles: 0,

@@ -78,7 +78,7 @@ pub enum FaultCommand {
     },
 }
 
-fn state_name(s: u32) -> &'static str {
+pub fn state_name(s: u32) -> &'static str {
     match s {
         drive_state::RUNNING => "running",
         drive_state::HOLDING => "holding",
@@ -99,7 +99,7 @@ fn control_state_name(s: u32) -> &'static str {
     }
 }
 
-fn law_name(id: u32) -> &'static str {
+pub fn law_name(id: u32) -> &'static str {
     u8::try_from(id).ok().and_then(LawName::from_id).map_or("unknown", LawName::as_str)
 }
 
@@ -331,7 +331,7 @@ pub fn switch(args: &SwitchArgs) -> Result<(), Failure> {
 }
 
 /// A command-line signal: a number is a constant; otherwise terms in the config's vocabulary.
-fn signal_toml(key: &str, value: &str) -> String {
+pub fn signal_toml(key: &str, value: &str) -> String {
     let v = value.trim();
     if v.parse::<f64>().is_ok() {
         format!("{key} = [{{ kind = \"constant\", value = {v} }}]\n")

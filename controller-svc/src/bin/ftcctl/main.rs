@@ -11,6 +11,7 @@ mod replay;
 mod sim;
 mod supervise;
 mod sweep;
+mod top;
 mod twin;
 mod up;
 
@@ -71,6 +72,10 @@ enum Command {
     /// Serve the rig's live figures as Prometheus metrics (GET /metrics), from a process of its
     /// own that reads no stream: each scrape asks the bridge and the controller.
     Metrics(metrics::MetricsArgs),
+    /// A live front panel of a running rig in the terminal: state, law, deadline counts and miss
+    /// ratio beside the machine's floor, latency, the joints; keys switch law, resume, stop and
+    /// inject faults (unless --read-only).
+    Top(top::TopArgs),
     /// Compare two run folders of one scenario (typically a real-time run against its lockstep
     /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
     /// into RUN_B.
@@ -300,6 +305,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => replay::run(args),
         Command::McapInfo(args) => mcap_info::run(args),
         Command::Metrics(args) => metrics::run(args),
+        Command::Top(args) => top::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
