@@ -199,3 +199,17 @@ pub fn python() -> PathBuf {
     );
     py
 }
+
+/// Runs a real-time test whose pass depends on this VM's timing, a second time when its first
+/// attempt fails: a stall of the machine (seen here: 5–60 ms, a few times an hour) can land on the
+/// cycles a test judges. The first failure is printed with its message, so a flake is seen; a
+/// test that fails twice fails. Only for tests that judge timing (trips at given cycles, how many
+/// cycles come unflagged), never for their logic.
+pub fn twice_on_a_stall(name: &str, test: impl Fn()) {
+    if std::panic::catch_unwind(std::panic::AssertUnwindSafe(&test)).is_err() {
+        println!(
+            "{name}: the first attempt failed (its message is above); the test judges real-time timing on a VM that stalls, so it runs once more"
+        );
+        test();
+    }
+}

@@ -45,6 +45,13 @@ fn safe_stop(s: &serde_json::Value) -> bool {
 
 #[test]
 fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back() {
+    ftc_tests::twice_on_a_stall(
+        "each_crash_gets_its_defined_reaction_and_the_rig_comes_back",
+        each_crash_gets_its_defined_reaction_and_the_rig_comes_back_once,
+    );
+}
+
+fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back_once() {
     let _slot = ftc_tests::realtime_slot();
     let rig = "test-crash";
     let dir = scratch("crash");

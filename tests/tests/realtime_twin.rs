@@ -207,6 +207,13 @@ fn realtime_up(
 
 #[test]
 fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_time() {
+    ftc_tests::twice_on_a_stall(
+        "the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_time",
+        the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_time_once,
+    );
+}
+
+fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_time_once() {
     let _slot = realtime_slot();
     let out = scratch("twin-latch");
     // The fault at 1 s (cycle 500), a 2.5 s run. As in the twin test, a hiccup of the machine holds
@@ -284,6 +291,13 @@ fn the_encoder_holds_the_state_at_the_tick_and_the_fault_lands_on_time_in_real_t
 
 #[test]
 fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
+    ftc_tests::twice_on_a_stall(
+        "a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported",
+        a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported_once,
+    );
+}
+
+fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported_once() {
     let _slot = realtime_slot();
     let out = scratch("twin-sigstop");
     // The arm runs open loop on its held torque through the freeze. On the light joint 3 that can
@@ -354,6 +368,13 @@ fn a_60_ms_stop_of_all_three_processes_trips_nothing_and_is_reported() {
 
 #[test]
 fn the_real_time_rig_stays_near_its_lockstep_twin() {
+    ftc_tests::twice_on_a_stall(
+        "the_real_time_rig_stays_near_its_lockstep_twin",
+        the_real_time_rig_stays_near_its_lockstep_twin_once,
+    );
+}
+
+fn the_real_time_rig_stays_near_its_lockstep_twin_once() {
     let _slot = realtime_slot();
     let out = scratch("twin-ratio");
     // A short hiccup of the machine holds (flagged, left out) instead of stopping the rig, and a
