@@ -120,7 +120,7 @@ fn role(channel: &str) -> &'static str {
 /// Sends one request on `ftc/<rig>/<channel>` and waits up to `timeout` for the answer.
 pub fn call<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy>(
     rig: &str,
-    channel: &str,
+    channel: &'static str,
     request: Req,
     timeout: Duration,
 ) -> Result<Resp, CallError> {
@@ -131,44 +131,121 @@ pub fn call<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy>
 /// up), for requests that carry their send time.
 pub fn call_stamped<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy>(
     rig: &str,
-    channel: &str,
-    mut request: Req,
+    channel: &'static str,
+    request: Req,
     timeout: Duration,
     stamp: impl FnOnce(&mut Req),
 ) -> Result<Resp, CallError> {
-    set_log_level_from_env_or(LogLevel::Error);
-    let service = format!("ftc/{rig}/{channel}");
-    // iceoryx2's files are owner-only: another user's rig shows up as an internal error.
-    let err = |cause: IpcCause| IpcError::Client { service: service.clone(), cause };
-    let node = NodeBuilder::new()
-        .config(&Config::default())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| err(e.into()))?;
-    let not_served = || CallError::NotServed { service: service.clone(), role: role(channel) };
-    let rr = node
-        .service_builder(&service_name(rig, channel)?)
-        .request_response::<Req, Resp>()
-        .open()
-        .map_err(|_| not_served())?;
-    let client = rr.client_builder().create().map_err(|e| err(e.into()))?;
-    let start = Instant::now();
-    // A server that is gone leaves the service behind for a moment; wait for one to be there.
-    while rr.dynamic_config().number_of_servers() == 0 {
-        if start.elapsed() >= timeout {
-            return Err(not_served());
-        }
-        std::thread::sleep(Duration::from_millis(2));
+    Caller::new(rig, channel).call_stamped(request, timeout, stamp)
+}
+
+type RequestResponse<Req, Resp> =
+    iceoryx2::service::port_factory::request_response::PortFactory<ipc::Service, Req, (), Resp, ()>;
+type Client<Req, Resp> = iceoryx2::port::client::Client<ipc::Service, Req, (), Resp, ()>;
+
+/// A client of `ftc/<rig>/<channel>` that stays connected across calls, for a tool that asks
+/// several times a second (`ftcctl top`, `ftcctl metrics`): one node and one client port, not one
+/// of each per call, so a call costs the serving process no new connection to map (0.1–1.3 ms
+/// measured here) and the caller no node to create. A failed call drops the connection; the next
+/// one opens a new one, so a rig that went away and came back is found again.
+#[derive(Debug)]
+pub struct Caller<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> {
+    rig: String,
+    channel: &'static str,
+    node: Option<Node<ipc::Service>>,
+    connected: Option<(RequestResponse<Req, Resp>, Client<Req, Resp>)>,
+}
+
+impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> Caller<Req, Resp> {
+    /// Connects on the first call.
+    pub fn new(rig: &str, channel: &'static str) -> Self {
+        Caller { rig: rig.to_owned(), channel, node: None, connected: None }
     }
-    stamp(&mut request);
-    let pending = client.send_copy(request).map_err(|e| err(e.into()))?;
-    while start.elapsed() < timeout {
-        if let Some(resp) = pending.receive().map_err(|e| err(e.into()))? {
-            return Ok(*resp);
-        }
-        std::thread::sleep(Duration::from_millis(1));
+
+    fn service(&self) -> String {
+        format!("ftc/{}/{}", self.rig, self.channel)
     }
-    Err(CallError::NoAnswer { service, waited_ms: timeout.as_millis() as u64 })
+
+    fn client_error(&self, cause: IpcCause) -> CallError {
+        IpcError::Client { service: self.service(), cause }.into()
+    }
+
+    /// The connection, opened if there is none.
+    fn connect(&mut self) -> Result<&(RequestResponse<Req, Resp>, Client<Req, Resp>), CallError> {
+        if self.connected.is_none() {
+            set_log_level_from_env_or(LogLevel::Error);
+            if self.node.is_none() {
+                // iceoryx2's files are owner-only: another user's rig shows up as an internal error.
+                let node = NodeBuilder::new()
+                    .config(&Config::default())
+                    .signal_handling_mode(SignalHandlingMode::Disabled)
+                    .create::<ipc::Service>()
+                    .map_err(|e| self.client_error(e.into()))?;
+                self.node = Some(node);
+            }
+            let name = service_name(&self.rig, self.channel)?;
+            let not_served = || CallError::NotServed { service: self.service(), role: role(self.channel) };
+            let node = self.node.as_ref().ok_or_else(not_served)?;
+            let rr = node
+                .service_builder(&name)
+                .request_response::<Req, Resp>()
+                .open()
+                .map_err(|_| not_served())?;
+            let client = rr.client_builder().create().map_err(|e| self.client_error(e.into()))?;
+            self.connected = Some((rr, client));
+        }
+        self.connected
+            .as_ref()
+            .ok_or_else(|| CallError::NotServed { service: self.service(), role: role(self.channel) })
+    }
+
+    /// One request; waits up to `timeout` for a server and its answer.
+    pub fn call(&mut self, request: Req, timeout: Duration) -> Result<Resp, CallError> {
+        self.call_stamped(request, timeout, |_| {})
+    }
+
+    /// [`Caller::call`], with `stamp` applied to the request just before it is sent.
+    pub fn call_stamped(
+        &mut self,
+        request: Req,
+        timeout: Duration,
+        stamp: impl FnOnce(&mut Req),
+    ) -> Result<Resp, CallError> {
+        let answer = self.exchange(request, timeout, stamp);
+        if answer.is_err() {
+            self.connected = None;
+        }
+        answer
+    }
+
+    fn exchange(
+        &mut self,
+        mut request: Req,
+        timeout: Duration,
+        stamp: impl FnOnce(&mut Req),
+    ) -> Result<Resp, CallError> {
+        let service = self.service();
+        let role = role(self.channel);
+        let err = |cause: IpcCause| CallError::from(IpcError::Client { service: service.clone(), cause });
+        let (rr, client) = self.connect()?;
+        let start = Instant::now();
+        // A server that is gone leaves the service behind for a moment; wait for one to be there.
+        while rr.dynamic_config().number_of_servers() == 0 {
+            if start.elapsed() >= timeout {
+                return Err(CallError::NotServed { service, role });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        stamp(&mut request);
+        let pending = client.send_copy(request).map_err(|e| err(e.into()))?;
+        while start.elapsed() < timeout {
+            if let Some(resp) = pending.receive().map_err(|e| err(e.into()))? {
+                return Ok(*resp);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        Err(CallError::NoAnswer { service, waited_ms: timeout.as_millis() as u64 })
+    }
 }
 
 /// The rigs with a bridge service on this host.

@@ -11,10 +11,8 @@
 use crate::{runtime, usage, Failure};
 use clap::Args;
 use ftc_shared::config::control::LawName;
-use ftc_shared::ipc::bridge::{
-    self as bridge_channel, drive_state, request, BridgeResponse, LATENCY_BOUNDS_US,
-};
-use ftc_shared::ipc::channel::choose_rig;
+use ftc_shared::ipc::bridge::{drive_state, request, BridgeRequest, BridgeResponse, LATENCY_BOUNDS_US};
+use ftc_shared::ipc::channel::{choose_rig, Caller};
 use ftc_shared::ipc::control::{self as control_channel, transfer, ControlRequest, ControlResponse};
 use ftc_shared::monitor::deadline::StopCause;
 use prometheus_client::collector::Collector;
@@ -51,16 +49,25 @@ pub struct Scrape {
     pub controller: Option<ControlResponse>,
 }
 
-impl Scrape {
-    /// Asks the rig now.
-    pub fn of(rig: &str, timeout: Duration) -> Scrape {
-        let bridge = bridge_channel::call(rig, request::STATUS, timeout).ok();
+/// The two clients a scrape asks through, kept connected between scrapes (`channel::Caller`):
+/// a scrape costs the rig no new connection.
+#[derive(Debug)]
+pub struct RigClients {
+    bridge: Caller<BridgeRequest, BridgeResponse>,
+    control: Caller<ControlRequest, ControlResponse>,
+}
+
+impl RigClients {
+    pub fn new(rig: &str) -> Self {
+        RigClients { bridge: Caller::new(rig, "bridge"), control: Caller::new(rig, "control") }
+    }
+
+    /// Asks the rig now; the controller only when the bridge answers.
+    pub fn scrape(&mut self, timeout: Duration) -> Scrape {
+        let bridge = self.bridge.call(BridgeRequest { kind: request::STATUS, _reserved: 0 }, timeout).ok();
         let controller = bridge
             .is_some()
-            .then(|| {
-                control_channel::call(rig, ControlRequest::new(control_channel::request::STATUS), timeout)
-                    .ok()
-            })
+            .then(|| self.control.call(ControlRequest::new(control_channel::request::STATUS), timeout).ok())
             .flatten();
         Scrape { bridge, controller }
     }
@@ -313,6 +320,7 @@ pub fn run(args: &MetricsArgs) -> Result<(), Failure> {
         signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(runtime)?;
     }
     let timeout = Duration::from_millis(args.timeout_ms);
+    let mut clients = RigClients::new(&rig);
     // The address bound (a port of 0 is the system's choice), for the operator and for scripts.
     let bound = server.server_addr().to_ip().unwrap_or(args.listen);
     println!("ftcctl metrics: rig {rig} on http://{bound}/metrics");
@@ -323,7 +331,7 @@ pub fn run(args: &MetricsArgs) -> Result<(), Failure> {
             Err(e) => return Err(runtime(format!("serving on {}: {e}", args.listen))),
         };
         let (status, body, content_type) = match (req.method(), req.url()) {
-            (tiny_http::Method::Get, "/metrics") => match render(&rig, Scrape::of(&rig, timeout)) {
+            (tiny_http::Method::Get, "/metrics") => match render(&rig, clients.scrape(timeout)) {
                 Ok(text) => (200, text, CONTENT_TYPE),
                 Err(e) => (500, format!("encoding the metrics failed: {e}\n"), "text/plain"),
             },
@@ -357,7 +365,7 @@ mod tests {
 
     #[test]
     fn the_figures_carry_their_labels_and_units() {
-        let mut b = BridgeResponse::new(bridge_channel::code::OK, "");
+        let mut b = BridgeResponse::new(ftc_shared::ipc::bridge::code::OK, "");
         (b.on_time, b.late, b.missed, b.state) = (90, 4, 6, drive_state::SAFE_STOP);
         b.stops_by_cause[StopCause::PlantLost.index()] = 2;
         b.latency_le = [0, 50, 80, 90, 90, 90, 90, 90, 90, 90];

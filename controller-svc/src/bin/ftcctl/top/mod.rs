@@ -11,7 +11,7 @@ pub mod app;
 pub mod view;
 
 use crate::client::signal_toml;
-use crate::metrics::Scrape;
+use crate::metrics::{RigClients, Scrape};
 use crate::{runtime, Failure};
 use app::{Action, Answer, App, Key, KeyOutcome};
 use clap::Args;
@@ -129,12 +129,11 @@ fn poll_rig(
     refresh: Duration,
 ) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
+        let mut clients = RigClients::new(&rig);
         while !stop.load(Ordering::Relaxed) {
             let started = std::time::Instant::now();
-            if tx
-                .send(Message::Scrape(Box::new(Scrape::of(&rig, refresh.max(Duration::from_millis(250))))))
-                .is_err()
-            {
+            let scrape = clients.scrape(refresh.max(Duration::from_millis(250)));
+            if tx.send(Message::Scrape(Box::new(scrape))).is_err() {
                 return;
             }
             std::thread::sleep(refresh.saturating_sub(started.elapsed()));
