@@ -142,6 +142,8 @@ pub fn call_stamped<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend
 type RequestResponse<Req, Resp> =
     iceoryx2::service::port_factory::request_response::PortFactory<ipc::Service, Req, (), Resp, ()>;
 type Client<Req, Resp> = iceoryx2::port::client::Client<ipc::Service, Req, (), Resp, ()>;
+/// An open service and this caller's client port on it.
+type Connection<Req, Resp> = (RequestResponse<Req, Resp>, Client<Req, Resp>);
 
 /// A client of `ftc/<rig>/<channel>` that stays connected across calls, for a tool that asks
 /// several times a second (`ftcctl top`, `ftcctl metrics`): one node and one client port, not one
@@ -153,7 +155,7 @@ pub struct Caller<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend +
     rig: String,
     channel: &'static str,
     node: Option<Node<ipc::Service>>,
-    connected: Option<(RequestResponse<Req, Resp>, Client<Req, Resp>)>,
+    connected: Option<Connection<Req, Resp>>,
 }
 
 impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> Caller<Req, Resp> {
@@ -171,7 +173,7 @@ impl<Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> Caller
     }
 
     /// The connection, opened if there is none.
-    fn connect(&mut self) -> Result<&(RequestResponse<Req, Resp>, Client<Req, Resp>), CallError> {
+    fn connect(&mut self) -> Result<&Connection<Req, Resp>, CallError> {
         if self.connected.is_none() {
             set_log_level_from_env_or(LogLevel::Error);
             if self.node.is_none() {
