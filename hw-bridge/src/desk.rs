@@ -76,9 +76,14 @@ struct Recent {
 impl Recent {
     fn record(&mut self, k: u64, ns: u64) {
         if k >= self.start_k + self.half_cycles {
+            let start_k = k - (k - self.start_k) % self.half_cycles;
             std::mem::swap(&mut self.current, &mut self.previous);
             self.current.reset();
-            self.start_k = k - (k - self.start_k) % self.half_cycles;
+            // After a pause (a safe stop answers nothing) the window before is not the last one.
+            if start_k != self.start_k + self.half_cycles {
+                self.previous.reset();
+            }
+            self.start_k = start_k;
         }
         self.current.record(ns);
     }
@@ -357,5 +362,22 @@ mod tests {
         assert_eq!(s.stops_by_cause[StopCause::Missed { first: 0 }.index()], 2);
         assert_eq!((s.recent_stop_cycle, s.recent_stop_cause), ([3100, 3000, 0, 0], [1, 1, 0, 0]));
         assert_eq!((s.floor_wake_jitter_p99_us, s.floor_miss_ratio, s.clamped_cycles), (12.5, 0.001, 49));
+        // 400 µs answers once more, then none for 10 s, then one 40 µs answer: the last seconds
+        // hold that one only.
+        let mut push = |k: u64, latency_ns: Option<u64>| {
+            feed.push(Sample {
+                k,
+                counts: *m.counts(),
+                state: m.state(),
+                latency_ns,
+                jitter_ns: None,
+                held_by: None,
+                clamped_cycles: 49,
+            })
+        };
+        push(5000, Some(400_000));
+        push(10_000, Some(40_000));
+        let s = desk.answer_here(&req(request::STATUS)).unwrap();
+        assert!((s.recent_latency_max_us - 40.0).abs() < 0.1, "after a pause: {}", s.recent_latency_max_us);
     }
 }
