@@ -71,3 +71,19 @@ impl Service {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
 }
+
+/// A rig's three services, started in the order systemd starts them (plant, controller, bridge).
+#[derive(Debug)]
+pub struct Rig {
+    pub plant: Service,
+    pub controller: Service,
+    pub bridge: Service,
+}
+
+/// Starts `rig`'s three services on `cfg`, each with its `ready` line waited for.
+pub fn start_rig(cfg: &Path, rig: &str, dir: &Path) -> Rig {
+    let plant = start("plant-sim", cfg, rig, dir, &[], &[]);
+    let controller = start("controller-svc", cfg, rig, dir, &[], &[]);
+    let bridge = start("hw-bridge", cfg, rig, dir, &[], &[]);
+    Rig { plant, controller, bridge }
+}

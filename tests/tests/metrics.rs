@@ -5,7 +5,7 @@
 //! dashboard (`config/monitoring/`) names only series the endpoint has.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ftc_tests::service::start;
+use ftc_tests::service::start_rig;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -33,9 +33,7 @@ fn metrics_of_a_running_rig_parse_grow_and_go_down_with_it() {
     let dir = ftc_tests::scratch("metrics");
     let cfg =
         ftc_tests::realtime_config(&dir, &[("duration_s = 20.0", "duration_s = 600.0\nmode = \"realtime\"")]);
-    let _plant = start("plant-sim", &cfg, rig, &dir, &[], &[]);
-    let _controller = start("controller-svc", &cfg, rig, &dir, &[], &[]);
-    let mut bridge = start("hw-bridge", &cfg, rig, &dir, &[], &[]);
+    let mut services = start_rig(&cfg, rig, &dir);
     let running = ftc_tests::wait_for_cycle(rig, 100).expect("the rig runs");
 
     let mut metrics = Command::new(ftc_tests::bin("ftcctl"))
@@ -121,7 +119,7 @@ fn metrics_of_a_running_rig_parse_grow_and_go_down_with_it() {
     assert_eq!(value(&third, "ftc_active_law", "ftc_active_law", &[("law", "s-tsmc1")]), Some(1.0));
 
     // The bridge killed: down, and nothing of it served as if it were fresh.
-    bridge.kill9();
+    services.bridge.kill9();
     let down = scrape(&url);
     assert_eq!(value(&down, "ftc_up", "ftc_up", &lab), Some(0.0), "{down}");
     assert!(down["families"].get("ftc_cycles").is_none(), "{down}");

@@ -4,7 +4,7 @@
 //! and a new one as back; `q` exits 0 and leaves the terminal sane (canonical mode and echo on).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ftc_tests::service::start;
+use ftc_tests::service::{start, start_rig};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -67,9 +67,7 @@ fn top_in_a_real_terminal_shows_the_rig_switches_it_and_quits_cleanly() {
     let dir = ftc_tests::scratch("top");
     let cfg =
         ftc_tests::realtime_config(&dir, &[("duration_s = 20.0", "duration_s = 600.0\nmode = \"realtime\"")]);
-    let _plant = start("plant-sim", &cfg, rig, &dir, &[], &[]);
-    let _controller = start("controller-svc", &cfg, rig, &dir, &[], &[]);
-    let mut bridge = start("hw-bridge", &cfg, rig, &dir, &[], &[]);
+    let mut services = start_rig(&cfg, rig, &dir);
     ftc_tests::wait_for_cycle(rig, 50).expect("the rig runs");
 
     let session = Session(format!("ftc-top-{}", std::process::id()));
@@ -91,9 +89,9 @@ fn top_in_a_real_terminal_shows_the_rig_switches_it_and_quits_cleanly() {
     let status = ftc_tests::rig_status(rig).unwrap();
     assert_eq!(status["controller"]["active"], "s-tsmc1", "the key switched the rig itself: {status}");
 
-    bridge.kill9();
+    services.bridge.kill9();
     wait_pane(&session.0, &["rig test-top is gone"]);
-    bridge = start("hw-bridge", &cfg, rig, &dir, &[], &[]);
+    services.bridge = start("hw-bridge", &cfg, rig, &dir, &[], &[]);
     wait_pane(&session.0, &["(the rig is back)"]);
 
     tmux(&["send-keys", "-t", &session.0, "q"]);
@@ -104,5 +102,4 @@ fn top_in_a_real_terminal_shows_the_rig_switches_it_and_quits_cleanly() {
         assert!(modes.contains(&flag), "the terminal is left with {flag} off:\n{after}");
     }
     assert!(!after.contains("ftc top · rig"), "the alternate screen is left:\n{after}");
-    drop(bridge);
 }

@@ -331,7 +331,7 @@ pub fn switch(args: &SwitchArgs) -> Result<(), Failure> {
 }
 
 /// A command-line signal: a number is a constant; otherwise terms in the config's vocabulary.
-pub fn signal_toml(key: &str, value: &str) -> String {
+fn signal_toml(key: &str, value: &str) -> String {
     let v = value.trim();
     if v.parse::<f64>().is_ok() {
         format!("{key} = [{{ kind = \"constant\", value = {v} }}]\n")
@@ -342,27 +342,34 @@ pub fn signal_toml(key: &str, value: &str) -> String {
     }
 }
 
+/// A fault's ρ and f as the plant's request text, refused when it does not fit the request.
+pub fn fault_text(rho: Option<&str>, f_nm: Option<&str>) -> Result<String, String> {
+    let mut text = String::new();
+    if let Some(r) = rho {
+        text.push_str(&signal_toml("rho", r));
+    }
+    if let Some(f) = f_nm {
+        text.push_str(&signal_toml("f_nm", f));
+    }
+    if text.len() > plant_channel::TEXT_BYTES {
+        return Err(format!(
+            "the fault is {} bytes as TOML; at most {}",
+            text.len(),
+            plant_channel::TEXT_BYTES
+        ));
+    }
+    Ok(text)
+}
+
 /// `ftcctl fault …`.
 pub fn fault(cmd: &FaultCommand) -> Result<(), Failure> {
     let (req, args) = match cmd {
         FaultCommand::Inject { joint, rho, f_nm, client } => {
-            let mut text = String::new();
-            if let Some(r) = rho {
-                text.push_str(&signal_toml("rho", r));
-            }
-            if let Some(f) = f_nm {
-                text.push_str(&signal_toml("f_nm", f));
-            }
-            if text.is_empty() {
+            if rho.is_none() && f_nm.is_none() {
                 return Err(crate::usage("fault inject: give --rho, --f-nm or both"));
             }
-            if text.len() > plant_channel::TEXT_BYTES {
-                return Err(crate::usage(format!(
-                    "fault inject: the fault is {} bytes as TOML; at most {}",
-                    text.len(),
-                    plant_channel::TEXT_BYTES
-                )));
-            }
+            let text = fault_text(rho.as_deref(), f_nm.as_deref())
+                .map_err(|e| crate::usage(format!("fault inject: {e}")))?;
             (PlantRequest::new(plant_channel::request::INJECT, *joint, &text), client)
         }
         FaultCommand::Clear { joint, client } => {

@@ -10,7 +10,7 @@
 pub mod app;
 pub mod view;
 
-use crate::client::signal_toml;
+use crate::client::fault_text;
 use crate::metrics::{RigClients, Scrape};
 use crate::{runtime, Failure};
 use app::{Action, Answer, App, Key, KeyOutcome};
@@ -175,20 +175,7 @@ fn answer(rig: &str, action: &Action) -> Result<String, String> {
             }
         }
         Action::Inject { joint, rho, f_nm } => {
-            let mut text = String::new();
-            if let Some(r) = rho {
-                text.push_str(&signal_toml("rho", r));
-            }
-            if let Some(f) = f_nm {
-                text.push_str(&signal_toml("f_nm", f));
-            }
-            if text.len() > plant_channel::TEXT_BYTES {
-                return Err(format!(
-                    "the fault is {} bytes as TOML; at most {}",
-                    text.len(),
-                    plant_channel::TEXT_BYTES
-                ));
-            }
+            let text = fault_text(rho.as_deref(), f_nm.as_deref())?;
             plant(rig, PlantRequest::new(plant_channel::request::INJECT, *joint, &text))
         }
         Action::Clear { joint } => {
