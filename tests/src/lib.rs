@@ -2,6 +2,7 @@
 //! Test support: a failed setup step should stop the test loudly, so `expect` is the right tool.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+pub mod hosts;
 pub mod service;
 
 use std::path::{Path, PathBuf};

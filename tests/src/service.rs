@@ -26,9 +26,41 @@ pub fn start(
     extra: &[&str],
     env: &[(&str, &str)],
 ) -> Service {
+    start_cmd(Command::new(bin(name)), name, cfg, rig, dir, extra, env)
+}
+
+/// [`start`], on one of the test's hosts.
+pub fn start_on(host: &crate::hosts::Host, name: &'static str, cfg: &Path, rig: &str, dir: &Path, extra: &[&str]) -> Service {
+    start_cmd(host.command(bin(name)), name, cfg, rig, dir, extra, &[])
+}
+
+/// A program that is no service (a gateway), started by `cmd` with its `ready` line waited for.
+pub fn start_program(mut cmd: Command, name: &'static str, dir: &Path) -> Service {
+    let log = log_path(name, dir);
+    let mut child =
+        cmd.stdout(Stdio::piped()).stderr(std::fs::File::create(&log).unwrap()).spawn().unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().map(|l| l.unwrap());
+    assert_eq!(first.as_deref(), Some("ready"), "{name} did not start: {}", std::fs::read_to_string(&log).unwrap_or_default());
+    Service { name, child, log }
+}
+
+fn log_path(name: &str, dir: &Path) -> PathBuf {
     static STARTED: AtomicU32 = AtomicU32::new(0);
-    let log = dir.join(format!("{name}-{}.log", STARTED.fetch_add(1, Ordering::Relaxed)));
-    let mut child = Command::new(bin(name))
+    dir.join(format!("{name}-{}.log", STARTED.fetch_add(1, Ordering::Relaxed)))
+}
+
+fn start_cmd(
+    mut cmd: Command,
+    name: &'static str,
+    cfg: &Path,
+    rig: &str,
+    dir: &Path,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> Service {
+    let log = log_path(name, dir);
+    let mut child = cmd
         .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
         .args(extra)
         .envs(env.iter().copied())

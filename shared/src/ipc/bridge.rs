@@ -36,7 +36,7 @@ pub mod drive_state {
     pub const STARTING: u32 = 3;
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::BridgeRequest/v1")]
 pub struct BridgeRequest {
@@ -56,7 +56,7 @@ pub const RECENT_STOPS: usize = 4;
 /// Safe-stop causes (`StopCause::CODES`).
 pub const STOP_CAUSES: usize = crate::monitor::deadline::StopCause::CODES.len();
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::BridgeResponse/v2")]
 pub struct BridgeResponse {

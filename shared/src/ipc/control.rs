@@ -61,7 +61,7 @@ pub mod state {
 /// Room for a law's name.
 pub const LAW_BYTES: usize = 16;
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::ControlRequest/v1")]
 pub struct ControlRequest {
@@ -101,7 +101,7 @@ impl ControlRequest {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::ControlResponse/v2")]
 pub struct ControlResponse {

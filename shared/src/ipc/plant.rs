@@ -33,7 +33,7 @@ pub mod code {
 /// Room for a fault's TOML text.
 pub const TEXT_BYTES: usize = 440;
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::PlantRequest/v1")]
 pub struct PlantRequest {
@@ -51,7 +51,7 @@ impl PlantRequest {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 #[type_name("ftc::PlantResponse/v1")]
 pub struct PlantResponse {

@@ -11,6 +11,13 @@
 //! - realtime: safe overflow (the newest frame wins, nothing blocks the cycle); a control reader
 //!   (the controller on `encoder`, the bridge on `torque`) keeps 8 frames, a recorder's tap
 //!   ([`RigNode::tap`]) and every reader of the other streams 4096; readers count gaps by `k`.
+//!
+//! The reader budget: each stream takes [`MAX_READERS`] subscribers and [`MAX_LISTENERS`]
+//! listeners — the cycle reader, `up`'s recorder, a gateway, two `ftcctl record`s, `top`,
+//! `metrics` and one `iox2` tool (`top` and `metrics` ask the channels today and take none).
+//! Every reader but the cycle reader and `up`'s recorder is a *guest* ([`RigNode::guest`]): in
+//! lockstep its frames are dropped when its buffer is full, so a stalled guest (a gateway whose
+//! link is slow, a recorder under SIGSTOP) never blocks the rig; it sees the loss as a gap in `k`.
 
 use crate::config::Mode;
 use crate::ipc::error::{IpcCause, IpcError};
@@ -18,6 +25,8 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::port::port_name::PortName;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -86,6 +95,15 @@ const TAP_NAP: Duration = Duration::from_micros(500);
 
 /// A real-time control reader's buffer: a late reader finds at most this many old frames.
 const CONTROL_BUFFER: usize = 8;
+
+/// Subscribers a stream takes (the reader budget in the module's doc).
+pub const MAX_READERS: usize = 8;
+
+/// Listeners a stream's event service takes.
+pub const MAX_LISTENERS: usize = 8;
+
+/// The port name of a guest reader: in lockstep the publisher drops its frames, never waits.
+pub const GUEST_PORT: &str = "guest";
 
 /// A stream's name, its data service and its event service.
 type StreamServices<T> = (String, PubSubFactory<ipc::Service, T, ()>, EventFactory<ipc::Service>);
@@ -159,7 +177,7 @@ impl RigNode {
             .service_builder(&name)
             .publish_subscribe::<T>()
             .max_publishers(1)
-            .max_subscribers(4)
+            .max_subscribers(MAX_READERS)
             .history_size(0)
             .subscriber_max_buffer_size(buffer)
             .enable_safe_overflow(overflow)
@@ -170,7 +188,7 @@ impl RigNode {
             .service_builder(&name)
             .event()
             .max_notifiers(2)
-            .max_listeners(6)
+            .max_listeners(MAX_LISTENERS)
             .open_or_create()
             .map_err(|e| err(e.into()))?;
         Ok((service, data, event))
@@ -187,9 +205,13 @@ impl RigNode {
             Mode::Lockstep => BackpressureStrategy::RetryUntilDelivered,
             Mode::Realtime => BackpressureStrategy::DiscardData,
         };
-        let publisher =
-            match data.publisher_builder().max_loaned_samples(2).backpressure_strategy(backpressure).create()
-            {
+        let builder = data.publisher_builder().max_loaned_samples(2).backpressure_strategy(backpressure);
+        let builder = match self.mode {
+            // A second handle on the service, for the handler to look up who is full.
+            Mode::Lockstep => builder.set_backpressure_handler(guests_drop(self.services::<T>(stream)?.1)),
+            Mode::Realtime => builder,
+        };
+        let publisher = match builder.create() {
                 Ok(p) => p,
                 Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
                     return Err(IpcError::SecondPublisher { service: service.clone() })
@@ -205,7 +227,7 @@ impl RigNode {
         &self,
         stream: Stream,
     ) -> Result<Inlet<T>, IpcError> {
-        self.reader(stream, stream.reader_buffer(self.mode), true)
+        self.reader(stream, stream.reader_buffer(self.mode), true, None)
     }
 
     /// A recorder's reading end of `stream`: the largest buffer the stream allows (4096 frames
@@ -216,7 +238,16 @@ impl RigNode {
         &self,
         stream: Stream,
     ) -> Result<Inlet<T>, IpcError> {
-        self.reader(stream, stream.qos(self.mode).0, false)
+        self.reader(stream, stream.qos(self.mode).0, false, None)
+    }
+
+    /// A guest's reading end of `stream`: a tap whose frames the publisher drops, in lockstep,
+    /// when its buffer is full, so it never blocks the rig (the gateway, `ftcctl record`).
+    pub fn guest<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        stream: Stream,
+    ) -> Result<Inlet<T>, IpcError> {
+        self.reader(stream, stream.qos(self.mode).0, false, Some(GUEST_PORT))
     }
 
     fn reader<T: Debug + Copy + ZeroCopySend + 'static>(
@@ -224,14 +255,45 @@ impl RigNode {
         stream: Stream,
         buffer: usize,
         wakes: bool,
+        port_name: Option<&str>,
     ) -> Result<Inlet<T>, IpcError> {
         let (service, data, event) = self.services::<T>(stream)?;
         let port = |cause: IpcCause| IpcError::Port { service: service.clone(), cause };
-        let subscriber =
-            data.subscriber_builder().buffer_size(buffer).create().map_err(|e| port(e.into()))?;
+        let mut builder = data.subscriber_builder().buffer_size(buffer);
+        if let Some(name) = port_name {
+            builder = builder.name(&PortName::new(name).map_err(|e| port(e.into()))?);
+        }
+        let subscriber = builder.create().map_err(|e| port(e.into()))?;
         let listener =
             if wakes { Some(event.listener_builder().create().map_err(|e| port(e.into()))?) } else { None };
         Ok(Inlet { service, factory: data, subscriber, listener })
+    }
+}
+
+/// A lockstep publisher's answer to a full reader: wait for the cycle reader and `up`'s recorder
+/// (no frame is lost), drop the frame for a guest ([`GUEST_PORT`]). It runs only when a buffer
+/// is full; the last verdict is kept, so a long wait looks the reader up once.
+fn guests_drop<T: Debug + Copy + ZeroCopySend + 'static>(
+    data: PubSubFactory<ipc::Service, T, ()>,
+) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
+    let last = std::cell::Cell::new((0u128, BackpressureAction::Retry));
+    move |info: &BackpressureInfo| {
+        let (id, verdict) = last.get();
+        if id == info.receiver_port_id {
+            return verdict;
+        }
+        let mut verdict = BackpressureAction::Retry;
+        data.dynamic_config().list_subscribers(|details| {
+            if details.subscriber_id.value() == info.receiver_port_id {
+                if details.subscriber_name.as_str() == GUEST_PORT {
+                    verdict = BackpressureAction::DiscardData;
+                }
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        last.set((info.receiver_port_id, verdict));
+        verdict
     }
 }
 
@@ -329,4 +391,24 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inlet<T> {
     pub fn service(&self) -> &str {
         &self.service
     }
+}
+
+/// The mode of the rig whose plant or bridge runs on this host, read off the QoS of its
+/// `plant`, `drive` or `encoder` stream (safe overflow is real time); `None` while there is none.
+/// A process that joins a running rig (a gateway) opens its streams with the same QoS this way.
+pub fn rig_mode(rig: &str) -> Result<Option<Mode>, IpcError> {
+    use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
+    let wanted = [Stream::Plant, Stream::Drive, Stream::Encoder].map(|s| s.service_name(rig));
+    let mut mode = None;
+    ipc::Service::list(&Config::default(), |s| {
+        if wanted.iter().any(|w| s.static_details.name().as_str() == w) {
+            if let MessagingPattern::PublishSubscribe(p) = s.static_details.messaging_pattern() {
+                mode = Some(if p.has_safe_overflow() { Mode::Realtime } else { Mode::Lockstep });
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service { service: format!("ftc/{rig}/*"), cause: e.into() })?;
+    Ok(mode)
 }

@@ -76,10 +76,28 @@ enum Command {
     /// ratio beside the machine's floor, latency, the joints; keys switch law, resume, stop and
     /// inject faults (unless --read-only).
     Top(top::TopArgs),
+    /// Carry a rig between hosts over zenoh (the ftc-gateway binary; `ftcctl gateway --help`).
+    #[command(disable_help_flag = true)]
+    Gateway(GatewayArgs),
     /// Compare two run folders of one scenario (typically a real-time run against its lockstep
     /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
     /// into RUN_B.
     Compare(CompareArgs),
+}
+
+/// Everything after `gateway` goes to ftc-gateway as it is.
+#[derive(Args, Debug)]
+pub struct GatewayArgs {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    args: Vec<String>,
+}
+
+/// Runs ftc-gateway (beside ftcctl) in this process's place: signals and the exit code are its.
+fn gateway(args: &GatewayArgs) -> Result<(), Failure> {
+    use std::os::unix::process::CommandExt;
+    let path = supervise::sibling("ftc-gateway").map_err(runtime)?;
+    let err = std::process::Command::new(&path).args(&args.args).exec();
+    Err(runtime(format!("cannot run {}: {err}", path.display())))
 }
 
 #[derive(Args, Debug)]
@@ -306,6 +324,7 @@ fn main() -> ExitCode {
         Command::McapInfo(args) => mcap_info::run(args),
         Command::Metrics(args) => metrics::run(args),
         Command::Top(args) => top::run(args),
+        Command::Gateway(args) => gateway(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -77,11 +77,11 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
     let stop =
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
     let node = RigNode::new(rig, &format!("record-{}", std::process::id()), mode).map_err(runtime)?;
-    let encoder_in = node.tap::<EncoderFrame>(Stream::Encoder).map_err(runtime)?;
-    let torque_in = node.tap::<TorqueFrame>(Stream::Torque).map_err(runtime)?;
-    let drive_in = node.tap::<DriveFrame>(Stream::Drive).map_err(runtime)?;
-    let plant_in = node.tap::<PlantFrame>(Stream::Plant).map_err(runtime)?;
-    let telemetry_in = node.tap::<TelemetryFrame>(Stream::Telemetry).map_err(runtime)?;
+    let encoder_in = node.guest::<EncoderFrame>(Stream::Encoder).map_err(runtime)?;
+    let torque_in = node.guest::<TorqueFrame>(Stream::Torque).map_err(runtime)?;
+    let drive_in = node.guest::<DriveFrame>(Stream::Drive).map_err(runtime)?;
+    let plant_in = node.guest::<PlantFrame>(Stream::Plant).map_err(runtime)?;
+    let telemetry_in = node.guest::<TelemetryFrame>(Stream::Telemetry).map_err(runtime)?;
     let log = McapLog::create(&args.out, &info).map_err(runtime)?;
     let mut tap = Tap::new(log, mode, None);
     // The taps opened one after another while the rig ran: what they hold already starts at

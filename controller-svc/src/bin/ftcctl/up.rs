@@ -44,6 +44,12 @@ pub struct UpArgs {
     /// (compare.md, compare.json, report.json `twin`).
     #[arg(long)]
     pub twin: bool,
+    /// The controller runs on another host: start plant-sim and hw-bridge here, wait for a
+    /// controller to answer through the gateways (`ftcctl gateway --rig NAME --remote-controller`
+    /// here, `ftcctl gateway --rig NAME --connect …` and controller-svc there), and record the
+    /// run here as usual.
+    #[arg(long)]
+    pub remote_controller: bool,
 }
 
 /// What `up` does when a child dies.
@@ -88,7 +94,12 @@ pub fn run(args: &UpArgs) -> Result<(), Failure> {
     let rig = Rig::prepare(args)?;
     let stop =
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
-    let mut children = vec![rig.start(Role::Plant)?, rig.start(Role::Controller)?];
+    let mut children = vec![rig.start(Role::Plant)?];
+    if args.remote_controller {
+        rig.wait_for_remote_controller(&stop)?;
+    } else {
+        children.push(rig.start(Role::Controller)?);
+    }
     let name = rig.cfg.file().rig.name.clone();
     let mcap = rig.mcap_log()?;
     let (_node, mut recorder) =
@@ -172,6 +183,41 @@ impl<'a> Rig<'a> {
             eprintln!("ftcctl up: {name} ready (pid {})", child.pid());
         }
         Ok(child)
+    }
+
+    /// `--remote-controller`: waits until a controller answers on the rig's control channel
+    /// (through the gateways), in this rig's mode.
+    fn wait_for_remote_controller(&self, stop: &StopFlag) -> Result<(), Failure> {
+        use ftc_shared::ipc::control::{self as control_channel, request, ControlRequest};
+        let name = &self.cfg.file().rig.name;
+        let (start, mut said) = (Instant::now(), None::<Instant>);
+        while !stop.is_set() {
+            let asked = control_channel::call(name, ControlRequest::new(request::STATUS), Duration::from_millis(500));
+            if let Ok(status) = asked {
+                let realtime = status.mode == 1;
+                if realtime != self.realtime {
+                    return Err(runtime(format!(
+                        "the remote controller runs in {} mode, this rig in {}: start it on the same config",
+                        if realtime { "realtime" } else { "lockstep" },
+                        if self.realtime { "realtime" } else { "lockstep" }
+                    )));
+                }
+                if !self.args.run.quiet {
+                    eprintln!("ftcctl up: a remote controller answers (after {:.1} s)", start.elapsed().as_secs_f64());
+                }
+                return Ok(());
+            }
+            if said.is_none_or(|t| t.elapsed() > Duration::from_secs(10)) {
+                eprintln!(
+                    "ftcctl up: waiting for a controller of rig {name} on another host (here: ftcctl gateway --rig {name} \
+                     --remote-controller --listen tcp/ADDR:7447; there: ftcctl gateway --rig {name} --connect tcp/ADDR:7447 \
+                     and controller-svc --config …)"
+                );
+                said = Some(Instant::now());
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        Err(runtime("interrupted while waiting for the remote controller"))
     }
 
     /// Records the run while watching the children, until the bridge is done and the frames are

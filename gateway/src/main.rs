@@ -1,0 +1,408 @@
+//! `ftc-gateway` (run as `ftcctl gateway`): carries a rig between hosts over zenoh, in a process
+//! of its own so the network never reaches a real-time service.
+//!
+//! On the rig's host (`--listen`, loopback by default) it puts the rig's streams on the link and
+//! answers its request channels; on another host (`--connect`) it makes the rig appear as if it
+//! were local: the same iceoryx2 streams and channels, so every `ftcctl` verb, a recorder and
+//! `iox2` work there unchanged. With `--remote-controller` the controller runs on the other host:
+//! its torque, telemetry and control channel come across the link instead.
+
+mod channels;
+mod keys;
+mod status;
+mod streams;
+
+use channels::{Bridge, Channel, Control, Plant};
+use clap::Parser;
+use ftc_shared::config::Mode;
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
+use ftc_shared::ipc::stream::{rig_mode, Stream};
+use ftc_shared::platform::realtime::{self, RealtimeSettings};
+use ftc_shared::platform::stop::StopFlag;
+use serde::{Deserialize, Serialize};
+use status::Counts;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use streams::Carry;
+use zenoh::{Session, Wait};
+
+/// The rig side's default endpoint: loopback, so nothing is reachable from the network unless
+/// asked for.
+const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "ftcctl gateway",
+    about = "Carry a rig between hosts over zenoh: its streams, its request channels and its telemetry as JSON",
+    after_help = "On the rig's host:   ftcctl gateway --rig NAME [--listen tcp/ADDR:PORT] [--allow-control]\n\
+                  On another host:     ftcctl gateway --rig NAME --connect tcp/ADDR:PORT\n\
+                  Key expressions: ftc/<rig>/stream/<name>, ftc/<rig>/json/telemetry, \
+                  ftc/<rig>/channel/<name>, ftc/<rig>/gateway/{rig,remote} (README, \"Two hosts\")."
+)]
+struct Args {
+    /// The rig to carry.
+    #[arg(long)]
+    rig: String,
+    /// The rig's host: the zenoh endpoint to listen on (default tcp/127.0.0.1:7447).
+    #[arg(long, value_name = "ENDPOINT", conflicts_with = "connect")]
+    listen: Option<String>,
+    /// Another host: the rig host's gateway endpoint to connect to.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Option<String>,
+    /// The rig's host: let remote hosts change the rig (switch, reload, resume, stop, fault).
+    #[arg(long, conflicts_with = "connect")]
+    allow_control: bool,
+    /// The rig's host: the controller runs on the other host (`ftcctl up --remote-controller`);
+    /// its torque and telemetry come across the link. That host learns it from this gateway.
+    #[arg(long, conflicts_with = "connect")]
+    remote_controller: bool,
+    /// A zenoh config file (JSON5), for zenoh's own TLS / mutual TLS and access control; the
+    /// endpoint flags and the scouting settings are applied over it.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// SCHED_FIFO priority for the whole gateway (zenoh's threads too), 0: SCHED_OTHER. With a
+    /// remote controller on hosts whose services run SCHED_FIFO, an ordinary gateway waits
+    /// behind their polling for tens of milliseconds: give it one above the plant's (e.g. 75).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
+    fifo_priority: u8,
+    /// How long to wait for the rig (or for the rig host's gateway), seconds.
+    #[arg(long, default_value_t = 60.0)]
+    wait_s: f64,
+}
+
+/// Which end of the link this gateway is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Side {
+    Rig,
+    Remote,
+}
+
+impl Side {
+    fn as_str(self) -> &'static str {
+        match self {
+            Side::Rig => "rig",
+            Side::Remote => "remote",
+        }
+    }
+}
+
+/// What the rig host's gateway tells the other host, and every gateway's status.
+#[derive(Debug, Serialize, Deserialize)]
+struct Info {
+    rig: String,
+    side: Side,
+    mode: Mode,
+    remote_controller: bool,
+    allow_control: bool,
+    /// Bytes of each stream's frame: both ends must be builds of one ftc.
+    frame_bytes: [usize; 5],
+    #[serde(default)]
+    counts: Option<status::Snapshot>,
+}
+
+const FRAME_BYTES: [usize; 5] = [
+    std::mem::size_of::<EncoderFrame>(),
+    std::mem::size_of::<TorqueFrame>(),
+    std::mem::size_of::<DriveFrame>(),
+    std::mem::size_of::<PlantFrame>(),
+    std::mem::size_of::<TelemetryFrame>(),
+];
+
+/// Where each stream and channel lives: the rig's host has the plant and the bridge, the
+/// controller's host the controller (the rig's host too, unless `remote_controller`).
+#[derive(Debug, Clone, Copy)]
+struct Plan {
+    side: Side,
+    mode: Mode,
+    remote_controller: bool,
+}
+
+impl Plan {
+    fn controller_here(&self) -> bool {
+        (self.side == Side::Rig) != self.remote_controller
+    }
+
+    /// `stream` is produced on this host.
+    fn produced_here(&self, stream: Stream) -> bool {
+        match stream {
+            Stream::Torque | Stream::Telemetry => self.controller_here(),
+            _ => self.side == Side::Rig,
+        }
+    }
+
+    /// The process of `channel` runs on this host.
+    fn served_here(&self, channel: &str) -> bool {
+        match channel {
+            "control" => self.controller_here(),
+            _ => self.side == Side::Rig,
+        }
+    }
+
+    /// `stream` carries the cycle across the link: the controller is on the other side of it.
+    fn cycle_path(&self, stream: Stream) -> bool {
+        self.remote_controller && matches!(stream, Stream::Encoder | Stream::Torque)
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(why) => {
+            eprintln!("ftcctl gateway: {why}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// The zenoh config: the file's, with this gateway's endpoint and no multicast scouting (a
+/// gateway talks to the peer it is told of, not to whatever answers on the LAN).
+fn zenoh_config(args: &Args) -> Result<zenoh::Config, String> {
+    let mut config = match &args.zenoh_config {
+        Some(path) => {
+            zenoh::Config::from_file(path).map_err(|e| format!("zenoh config {}: {e}", path.display()))?
+        }
+        None => zenoh::Config::default(),
+    };
+    let mut set = |key: &str, value: String| {
+        config.insert_json5(key, &value).map_err(|e| format!("zenoh config {key} = {value}: {e}"))
+    };
+    set("mode", "\"peer\"".into())?;
+    set("scouting/multicast/enabled", "false".into())?;
+    set("scouting/gossip/enabled", "false".into())?;
+    match &args.connect {
+        Some(endpoint) => {
+            set("connect/endpoints", serde_json::json!([endpoint]).to_string())?;
+            set("listen/endpoints", "[]".into())?;
+        }
+        None => {
+            let endpoint = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_owned());
+            set("listen/endpoints", serde_json::json!([endpoint]).to_string())?;
+        }
+    }
+    Ok(config)
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let stop = StopFlag::install().map_err(|e| format!("cannot install the signal handlers: {e}"))?;
+    let side = if args.connect.is_some() { Side::Remote } else { Side::Rig };
+    if args.fifo_priority > 0 {
+        // Before zenoh starts its threads: they inherit the policy of the thread that makes them.
+        let settings = RealtimeSettings { fifo_priority: args.fifo_priority, cpus: Vec::new(), lock_memory: false, require: false };
+        for refused in realtime::apply(&settings) {
+            tracing::warn!("real-time setting {refused}; carrying on without it");
+        }
+    }
+    let session = zenoh::open(zenoh_config(&args)?).wait().map_err(|e| format!("zenoh: {e}"))?;
+    let plan = match side {
+        Side::Rig => Plan { side, mode: wait_for_rig(&args, &stop)?, remote_controller: args.remote_controller },
+        Side::Remote => {
+            let info = wait_for_rig_gateway(&session, &args, &stop)?;
+            Plan { side, mode: info.mode, remote_controller: info.remote_controller }
+        }
+    };
+    let counts = Arc::new(Counts::default());
+    let allow_control = args.allow_control || side == Side::Remote;
+    let info = Info {
+        rig: args.rig.clone(),
+        side,
+        mode: plan.mode,
+        remote_controller: plan.remote_controller,
+        allow_control: args.allow_control,
+        frame_bytes: FRAME_BYTES,
+        counts: None,
+    };
+    tracing::info!(
+        "gateway for rig {} on the {} side, {:?}, remote controller {}, control from the network {}",
+        args.rig,
+        side.as_str(),
+        plan.mode,
+        plan.remote_controller,
+        if args.allow_control { "allowed" } else { "refused" },
+    );
+
+    let mut threads: Vec<(String, std::thread::JoinHandle<Result<(), String>>)> = Vec::new();
+    let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
+    for (index, stream) in streams.into_iter().enumerate() {
+        let carry = Carry {
+            session: session.clone(),
+            rig: args.rig.clone(),
+            mode: plan.mode,
+            counts: Arc::clone(&counts),
+            stop: stop.clone(),
+            index,
+            cycle_path: plan.cycle_path(stream),
+        };
+        let out = plan.produced_here(stream);
+        let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());
+        let thread = std::thread::Builder::new().name(name.clone());
+        let handle = match (stream, out) {
+            (Stream::Encoder, true) => thread.spawn(move || streams::export::<EncoderFrame>(carry, stream)),
+            (Stream::Encoder, false) => thread.spawn(move || streams::import::<EncoderFrame>(carry, stream)),
+            (Stream::Torque, true) => thread.spawn(move || streams::export::<TorqueFrame>(carry, stream)),
+            (Stream::Torque, false) => thread.spawn(move || streams::import::<TorqueFrame>(carry, stream)),
+            (Stream::Drive, true) => thread.spawn(move || streams::export::<DriveFrame>(carry, stream)),
+            (Stream::Drive, false) => thread.spawn(move || streams::import::<DriveFrame>(carry, stream)),
+            (Stream::Plant, true) => thread.spawn(move || streams::export::<PlantFrame>(carry, stream)),
+            (Stream::Plant, false) => thread.spawn(move || streams::import::<PlantFrame>(carry, stream)),
+            (_, true) => thread.spawn(move || streams::export::<TelemetryFrame>(carry, stream)),
+            (_, false) => thread.spawn(move || streams::import::<TelemetryFrame>(carry, stream)),
+        }
+        .map_err(|e| format!("cannot start a thread: {e}"))?;
+        threads.push((name, handle));
+    }
+    threads.push(channel_thread::<Control>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+    threads.push(channel_thread::<Bridge>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+    threads.push(channel_thread::<Plant>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+
+    let status_key = keys::gateway(&args.rig, side.as_str());
+    let queryable = session.declare_queryable(&status_key).wait().map_err(|e| format!("{status_key}: {e}"))?;
+    // Like the services: `ready` on stdout once everything carries.
+    {
+        use std::io::Write;
+        let mut out = std::io::stdout();
+        let _ = writeln!(out, "ready").and_then(|()| out.flush());
+    }
+    let mut last_line = Instant::now();
+    let mut failure = None;
+    while !stop.is_set() {
+        if let Ok(Some(query)) = queryable.recv_timeout(Duration::from_millis(100)) {
+            let now = Info { counts: Some(counts.snapshot()), ..clone_info(&info) };
+            let text = serde_json::to_string(&now).unwrap_or_default();
+            if let Err(e) = query.reply(&status_key, text).wait() {
+                tracing::warn!("{status_key}: {e}");
+            }
+        }
+        if last_line.elapsed() >= Duration::from_secs(10) {
+            last_line = Instant::now();
+            tracing::info!("{}", counts.snapshot().line());
+        }
+        // A carrying thread that ended on its own failed: say why and stop the rest.
+        if let Some(i) = threads.iter().position(|(_, h)| h.is_finished() && !stop.is_set()) {
+            let (name, handle) = threads.swap_remove(i);
+            let why = match handle.join() {
+                Ok(Ok(())) => format!("{name}: ended"),
+                Ok(Err(why)) => format!("{name}: {why}"),
+                Err(_) => format!("{name}: panicked"),
+            };
+            failure = Some(why);
+            stop.set();
+        }
+    }
+    for (_, handle) in threads {
+        let _ = handle.join();
+    }
+    tracing::info!("stopped; {}", counts.snapshot().line());
+    match failure {
+        Some(why) => Err(why),
+        None => Ok(()),
+    }
+}
+
+fn clone_info(info: &Info) -> Info {
+    Info {
+        rig: info.rig.clone(),
+        side: info.side,
+        mode: info.mode,
+        remote_controller: info.remote_controller,
+        allow_control: info.allow_control,
+        frame_bytes: info.frame_bytes,
+        counts: info.counts,
+    }
+}
+
+type Named = (String, std::thread::JoinHandle<Result<(), String>>);
+
+/// The thread of one channel: its queryable where its process runs, else its local server.
+fn channel_thread<C: Channel>(
+    plan: &Plan,
+    session: &Session,
+    rig: &str,
+    allow_control: bool,
+    counts: &Arc<Counts>,
+    stop: &StopFlag,
+) -> Result<Named, String> {
+    let (session, rig, counts, stop) = (session.clone(), rig.to_owned(), Arc::clone(counts), stop.clone());
+    let here = plan.served_here(C::NAME);
+    let name = format!("{} {}", if here { "queries" } else { "requests" }, C::NAME);
+    let handle = std::thread::Builder::new()
+        .name(name.clone())
+        .spawn(move || {
+            if here {
+                channels::serve_queries::<C>(session, rig, allow_control, counts, stop)
+            } else {
+                channels::forward_requests::<C>(session, rig, counts, stop)
+            }
+        })
+        .map_err(|e| format!("cannot start a thread: {e}"))?;
+    Ok((name, handle))
+}
+
+/// The rig's host: the rig's mode, once its bridge has made its streams.
+fn wait_for_rig(args: &Args, stop: &StopFlag) -> Result<Mode, String> {
+    let start = Instant::now();
+    let mut said = false;
+    loop {
+        if let Some(mode) = rig_mode(&args.rig).map_err(|e| e.to_string())? {
+            return Ok(mode);
+        }
+        if !said {
+            tracing::info!("waiting for rig {} on this host", args.rig);
+            said = true;
+        }
+        if stop.is_set() || start.elapsed().as_secs_f64() > args.wait_s {
+            return Err(format!("rig {} did not appear on this host within {} s", args.rig, args.wait_s));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The other host: the rig host's gateway's info, once it answers.
+fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Result<Info, String> {
+    let key = keys::gateway(&args.rig, Side::Rig.as_str());
+    let start = Instant::now();
+    let mut said = false;
+    loop {
+        let replies = session
+            .get(&key)
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .map_err(|e| format!("{key}: {e}"))?;
+        if let Ok(reply) = replies.recv() {
+            if let Ok(sample) = reply.result() {
+                let bytes = sample.payload().to_bytes();
+                let info: Info = serde_json::from_slice(&bytes).map_err(|e| format!("{key}: {e}"))?;
+                if info.frame_bytes != FRAME_BYTES {
+                    return Err(format!(
+                        "the rig's gateway carries frames of {:?} bytes, this build {:?}: both hosts need one ftc build",
+                        info.frame_bytes, FRAME_BYTES
+                    ));
+                }
+                return Ok(info);
+            }
+        }
+        if !said {
+            tracing::info!("waiting for rig {}'s gateway at {}", args.rig, args.connect.as_deref().unwrap_or(""));
+            said = true;
+        }
+        if stop.is_set() || start.elapsed().as_secs_f64() > args.wait_s {
+            return Err(format!(
+                "no gateway of rig {} answered at {} within {} s",
+                args.rig,
+                args.connect.as_deref().unwrap_or(""),
+                args.wait_s
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}

@@ -1,0 +1,168 @@
+//! The streams across the link. The host where a stream is produced reads it as a guest (a
+//! reader the rig never waits for: `RigNode::guest`) and puts each frame's bytes on
+//! `ftc/<rig>/stream/<name>`; the other host publishes what arrives into a stream of its own
+//! with the rig's QoS, so its readers cannot tell it from a local one. A stream on the cycle path
+//! across the link (the encoder to a remote controller, its torque back) is read as a cycle
+//! reader is, woken by the stream's event, and sent express at zenoh's real-time priority.
+//!
+//! In lockstep every frame is carried (zenoh's reliable channel, blocking when congested, which
+//! stalls only the gateway); in real time a congested link drops frames rather than queue old
+//! ones. A frame from the link of the wrong size is refused and counted.
+
+use crate::keys;
+use crate::status::{add, worth_logging, Counts};
+use ftc_shared::config::Mode;
+use ftc_shared::ipc::frames::TelemetryFrame;
+use ftc_shared::ipc::stream::{Outlet, RigNode, Stream};
+use ftc_shared::platform::stop::StopFlag;
+use iceoryx2::prelude::ZeroCopySend;
+use std::fmt::Debug;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::{Session, Wait};
+
+/// How often a carrying thread looks at the stop flag.
+const TURN: Duration = Duration::from_millis(100);
+
+/// What one carrying thread needs.
+#[derive(Debug, Clone)]
+pub struct Carry {
+    pub session: Session,
+    pub rig: String,
+    pub mode: Mode,
+    pub counts: Arc<Counts>,
+    pub stop: StopFlag,
+    /// The index of the stream in `status::STREAMS`.
+    pub index: usize,
+    /// The stream is on the cycle path across the link.
+    pub cycle_path: bool,
+}
+
+impl Carry {
+    fn congestion(&self) -> CongestionControl {
+        match self.mode {
+            Mode::Lockstep => CongestionControl::Block,
+            Mode::Realtime => CongestionControl::Drop,
+        }
+    }
+}
+
+/// Reads `stream` here and puts its frames on the link until `stop`; telemetry also as JSON.
+pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(carry: Carry, stream: Stream) -> Result<(), String> {
+    let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)
+        .map_err(|e| e.to_string())?;
+    let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }
+        .map_err(|e| e.to_string())?;
+    let key = keys::stream(&carry.rig, stream);
+    let priority = if carry.cycle_path { Priority::RealTime } else { Priority::Data };
+    let publisher = carry
+        .session
+        .declare_publisher(key.clone())
+        .congestion_control(carry.congestion())
+        .priority(priority)
+        .express(carry.cycle_path)
+        .wait()
+        .map_err(|e| format!("{key}: {e}"))?;
+    let json = match stream {
+        Stream::Telemetry => Some(
+            carry
+                .session
+                .declare_publisher(keys::json_telemetry(&carry.rig))
+                .congestion_control(carry.congestion())
+                .wait()
+                .map_err(|e| format!("{key}: {e}"))?,
+        ),
+        _ => None,
+    };
+    while !carry.stop.is_set() {
+        let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO).map_err(|e| e.to_string())? else {
+            continue;
+        };
+        if let Err(e) = publisher.put(bytemuck::bytes_of(&frame).to_vec()).wait() {
+            tracing::warn!("{key}: {e}");
+            continue;
+        }
+        add(&carry.counts.frames_out[carry.index]);
+        if let Some(json) = &json {
+            let telemetry: TelemetryFrame = bytemuck::pod_read_unaligned(bytemuck::bytes_of(&frame));
+            match serde_json::to_vec(&telemetry) {
+                Ok(text) => {
+                    if let Err(e) = json.put(text).wait() {
+                        tracing::warn!("{}: {e}", keys::json_telemetry(&carry.rig));
+                    }
+                }
+                Err(e) => tracing::warn!("telemetry as JSON: {e}"),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Publishes here what the link carries of `stream` until `stop`. Refused when the stream
+/// already has a publisher on this host (its process runs here, or another gateway). Each frame is
+/// published from zenoh's own callback: a thread of ours between the two would cost every frame a
+/// wake-up (~50 µs here), twice a cycle for a remote controller.
+pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(carry: Carry, stream: Stream) -> Result<(), String> {
+    let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)
+        .map_err(|e| e.to_string())?;
+    let outlet = node.outlet::<T>(stream).map_err(|e| {
+        format!("{e} (is the process that produces '{}' running on this host too?)", stream.as_str())
+    })?;
+    let key = keys::stream(&carry.rig, stream);
+    let end = Mutex::new(ImportEnd { outlet, _node: node });
+    let failed: Arc<Mutex<Option<String>>> = Arc::default();
+    let (counts, index, failure, name) = (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
+    let subscriber = carry
+        .session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            if bytes.len() != std::mem::size_of::<T>() {
+                let n = add(&counts.malformed_frames);
+                if worth_logging(n) {
+                    tracing::warn!(
+                        "{name}: refused a {}-byte frame ({} bytes expected; {n} malformed frames so far)",
+                        bytes.len(),
+                        std::mem::size_of::<T>()
+                    );
+                }
+                return;
+            }
+            let frame: T = bytemuck::pod_read_unaligned(&bytes);
+            let Ok(end) = end.lock() else { return };
+            match end.outlet.send(frame) {
+                Ok(()) => {
+                    add(&counts.frames_in[index]);
+                }
+                Err(e) => {
+                    if let Ok(mut f) = failure.lock() {
+                        f.get_or_insert_with(|| e.to_string());
+                    }
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| format!("{key}: {e}"))?;
+    while !carry.stop.is_set() {
+        if let Some(why) = failed.lock().ok().and_then(|f| f.clone()) {
+            return Err(why);
+        }
+        std::thread::sleep(TURN);
+    }
+    drop(subscriber);
+    Ok(())
+}
+
+/// The iceoryx2 end of an import: its node and its publisher, used only under the import's
+/// mutex, from zenoh's callback threads.
+struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
+    outlet: Outlet<T>,
+    _node: RigNode,
+}
+
+// SAFETY: iceoryx2's `ipc` ports are not `Send` because their handles share single-threaded
+// reference counts with the node and service they came from. An `ImportEnd` owns its node and
+// every handle made from it, nothing outside refers to them, and the mutex around it lets one
+// thread at a time touch any of them.
+unsafe impl<T: Debug + Copy + ZeroCopySend + 'static> Send for ImportEnd<T> {}
