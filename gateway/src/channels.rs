@@ -202,7 +202,8 @@ pub fn forward_requests<C: Channel>(
     let key = keys::channel(&rig, C::NAME);
     let node = RigNode::new(&rig, &format!("gateway-{}", C::NAME), ftc_shared::config::Mode::Realtime)
         .map_err(|e| e.to_string())?;
-    let server = ChannelServer::<C::Req, C::Resp>::new(node.node(), &rig, C::NAME).map_err(|e| e.to_string())?;
+    let server =
+        ChannelServer::<C::Req, C::Resp>::new(node.node(), &rig, C::NAME).map_err(|e| e.to_string())?;
     while !stop.is_set() {
         let pending = match server.receive() {
             Ok(Some(p)) => p,

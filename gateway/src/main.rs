@@ -90,7 +90,7 @@ impl Side {
 }
 
 /// What the rig host's gateway tells the other host, and every gateway's status.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Info {
     rig: String,
     side: Side,
@@ -198,14 +198,21 @@ fn run(args: Args) -> Result<(), String> {
     let side = if args.connect.is_some() { Side::Remote } else { Side::Rig };
     if args.fifo_priority > 0 {
         // Before zenoh starts its threads: they inherit the policy of the thread that makes them.
-        let settings = RealtimeSettings { fifo_priority: args.fifo_priority, cpus: Vec::new(), lock_memory: false, require: false };
+        let settings = RealtimeSettings {
+            fifo_priority: args.fifo_priority,
+            cpus: Vec::new(),
+            lock_memory: false,
+            require: false,
+        };
         for refused in realtime::apply(&settings) {
             tracing::warn!("real-time setting {refused}; carrying on without it");
         }
     }
     let session = zenoh::open(zenoh_config(&args)?).wait().map_err(|e| format!("zenoh: {e}"))?;
     let plan = match side {
-        Side::Rig => Plan { side, mode: wait_for_rig(&args, &stop)?, remote_controller: args.remote_controller },
+        Side::Rig => {
+            Plan { side, mode: wait_for_rig(&args, &stop)?, remote_controller: args.remote_controller }
+        }
         Side::Remote => {
             let info = wait_for_rig_gateway(&session, &args, &stop)?;
             Plan { side, mode: info.mode, remote_controller: info.remote_controller }
@@ -266,7 +273,8 @@ fn run(args: Args) -> Result<(), String> {
     threads.push(channel_thread::<Plant>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
 
     let status_key = keys::gateway(&args.rig, side.as_str());
-    let queryable = session.declare_queryable(&status_key).wait().map_err(|e| format!("{status_key}: {e}"))?;
+    let queryable =
+        session.declare_queryable(&status_key).wait().map_err(|e| format!("{status_key}: {e}"))?;
     // Like the services: `ready` on stdout once everything carries.
     {
         use std::io::Write;
@@ -277,7 +285,7 @@ fn run(args: Args) -> Result<(), String> {
     let mut failure = None;
     while !stop.is_set() {
         if let Ok(Some(query)) = queryable.recv_timeout(Duration::from_millis(100)) {
-            let now = Info { counts: Some(counts.snapshot()), ..clone_info(&info) };
+            let now = Info { counts: Some(counts.snapshot()), ..info.clone() };
             let text = serde_json::to_string(&now).unwrap_or_default();
             if let Err(e) = query.reply(&status_key, text).wait() {
                 tracing::warn!("{status_key}: {e}");
@@ -306,18 +314,6 @@ fn run(args: Args) -> Result<(), String> {
     match failure {
         Some(why) => Err(why),
         None => Ok(()),
-    }
-}
-
-fn clone_info(info: &Info) -> Info {
-    Info {
-        rig: info.rig.clone(),
-        side: info.side,
-        mode: info.mode,
-        remote_controller: info.remote_controller,
-        allow_control: info.allow_control,
-        frame_bytes: info.frame_bytes,
-        counts: info.counts,
     }
 }
 
@@ -392,7 +388,11 @@ fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Resu
             }
         }
         if !said {
-            tracing::info!("waiting for rig {}'s gateway at {}", args.rig, args.connect.as_deref().unwrap_or(""));
+            tracing::info!(
+                "waiting for rig {}'s gateway at {}",
+                args.rig,
+                args.connect.as_deref().unwrap_or("")
+            );
             said = true;
         }
         if stop.is_set() || start.elapsed().as_secs_f64() > args.wait_s {

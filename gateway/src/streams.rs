@@ -49,7 +49,10 @@ impl Carry {
 }
 
 /// Reads `stream` here and puts its frames on the link until `stop`; telemetry also as JSON.
-pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(carry: Carry, stream: Stream) -> Result<(), String> {
+pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
+    carry: Carry,
+    stream: Stream,
+) -> Result<(), String> {
     let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)
         .map_err(|e| e.to_string())?;
     let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }
@@ -103,7 +106,10 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(carry: Carry, stre
 /// already has a publisher on this host (its process runs here, or another gateway). Each frame is
 /// published from zenoh's own callback: a thread of ours between the two would cost every frame a
 /// wake-up (~50 µs here), twice a cycle for a remote controller.
-pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(carry: Carry, stream: Stream) -> Result<(), String> {
+pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
+    carry: Carry,
+    stream: Stream,
+) -> Result<(), String> {
     let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)
         .map_err(|e| e.to_string())?;
     let outlet = node.outlet::<T>(stream).map_err(|e| {
@@ -112,7 +118,8 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(carry: Carry, stre
     let key = keys::stream(&carry.rig, stream);
     let end = Mutex::new(ImportEnd { outlet, _node: node });
     let failed: Arc<Mutex<Option<String>>> = Arc::default();
-    let (counts, index, failure, name) = (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
+    let (counts, index, failure, name) =
+        (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
     let subscriber = carry
         .session
         .declare_subscriber(key.clone())

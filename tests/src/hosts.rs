@@ -29,7 +29,11 @@ pub struct TwoHosts {
 }
 
 fn run(program: &str, args: &[&str]) -> Result<(), String> {
-    let out = Command::new(program).args(args).stdin(Stdio::null()).output().map_err(|e| format!("{program}: {e}"))?;
+    let out = Command::new(program)
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("{program}: {e}"))?;
     if out.status.success() {
         Ok(())
     } else {
@@ -43,7 +47,9 @@ impl TwoHosts {
         static MADE: AtomicU32 = AtomicU32::new(0);
         // SAFETY: geteuid has no preconditions.
         if unsafe { libc::geteuid() } != 0 {
-            return Err("the two-host tests make network and mount namespaces: run them as root (CI does)".into());
+            return Err(
+                "the two-host tests make network and mount namespaces: run them as root (CI does)".into()
+            );
         }
         let n = (std::process::id() % 200) * 50 + MADE.fetch_add(1, Ordering::Relaxed) % 50;
         let (x, y) = (100 + n / 250, n % 250 + 1);

@@ -30,18 +30,29 @@ pub fn start(
 }
 
 /// [`start`], on one of the test's hosts.
-pub fn start_on(host: &crate::hosts::Host, name: &'static str, cfg: &Path, rig: &str, dir: &Path, extra: &[&str]) -> Service {
+pub fn start_on(
+    host: &crate::hosts::Host,
+    name: &'static str,
+    cfg: &Path,
+    rig: &str,
+    dir: &Path,
+    extra: &[&str],
+) -> Service {
     start_cmd(host.command(bin(name)), name, cfg, rig, dir, extra, &[])
 }
 
 /// A program that is no service (a gateway), started by `cmd` with its `ready` line waited for.
 pub fn start_program(mut cmd: Command, name: &'static str, dir: &Path) -> Service {
     let log = log_path(name, dir);
-    let mut child =
-        cmd.stdout(Stdio::piped()).stderr(std::fs::File::create(&log).unwrap()).spawn().unwrap();
+    let mut child = cmd.stdout(Stdio::piped()).stderr(std::fs::File::create(&log).unwrap()).spawn().unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let first = lines.next().map(|l| l.unwrap());
-    assert_eq!(first.as_deref(), Some("ready"), "{name} did not start: {}", std::fs::read_to_string(&log).unwrap_or_default());
+    assert_eq!(
+        first.as_deref(),
+        Some("ready"),
+        "{name} did not start: {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
     Service { name, child, log }
 }
 

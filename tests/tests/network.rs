@@ -182,12 +182,21 @@ fn a_dead_or_stalled_gateway_leaves_the_rig_running() {
 
 /// A rig config for the remote-controller runs: `mode`, `duration_s`.
 fn remote_config(dir: &Path, mode: &str, duration_s: f64) -> std::path::PathBuf {
-    realtime_config(dir, &[("duration_s = 20.0", &format!("duration_s = {duration_s:.1}\nmode = \"{mode}\""))])
+    realtime_config(
+        dir,
+        &[("duration_s = 20.0", &format!("duration_s = {duration_s:.1}\nmode = \"{mode}\""))],
+    )
 }
 
 /// `ftcctl up --remote-controller` on A with the gateways and controller-svc on B; the run's
 /// output.
-fn remote_controller_run(hosts: &TwoHosts, rig: &str, cfg: &Path, out: &Path, during: impl FnOnce()) -> Output {
+fn remote_controller_run(
+    hosts: &TwoHosts,
+    rig: &str,
+    cfg: &Path,
+    out: &Path,
+    during: impl FnOnce(),
+) -> Output {
     let dir = out.parent().unwrap();
     let up = hosts
         .a
@@ -201,7 +210,11 @@ fn remote_controller_run(hosts: &TwoHosts, rig: &str, cfg: &Path, out: &Path, du
     let a_end = hosts.a.endpoint(7447);
     // Above the plant's SCHED_FIFO 70: an ordinary gateway waits behind the services' polling.
     let rt = ["--fifo-priority", "75"];
-    let _gw_a = gateway(&hosts.a, dir, &[&["--rig", rig, "--listen", &a_end, "--remote-controller"][..], &rt].concat());
+    let _gw_a = gateway(
+        &hosts.a,
+        dir,
+        &[&["--rig", rig, "--listen", &a_end, "--remote-controller"][..], &rt].concat(),
+    );
     let _gw_b = gateway(&hosts.b, dir, &[&["--rig", rig, "--connect", &a_end][..], &rt].concat());
     let _controller = start_on(&hosts.b, "controller-svc", cfg, rig, dir, &[]);
     during();

@@ -77,10 +77,11 @@ fn systemd_accepts_the_units() {
         "ftc-bridge@.service",
         "ftc-controller@.service",
         "ftc-metrics@.service",
+        "ftc-gateway@.service",
         "ftc@.target",
     ] {
         let mut text = std::fs::read_to_string(root().join("config/systemd").join(file)).unwrap();
-        for b in ["plant-sim", "hw-bridge", "controller-svc", "ftcctl"] {
+        for b in ["plant-sim", "hw-bridge", "controller-svc", "ftcctl", "ftc-gateway"] {
             text = text.replace(&format!("/usr/local/bin/{b}"), bin(b).to_str().unwrap());
         }
         std::fs::write(dir.join(file), text).unwrap();
@@ -93,6 +94,7 @@ fn systemd_accepts_the_units() {
             "ftc-bridge@rig.service",
             "ftc-controller@rig.service",
             "ftc-metrics@rig.service",
+            "ftc-gateway@rig.service",
             "ftc@rig.target",
         ])
         .output()

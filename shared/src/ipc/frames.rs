@@ -175,7 +175,9 @@ impl PlantFrame {
 pub const NO_SWITCH: u32 = u32::MAX;
 
 /// Controller → readers, cycle k: everything the controller computed.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize,
+)]
 #[repr(C)]
 #[type_name("ftc::TelemetryFrame/v3")]
 pub struct TelemetryFrame {

@@ -23,10 +23,10 @@ use crate::config::Mode;
 use crate::ipc::error::{IpcCause, IpcError};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::port_name::PortName;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
-use iceoryx2::port::port_name::PortName;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -212,12 +212,12 @@ impl RigNode {
             Mode::Realtime => builder,
         };
         let publisher = match builder.create() {
-                Ok(p) => p,
-                Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
-                    return Err(IpcError::SecondPublisher { service: service.clone() })
-                }
-                Err(e) => return Err(port(e.into())),
-            };
+            Ok(p) => p,
+            Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                return Err(IpcError::SecondPublisher { service: service.clone() })
+            }
+            Err(e) => return Err(port(e.into())),
+        };
         let notifier = event.notifier_builder().create().map_err(|e| port(e.into()))?;
         Ok(Outlet { service, publisher, notifier })
     }
@@ -411,4 +411,38 @@ pub fn rig_mode(rig: &str) -> Result<Option<Mode>, IpcError> {
     })
     .map_err(|e| IpcError::Service { service: format!("ftc/{rig}/*"), cause: e.into() })?;
     Ok(mode)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    /// A guest that never reads fills its buffer; the lockstep publisher then drops the guest's
+    /// frames and goes on, while the cycle reader still gets every frame. Without the guest rule
+    /// the 4097th send would wait for the guest for ever (the thread would not come back).
+    #[test]
+    fn a_full_guest_never_holds_a_lockstep_publisher() {
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let rig = format!("test-guest-{}", std::process::id());
+            let node = RigNode::new(&rig, "test", Mode::Lockstep).unwrap();
+            let stream = Stream::Named("guest-check");
+            let outlet = node.outlet::<u64>(stream).unwrap();
+            let cycle_reader = node.inlet::<u64>(stream).unwrap();
+            let guest = node.guest::<u64>(stream).unwrap();
+            for k in 0..10_000u64 {
+                outlet.send(k).unwrap();
+                assert_eq!(cycle_reader.try_recv().unwrap(), Some(k));
+            }
+            let mut kept = 0;
+            while let Some(k) = guest.try_recv().unwrap() {
+                assert_eq!(k, kept, "a guest keeps the frames it had room for, in order");
+                kept += 1;
+            }
+            done.send(kept).unwrap();
+        });
+        let kept = finished.recv_timeout(Duration::from_secs(60)).expect("the publisher waited for a guest");
+        assert_eq!(kept, 4096);
+    }
 }

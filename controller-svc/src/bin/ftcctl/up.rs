@@ -192,7 +192,8 @@ impl<'a> Rig<'a> {
         let name = &self.cfg.file().rig.name;
         let (start, mut said) = (Instant::now(), None::<Instant>);
         while !stop.is_set() {
-            let asked = control_channel::call(name, ControlRequest::new(request::STATUS), Duration::from_millis(500));
+            let asked =
+                control_channel::call(name, ControlRequest::new(request::STATUS), Duration::from_millis(500));
             if let Ok(status) = asked {
                 let realtime = status.mode == 1;
                 if realtime != self.realtime {
@@ -203,7 +204,10 @@ impl<'a> Rig<'a> {
                     )));
                 }
                 if !self.args.run.quiet {
-                    eprintln!("ftcctl up: a remote controller answers (after {:.1} s)", start.elapsed().as_secs_f64());
+                    eprintln!(
+                        "ftcctl up: a remote controller answers (after {:.1} s)",
+                        start.elapsed().as_secs_f64()
+                    );
                 }
                 return Ok(());
             }

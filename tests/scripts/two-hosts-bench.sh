@@ -1,0 +1,102 @@
+#!/usr/bin/env bash
+# The figures of the two-host gateway (README, "Two hosts"), side by side in one run: the rig's
+# real-time figures at 500 Hz, 1 kHz and 2 kHz with its controller local and on the other host,
+# the machine's floor, a remote request's round trip and the telemetry a remote client gets.
+# Needs root (two network namespaces joined by a veth pair, as tests/src/hosts.rs makes them) and
+# a release build (cargo build --release --workspace). Prints a Markdown table.
+#   usage: tests/scripts/two-hosts-bench.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROOT=$PWD; BIN=$ROOT/target/release; SECS=${1:-10}; NETEM=${2:-}
+PY=$ROOT/target/py-readers/bin/python
+W=$(mktemp -d /tmp/ftc-bench-XXXX); PIN=/run/ftc-bench-ns; N=$$
+A=fb${N}a; B=fb${N}b; AADDR=10.250.0.1; EP=tcp/$AADDR:7447
+cleanup() {
+  for h in $A $B; do for p in $(ip netns pids $h 2>/dev/null); do kill -9 $p 2>/dev/null || true; done
+    umount $PIN/$h.mnt 2>/dev/null || true; rm -f $PIN/$h.mnt; ip netns del $h 2>/dev/null || true; done
+}
+trap cleanup EXIT
+mkdir -p $PIN; mountpoint -q $PIN || { mount --bind $PIN $PIN; mount --make-private $PIN; }
+for h in $A $B; do
+  ip netns add $h; ip -n $h link set lo up; touch $PIN/$h.mnt
+  unshare --mount=$PIN/$h.mnt --propagation private sh -c 'mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && mount -t tmpfs tmpfs /tmp/iceoryx2'
+done
+ip link add v${N}a type veth peer name v${N}b
+ip link set v${N}a netns $A; ip link set v${N}b netns $B
+ip -n $A addr add $AADDR/24 dev v${N}a; ip -n $B addr add 10.250.0.2/24 dev v${N}b
+ip -n $A link set v${N}a up; ip -n $B link set v${N}b up
+if [ -n "$NETEM" ]; then ip netns exec $A tc qdisc add dev v${N}a root netem $NETEM; fi
+on() { local h=$1; shift; nsenter --net=/run/netns/$h --mount=$PIN/$h.mnt -- "$@"; }
+
+cfg() { # cfg RATE MODE → a config file
+  sed -e 's/recovery = "manual"/recovery = "auto"/' -e "s|urdf = \"fara_at2_3dof.urdf\"|urdf = \"$ROOT/config/fara_at2_3dof.urdf\"|" \
+      -e "s/duration_s = 20.0/duration_s = $SECS.0\nmode = \"$2\"/" -e "s/rate_hz = 500.0/rate_hz = $1.0/" \
+      $ROOT/config/paper-sim.toml > $W/rig-$1-$2.toml
+  echo $W/rig-$1-$2.toml
+}
+figures() { # figures RUN_DIR → "miss p50 p99 floor_miss floor_p99 stops"
+  python3 -c "
+import json,sys; d=json.load(open('$1/deadline.json'))
+print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (d['miss_ratio'], d['latency_us']['p50'], d['latency_us']['p99'], d['floor_miss_ratio'], d['floor_wake_jitter_us']['p99'], d['safe_stops']))"
+}
+echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
+echo "|---|---|---|---|---|---|---|---|"
+for rate in 500 1000 2000; do
+  c=$(cfg $rate realtime)
+  on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
+  echo "| $rate Hz | local | $(figures $W/local-$rate) |"
+  on $A $BIN/ftcctl up --remote-controller --config $c --rig r$rate --out $W/remote-$rate --quiet > $W/remote-$rate.log 2>&1 &
+  up=$!
+  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority 75 > /dev/null 2> $W/gwa-$rate.log &
+  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority 75 > /dev/null 2> $W/gwb-$rate.log &
+  sleep 1
+  on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$rate.log &
+  wait $up
+  for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
+  echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
+done
+
+# A request's round trip and the telemetry a remote client reads, on a lockstep rig (as fast as it goes).
+c=$(cfg 500 lockstep); sed -i "s/duration_s = $SECS.0/duration_s = 3600.0/" $c
+for role in plant-sim controller-svc hw-bridge; do on $A $BIN/$role --config $c --rig ls > /dev/null 2>> $W/ls.log & sleep 0.5; done
+on $A $BIN/ftcctl gateway --rig ls --listen $EP > /dev/null 2> $W/gwa-ls.log &
+on $B $BIN/ftcctl gateway --rig ls --connect $EP > /dev/null 2> $W/gwb-ls.log &
+sleep 3
+cat > $W/rtt.py <<'PY'
+import json, statistics, struct, sys, time, zenoh
+ep, rig, secs = sys.argv[1], sys.argv[2], float(sys.argv[3])
+conf = zenoh.Config(); conf.insert_json5("connect/endpoints", json.dumps([ep])); conf.insert_json5("listen/endpoints", "[]"); conf.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(conf); n = [0]
+sub = s.declare_subscriber(f"ftc/{rig}/json/telemetry", lambda x: n.__setitem__(0, n[0] + 1))
+t0 = time.monotonic(); time.sleep(secs); got = n[0]; dt = time.monotonic() - t0; sub.undeclare()
+rtt = []
+for _ in range(200):
+    t = time.perf_counter()
+    for r in s.get(f"ftc/{rig}/channel/bridge", payload=struct.pack("<II", 1, 0), timeout=2.0): pass
+    rtt.append((time.perf_counter() - t) * 1e6)
+print(json.dumps({"telemetry_per_s": got / dt, "rtt_p50_us": statistics.median(rtt), "rtt_p99_us": sorted(rtt)[197]}))
+PY
+k0=$(on $A $BIN/ftcctl status --rig ls --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["cycle"])'); t0=$(date +%s.%N)
+r=$(on $B $PY $W/rtt.py $EP ls $SECS)
+k1=$(on $A $BIN/ftcctl status --rig ls --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["cycle"])'); t1=$(date +%s.%N)
+stat() { local h=$1; python3 - "$h" <<PY
+import subprocess, statistics, sys, time
+ts = []
+for _ in range(30):
+    t = time.perf_counter()
+    subprocess.run(["nsenter", "--net=/run/netns/" + sys.argv[1], "--mount=$PIN/" + sys.argv[1] + ".mnt", "--", "$BIN/ftcctl", "status", "--rig", "ls", "--json"], capture_output=True, check=True)
+    ts.append((time.perf_counter() - t) * 1e3)
+print("%.1f" % statistics.median(ts))
+PY
+}
+sa=$(stat $A); sb=$(stat $B)
+python3 -c "
+import json; r=json.loads('$r'); rig=($k1-$k0)/($t1-$t0)
+print()
+print('| figure | value |'); print('|---|---|')
+print('| lockstep rig, cycles/s during the read | %.0f |' % rig)
+print('| telemetry frames/s read by a Python client on B (JSON) | %.0f (%.0f %% of the rig) |' % (r['telemetry_per_s'], 100*r['telemetry_per_s']/rig))
+print('| bridge status over zenoh (Python get on B → A queryable → bridge), p50 / p99 µs | %.0f / %.0f |' % (r['rtt_p50_us'], r['rtt_p99_us']))
+print('| ftcctl status on A (local), median ms per process | $sa |')
+print('| ftcctl status on B (through both gateways), median ms per process | $sb |')
+"
