@@ -4,7 +4,7 @@
 # the machine's floor, a remote request's round trip and the telemetry a remote client gets.
 # Needs root (two network namespaces joined by a veth pair, as tests/src/hosts.rs makes them) and
 # a release build (cargo build --release --workspace). Prints a Markdown table.
-#   usage: tests/scripts/two-hosts-bench.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
+#   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=$ROOT/target/release; SECS=${1:-10}; NETEM=${2:-}
