@@ -150,10 +150,9 @@ impl Plan {
 fn main() -> ExitCode {
     let args = Args::parse();
     tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh::net::routing::hat=error")),
-        )
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+            tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh::net::routing::hat=error")
+        }))
         .with_writer(std::io::stderr)
         .init();
     match run(args) {
