@@ -252,17 +252,12 @@ fn run(args: Args) -> Result<(), String> {
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());
         let thread = std::thread::Builder::new().name(name.clone());
-        let handle = match (stream, out) {
-            (Stream::Encoder, true) => thread.spawn(move || streams::export::<EncoderFrame>(carry, stream)),
-            (Stream::Encoder, false) => thread.spawn(move || streams::import::<EncoderFrame>(carry, stream)),
-            (Stream::Torque, true) => thread.spawn(move || streams::export::<TorqueFrame>(carry, stream)),
-            (Stream::Torque, false) => thread.spawn(move || streams::import::<TorqueFrame>(carry, stream)),
-            (Stream::Drive, true) => thread.spawn(move || streams::export::<DriveFrame>(carry, stream)),
-            (Stream::Drive, false) => thread.spawn(move || streams::import::<DriveFrame>(carry, stream)),
-            (Stream::Plant, true) => thread.spawn(move || streams::export::<PlantFrame>(carry, stream)),
-            (Stream::Plant, false) => thread.spawn(move || streams::import::<PlantFrame>(carry, stream)),
-            (_, true) => thread.spawn(move || streams::export::<TelemetryFrame>(carry, stream)),
-            (_, false) => thread.spawn(move || streams::import::<TelemetryFrame>(carry, stream)),
+        let handle = match stream {
+            Stream::Encoder => thread.spawn(move || streams::carry::<EncoderFrame>(carry, stream, out)),
+            Stream::Torque => thread.spawn(move || streams::carry::<TorqueFrame>(carry, stream, out)),
+            Stream::Drive => thread.spawn(move || streams::carry::<DriveFrame>(carry, stream, out)),
+            Stream::Plant => thread.spawn(move || streams::carry::<PlantFrame>(carry, stream, out)),
+            _ => thread.spawn(move || streams::carry::<TelemetryFrame>(carry, stream, out)),
         }
         .map_err(|e| format!("cannot start a thread: {e}"))?;
         threads.push((name, handle));

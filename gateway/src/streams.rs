@@ -48,6 +48,19 @@ impl Carry {
     }
 }
 
+/// Carries `stream` until `stop`: out to the link when it is produced on this host, else in.
+pub fn carry<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
+    carry: Carry,
+    stream: Stream,
+    out: bool,
+) -> Result<(), String> {
+    if out {
+        export::<T>(carry, stream)
+    } else {
+        import::<T>(carry, stream)
+    }
+}
+
 /// Reads `stream` here and puts its frames on the link until `stop`; telemetry also as JSON.
 pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
     carry: Carry,

@@ -41,7 +41,7 @@ pub fn start_on(
     start_cmd(host.command(bin(name)), name, cfg, rig, dir, extra, &[])
 }
 
-/// A program that is no service (a gateway), started by `cmd` with its `ready` line waited for.
+/// A program started by `cmd` (a service, or a gateway), with its `ready` line waited for.
 pub fn start_program(mut cmd: Command, name: &'static str, dir: &Path) -> Service {
     let log = log_path(name, dir);
     let mut child = cmd.stdout(Stdio::piped()).stderr(std::fs::File::create(&log).unwrap()).spawn().unwrap();
@@ -70,18 +70,8 @@ fn start_cmd(
     extra: &[&str],
     env: &[(&str, &str)],
 ) -> Service {
-    let log = log_path(name, dir);
-    let mut child = cmd
-        .args(["--config", cfg.to_str().unwrap(), "--rig", rig])
-        .args(extra)
-        .envs(env.iter().copied())
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    assert_eq!(lines.next().map(|l| l.unwrap()), Some("ready".to_owned()), "{name} did not start");
-    Service { name, child, log }
+    cmd.args(["--config", cfg.to_str().unwrap(), "--rig", rig]).args(extra).envs(env.iter().copied());
+    start_program(cmd, name, dir)
 }
 
 impl Drop for Service {
