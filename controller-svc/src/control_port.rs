@@ -6,6 +6,7 @@
 //! answer comes back once the first cycle under the new law has run (or the switch is refused).
 
 use crate::controller::{Controller, CycleOutput, LawSet};
+use crate::supervisor::Mode as SupervisorMode;
 use crate::hot_swap::{ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
 use ftc_shared::config::control::{ControlParams, LawName, UnknownLawName};
 use ftc_shared::config::{Mode, RigConfig};
@@ -41,6 +42,8 @@ enum Command {
     },
     /// Reloaded laws, built and checked on the control thread.
     Reload(Box<LawSet<JOINTS>>),
+    /// `supervise auto` (true) or `manual`.
+    Supervise(bool),
 }
 
 /// Why a scheduled switch never ran.
@@ -71,6 +74,8 @@ struct Snapshot {
     blend_from: LawName,
     blend_cycles: u32,
     phi_hat: [f64; JOINTS],
+    /// The supervisor's state code (0: none).
+    supervisor: u32,
     seen: Seen,
 }
 
@@ -133,6 +138,7 @@ fn snapshot(controller: &Controller<JOINTS>, ended: bool, dt_s: f64, seen: &Seen
         blend_from: blend.map_or(controller.active(), |b| b.from),
         blend_cycles: blend.map_or(0, |b| b.cycles),
         phi_hat: controller.disturbance_estimate().into(),
+        supervisor: controller.supervisor().map_or(0, |s| s.mode().code()),
         seen: *seen,
     }
 }
@@ -179,9 +185,14 @@ impl CycleSide {
                     }
                     continue;
                 }
+                Command::Supervise(auto) => {
+                    // The control end checked that a supervisor runs; nothing else can fail.
+                    let _ = controller.supervise_auto(auto);
+                    continue;
+                }
             };
             let cycle = controller.last_cycle().unwrap_or(0);
-            match controller.request_switch(request) {
+            match controller.request_operator_switch(request) {
                 Ok(SwitchAccepted::Scheduled) => self.scheduled = Some((id, monotonic_ns())),
                 Ok(SwitchAccepted::AlreadyActive) => {
                     self.send(Event::Switch { id, cycle, outcome: Outcome::AlreadyActive(request.to) })
@@ -272,6 +283,8 @@ pub fn ring(cfg: &RigConfig, controller: &Controller<JOINTS>) -> (ControlEnd, Cy
         events: event_rx,
         status: snapshot(controller, false, cfg.period_s(), &Seen::default()),
         switches: [0; control_channel::SWITCH_KINDS],
+        auto_switches: [0; control_channel::REASONS],
+        last_reason: 0,
         next_id: 1,
         in_flight: BTreeMap::new(),
     };
@@ -377,6 +390,9 @@ pub struct ControlEnd {
     in_flight: BTreeMap<u64, u64>,
     /// Switches that took effect, at `control_channel::switch_index`.
     switches: [u64; control_channel::SWITCH_KINDS],
+    /// The supervisor's automatic switches by reason, and the last one's reason code.
+    auto_switches: [u64; control_channel::REASONS],
+    last_reason: u32,
 }
 
 impl ControlEnd {
@@ -392,6 +408,10 @@ impl ControlEnd {
                     let hard =
                         if mark.transfer == Transfer::Hard { transfer::HARD } else { transfer::BUMPLESS };
                     self.switches[control_channel::switch_index(to.id(), hard)] += 1;
+                    if let Some(r) = mark.reason {
+                        self.auto_switches[r.code() as usize - 1] += 1;
+                        self.last_reason = r.code();
+                    }
                     tracing::info!(
                     cycle,
                     from = %mark.from,
@@ -399,6 +419,7 @@ impl ControlEnd {
                     transfer = %mark.transfer,
                     blend_cycles = mark.blend_cycles,
                     latency_us = latency_ns.map(|l| l as f64 / 1e3),
+                    supervisor = mark.reason.map(|r| r.as_str()),
                     "switched law"
                     )
                 }
@@ -469,6 +490,9 @@ impl ControlEnd {
         r.blend_cycles = s.blend_cycles;
         r.state = s.state;
         r.mode = u32::from(self.mode == Mode::Realtime);
+        r.supervisor = s.supervisor;
+        r.auto_switches = self.auto_switches;
+        r.last_reason = self.last_reason;
         r
     }
 
@@ -483,8 +507,13 @@ impl ControlEnd {
                 r.latency_ns = latency_ns;
                 let blend =
                     if blend_cycles > 0 { format!(", blend {blend_cycles} cycles") } else { String::new() };
+                let pinned = if self.params.supervisor.is_some() {
+                    "; the supervisor is now manual (`ftcctl supervise auto` hands the law back)"
+                } else {
+                    ""
+                };
                 r.set_message(&format!(
-                    "switched {from} → {to} ({transfer}{blend}), {:.0} µs after the request",
+                    "switched {from} → {to} ({transfer}{blend}), {:.0} µs after the request{pinned}",
                     latency_ns as f64 / 1e3
                 ));
                 r
@@ -525,8 +554,11 @@ impl ControlEnd {
                     state::BLENDING => "blending after a switch",
                     _ => "running",
                 };
-                Some(self.response(code::OK, &format!("{} {what}", self.status.active)))
+                let sup = SupervisorMode::from_code(self.status.supervisor)
+                    .map_or_else(String::new, |m| format!(" · supervisor {m}"));
+                Some(self.response(code::OK, &format!("{} {what}{sup}", self.status.active)))
             }
+            request::SUPERVISE => Some(self.supervise(r)),
             request::SWITCH => {
                 let sw = match switch_request(r) {
                     Ok(sw) => sw,
@@ -554,9 +586,33 @@ impl ControlEnd {
             }
             other => Some(self.response(
                 code::UNKNOWN_REQUEST,
-                &format!("unknown request kind {other}; known: 1 list, 2 status, 3 switch, 4 reload"),
+                &format!("unknown request kind {other}; known: 1 list, 2 status, 3 switch, 4 reload, 5 supervise"),
             )),
         }
+    }
+
+    /// `supervise auto|manual`: to the cycle, answered at once (it cannot be refused there).
+    fn supervise(&mut self, r: &ControlRequest) -> ControlResponse {
+        let auto = match r.law() {
+            Some("auto") => true,
+            Some("manual") => false,
+            other => {
+                let m = format!("malformed supervise: `{}`; auto or manual", other.unwrap_or("<not text>"));
+                return self.response(code::MALFORMED, &m);
+            }
+        };
+        if self.params.supervisor.is_none() {
+            let m = "refused: this controller runs a fixed law; start it with --controller supervisor";
+            return self.response(code::REFUSED, m);
+        }
+        if self.commands.push(Command::Supervise(auto)).is_err() {
+            return self.response(code::REFUSED, "the cycle thread is not taking commands");
+        }
+        self.response(code::OK, if auto {
+            "the supervisor chooses the law from the next cycle"
+        } else {
+            "manual: the law stays as it is until `ftcctl supervise auto`"
+        })
     }
 }
 

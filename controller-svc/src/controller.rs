@@ -17,6 +17,7 @@
 use crate::eso::Eso;
 use crate::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
 use crate::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
+use crate::supervisor::{Mode, Observation, Reason, Supervisor};
 use crate::sync_error::SyncMatrix;
 use ftc_shared::config::control::{ControlParams, LawName, PerLaw, VelocitySource, MAX_BLEND_CYCLES};
 use ftc_shared::config::{ConfigError, RigConfig};
@@ -26,6 +27,11 @@ use ftc_shared::model::dynamics::VecN;
 use ftc_shared::model::robot::Chain;
 use ftc_shared::model::trajectory::{Desired, Rejoin, Trajectory};
 use ftc_shared::JOINTS;
+
+/// `supervise auto|manual` on a controller that runs a fixed law.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("this controller runs a fixed law; start it with --controller supervisor to have one")]
+pub struct NotSupervised;
 
 /// The most ESO steps one cycle takes to bridge a gap (1 s at 500 Hz); a longer gap resets it.
 pub const MAX_CATCH_UP: u64 = 500;
@@ -87,6 +93,8 @@ pub struct CycleOutput<const N: usize> {
     pub rejoining: bool,
     /// The drive was in safe stop: the controller stood by.
     pub standby: bool,
+    /// The supervisor's state after this cycle, when it runs the rig.
+    pub supervisor: Option<Mode>,
 }
 
 /// The controller's whole state.
@@ -103,6 +111,11 @@ pub struct Controller<const N: usize> {
     staged: Option<Box<LawSet<N>>>,
     retired: Option<Box<LawSet<N>>>,
     active: LawName,
+    /// The fault supervisor, when it runs the rig; the reason of the switch it asked for.
+    supervisor: Option<Supervisor<N>>,
+    pending_reason: Option<Reason>,
+    /// The apply delay the supervisor's timing rule sees: the lockstep rig's own, or measured.
+    apply_delay_ns: Option<u64>,
     velocity: VelocitySource,
     dt_s: f64,
     /// The previous frame's cycle and measurement.
@@ -170,6 +183,8 @@ impl<const N: usize> LawSet<N> {
         let p = &mut self.params;
         (p.eso, p.velocity, p.model_mass_scale, p.rejoin_s, p.active) =
             (running.eso, running.velocity, running.model_mass_scale, running.rejoin_s, running.active);
+        // A reload changes the supervisor's policy, never whether it runs.
+        p.supervisor = running.supervisor.map(|r| p.supervisor.unwrap_or(r));
     }
 }
 
@@ -194,6 +209,10 @@ impl Controller<JOINTS> {
             staged: None,
             retired: None,
             active: params.active,
+            supervisor: params.supervisor.map(Supervisor::new),
+            pending_reason: None,
+            apply_delay_ns: (cfg.file().rig.mode == ftc_shared::config::Mode::Lockstep)
+                .then(|| u64::from(cfg.file().drive.apply_delay_us) * 1000),
             velocity: params.velocity,
             dt_s: cfg.period_s(),
             q_prev: None,
@@ -215,13 +234,17 @@ impl Controller<JOINTS> {
     /// `ftcctl replay` all answer through here, so they agree frame for frame.
     pub fn answer(&mut self, f: &EncoderFrame) -> CycleOutput<JOINTS> {
         let input = CycleInput::of_frame(f);
-        if f.status & status::SAFE_STOP != 0 {
+        let mut out = if f.status & status::SAFE_STOP != 0 {
             self.standby(&input)
         } else if f.status & status::STALE_STATE != 0 {
             self.coast(&input)
         } else {
             self.cycle(&input)
-        }
+        };
+        let fresh = f.status & status::STALE_STATE == 0;
+        let timing_bad = f.status & (status::HOLD | status::STALE_STATE) != 0 || out.elapsed_cycles > 1;
+        self.supervise(&mut out, fresh, timing_bad);
+        out
     }
 }
 
@@ -257,6 +280,9 @@ impl<const N: usize> Controller<N> {
         let Some(mut set) = self.staged.take() else { return false };
         for law in set.laws.values_mut() {
             law.init_from(input);
+        }
+        if let (Some(s), Some(p)) = (self.supervisor.as_mut(), set.params.supervisor) {
+            s.set_policy(p);
         }
         self.retired = Some(std::mem::replace(&mut self.set, set));
         true
@@ -336,7 +362,8 @@ impl<const N: usize> Controller<N> {
             Transfer::Hard => 0,
         };
         self.blend = (blend_cycles > 0).then_some(Blend { from, cycles: blend_cycles, done: 0 });
-        SwitchMark { from, transfer: req.transfer, blend_cycles, requested_ns: req.requested_ns }
+        let reason = self.pending_reason.take();
+        SwitchMark { from, transfer: req.transfer, blend_cycles, requested_ns: req.requested_ns, reason }
     }
 
     /// The reference at `t`: the trajectory, joined smoothly after a start or a resume.
@@ -416,9 +443,59 @@ impl<const N: usize> Controller<N> {
             elapsed_cycles: 1,
             rejoining: false,
             standby: true,
+            supervisor: None,
         };
         self.last_out = Some(out);
         out
+    }
+
+    /// The supervisor books the cycle and, when it wants another law and no switch is in
+    /// progress, asks for it at the next cycle boundary (no allocation). A standby books nothing.
+    fn supervise(&mut self, out: &mut CycleOutput<N>, fresh: bool, timing_bad: bool) {
+        let Some(sup) = self.supervisor.as_mut() else { return };
+        if out.standby {
+            out.supervisor = Some(sup.mode());
+            return;
+        }
+        let flags = if fresh { out.fault } else { [false; N] };
+        let obs = Observation { k: out.k, flags, phi_hat: out.phi_hat, timing_bad, apply_delay_ns: self.apply_delay_ns };
+        let wanted = sup.observe(&obs);
+        out.supervisor = Some(sup.mode());
+        let Some(w) = wanted.filter(|w| w.law != self.active) else { return };
+        if self.pending.is_none() && self.blend.is_none() {
+            let req = SwitchRequest { to: w.law, transfer: w.transfer, blend_cycles: w.blend_cycles, requested_ns: None };
+            if self.request_switch(req).is_ok() {
+                self.pending_reason = Some(w.reason);
+            }
+        }
+    }
+
+    /// The supervisor, when it runs the rig.
+    pub fn supervisor(&self) -> Option<&Supervisor<N>> {
+        self.supervisor.as_ref()
+    }
+
+    /// The real-time service's measured apply delay of the cycle it just answered.
+    pub fn note_apply_delay(&mut self, ns: u64) {
+        self.apply_delay_ns = Some(ns);
+    }
+
+    /// An operator's (or a script's) switch: as [`Controller::request_switch`], and an accepted
+    /// one pins the law — the supervisor goes to manual.
+    pub fn request_operator_switch(&mut self, req: SwitchRequest) -> Result<SwitchAccepted, SwitchRefusal> {
+        let accepted = self.request_switch(req)?;
+        if let Some(s) = self.supervisor.as_mut() {
+            s.set_manual(true);
+        }
+        self.pending_reason = None;
+        Ok(accepted)
+    }
+
+    /// `ftcctl supervise auto|manual`: hands the law back to the supervisor or takes it.
+    pub fn supervise_auto(&mut self, auto: bool) -> Result<(), NotSupervised> {
+        let s = self.supervisor.as_mut().ok_or(NotSupervised)?;
+        s.set_manual(!auto);
+        Ok(())
     }
 
     /// Steps the ESO from the previous frame (cycle `k_prev`, measurement `q_prev`) to this one
@@ -506,6 +583,7 @@ impl<const N: usize> Controller<N> {
             elapsed_cycles: dk,
             rejoining: self.rejoin_after_stop && self.rejoin.is_some_and(|r| t_s < r.t_start + r.duration_s),
             standby: false,
+            supervisor: None,
         };
         self.last_out = Some(out);
         out

@@ -5,26 +5,10 @@
 //! the incoming law over `blend_cycles`, both laws computing. Hard: the incoming law as it is
 //! (no initialisation) and its torque from the first cycle on.
 
+use crate::supervisor::Reason;
+pub use ftc_shared::config::control::Transfer;
 use ftc_shared::config::control::{LawName, MAX_BLEND_CYCLES};
-use serde::Serialize;
 use std::fmt;
-
-/// How the torque passes from one law to the next.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Transfer {
-    Bumpless,
-    Hard,
-}
-
-impl fmt::Display for Transfer {
-    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str(match self {
-            Transfer::Bumpless => "bumpless",
-            Transfer::Hard => "hard",
-        })
-    }
-}
 
 /// A switch asked for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -75,6 +59,8 @@ pub struct SwitchMark {
     /// 0 for a hard switch.
     pub blend_cycles: u32,
     pub requested_ns: Option<u64>,
+    /// Set when the supervisor asked for the switch: why.
+    pub reason: Option<Reason>,
 }
 
 /// One scripted switch: `CYCLE:LAW[:hard]`, the cycle being the first under the new law.

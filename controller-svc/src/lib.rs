@@ -2,6 +2,7 @@
 //! three sliding-mode laws of Le & Kang 2020, the control cycle that ties them together, and the
 //! in-process lockstep simulation with its reports.
 
+pub mod calibrate;
 pub mod compare;
 pub mod control_port;
 pub mod controller;
@@ -19,6 +20,7 @@ pub mod service;
 pub mod sim;
 pub mod sliding_surface;
 pub mod sweep;
+pub mod supervisor;
 pub mod sync_error;
 pub mod telemetry;
 pub mod trace;

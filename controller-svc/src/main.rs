@@ -1,7 +1,6 @@
 //! `controller-svc`: the controller of an ftc rig as an iceoryx2 service.
 
 use clap::Parser;
-use ftc_shared::config::control::LawName;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -16,7 +15,7 @@ struct Cli {
     rig: Option<String>,
     /// The law to start with: baseline, s-tsmc1 or s-tsmc2 (overrides [controller] active).
     #[arg(long, value_enum)]
-    controller: Option<LawName>,
+    controller: Option<ftc_shared::config::control::ControlChoice>,
     /// Test rigs only: answer cycle CYCLE MS milliseconds late (repeatable), e.g. 2600:20.
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
     inject_delay: Vec<controller_svc::service::InjectedDelay>,

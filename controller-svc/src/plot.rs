@@ -2,7 +2,7 @@
 //! with plotters and an embedded DejaVu font, so they need nothing installed on the machine.
 
 use crate::trace::TraceRow;
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -111,7 +111,7 @@ pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> Result<(), PlotError>
 }
 
 /// The four plots of one run, into `dir`.
-pub fn run_plots<const N: usize>(dir: &Path, law: LawName, rows: &[TraceRow<N>]) -> Result<(), PlotError> {
+pub fn run_plots<const N: usize>(dir: &Path, law: ControlChoice, rows: &[TraceRow<N>]) -> Result<(), PlotError> {
     let mut tracking = Vec::new();
     let mut estimate = Vec::new();
     let mut torque = Vec::new();
@@ -149,7 +149,7 @@ pub fn run_plots<const N: usize>(dir: &Path, law: LawName, rows: &[TraceRow<N>])
 /// Overlaid tracking error and synchronisation spread of several laws, into `dir`.
 pub fn comparison_plots<const N: usize>(
     dir: &Path,
-    runs: &[(LawName, &[TraceRow<N>])],
+    runs: &[(ControlChoice, &[TraceRow<N>])],
 ) -> Result<(), PlotError> {
     let tracking: Vec<Panel> = (0..N)
         .map(|i| Panel {

@@ -9,7 +9,7 @@ use crate::hot_swap::{SwitchRefusal, SwitchRequest, Transfer};
 use crate::recording::{McapLog, ReadError, RecordError, Recording};
 use crate::telemetry;
 use crate::trace::TraceRow;
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::{ControlChoice, LawName};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame, NO_SWITCH};
 use ftc_shared::platform::clock::monotonic_ns;
@@ -80,11 +80,21 @@ impl RecordedRun {
         u8::try_from(id).ok().and_then(LawName::from_id)
     }
 
-    /// The switches the telemetry marks, at the first cycle under each new law.
+    /// What ran the rig: the supervisor when the first telemetry frame carries its state, else
+    /// the first law.
+    pub fn first_choice(&self) -> Option<ControlChoice> {
+        match self.telemetry.first() {
+            Some(t) if t.supervisor != 0 => Some(ControlChoice::Supervisor),
+            _ => self.first_law().map(ControlChoice::from),
+        }
+    }
+
+    /// The switches the telemetry marks, at the first cycle under each new law; the supervisor's
+    /// own are left out (a replayed supervisor decides them again).
     pub fn switches(&self) -> Vec<RecordedSwitch> {
         self.telemetry
             .iter()
-            .filter(|t| t.switch_from != NO_SWITCH)
+            .filter(|t| t.switch_from != NO_SWITCH && t.switch_reason == 0)
             .filter_map(|t| {
                 let to = u8::try_from(t.controller_id).ok().and_then(LawName::from_id)?;
                 let transfer = if t.switch_transfer == 1 { Transfer::Hard } else { Transfer::Bumpless };
@@ -111,19 +121,30 @@ pub struct Replayed {
     pub telemetry: Vec<TelemetryFrame>,
 }
 
-/// Feeds `run`'s encoder frames into the in-process controller of `cfg`, starting with `law` and
-/// taking `switches` at their cycles.
+/// Feeds `run`'s encoder frames into the in-process controller of `cfg`, run by `law` (a law or
+/// the supervisor) and taking `switches` at their cycles. The supervisor's timing rule sees the
+/// apply delay the recording measured (its torque frames: tick → sent) for the cycle before.
 pub fn in_process(
     cfg: &RigConfig,
-    law: LawName,
+    law: ControlChoice,
     switches: &[RecordedSwitch],
     run: &RecordedRun,
 ) -> Result<Replayed, ReplayError> {
-    let mut controller = Controller::from_config(cfg)?;
-    controller.set_active(law);
+    let mut controller = Controller::from_config(&crate::sim::with_choice(cfg, law)?)?;
+    // A lockstep run's delay is its config's (the controller knows it); a real-time one's measured.
+    let realtime = cfg.file().rig.mode == ftc_shared::config::Mode::Realtime;
+    let delays: BTreeMap<u64, u64> = run
+        .torque
+        .iter()
+        .filter(|_| realtime)
+        .map(|t| (t.k, t.t_sent_ns.saturating_sub(t.t_latch_ns)))
+        .collect();
     let mut out = Replayed::default();
     let mut due = switches.iter().peekable();
     for f in &run.encoder {
+        if let Some((_, d)) = delays.range(..f.k).next_back() {
+            controller.note_apply_delay(*d);
+        }
         while let Some(s) = due.next_if(|s| s.cycle <= f.k) {
             let req = SwitchRequest {
                 to: s.to,
@@ -131,7 +152,7 @@ pub fn in_process(
                 blend_cycles: s.blend_cycles,
                 requested_ns: None,
             };
-            controller.request_switch(req).map_err(|reason| ReplayError::Switch {
+            controller.request_operator_switch(req).map_err(|reason| ReplayError::Switch {
                 cycle: s.cycle,
                 to: s.to,
                 reason,
@@ -244,7 +265,7 @@ pub struct ReplayReport {
     /// `in-process` or `controller-svc` (lockstep, over iceoryx2).
     pub through: &'static str,
     /// The law the replay started with, and the recorded run's.
-    pub law: LawName,
+    pub law: ControlChoice,
     pub recorded_law: Option<LawName>,
     /// `recording` (the attached config) or the file given.
     pub config: String,

@@ -2,8 +2,9 @@
 //! after the first fault), computed from the trace. `report.json` has stable keys and a `schema`.
 
 use crate::hot_swap::Transfer;
+use crate::supervisor::Reason;
 use crate::trace::{CycleFlags, TraceRow};
-use ftc_shared::config::control::{Guard, LawName, VelocitySource};
+use ftc_shared::config::control::{ControlChoice, Guard, LawName, VelocitySource};
 use ftc_shared::monitor::stats::{DeadlineReport, Percentiles};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -92,6 +93,8 @@ pub struct SwitchRecord {
     pub blend_cycles: u32,
     /// Operator's switches: request sent → first torque under the new law. Scripted: null.
     pub latency_us: Option<f64>,
+    /// The supervisor's reason; null for an operator's or a script's switch.
+    pub reason: Option<Reason>,
     /// Largest commanded-torque step (max over joints of |τ_k − τ_(k−1)|, N·m) over the switch's
     /// window: its blend, or for a hard switch as many cycles as the config's blend.
     pub max_torque_step: f64,
@@ -99,6 +102,57 @@ pub struct SwitchRecord {
     pub prior_max_torque_step: f64,
     /// The same over the second after the window: the incoming law's own steps.
     pub next_max_torque_step: f64,
+}
+
+/// One automatic switch: the first cycle under the new law, and what the supervisor saw in the
+/// cycle before, when it decided.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct AutoSwitch {
+    pub cycle: u64,
+    pub t: f64,
+    pub from: LawName,
+    pub to: LawName,
+    pub reason: Reason,
+    /// The supervisor's state when it decided, e.g. `fault on joint 2`.
+    pub state: String,
+    /// φ̂ in the cycle it decided (rad/s²).
+    pub phi_hat: Vec<f64>,
+}
+
+/// `report.json`'s `supervisor`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SupervisorSummary {
+    /// It ran the rig.
+    pub on: bool,
+    pub switches: Vec<AutoSwitch>,
+    /// Its state after the last cycle.
+    pub final_state: Option<String>,
+}
+
+impl SupervisorSummary {
+    /// The automatic switches in `rows` (cycle order).
+    pub fn of<const N: usize>(rows: &[TraceRow<N>]) -> Self {
+        let switches = rows
+            .windows(2)
+            .filter_map(|w| {
+                let m = w[1].switch?;
+                Some(AutoSwitch {
+                    cycle: w[1].cycle,
+                    t: w[1].t_s,
+                    from: m.from,
+                    to: w[1].law,
+                    reason: m.reason?,
+                    state: w[0].supervisor.map_or_else(String::new, |s| s.to_string()),
+                    phi_hat: w[0].phi_hat.iter().copied().collect(),
+                })
+            })
+            .collect();
+        SupervisorSummary {
+            on: rows.iter().any(|r| r.supervisor.is_some()),
+            switches,
+            final_state: rows.last().and_then(|r| r.supervisor).map(|s| s.to_string()),
+        }
+    }
 }
 
 /// Largest step max_i |τ_k − τ_(k−1)| over consecutive rows with `lo ≤ k < hi`.
@@ -126,6 +180,7 @@ pub fn switches<const N: usize>(rows: &[TraceRow<N>], rate_hz: f64, blend_cycles
                 transfer: m.transfer,
                 blend_cycles: m.blend_cycles,
                 latency_us: r.switch_latency_us,
+                reason: m.reason,
                 max_torque_step: max_torque_step(rows, c, end),
                 prior_max_torque_step: max_torque_step(rows, c.saturating_sub(second), c),
                 next_max_torque_step: max_torque_step(rows, end, end + second),
@@ -138,7 +193,7 @@ pub fn switches<const N: usize>(rows: &[TraceRow<N>], rate_hz: f64, blend_cycles
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Report {
     pub schema: u32,
-    pub controller: LawName,
+    pub controller: ControlChoice,
     pub mode: &'static str,
     pub config: String,
     pub rate_hz: f64,
@@ -153,6 +208,8 @@ pub struct Report {
     pub telemetry: TelemetrySummary,
     /// Every switch of law during the run, in order.
     pub switches: Vec<SwitchRecord>,
+    /// The fault supervisor's automatic switches (none when it did not run the rig).
+    pub supervisor: SupervisorSummary,
     /// The bridge's deadline report (realtime runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deadline: Option<DeadlineReport>,
@@ -247,6 +304,7 @@ pub fn markdown(r: &Report) -> String {
     tracking_markdown(&mut s, r);
     drive_markdown(&mut s, r);
     switches_markdown(&mut s, &r.switches);
+    supervisor_markdown(&mut s, &r.supervisor);
     if let Some(d) = &r.deadline {
         s.push_str(&deadline_markdown(d));
     }
@@ -335,7 +393,11 @@ fn switches_markdown(s: &mut String, switches: &[SwitchRecord]) {
         let _ = writeln!(s, "| cycle | t (s) | from | to | transfer | blend (cycles) | latency (µs) | max step in window | second before | second after |");
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
         for w in switches {
-            let latency = w.latency_us.map_or("scripted".to_owned(), |l| format!("{l:.0}"));
+            let latency = match (w.latency_us, w.reason) {
+                (Some(l), _) => format!("{l:.0}"),
+                (None, Some(r)) => format!("supervisor: {r}"),
+                (None, None) => "scripted".to_owned(),
+            };
             let _ = writeln!(
                 s,
                 "| {} | {:.3} | {} | {} | {} | {} | {latency} | {:.1} | {:.1} | {:.1} |",
@@ -348,6 +410,26 @@ fn switches_markdown(s: &mut String, switches: &[SwitchRecord]) {
                 w.max_torque_step,
                 w.prior_max_torque_step,
                 w.next_max_torque_step
+            );
+        }
+    }
+}
+
+/// The supervisor's automatic switches, with the φ̂ that caused each.
+fn supervisor_markdown(s: &mut String, sup: &SupervisorSummary) {
+    if !sup.on {
+        return;
+    }
+    let _ = writeln!(s, "\n## Supervisor\n");
+    let _ = writeln!(s, "{} automatic switches; state at the end: {}.\n", sup.switches.len(), sup.final_state.as_deref().unwrap_or("—"));
+    if !sup.switches.is_empty() {
+        let _ = writeln!(s, "| cycle | t (s) | from | to | reason | state when decided | φ̂ (rad/s²) |");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+        for w in &sup.switches {
+            let _ = writeln!(
+                s,
+                "| {} | {:.3} | {} | {} | {} | {} | {} |",
+                w.cycle, w.t, w.from, w.to, w.reason, w.state, joints(&w.phi_hat, 1.0, 1)
             );
         }
     }

@@ -4,7 +4,7 @@
 use crate::plot;
 use crate::report::{self, Report};
 use crate::trace::{self, TraceRow};
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::monitor::stats::DeadlineReport;
 use serde::Serialize;
@@ -32,7 +32,7 @@ fn write(path: &Path, text: &str) -> Result<(), RunFolderError> {
 /// Builds the report of a run from its trace; `expected_cycles` is what the run should have had.
 pub fn report<const N: usize>(
     cfg: &RigConfig,
-    law: LawName,
+    law: ControlChoice,
     mode: &'static str,
     rows: &[TraceRow<N>],
     expected_cycles: u64,
@@ -56,6 +56,7 @@ pub fn report<const N: usize>(
         fault_detection,
         telemetry,
         switches: report::switches(rows, cfg.file().rig.rate_hz, params.blend_cycles),
+        supervisor: report::SupervisorSummary::of(rows),
         deadline: None,
     })
 }
@@ -64,7 +65,7 @@ pub fn report<const N: usize>(
 pub fn write_run<const N: usize>(
     dir: &Path,
     cfg: &RigConfig,
-    law: LawName,
+    law: ControlChoice,
     mode: &'static str,
     rows: &[TraceRow<N>],
     expected_cycles: u64,
@@ -90,7 +91,7 @@ pub fn write_run<const N: usize>(
 
 /// Creates `dir` and writes the resolved config (with `law` active) and a copy of the URDF into
 /// it; returns the config's path. The run can be repeated from its folder.
-pub fn write_config(dir: &Path, cfg: &RigConfig, law: LawName) -> Result<std::path::PathBuf, RunFolderError> {
+pub fn write_config(dir: &Path, cfg: &RigConfig, law: ControlChoice) -> Result<std::path::PathBuf, RunFolderError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let urdf_name = cfg.urdf_path().file_name().map(|n| n.to_owned()).unwrap_or_else(|| "robot.urdf".into());
     let urdf_copy = dir.join(&urdf_name);
@@ -111,7 +112,7 @@ pub fn write_config(dir: &Path, cfg: &RigConfig, law: LawName) -> Result<std::pa
 /// One law's line in the comparison.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LawFigures {
-    pub controller: LawName,
+    pub controller: ControlChoice,
     pub max_abs_error_before_fault_rad: Vec<f64>,
     pub max_abs_error_after_fault_rad: Vec<f64>,
     pub rms_error_after_fault_rad: Vec<f64>,
@@ -129,7 +130,7 @@ pub struct Comparison {
     pub rate_hz: f64,
     pub laws: Vec<LawFigures>,
     /// Laws ordered by post-fault peak, smallest first.
-    pub ranking_post_fault_peak: Vec<LawName>,
+    pub ranking_post_fault_peak: Vec<ControlChoice>,
 }
 
 impl LawFigures {
@@ -170,7 +171,7 @@ pub fn write_comparison<const N: usize>(
         .map_err(|e| RunFolderError::Io { path: "comparison.json".into(), reason: e.to_string() })?;
     write(&dir.join("comparison.json"), &json)?;
     write(&dir.join("comparison.md"), &comparison_markdown(&cmp))?;
-    let views: Vec<(LawName, &[TraceRow<N>])> =
+    let views: Vec<(ControlChoice, &[TraceRow<N>])> =
         runs.iter().map(|(r, rows)| (r.controller, rows.as_slice())).collect();
     plot::comparison_plots(dir, &views)?;
     Ok(cmp)

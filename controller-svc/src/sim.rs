@@ -7,7 +7,7 @@ use crate::hot_swap::{ScriptedSwitch, SwitchRefusal, SwitchRequest, SwitchScript
 use crate::recording::{McapLog, RecordError};
 use crate::telemetry;
 use crate::trace::TraceRow;
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::{ControlChoice, LawName};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::drive::in_process::{InProcessDrive, InProcessError};
 use ftc_shared::drive::lockstep::{ControlEnd, LockstepCycle};
@@ -60,7 +60,9 @@ impl ControlEnd for InProcessControl {
                 blend_cycles: 0,
                 requested_ns: None,
             };
-            self.controller.request_switch(req).map_err(|reason| SimError::Switch { switch, reason })?;
+            self.controller
+                .request_operator_switch(req)
+                .map_err(|reason| SimError::Switch { switch, reason })?;
         }
         let out = self.controller.answer(frame);
         if let Some(joint) = out.tau_nm.iter().position(|t| !t.is_finite()) {
@@ -80,23 +82,34 @@ impl From<InProcessError> for SimError {
     }
 }
 
-/// Runs the config's scenario starting with `law`, switching as `script` says, on the lockstep
-/// cycle the bridge runs (`ftc_shared::drive::lockstep`) with the in-process drive;
+/// `cfg` run by `choice` (`[controller] active`): a fixed law, or the supervisor — which needs
+/// the ESO's thresholds, and says so naming the key.
+pub fn with_choice(cfg: &RigConfig, choice: ControlChoice) -> Result<RigConfig, ConfigError> {
+    cfg.edit(|f| {
+        if let Some(ctl) = f.controller.as_mut() {
+            ctl.active = choice;
+        }
+    })
+}
+
+/// Runs the config's scenario with `choice` (a law, or the supervisor from its nominal law),
+/// switching as `script` says, on the lockstep cycle the bridge runs
+/// (`ftc_shared::drive::lockstep`) with the in-process drive;
 /// `progress(k, cycles)` is called every 1000 cycles. With `record`, every cycle's five frames
 /// go into it — the frames the three processes of `ftcctl up` would publish.
 pub fn simulate(
     cfg: &RigConfig,
-    law: LawName,
+    choice: impl Into<ControlChoice>,
     script: &[ScriptedSwitch],
     progress: &mut dyn FnMut(u64, u64),
     mut record: Option<&mut McapLog>,
 ) -> Result<Vec<TraceRow<JOINTS>>, SimError> {
     let script = SwitchScript::new(script.to_vec()).map_err(SimError::Script)?;
+    let cfg = &with_choice(cfg, choice.into())?;
     let (encoder, dac) = cfg.drive();
     let plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
     let drive = InProcessDrive::new(plant, encoder, dac, cfg.period_s(), cfg.apply_delay_s());
-    let mut controller = Controller::from_config(cfg)?;
-    controller.set_active(law);
+    let controller = Controller::from_config(cfg)?;
     let control = InProcessControl { controller, script };
     let mut cycle = LockstepCycle::new(drive, control);
     let cycles = cfg.cycles();

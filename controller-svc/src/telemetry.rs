@@ -9,6 +9,7 @@
 use crate::controller::CycleOutput;
 use crate::hot_swap::{SwitchMark, Transfer};
 use crate::recording::tap::Tap;
+use crate::supervisor::{Mode as SupervisorMode, Reason};
 use crate::recording::{McapLog, RecordError};
 use crate::trace::CycleFlags;
 use crate::trace::TraceRow;
@@ -51,6 +52,8 @@ pub fn frame(out: &CycleOutput<JOINTS>, compute_ns: u64, switch_latency_ns: Opti
         switch_transfer,
         blend_cycles,
         flags: flags_of(out),
+        supervisor: out.supervisor.map_or(0, SupervisorMode::code),
+        switch_reason: out.switch.and_then(|m| m.reason).map_or(0, Reason::code),
     }
 }
 
@@ -76,7 +79,8 @@ fn switch_of(t: &TelemetryFrame) -> (Option<SwitchMark>, Option<f64>) {
     };
     let transfer = if t.switch_transfer == 1 { Transfer::Hard } else { Transfer::Bumpless };
     let latency = (t.switch_latency_ns != u64::MAX).then(|| t.switch_latency_ns as f64 / 1e3);
-    let mark = SwitchMark { from, transfer, blend_cycles: t.blend_cycles, requested_ns: None };
+    let reason = Reason::from_code(t.switch_reason);
+    let mark = SwitchMark { from, transfer, blend_cycles: t.blend_cycles, requested_ns: None, reason };
     (Some(mark), latency)
 }
 
@@ -138,6 +142,7 @@ pub fn row(
         switch,
         switch_latency_us,
         flags: flags_of_frames(t, d, d_next_status, p_k),
+        supervisor: SupervisorMode::from_code(t.supervisor),
     }
 }
 

@@ -3,6 +3,7 @@
 
 use crate::controller::CycleOutput;
 use crate::hot_swap::SwitchMark;
+use crate::supervisor::Mode;
 use ftc_shared::config::control::LawName;
 use ftc_shared::model::dynamics::VecN;
 use std::io::{self, Write};
@@ -113,6 +114,8 @@ pub struct TraceRow<const N: usize> {
     pub switch_latency_us: Option<f64>,
     /// Hold, late, missed, stall, safe stop, rejoin (real time).
     pub flags: CycleFlags,
+    /// The supervisor's state after the cycle, when it runs the rig.
+    pub supervisor: Option<Mode>,
 }
 
 impl<const N: usize> TraceRow<N> {
@@ -145,6 +148,7 @@ impl<const N: usize> TraceRow<N> {
             switch: out.switch,
             switch_latency_us: None,
             flags: CycleFlags::default(),
+            supervisor: out.supervisor,
         }
     }
 }
@@ -165,10 +169,12 @@ pub fn header(n: usize) -> String {
     h
 }
 
-/// Writes `rows` to `path` as CSV.
+/// Writes `rows` to `path` as CSV. A supervised run has one more column, `supervisor` (its state
+/// after the cycle, e.g. `fault on joint 2`); a fixed-law run's trace is as it always was.
 pub fn write_csv<const N: usize>(path: &Path, rows: &[TraceRow<N>]) -> io::Result<()> {
     let mut w = io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(w, "{}", header(N))?;
+    let supervised = rows.iter().any(|r| r.supervisor.is_some());
+    writeln!(w, "{}{}", header(N), if supervised { ",supervisor" } else { "" })?;
     for r in rows {
         write!(w, "{},{:?},{}", r.cycle, r.t_s, r.law)?;
         for v in [
@@ -188,7 +194,12 @@ pub fn write_csv<const N: usize>(path: &Path, rows: &[TraceRow<N>]) -> io::Resul
                 write!(w, ",{x:?}")?;
             }
         }
-        writeln!(w, ",{},{},{:?},{}", u8::from(r.clamped), u8::from(r.fault_detected), r.blend, r.flags)?;
+        write!(w, ",{},{},{:?},{}", u8::from(r.clamped), u8::from(r.fault_detected), r.blend, r.flags)?;
+        match r.supervisor {
+            Some(m) if supervised => writeln!(w, ",{m}")?,
+            _ if supervised => writeln!(w, ",")?,
+            _ => writeln!(w)?,
+        }
     }
     w.flush()
 }
@@ -201,6 +212,8 @@ pub struct TraceSample {
     pub t_s: f64,
     pub e: Vec<f64>,
     pub tau_nm: Vec<f64>,
+    /// φ̂ per joint (empty when the trace has no `phi_hat_*` columns).
+    pub phi_hat: Vec<f64>,
     pub flags: CycleFlags,
 }
 
@@ -236,6 +249,7 @@ pub fn read_csv(path: &Path) -> Result<(usize, Vec<TraceSample>), TraceReadError
     let e: Vec<usize> = (1..=n).map(|i| col(&format!("e_{i}"))).collect::<Result<_, _>>()?;
     let tau: Vec<usize> = (1..=n).map(|i| col(&format!("tau_{i}"))).collect::<Result<_, _>>()?;
     let flags = header.iter().position(|h| *h == "flags");
+    let phi: Vec<usize> = (1..=n).filter_map(|i| header.iter().position(|h| *h == format!("phi_hat_{i}"))).collect();
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').collect();
@@ -251,6 +265,7 @@ pub fn read_csv(path: &Path) -> Result<(usize, Vec<TraceSample>), TraceReadError
             t_s: num(t)?,
             e: e.iter().map(|&c| num(c)).collect::<Result<_, _>>()?,
             tau_nm: tau.iter().map(|&c| num(c)).collect::<Result<_, _>>()?,
+            phi_hat: phi.iter().map(|&c| num(c)).collect::<Result<_, _>>()?,
             flags: match flags.and_then(|c| f.get(c)) {
                 Some(v) => v.parse().map_err(bad)?,
                 None => CycleFlags::default(),

@@ -21,7 +21,7 @@ fn figures(cfg: &RigConfig, law: LawName) -> LawFigures {
             r.t_s
         );
     }
-    LawFigures::of(&report(cfg, law, "test", &rows, rows.len() as u64).unwrap())
+    LawFigures::of(&report(cfg, law.into(), "test", &rows, rows.len() as u64).unwrap())
 }
 
 #[test]

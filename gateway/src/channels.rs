@@ -4,7 +4,7 @@
 //! and carries each request there with a zenoh `get`. iceoryx2's link tunnel does not carry
 //! request-response (iceoryx2 issue #818): a query is zenoh's own request-response.
 //!
-//! Safe by default: a request that changes the rig (switch, reload, resume, stop, fault inject
+//! Safe by default: a request that changes the rig (switch, supervise, reload, resume, stop, fault inject
 //! and clear) from the network is answered with the channel's refused code and a message naming
 //! `--allow-control`, unless the rig's gateway was started with it. A query of the wrong size or
 //! an unknown kind is refused with an error reply and counted; nothing reaches the rig.
@@ -59,7 +59,7 @@ impl Channel for Control {
         use control_channel::request::*;
         match request.kind {
             LIST | STATUS => Some(false),
-            SWITCH | RELOAD => Some(true),
+            SWITCH | RELOAD | SUPERVISE => Some(true),
             _ => None,
         }
     }

@@ -303,7 +303,7 @@ fn mcaps_own_python_library_reads_the_recording() {
     let ch = &v["channels"];
     assert_eq!(ch["/telemetry"]["message_encoding"], "json");
     assert_eq!(ch["/telemetry"]["schema_encoding"], "jsonschema");
-    assert_eq!(ch["/telemetry"]["schema"], "ftc::TelemetryFrame/v3");
+    assert_eq!(ch["/telemetry"]["schema"], "ftc::TelemetryFrame/v4");
     assert_eq!(ch["/encoder/raw"]["message_encoding"], "ftc.repr_c");
     assert_eq!(ch["/encoder/raw"]["schema_encoding"], "ftc.repr_c.layout");
     assert_eq!(ch["/plant"]["messages"], CYCLES as u64 + 1);

@@ -8,7 +8,7 @@ use super::output::guard_name;
 use super::spec::Point;
 use super::{Outcome, Sweep};
 use crate::plot::{register_font, PlotError};
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -66,7 +66,7 @@ fn grids(points: &[Point]) -> Vec<Grid> {
 }
 
 /// The worst-joint post-fault peak of (point, law), and whether it is lost.
-fn peak(o: &Outcome, laws: &[LawName], point: usize, law: LawName, th: Thresholds) -> Option<(f64, bool)> {
+fn peak(o: &Outcome, laws: &[ControlChoice], point: usize, law: ControlChoice, th: Thresholds) -> Option<(f64, bool)> {
     let li = laws.iter().position(|l| *l == law)?;
     let r = o.results.get(point * laws.len() + li)?.as_ref()?;
     let lost = r.lost(th);

@@ -13,7 +13,7 @@ use crate::controller::Controller;
 use crate::sim::{simulate, SimError};
 use crate::trace::{write_csv, TraceRow};
 use figures::{RunFigures, Thresholds};
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{ConfigError, FaultSection, RigConfig};
 use ftc_shared::platform::stop::StopFlag;
 use ftc_shared::JOINTS;
@@ -57,6 +57,7 @@ pub fn point_config(base: &RigConfig, index: usize, p: &Point) -> Result<RigConf
             f.plant.fault = vec![FaultSection {
                 joint: p.joint,
                 onset_s: p.onset_s,
+                until_s: None,
                 rho: p.rho.signal(),
                 f_nm: p.f_nm.signal(),
             }];
@@ -81,7 +82,7 @@ pub fn point_config(base: &RigConfig, index: usize, p: &Point) -> Result<RigConf
 pub struct Sweep {
     pub points: Vec<Point>,
     configs: Vec<RigConfig>,
-    pub laws: Vec<LawName>,
+    pub laws: Vec<ControlChoice>,
     pub thresholds: Thresholds,
 }
 
@@ -90,7 +91,7 @@ impl Sweep {
     pub fn new(
         base: &RigConfig,
         points: Vec<Point>,
-        laws: Vec<LawName>,
+        laws: Vec<ControlChoice>,
         thresholds: Thresholds,
     ) -> Result<Self, PointError> {
         let configs =
@@ -108,7 +109,7 @@ impl Sweep {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
     pub point: usize,
-    pub law: LawName,
+    pub law: ControlChoice,
     /// The figures, or why the run failed (a failed run counts as lost).
     pub figures: Result<RunFigures, SimError>,
 }
@@ -177,11 +178,11 @@ pub fn run(
 }
 
 /// `traces/p<point>-<law>/trace.csv`.
-pub fn trace_path(dir: &Path, point: usize, law: LawName) -> PathBuf {
+pub fn trace_path(dir: &Path, point: usize, law: ControlChoice) -> PathBuf {
     dir.join(format!("p{point:05}-{law}")).join("trace.csv")
 }
 
-fn keep_trace(dir: &Path, point: usize, law: LawName, rows: &[TraceRow<JOINTS>]) -> std::io::Result<()> {
+fn keep_trace(dir: &Path, point: usize, law: ControlChoice, rows: &[TraceRow<JOINTS>]) -> std::io::Result<()> {
     let path = trace_path(dir, point, law);
     if let Some(parent) = path.parent() {
         std::fs::create_dir_all(parent)?;

@@ -6,7 +6,7 @@
 use super::figures::Thresholds;
 use super::spec::Point;
 use super::{Outcome, RunResult, Sweep};
-use ftc_shared::config::control::{Guard, LawName};
+use ftc_shared::config::control::{Guard, ControlChoice};
 use ftc_shared::JOINTS;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -151,7 +151,7 @@ fn describe(p: &Point) -> String {
 }
 
 /// The law with the smallest worst-joint post-fault peak among those not lost at `point`.
-pub fn winner(o: &Outcome, point: usize, th: Thresholds) -> Option<(LawName, f64)> {
+pub fn winner(o: &Outcome, point: usize, th: Thresholds) -> Option<(ControlChoice, f64)> {
     finished(o)
         .filter(|r| r.point == point && !r.lost(th))
         .filter_map(|r| r.figures.as_ref().ok().map(|f| (r.law, f.worst_peak_rad())))
@@ -217,7 +217,7 @@ pub fn write_markdown(dir: &Path, sweep: &Sweep, o: &Outcome, plots: &[String]) 
 fn groups(
     sweep: &Sweep,
     o: &Outcome,
-    law: LawName,
+    law: ControlChoice,
     pick: impl Fn(&RunResult) -> bool,
 ) -> Vec<(String, String)> {
     let mut out: Vec<(String, Vec<String>, usize)> = Vec::new();

@@ -4,141 +4,14 @@
 //! ESO's stability, a singular T) happen there, with errors of the same form.
 
 use crate::config::check::{Checker, ConfigError, PerJoint};
+pub use crate::config::choice::{
+    ControlChoice, LawName, PerLaw, Transfer, UnknownControlChoice, UnknownLawId, UnknownLawName,
+    MAX_BLEND_CYCLES,
+};
+use crate::config::supervisor::{SupervisorParams, SupervisorSection};
 use crate::model::dynamics::VecN;
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
-/// The three laws of the paper.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
-pub enum LawName {
-    /// "[23]+ESO": TSMC with the ESO (Eq. 35–36).
-    #[serde(rename = "baseline")]
-    #[cfg_attr(feature = "cli", value(name = "baseline"))]
-    Baseline,
-    /// AFTC S-TSMC1 (Eq. 14–16).
-    #[serde(rename = "s-tsmc1")]
-    #[cfg_attr(feature = "cli", value(name = "s-tsmc1"))]
-    STsmc1,
-    /// AFTC S-TSMC2 (Eq. 26–27).
-    #[serde(rename = "s-tsmc2")]
-    #[cfg_attr(feature = "cli", value(name = "s-tsmc2"))]
-    STsmc2,
-}
-
-impl LawName {
-    pub const ALL: [LawName; 3] = [LawName::Baseline, LawName::STsmc1, LawName::STsmc2];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            LawName::Baseline => "baseline",
-            LawName::STsmc1 => "s-tsmc1",
-            LawName::STsmc2 => "s-tsmc2",
-        }
-    }
-
-    /// The law's wire code (`TorqueFrame::controller_id`, telemetry, the control channel): fixed
-    /// numbers, whatever the order of the variants.
-    pub fn id(self) -> u8 {
-        match self {
-            LawName::Baseline => 0,
-            LawName::STsmc1 => 1,
-            LawName::STsmc2 => 2,
-        }
-    }
-
-    /// The law of a wire code, if any.
-    pub fn from_id(id: u8) -> Option<LawName> {
-        LawName::try_from(id).ok()
-    }
-}
-
-/// A wire code no law has.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("no law has the wire code {0} (0 baseline, 1 s-tsmc1, 2 s-tsmc2)")]
-pub struct UnknownLawId(pub u8);
-
-impl TryFrom<u8> for LawName {
-    type Error = UnknownLawId;
-    fn try_from(id: u8) -> Result<Self, UnknownLawId> {
-        match id {
-            0 => Ok(LawName::Baseline),
-            1 => Ok(LawName::STsmc1),
-            2 => Ok(LawName::STsmc2),
-            other => Err(UnknownLawId(other)),
-        }
-    }
-}
-
-/// One value per law, indexed by the law itself (never by a position that reordering the laws
-/// would move).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct PerLaw<T> {
-    pub baseline: T,
-    pub s_tsmc1: T,
-    pub s_tsmc2: T,
-}
-
-impl<T> PerLaw<T> {
-    /// Each law's value from `f`.
-    pub fn from_fn(mut f: impl FnMut(LawName) -> T) -> Self {
-        PerLaw { baseline: f(LawName::Baseline), s_tsmc1: f(LawName::STsmc1), s_tsmc2: f(LawName::STsmc2) }
-    }
-
-    /// The laws with their values, in `LawName::ALL`'s order.
-    pub fn iter(&self) -> impl Iterator<Item = (LawName, &T)> {
-        [
-            (LawName::Baseline, &self.baseline),
-            (LawName::STsmc1, &self.s_tsmc1),
-            (LawName::STsmc2, &self.s_tsmc2),
-        ]
-        .into_iter()
-    }
-
-    /// The values, mutable, in `LawName::ALL`'s order.
-    pub fn values_mut(&mut self) -> impl Iterator<Item = &mut T> {
-        [&mut self.baseline, &mut self.s_tsmc1, &mut self.s_tsmc2].into_iter()
-    }
-}
-
-impl<T> std::ops::Index<LawName> for PerLaw<T> {
-    type Output = T;
-    fn index(&self, law: LawName) -> &T {
-        match law {
-            LawName::Baseline => &self.baseline,
-            LawName::STsmc1 => &self.s_tsmc1,
-            LawName::STsmc2 => &self.s_tsmc2,
-        }
-    }
-}
-
-impl<T> std::ops::IndexMut<LawName> for PerLaw<T> {
-    fn index_mut(&mut self, law: LawName) -> &mut T {
-        match law {
-            LawName::Baseline => &mut self.baseline,
-            LawName::STsmc1 => &mut self.s_tsmc1,
-            LawName::STsmc2 => &mut self.s_tsmc2,
-        }
-    }
-}
-
-impl fmt::Display for LawName {
-    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A law name that is none of the three.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown controller `{0}`; the laws are baseline, s-tsmc1, s-tsmc2")]
-pub struct UnknownLawName(pub String);
-
-impl std::str::FromStr for LawName {
-    type Err = UnknownLawName;
-    fn from_str(s: &str) -> Result<Self, UnknownLawName> {
-        LawName::ALL.into_iter().find(|l| l.as_str() == s).ok_or_else(|| UnknownLawName(s.to_owned()))
-    }
-}
 
 /// How the singular term Λ|x|^(Λ−I)·ẋ is made finite (MODEL.md, "The three control laws").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -168,7 +41,7 @@ pub enum VelocitySource {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
-    pub active: LawName,
+    pub active: ControlChoice,
     #[serde(default)]
     pub guard: Guard,
     #[serde(default)]
@@ -193,8 +66,6 @@ fn default_blend_cycles() -> u32 {
     25
 }
 
-/// The longest blend a switch may ask for.
-pub const MAX_BLEND_CYCLES: u32 = 10_000;
 
 fn default_rejoin() -> f64 {
     2.0
@@ -215,6 +86,30 @@ pub struct EsoSection {
     /// Fault detection: φ̂ below this raises the fault flag.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault_lower: Option<PerJoint>,
+}
+
+/// A thresholds file (`ftcctl calibrate`'s `thresholds.toml`): an `[eso]` table with the two
+/// bands, which `--thresholds FILE` puts in place of the config's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThresholdsFile {
+    pub eso: ThresholdsSection,
+}
+
+/// `[eso]` of a thresholds file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThresholdsSection {
+    pub fault_lower: PerJoint,
+    pub fault_upper: PerJoint,
+}
+
+impl ThresholdsFile {
+    /// The config's `[eso]` with these thresholds (checked when the config is).
+    pub fn apply(&self, eso: &mut EsoSection) {
+        eso.fault_lower = Some(self.eso.fault_lower.clone());
+        eso.fault_upper = Some(self.eso.fault_upper.clone());
+    }
 }
 
 /// `[law.baseline]`.
@@ -313,7 +208,10 @@ pub struct STsmc2Params<const N: usize> {
 /// Everything the controller needs from the config.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControlParams<const N: usize> {
+    /// The law the run starts with (the supervisor's nominal law when it is on).
     pub active: LawName,
+    /// The supervisor's policy, when it runs the rig (`[controller] active = "supervisor"`).
+    pub supervisor: Option<SupervisorParams>,
     pub guard: Guard,
     pub velocity: VelocitySource,
     pub boundary_layer: f64,
@@ -334,18 +232,64 @@ fn exponent(x: f64) -> bool {
     x > 0.0 && x < 1.0
 }
 
-/// The controller's parameters from its sections, checked; an error names the missing section.
-pub fn resolve<const N: usize>(
-    c: &Checker<'_>,
-    ctl: Option<&ControllerSection>,
-    eso: Option<&EsoSection>,
-    law: Option<&LawSections>,
-) -> Result<ControlParams<N>, ConfigError> {
-    let missing = |s: &str| c.invalid(s, "missing", format!("a [{s}] section (see config/paper-sim.toml)"));
-    let ctl = ctl.ok_or_else(|| missing("controller"))?;
-    let eso = eso.ok_or_else(|| missing("eso"))?;
-    let law = law.ok_or_else(|| missing("law"))?;
+/// The controller's sections as the file has them.
+#[derive(Clone, Copy, Debug)]
+pub struct Sections<'a> {
+    pub controller: Option<&'a ControllerSection>,
+    pub eso: Option<&'a EsoSection>,
+    pub law: Option<&'a LawSections>,
+    pub supervisor: &'a SupervisorSection,
+    pub rate_hz: f64,
+}
 
+/// The controller's parameters from its sections, checked; an error names the missing section.
+pub fn resolve<const N: usize>(c: &Checker<'_>, s: Sections<'_>) -> Result<ControlParams<N>, ConfigError> {
+    let missing = |s: &str| c.invalid(s, "missing", format!("a [{s}] section (see config/paper-sim.toml)"));
+    let ctl = s.controller.ok_or_else(|| missing("controller"))?;
+    let eso = resolve_eso(c, s.eso.ok_or_else(|| missing("eso"))?)?;
+    let law = s.law.ok_or_else(|| missing("law"))?;
+    check_controller(c, ctl)?;
+    let supervisor = match ctl.active {
+        ControlChoice::Supervisor => Some(supervised(c, s.supervisor, &eso, s.rate_hz)?),
+        // The policy is checked even when off: a reload or a later run may turn it on.
+        _ => s.supervisor.resolve(c, s.rate_hz).map(|_| None)?,
+    };
+    Ok(ControlParams {
+        active: supervisor.map_or_else(|| ctl.active.law().unwrap_or(LawName::Baseline), |p| p.nominal),
+        supervisor,
+        guard: ctl.guard,
+        velocity: ctl.velocity,
+        boundary_layer: ctl.boundary_layer,
+        model_mass_scale: ctl.model_mass_scale,
+        rejoin_s: ctl.rejoin_s,
+        blend_cycles: ctl.blend_cycles,
+        eso,
+        baseline: resolve_baseline(c, &law.baseline)?,
+        s_tsmc1: resolve_s_tsmc1(c, &law.s_tsmc1)?,
+        s_tsmc2: resolve_s_tsmc2(c, &law.s_tsmc2)?,
+    })
+}
+
+/// The supervisor's policy; it needs the ESO's thresholds to detect anything.
+fn supervised<const N: usize>(
+    c: &Checker<'_>,
+    section: &SupervisorSection,
+    eso: &EsoParams<N>,
+    rate_hz: f64,
+) -> Result<SupervisorParams, ConfigError> {
+    for (key, set) in [("eso.fault_lower", eso.fault_lower.is_some()), ("eso.fault_upper", eso.fault_upper.is_some())] {
+        if !set {
+            return Err(c.invalid(
+                key,
+                "missing",
+                "per-joint thresholds on φ̂ while the supervisor runs the rig (ftcctl calibrate writes them; pass them with --thresholds FILE)",
+            ));
+        }
+    }
+    section.resolve(c, rate_hz)
+}
+
+fn check_controller(c: &Checker<'_>, ctl: &ControllerSection) -> Result<(), ConfigError> {
     c.positive("controller.boundary_layer", ctl.boundary_layer)?;
     c.positive("controller.model_mass_scale", ctl.model_mass_scale)?;
     c.require(
@@ -359,8 +303,10 @@ pub fn resolve<const N: usize>(
         f64::from(ctl.blend_cycles),
         (1..=MAX_BLEND_CYCLES).contains(&ctl.blend_cycles),
         "1 ≤ blend_cycles ≤ 10000",
-    )?;
+    )
+}
 
+fn resolve_eso<const N: usize>(c: &Checker<'_>, eso: &EsoSection) -> Result<EsoParams<N>, ConfigError> {
     let [a1, a2, a3] = eso.alpha;
     for (i, a) in eso.alpha.iter().enumerate() {
         c.positive(&format!("eso.alpha[{i}]"), *a)?;
@@ -383,18 +329,22 @@ pub fn resolve<const N: usize>(
             c.require(&format!("eso.fault_lower[{i}]"), l[i], l[i] < u[i], "lower < upper threshold")?;
         }
     }
+    Ok(EsoParams { alpha: eso.alpha, epsilon: eso.epsilon, lpf_v: eso.lpf_v, fault_upper, fault_lower })
+}
 
-    let b = &law.baseline;
+fn resolve_baseline<const N: usize>(c: &Checker<'_>, b: &BaselineSection) -> Result<BaselineParams<N>, ConfigError> {
     c.positive("law.baseline.u_s", b.u_s)?;
-    let baseline = BaselineParams {
+    Ok(BaselineParams {
         c: c.per_joint("law.baseline.c", &b.c, positive, "> 0")?,
         k1: c.per_joint("law.baseline.k1", &b.k1, positive, "> 0")?,
         u_s: b.u_s,
         lambda: c.per_joint("law.baseline.lambda", &b.lambda, exponent, "0 < Λ < 1")?,
-    };
-    let s1 = &law.s_tsmc1;
+    })
+}
+
+fn resolve_s_tsmc1<const N: usize>(c: &Checker<'_>, s1: &STsmc1Section) -> Result<STsmc1Params<N>, ConfigError> {
     c.positive("law.s-tsmc1.u_s", s1.u_s)?;
-    let s_tsmc1 = STsmc1Params {
+    Ok(STsmc1Params {
         psi: c.per_joint("law.s-tsmc1.psi", &s1.psi, positive, "> 0")?,
         alpha: c.per_joint("law.s-tsmc1.alpha", &s1.alpha, positive, "> 0")?,
         beta: c.per_joint("law.s-tsmc1.beta", &s1.beta, positive, "> 0")?,
@@ -402,28 +352,17 @@ pub fn resolve<const N: usize>(
         u_s: s1.u_s,
         gamma: c.per_joint("law.s-tsmc1.gamma", &s1.gamma, positive, "> 0")?,
         k1: c.per_joint("law.s-tsmc1.k1", &s1.k1, positive, "> 0")?,
-    };
-    let s2 = &law.s_tsmc2;
+    })
+}
+
+fn resolve_s_tsmc2<const N: usize>(c: &Checker<'_>, s2: &STsmc2Section) -> Result<STsmc2Params<N>, ConfigError> {
     c.positive("law.s-tsmc2.u_s", s2.u_s)?;
-    let s_tsmc2 = STsmc2Params {
+    Ok(STsmc2Params {
         psi: c.per_joint("law.s-tsmc2.psi", &s2.psi, positive, "> 0")?,
         lambda: c.per_joint("law.s-tsmc2.lambda", &s2.lambda, exponent, "0 < Λ < 1")?,
         c: c.per_joint("law.s-tsmc2.c", &s2.c, positive, "> 0")?,
         u_s: s2.u_s,
         k1: c.per_joint("law.s-tsmc2.k1", &s2.k1, positive, "> 0")?,
-    };
-    Ok(ControlParams {
-        active: ctl.active,
-        guard: ctl.guard,
-        velocity: ctl.velocity,
-        boundary_layer: ctl.boundary_layer,
-        model_mass_scale: ctl.model_mass_scale,
-        rejoin_s: ctl.rejoin_s,
-        blend_cycles: ctl.blend_cycles,
-        eso: EsoParams { alpha: eso.alpha, epsilon: eso.epsilon, lpf_v: eso.lpf_v, fault_upper, fault_lower },
-        baseline,
-        s_tsmc1,
-        s_tsmc2,
     })
 }
 

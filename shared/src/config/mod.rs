@@ -16,9 +16,11 @@ use crate::JOINTS;
 use std::path::{Path, PathBuf};
 
 pub mod check;
+pub mod choice;
 pub mod control;
 pub mod realtime;
 pub mod sections;
+pub mod supervisor;
 
 pub use check::{Checker, ConfigError, PerJoint};
 pub use sections::{
@@ -128,7 +130,16 @@ impl RigConfig {
         file.realtime.check(&c, file.rig.rate_hz)?;
         let control = match (&file.controller, &file.eso, &file.law) {
             (None, None, None) => None,
-            (ctl, eso, law) => Some(control::resolve(&c, ctl.as_ref(), eso.as_ref(), law.as_ref())?),
+            (controller, eso, law) => Some(control::resolve(
+                &c,
+                control::Sections {
+                    controller: controller.as_ref(),
+                    eso: eso.as_ref(),
+                    law: law.as_ref(),
+                    supervisor: &file.supervisor,
+                    rate_hz: file.rig.rate_hz,
+                },
+            )?),
         };
         let resolved = Resolved { chain, plant, initial, trajectory, encoder, dac, control };
         Ok(RigConfig { file, path, resolved })

@@ -3,7 +3,7 @@
 //! key. `RigConfig` (in `mod.rs`) calls them once, at load.
 
 use super::check::{Checker, ConfigError, PerJoint};
-use super::{control, realtime};
+use super::{control, realtime, supervisor};
 use crate::emulation::drive::{Dac, Encoder};
 use crate::emulation::plant::{Brake, Friction, PlantParams, PlantState};
 use crate::model::dynamics::VecN;
@@ -40,6 +40,9 @@ pub struct RigFile {
     pub eso: Option<control::EsoSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub law: Option<control::LawSections>,
+    /// The fault supervisor's policy (used when `[controller] active = "supervisor"`).
+    #[serde(default)]
+    pub supervisor: supervisor::SupervisorSection,
 }
 
 /// `[rig]`: what the rig is and how fast it runs.
@@ -169,6 +172,9 @@ impl Default for PlantSection {
 pub struct FaultSection {
     pub joint: usize,
     pub onset_s: f64,
+    /// The fault ends at this time (s); absent, it lasts to the end of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub until_s: Option<f64>,
     #[serde(default)]
     pub rho: Signal,
     #[serde(default)]
@@ -236,6 +242,9 @@ pub fn faults<const N: usize>(
             ));
         }
         c.require(&key("onset_s"), f.onset_s, f.onset_s >= 0.0, "onset ≥ 0 s")?;
+        if let Some(u) = f.until_s {
+            c.require(&key("until_s"), u, u > f.onset_s, "the end after the onset")?;
+        }
         for (name, s) in [("rho", &f.rho), ("f_nm", &f.f_nm)] {
             if !s.is_finite() {
                 return Err(c.invalid(&key(name), "a non-finite number", "finite numbers"));
@@ -244,6 +253,7 @@ pub fn faults<const N: usize>(
         faults.push(Fault {
             joint: f.joint - 1,
             onset_s: f.onset_s,
+            until_s: f.until_s,
             rho: f.rho.clone(),
             bias_nm: f.f_nm.clone(),
         });

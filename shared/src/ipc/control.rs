@@ -18,7 +18,13 @@ pub mod request {
     pub const SWITCH: u32 = 3;
     /// Reload the law parameters from the config file.
     pub const RELOAD: u32 = 4;
+    /// Hand the law to the supervisor (`law` = "auto") or pin it ("manual").
+    pub const SUPERVISE: u32 = 5;
 }
+
+/// Kinds of automatic switch counted, by the supervisor's reason (1 fault, 2 fault cleared,
+/// 3 timing, 4 timing healthy) at `reason − 1`.
+pub const REASONS: usize = 4;
 
 /// `ControlResponse::code`.
 pub mod code {
@@ -87,6 +93,13 @@ impl ControlRequest {
         }
     }
 
+    /// `supervise auto` (true) or `supervise manual`.
+    pub fn supervise(auto: bool) -> Self {
+        let mut r = ControlRequest::new(request::SUPERVISE);
+        write_text(&mut r.law, if auto { "auto" } else { "manual" });
+        r
+    }
+
     pub fn switch(law: &str, hard: bool, blend_cycles: u32) -> Self {
         let mut r = ControlRequest::new(request::SWITCH);
         r.transfer = if hard { transfer::HARD } else { transfer::BUMPLESS };
@@ -103,7 +116,7 @@ impl ControlRequest {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
-#[type_name("ftc::ControlResponse/v2")]
+#[type_name("ftc::ControlResponse/v3")]
 pub struct ControlResponse {
     /// The controller's latest cycle; for a switch, the first cycle under the new law.
     pub cycle: u64,
@@ -132,6 +145,8 @@ pub struct ControlResponse {
     pub switches: [u64; SWITCH_KINDS],
     /// Periods the controller saw no frame for (skipped or dropped), since it started.
     pub gap_cycles: u64,
+    /// The supervisor's automatic switches since the controller started, by reason.
+    pub auto_switches: [u64; REASONS],
     pub code: u32,
     /// `LawName::id` of the active law (after a switch: the incoming one).
     pub active: u32,
@@ -141,6 +156,10 @@ pub struct ControlResponse {
     /// 0 lockstep, 1 realtime.
     pub mode: u32,
     pub blend_cycles: u32,
+    /// The supervisor's state (`TelemetryFrame::supervisor`'s code; 0: no supervisor).
+    pub supervisor: u32,
+    /// The reason code of its last automatic switch (0: none yet).
+    pub last_reason: u32,
     pub message: [u8; MESSAGE_BYTES],
 }
 
@@ -162,12 +181,15 @@ impl ControlResponse {
             blend: 1.0,
             switches: [0; SWITCH_KINDS],
             gap_cycles: 0,
+            auto_switches: [0; REASONS],
             code,
             active: 0,
             from: 0,
             state: state::IDLE,
             mode: 0,
             blend_cycles: 0,
+            supervisor: 0,
+            last_reason: 0,
             message: [0; MESSAGE_BYTES],
         };
         r.set_message(message);

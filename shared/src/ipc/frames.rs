@@ -179,7 +179,7 @@ pub const NO_SWITCH: u32 = u32::MAX;
     Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize,
 )]
 #[repr(C)]
-#[type_name("ftc::TelemetryFrame/v3")]
+#[type_name("ftc::TelemetryFrame/v4")]
 pub struct TelemetryFrame {
     pub k: u64,
     pub t_s: f64,
@@ -209,6 +209,13 @@ pub struct TelemetryFrame {
     pub blend_cycles: u32,
     /// [`telemetry_flags`] bits.
     pub flags: u32,
+    /// The fault supervisor's state after this cycle: 0 when no supervisor runs the rig, else
+    /// 1 nominal, 2 fault, 3 holding, 4 timing, 5 manual in the low byte and the fault's joints
+    /// (bit i = joint i+1) in the next.
+    pub supervisor: u32,
+    /// On a switch's first cycle: why the supervisor asked for it (1 fault, 2 fault cleared,
+    /// 3 timing, 4 timing healthy); 0 for an operator's, a script's or no switch.
+    pub switch_reason: u32,
 }
 
 /// `TelemetryFrame::flags`.

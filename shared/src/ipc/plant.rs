@@ -119,6 +119,7 @@ pub fn inject(
         .map(|f| FaultSection {
             joint: f.joint + 1,
             onset_s: f.onset_s,
+            until_s: f.until_s,
             rho: f.rho.clone(),
             f_nm: f.bias_nm.clone(),
         })
@@ -126,6 +127,7 @@ pub fn inject(
     sections.push(FaultSection {
         joint: req.joint as usize,
         onset_s: now_s.max(0.0),
+        until_s: None,
         rho: live.rho,
         f_nm: live.f_nm,
     });

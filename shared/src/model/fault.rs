@@ -10,10 +10,19 @@ pub struct Fault {
     /// Joint index, 0-based.
     pub joint: usize,
     pub onset_s: f64,
+    /// The fault ends here (a transient fault); `None`: it lasts to the end of the run.
+    pub until_s: Option<f64>,
     /// Loss of effectiveness ρ(t); checked to stay below 1.
     pub rho: Signal,
     /// Additive fault f(t) in N·m.
     pub bias_nm: Signal,
+}
+
+impl Fault {
+    /// True from the onset until the fault ends.
+    pub fn is_active(&self, t: f64) -> bool {
+        t >= self.onset_s && self.until_s.is_none_or(|u| t < u)
+    }
 }
 
 /// All faults of a scenario; several on one joint add up.
@@ -46,7 +55,7 @@ impl FaultSchedule {
 
     fn sum<const N: usize>(&self, t: f64, pick: impl Fn(&Fault) -> &Signal) -> VecN<N> {
         let mut v = VecN::zeros();
-        for f in self.faults.iter().filter(|f| t >= f.onset_s && f.joint < N) {
+        for f in self.faults.iter().filter(|f| f.is_active(t) && f.joint < N) {
             v[f.joint] += pick(f).value(t);
         }
         v
@@ -65,6 +74,7 @@ mod tests {
             faults: vec![Fault {
                 joint: 1,
                 onset_s: 5.0,
+                until_s: None,
                 rho: Signal(vec![Term::Sin { amplitude: Num(0.4), omega: Num(PI), phase: Num(0.0) }]),
                 bias_nm: Signal(vec![Term::Sin {
                     amplitude: Num(-80.0),

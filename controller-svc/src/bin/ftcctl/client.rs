@@ -47,6 +47,22 @@ pub struct SwitchArgs {
     pub client: ClientArgs,
 }
 
+#[derive(Args, Debug)]
+pub struct SuperviseArgs {
+    /// `auto`: the supervisor chooses the law; `manual`: the law stays as it is (an operator's
+    /// `ftcctl switch` also pins it).
+    #[arg(value_enum)]
+    pub how: SuperviseHow,
+    #[command(flatten)]
+    pub client: ClientArgs,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SuperviseHow {
+    Auto,
+    Manual,
+}
+
 #[derive(Subcommand, Debug)]
 pub enum FaultCommand {
     /// Add an actuator fault on a joint, from now on: the joint receives (1 − ρ)τ + f.
@@ -190,6 +206,21 @@ fn control_json(r: &ControlResponse) -> serde_json::Value {
         "blend_cycles": r.blend_cycles,
         "latency_us": r.latency_ns as f64 / 1e3,
         "received_cycle": r.received_cycle,
+        "supervisor": supervisor_json(r),
+    })
+}
+
+/// The supervisor's state and automatic switches by reason; null when it does not run the rig.
+pub fn supervisor_json(r: &ControlResponse) -> serde_json::Value {
+    use controller_svc::supervisor::{Mode, Reason};
+    let Some(state) = Mode::from_code(r.supervisor) else { return serde_json::Value::Null };
+    let by_reason: serde_json::Map<_, _> =
+        Reason::ALL.iter().map(|w| (w.as_str().to_owned(), r.auto_switches[w.code() as usize - 1].into())).collect();
+    serde_json::json!({
+        "state": state.name(),
+        "text": state.to_string(),
+        "switches": by_reason,
+        "last_reason": Reason::from_code(r.last_reason).map(|w| w.as_str()),
     })
 }
 
@@ -311,6 +342,12 @@ pub fn list(args: &ClientArgs) -> Result<(), Failure> {
     control(args, ControlRequest::new(control_channel::request::LIST), |rig, r| {
         println!("rig {rig}: the laws ({} active)\n{}", law_name(r.active), r.message());
     })
+}
+
+/// `ftcctl supervise auto|manual`.
+pub fn supervise(args: &SuperviseArgs) -> Result<(), Failure> {
+    let req = ControlRequest::supervise(args.how == SuperviseHow::Auto);
+    control(&args.client, req, |rig, r| println!("rig {rig}: {}", r.message()))
 }
 
 /// `ftcctl reload`.

@@ -3,6 +3,7 @@
 //! - `ftcctl up` starts the three processes (plant-sim, controller-svc, hw-bridge), runs the
 //!   scenario through iceoryx2 shared memory, and writes the same run folder from the telemetry.
 
+mod calibrate;
 mod client;
 mod mcap_info;
 mod metrics;
@@ -19,7 +20,7 @@ use clap::{Args, Parser, Subcommand};
 use controller_svc::controller::Controller;
 use controller_svc::hot_swap::{ScriptedSwitch, SwitchScript, Transfer};
 use controller_svc::run_folder::LawFigures;
-use ftc_shared::config::control::{Guard, LawName, VelocitySource};
+use ftc_shared::config::control::{ControlChoice, Guard, LawName, ThresholdsFile, VelocitySource};
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::ipc::bridge::request;
 use ftc_shared::JOINTS;
@@ -38,6 +39,11 @@ enum Command {
     /// Plant and controller in one process, lockstep, through the same drive emulation as the
     /// bridge; writes trace.csv, report.json, report.md, config.toml and plots.
     Sim(sim::SimArgs),
+    /// Fault-detection thresholds from fault-free runs of the scenario: thresholds.toml (the [eso]
+    /// band on φ̂ a margin beyond its envelope, for --thresholds FILE) and a plot of φ̂ with it.
+    Calibrate(calibrate::CalibrateArgs),
+    /// The supervisor: `auto` hands it the choice of law, `manual` pins the law as it is.
+    Supervise(client::SuperviseArgs),
     /// Each law's fault tolerance over fault size, joint, onset, rate and guard, in process on every
     /// core: sweep.csv, sweep.json, sweep.md and ρ × f maps.
     Sweep(sweep::SweepArgs),
@@ -160,6 +166,10 @@ pub struct RunArgs {
     /// realtime mode, where the delay is measured).
     #[arg(long = "apply-delay-us", value_name = "D")]
     pub apply_delay_us: Option<u32>,
+    /// Replace the config's [eso] fault_lower / fault_upper with this file's (`ftcctl calibrate`'s
+    /// thresholds.toml).
+    #[arg(long, value_name = "FILE")]
+    pub thresholds: Option<PathBuf>,
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
@@ -168,7 +178,7 @@ pub struct RunArgs {
     pub no_mcap: bool,
 }
 
-/// `--controller`: one law, or (for `sim`) all three.
+/// `--controller`: one law, the supervisor, or (for `sim` and `sweep`) all of them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum LawChoice {
     #[value(name = "baseline")]
@@ -177,17 +187,21 @@ pub enum LawChoice {
     STsmc1,
     #[value(name = "s-tsmc2")]
     STsmc2,
-    /// The three side by side (`sim` only).
+    /// The fault supervisor ([supervisor]: nominal law, on a confirmed fault the tolerant one).
+    #[value(name = "supervisor")]
+    Supervisor,
+    /// The three laws side by side, and the supervisor when thresholds are set (`sim`, `sweep`).
     All,
 }
 
 impl LawChoice {
-    /// The one law chosen; `None` for `all`.
-    pub fn law(self) -> Option<LawName> {
+    /// The one controller chosen; `None` for `all`.
+    pub fn choice(self) -> Option<ControlChoice> {
         match self {
-            LawChoice::Baseline => Some(LawName::Baseline),
-            LawChoice::STsmc1 => Some(LawName::STsmc1),
-            LawChoice::STsmc2 => Some(LawName::STsmc2),
+            LawChoice::Baseline => Some(ControlChoice::Baseline),
+            LawChoice::STsmc1 => Some(ControlChoice::STsmc1),
+            LawChoice::STsmc2 => Some(ControlChoice::STsmc2),
+            LawChoice::Supervisor => Some(ControlChoice::Supervisor),
             LawChoice::All => None,
         }
     }
@@ -211,6 +225,7 @@ pub fn runtime(message: impl ToString) -> Failure {
 /// Loads the config and applies the overrides; every check, including the controller's.
 pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Result<RigConfig, Failure> {
     let loaded = RigConfig::load(&args.config).map_err(usage)?;
+    let thresholds = args.thresholds.as_deref().map(read_thresholds).transpose()?;
     let overridden = |e: ConfigError| usage(format!("{e} (after the command-line overrides)"));
     let cfg = loaded
         .edit(|f| {
@@ -226,6 +241,9 @@ pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Resul
                 ctl.guard = args.guard.unwrap_or(ctl.guard);
                 ctl.velocity = args.velocity.unwrap_or(ctl.velocity);
             }
+            if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
+                t.apply(eso);
+            }
         })
         .map_err(overridden)?;
     // The checks that need the controller's math: the ESO's discretisation, a singular T.
@@ -233,35 +251,52 @@ pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Resul
     Ok(cfg)
 }
 
-/// The law chosen on the command line, or the config's; `all` is refused (`what` says why).
-pub fn law(cfg: &RigConfig, choice: Option<LawChoice>, what: &str) -> Result<LawName, Failure> {
-    match choice.map(LawChoice::law) {
-        Some(Some(law)) => Ok(law),
+/// The controller chosen on the command line, or the config's; `all` is refused (`what` says why).
+pub fn law(cfg: &RigConfig, choice: Option<LawChoice>, what: &str) -> Result<ControlChoice, Failure> {
+    match choice.map(LawChoice::choice) {
+        Some(Some(c)) => Ok(c),
         Some(None) => Err(usage(what)),
-        None => Ok(cfg.control_params().map_err(usage)?.active),
+        None => {
+            cfg.control_params().map_err(usage)?;
+            Ok(cfg.file().controller.as_ref().map_or(ControlChoice::Baseline, |c| c.active))
+        }
     }
 }
 
-/// `cfg` running `law` first (`[controller] active`).
-pub fn with_law(cfg: &RigConfig, law: LawName) -> Result<RigConfig, Failure> {
-    cfg.edit(|f| {
-        if let Some(ctl) = f.controller.as_mut() {
-            ctl.active = law;
-        }
-    })
-    .map_err(usage)
+/// `all`: the three laws, and the supervisor when the ESO has thresholds (else a note that it
+/// was left out).
+pub fn all_choices(cfg: &RigConfig) -> Result<(Vec<ControlChoice>, Option<&'static str>), Failure> {
+    let eso = &cfg.control_params().map_err(usage)?.eso;
+    let mut all: Vec<ControlChoice> = LawName::ALL.into_iter().map(ControlChoice::from).collect();
+    if eso.fault_lower.is_some() && eso.fault_upper.is_some() {
+        all.push(ControlChoice::Supervisor);
+        Ok((all, None))
+    } else {
+        Ok((all, Some("the supervisor was left out: the config sets no [eso] thresholds (ftcctl calibrate writes them; pass them with --thresholds FILE)")))
+    }
+}
+
+/// `cfg` run by `choice` (`[controller] active`); the supervisor without thresholds exits 2
+/// naming the key.
+pub fn with_law(cfg: &RigConfig, choice: ControlChoice) -> Result<RigConfig, Failure> {
+    controller_svc::sim::with_choice(cfg, choice).map_err(usage)
+}
+
+/// `--thresholds FILE`: the `[eso]` thresholds of a `thresholds.toml` (`ftcctl calibrate`).
+pub fn read_thresholds(path: &std::path::Path) -> Result<ThresholdsFile, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| usage(format!("--thresholds {}: cannot read: {e}", path.display())))?;
+    toml::from_str(&text).map_err(|e| usage(format!("--thresholds {}: {}", path.display(), e.message())))
 }
 
 /// The scripted switches, checked against the run: inside it, in order, and each bumpless one
 /// done blending before the next (so none is refused while the rig runs).
-pub fn switch_script(
-    args: &RunArgs,
-    cfg: &RigConfig,
-    first: LawName,
-) -> Result<Vec<ScriptedSwitch>, Failure> {
+/// `cfg` is the run's own (its controller chosen): the script starts from its first law.
+pub fn switch_script(args: &RunArgs, cfg: &RigConfig) -> Result<Vec<ScriptedSwitch>, Failure> {
     let script = SwitchScript::new(args.switch_at.clone()).map_err(usage)?;
-    let blend = u64::from(cfg.control_params().map_err(usage)?.blend_cycles);
-    let mut law = first;
+    let params = cfg.control_params().map_err(usage)?;
+    let blend = u64::from(params.blend_cycles);
+    let mut law = params.active;
     let mut free_from = 0u64;
     for s in script.entries() {
         if s.cycle == 0 || s.cycle >= cfg.cycles() {
@@ -309,6 +344,8 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
+        Command::Supervise(args) => client::supervise(args),
         Command::Up(args) => up::run(args),
         Command::Status(args) => client::bridge(request::STATUS, args),
         Command::Report(args) => client::bridge(request::REPORT, args),

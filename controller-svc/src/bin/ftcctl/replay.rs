@@ -11,7 +11,7 @@ use controller_svc::recording::{self, McapLog, Recording, RunInfo};
 use controller_svc::replay::{self, Difference, RecordedRun, RecordedSwitch, ReplayReport, Replayed};
 use controller_svc::run_folder;
 use controller_svc::trace;
-use ftc_shared::config::control::{Guard, LawName};
+use ftc_shared::config::control::{ControlChoice, Guard};
 use ftc_shared::config::{Mode, RigConfig, Role};
 use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{RigNode, Stream};
@@ -109,10 +109,13 @@ pub fn run(args: &ReplayArgs) -> Result<(), Failure> {
         )));
     }
     let chosen = match args.controller {
-        Some(c) => Some(c.law().ok_or_else(|| usage("replay runs one law; replay once per law"))?),
+        Some(c) => Some(c.choice().ok_or_else(|| usage("replay runs one controller; replay once per law"))?),
         None => None,
     };
-    let law = chosen.or(run.first_law()).unwrap_or(cfg.control_params().map_err(usage)?.active);
+    let law = match chosen.or(run.first_choice()) {
+        Some(c) => c,
+        None => cfg.control_params().map_err(usage)?.active.into(),
+    };
     let switches = if chosen.is_some() { Vec::new() } else { run.switches() };
     let cfg = crate::with_law(&cfg, law)?;
     eprintln!(
@@ -134,7 +137,7 @@ pub fn run(args: &ReplayArgs) -> Result<(), Failure> {
 fn write(
     args: &ReplayArgs,
     cfg: &RigConfig,
-    (law, source): (LawName, &str),
+    (law, source): (ControlChoice, &str),
     run: &RecordedRun,
     replayed: &Replayed,
     switches: usize,
@@ -192,7 +195,7 @@ const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
 /// as its scripted switches.
 fn through_service(
     cfg: &RigConfig,
-    law: LawName,
+    law: ControlChoice,
     switches: &[RecordedSwitch],
     run: &RecordedRun,
 ) -> Result<Replayed, Failure> {

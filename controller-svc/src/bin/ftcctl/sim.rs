@@ -8,7 +8,7 @@ use controller_svc::report::Report;
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::sim::simulate;
 use controller_svc::trace::TraceRow;
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::RigConfig;
 use ftc_shared::JOINTS;
 use std::path::Path;
@@ -23,7 +23,7 @@ type Run = (Report, Vec<TraceRow<JOINTS>>);
 
 fn run_one(
     cfg: &RigConfig,
-    law: LawName,
+    law: ControlChoice,
     script: &[ScriptedSwitch],
     dir: &Path,
     (quiet, mcap): (bool, bool),
@@ -67,14 +67,19 @@ fn run_one(
 pub fn run(args: &SimArgs) -> Result<(), Failure> {
     let a = &args.run;
     let cfg = load(a, None, None)?;
-    let laws: Vec<LawName> = match a.controller {
-        Some(LawChoice::All) => LawName::ALL.to_vec(),
-        choice => vec![law(&cfg, choice, "")?],
+    let (laws, left_out) = match a.controller {
+        Some(LawChoice::All) => crate::all_choices(&cfg)?,
+        choice => (vec![law(&cfg, choice, "")?], None),
     };
     if laws.len() > 1 && !a.switch_at.is_empty() {
         return Err(usage("--switch-at runs one scenario; choose the starting law with --controller"));
     }
-    let script = crate::switch_script(a, &cfg, laws[0])?;
+    // The choice checked up front: the supervisor without thresholds exits 2 naming the key.
+    let first = crate::with_law(&cfg, laws[0])?;
+    let script = crate::switch_script(a, &first)?;
+    if let (Some(note), false) = (left_out, a.quiet) {
+        eprintln!("ftcctl sim: {note}");
+    }
     let label = if laws.len() > 1 { "all".to_owned() } else { laws[0].to_string() };
     let out = a.out.clone().unwrap_or_else(|| default_out(a, &label));
     if !a.quiet {

@@ -7,7 +7,6 @@ use clap::Args;
 use controller_svc::sweep::figures::Thresholds;
 use controller_svc::sweep::spec::{parse_guards, parse_joints, parse_list, Axes, SpecFile};
 use controller_svc::sweep::{self, heatmap, output, Sweep};
-use ftc_shared::config::control::LawName;
 use ftc_shared::config::RigConfig;
 use ftc_shared::platform::stop::StopFlag;
 use std::path::PathBuf;
@@ -24,9 +23,12 @@ pub struct SweepArgs {
     /// The sweep's folder (sweep.csv, sweep.json, sweep.md, the maps).
     #[arg(long)]
     pub out: PathBuf,
-    /// The laws.
+    /// The laws: one, the supervisor, or all (the three, and the supervisor when thresholds are set).
     #[arg(long, value_enum, default_value_t = LawChoice::All)]
     pub controller: LawChoice,
+    /// Replace the config's [eso] fault_lower / fault_upper with this file's (`ftcctl calibrate`).
+    #[arg(long, value_name = "FILE")]
+    pub thresholds: Option<PathBuf>,
     /// Runs at once (default: the machine's CPUs).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -103,10 +105,15 @@ fn axes(a: &SweepArgs, file: Option<&Axes>) -> Result<Option<Axes>, Failure> {
 /// Everything checked, nothing run yet.
 fn prepare(a: &SweepArgs) -> Result<Sweep, Failure> {
     let base = RigConfig::load(&a.config).map_err(usage)?;
-    let base = match a.duration {
-        Some(d) => base.edit(|f| f.rig.duration_s = d).map_err(usage)?,
-        None => base,
-    };
+    let thresholds = a.thresholds.as_deref().map(crate::read_thresholds).transpose()?;
+    let base = base
+        .edit(|f| {
+            f.rig.duration_s = a.duration.unwrap_or(f.rig.duration_s);
+            if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
+                t.apply(eso);
+            }
+        })
+        .map_err(usage)?;
     let defaults = sweep::defaults(&base).map_err(usage)?;
     let file = a
         .spec
@@ -146,9 +153,15 @@ fn prepare(a: &SweepArgs) -> Result<Sweep, Failure> {
             a.out.display()
         )));
     }
-    let laws = match a.controller.law() {
-        Some(l) => vec![l],
-        None => LawName::ALL.to_vec(),
+    let laws = match a.controller.choice() {
+        Some(c) => vec![crate::with_law(&base, c).map(|_| c)?],
+        None => {
+            let (all, left_out) = crate::all_choices(&base)?;
+            if let (Some(note), false) = (left_out, a.quiet) {
+                eprintln!("ftcctl sweep: {note}");
+            }
+            all
+        }
     };
     Sweep::new(&base, points, laws, thresholds).map_err(usage)
 }

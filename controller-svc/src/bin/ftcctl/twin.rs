@@ -9,7 +9,7 @@ use controller_svc::compare;
 use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::run_folder;
 use controller_svc::sim::simulate;
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::monitor::stats::DeadlineReport;
 use std::path::Path;
@@ -25,7 +25,7 @@ pub fn delay_us(cfg: &RigConfig, d: &DeadlineReport) -> u32 {
 /// compared against `out` there (`out/twin-0/compare.md`).
 pub fn run(
     cfg: &RigConfig,
-    law: LawName,
+    law: ControlChoice,
     script: &[ScriptedSwitch],
     out: &Path,
     d: &DeadlineReport,
@@ -52,7 +52,7 @@ pub fn run(
 /// with the real-time run in `out`.
 fn twin(
     cfg: &RigConfig,
-    (law, script): (LawName, &[ScriptedSwitch]),
+    (law, script): (ControlChoice, &[ScriptedSwitch]),
     out: &Path,
     delay: u32,
     name: &str,

@@ -11,7 +11,7 @@ use controller_svc::hot_swap::ScriptedSwitch;
 use controller_svc::recording::{self, McapLog, RunInfo};
 use controller_svc::run_folder::{self, LawFigures};
 use controller_svc::telemetry::Recorder;
-use ftc_shared::config::control::LawName;
+use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{Mode, RigConfig, Role};
 use ftc_shared::platform::cpu::{self, CpuUse};
 use ftc_shared::platform::stop::StopFlag;
@@ -72,7 +72,7 @@ const STOP_GRACE: Duration = Duration::from_secs(3);
 struct Rig<'a> {
     args: &'a UpArgs,
     cfg: RigConfig,
-    law: LawName,
+    law: ControlChoice,
     script: Vec<ScriptedSwitch>,
     out: PathBuf,
     /// The resolved config in the run folder, which the children read.
@@ -122,8 +122,8 @@ impl<'a> Rig<'a> {
         if args.twin && !realtime {
             return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
         }
-        let script = crate::switch_script(a, &cfg, law)?;
         let cfg = with_law(&cfg, law)?;
+        let script = crate::switch_script(a, &cfg)?;
         let out = a.out.clone().unwrap_or_else(|| default_out(a, law.as_str()));
         let child_cfg = run_folder::write_config(&out, &cfg, law).map_err(runtime)?;
         let child_cfg = utf8(&child_cfg)?.to_owned();
