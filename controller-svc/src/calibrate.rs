@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 /// The margin beyond the envelope, as a share of its span.
-pub const DEFAULT_MARGIN: f64 = 1.0;
+pub const DEFAULT_MARGIN: f64 = 0.5;
 
 /// φ̂'s range on one joint over the runs.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -106,13 +106,20 @@ impl Calibration {
     pub fn toml(&self, source: &str) -> String {
         let list = |v: &[f64]| v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ");
         let mut s = String::new();
-        let _ = writeln!(s, "# Fault-detection thresholds on φ̂ (rad/s²), from `ftcctl calibrate` on {source}.");
+        let _ =
+            writeln!(s, "# Fault-detection thresholds on φ̂ (rad/s²), from `ftcctl calibrate` on {source}.");
         let _ = writeln!(s, "# Fault-free runs: {} ({} cycles).", self.runs.join(", "), self.cycles);
         for (j, e) in self.envelope.iter().enumerate() {
-            let _ = writeln!(s, "# joint {}: envelope [{:.6}, {:.6}], span {:.6}", j + 1, e.min, e.max, e.span());
+            let _ =
+                writeln!(s, "# joint {}: envelope [{:.6}, {:.6}], span {:.6}", j + 1, e.min, e.max, e.span());
         }
         let _ = writeln!(s, "# band = envelope widened by {} × its span on each side.", self.margin);
-        let _ = writeln!(s, "[eso]\nfault_lower = [{}]\nfault_upper = [{}]", list(&self.fault_lower), list(&self.fault_upper));
+        let _ = writeln!(
+            s,
+            "[eso]\nfault_lower = [{}]\nfault_upper = [{}]",
+            list(&self.fault_lower),
+            list(&self.fault_upper)
+        );
         s
     }
 
@@ -122,7 +129,8 @@ impl Calibration {
             .map(|j| {
                 let mut series: Vec<Series> = runs.iter().map(|r| thinned(r, j)).collect();
                 let t_end = runs.iter().filter_map(|r| r.points.last()).map(|p| p.1).fold(0.0, f64::max);
-                for (label, v) in [("fault_lower", self.fault_lower[j]), ("fault_upper", self.fault_upper[j])] {
+                for (label, v) in [("fault_lower", self.fault_lower[j]), ("fault_upper", self.fault_upper[j])]
+                {
                     series.push(Series { label: label.into(), points: vec![(0.0, v), (t_end, v)] });
                 }
                 Panel { title: format!("joint {}", j + 1), y_label: "φ̂ (rad/s²)".into(), series }

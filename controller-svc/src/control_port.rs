@@ -6,8 +6,8 @@
 //! answer comes back once the first cycle under the new law has run (or the switch is refused).
 
 use crate::controller::{Controller, CycleOutput, LawSet};
-use crate::supervisor::Mode as SupervisorMode;
 use crate::hot_swap::{ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
+use crate::supervisor::Mode as SupervisorMode;
 use ftc_shared::config::control::{ControlParams, LawName, UnknownLawName};
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::ipc::channel::ChannelServer;
@@ -586,7 +586,9 @@ impl ControlEnd {
             }
             other => Some(self.response(
                 code::UNKNOWN_REQUEST,
-                &format!("unknown request kind {other}; known: 1 list, 2 status, 3 switch, 4 reload, 5 supervise"),
+                &format!(
+                    "unknown request kind {other}; known: 1 list, 2 status, 3 switch, 4 reload, 5 supervise"
+                ),
             )),
         }
     }
@@ -608,11 +610,14 @@ impl ControlEnd {
         if self.commands.push(Command::Supervise(auto)).is_err() {
             return self.response(code::REFUSED, "the cycle thread is not taking commands");
         }
-        self.response(code::OK, if auto {
-            "the supervisor chooses the law from the next cycle"
-        } else {
-            "manual: the law stays as it is until `ftcctl supervise auto`"
-        })
+        self.response(
+            code::OK,
+            if auto {
+                "the supervisor chooses the law from the next cycle"
+            } else {
+                "manual: the law stays as it is until `ftcctl supervise auto`"
+            },
+        )
     }
 }
 

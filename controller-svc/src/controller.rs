@@ -458,12 +458,23 @@ impl<const N: usize> Controller<N> {
             return;
         }
         let flags = if fresh { out.fault } else { [false; N] };
-        let obs = Observation { k: out.k, flags, phi_hat: out.phi_hat, timing_bad, apply_delay_ns: self.apply_delay_ns };
+        let obs = Observation {
+            k: out.k,
+            flags,
+            phi_hat: out.phi_hat,
+            timing_bad,
+            apply_delay_ns: self.apply_delay_ns,
+        };
         let wanted = sup.observe(&obs);
         out.supervisor = Some(sup.mode());
         let Some(w) = wanted.filter(|w| w.law != self.active) else { return };
         if self.pending.is_none() && self.blend.is_none() {
-            let req = SwitchRequest { to: w.law, transfer: w.transfer, blend_cycles: w.blend_cycles, requested_ns: None };
+            let req = SwitchRequest {
+                to: w.law,
+                transfer: w.transfer,
+                blend_cycles: w.blend_cycles,
+                requested_ns: None,
+            };
             if self.request_switch(req).is_ok() {
                 self.pending_reason = Some(w.reason);
             }

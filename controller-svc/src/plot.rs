@@ -111,7 +111,11 @@ pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> Result<(), PlotError>
 }
 
 /// The four plots of one run, into `dir`.
-pub fn run_plots<const N: usize>(dir: &Path, law: ControlChoice, rows: &[TraceRow<N>]) -> Result<(), PlotError> {
+pub fn run_plots<const N: usize>(
+    dir: &Path,
+    law: ControlChoice,
+    rows: &[TraceRow<N>],
+) -> Result<(), PlotError> {
     let mut tracking = Vec::new();
     let mut estimate = Vec::new();
     let mut torque = Vec::new();

@@ -421,7 +421,12 @@ fn supervisor_markdown(s: &mut String, sup: &SupervisorSummary) {
         return;
     }
     let _ = writeln!(s, "\n## Supervisor\n");
-    let _ = writeln!(s, "{} automatic switches; state at the end: {}.\n", sup.switches.len(), sup.final_state.as_deref().unwrap_or("—"));
+    let _ = writeln!(
+        s,
+        "{} automatic switches; state at the end: {}.\n",
+        sup.switches.len(),
+        sup.final_state.as_deref().unwrap_or("—")
+    );
     if !sup.switches.is_empty() {
         let _ = writeln!(s, "| cycle | t (s) | from | to | reason | state when decided | φ̂ (rad/s²) |");
         let _ = writeln!(s, "|---|---|---|---|---|---|---|");
@@ -429,7 +434,13 @@ fn supervisor_markdown(s: &mut String, sup: &SupervisorSummary) {
             let _ = writeln!(
                 s,
                 "| {} | {:.3} | {} | {} | {} | {} | {} |",
-                w.cycle, w.t, w.from, w.to, w.reason, w.state, joints(&w.phi_hat, 1.0, 1)
+                w.cycle,
+                w.t,
+                w.from,
+                w.to,
+                w.reason,
+                w.state,
+                joints(&w.phi_hat, 1.0, 1)
             );
         }
     }

@@ -91,7 +91,11 @@ pub fn write_run<const N: usize>(
 
 /// Creates `dir` and writes the resolved config (with `law` active) and a copy of the URDF into
 /// it; returns the config's path. The run can be repeated from its folder.
-pub fn write_config(dir: &Path, cfg: &RigConfig, law: ControlChoice) -> Result<std::path::PathBuf, RunFolderError> {
+pub fn write_config(
+    dir: &Path,
+    cfg: &RigConfig,
+    law: ControlChoice,
+) -> Result<std::path::PathBuf, RunFolderError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let urdf_name = cfg.urdf_path().file_name().map(|n| n.to_owned()).unwrap_or_else(|| "robot.urdf".into());
     let urdf_copy = dir.join(&urdf_name);

@@ -29,10 +29,13 @@ pub enum Reason {
     Timing,
     /// The timing has been good for `healthy_s`.
     TimingHealthy,
+    /// `supervise auto`: the operator handed the law back.
+    HandedBack,
 }
 
 impl Reason {
-    pub const ALL: [Reason; 4] = [Reason::Fault, Reason::FaultCleared, Reason::Timing, Reason::TimingHealthy];
+    pub const ALL: [Reason; 5] =
+        [Reason::Fault, Reason::FaultCleared, Reason::Timing, Reason::TimingHealthy, Reason::HandedBack];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -40,6 +43,7 @@ impl Reason {
             Reason::FaultCleared => "fault_cleared",
             Reason::Timing => "timing",
             Reason::TimingHealthy => "timing_healthy",
+            Reason::HandedBack => "handed_back",
         }
     }
 
@@ -64,9 +68,13 @@ impl std::fmt::Display for Reason {
 pub enum Mode {
     Nominal,
     /// A fault confirmed on the joints of the mask; `on_fault` runs.
-    Fault { joints: u8 },
+    Fault {
+        joints: u8,
+    },
     /// φ̂ back inside its band; `on_fault` runs until the hold has passed.
-    Holding { joints: u8 },
+    Holding {
+        joints: u8,
+    },
     /// Poor timing; `delay_robust` runs.
     Timing,
     /// An operator pinned the law.
@@ -212,8 +220,11 @@ impl<const N: usize> Supervisor<N> {
         self.policy = policy;
     }
 
-    /// Pins the law (an operator's switch) or hands it back.
+    /// Pins the law (an operator's switch) or hands it back: the next switch it asks for says so.
     pub fn set_manual(&mut self, manual: bool) {
+        if self.manual && !manual {
+            self.reason = Reason::HandedBack;
+        }
         self.manual = manual;
     }
 
@@ -403,7 +414,8 @@ mod tests {
         // Back to auto: the fault seen while pinned is there, and its law is wanted.
         s.set_manual(false);
         assert_eq!(s.mode(), Mode::Fault { joints: 0b010 });
-        assert_eq!(s.observe(&obs(2, true)).unwrap().law, LawName::STsmc2);
+        let w = s.observe(&obs(2, true)).unwrap();
+        assert_eq!((w.law, w.reason), (LawName::STsmc2, Reason::HandedBack));
     }
 
     #[test]
@@ -447,7 +459,13 @@ mod tests {
 
     #[test]
     fn wire_codes_read_back() {
-        for m in [Mode::Nominal, Mode::Fault { joints: 5 }, Mode::Holding { joints: 2 }, Mode::Timing, Mode::Manual] {
+        for m in [
+            Mode::Nominal,
+            Mode::Fault { joints: 5 },
+            Mode::Holding { joints: 2 },
+            Mode::Timing,
+            Mode::Manual,
+        ] {
             assert_eq!(Mode::from_code(m.code()), Some(m));
         }
         assert_eq!(Mode::from_code(0), None);

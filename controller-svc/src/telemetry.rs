@@ -9,8 +9,8 @@
 use crate::controller::CycleOutput;
 use crate::hot_swap::{SwitchMark, Transfer};
 use crate::recording::tap::Tap;
-use crate::supervisor::{Mode as SupervisorMode, Reason};
 use crate::recording::{McapLog, RecordError};
+use crate::supervisor::{Mode as SupervisorMode, Reason};
 use crate::trace::CycleFlags;
 use crate::trace::TraceRow;
 use ftc_shared::config::control::LawName;

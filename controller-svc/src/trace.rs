@@ -249,7 +249,8 @@ pub fn read_csv(path: &Path) -> Result<(usize, Vec<TraceSample>), TraceReadError
     let e: Vec<usize> = (1..=n).map(|i| col(&format!("e_{i}"))).collect::<Result<_, _>>()?;
     let tau: Vec<usize> = (1..=n).map(|i| col(&format!("tau_{i}"))).collect::<Result<_, _>>()?;
     let flags = header.iter().position(|h| *h == "flags");
-    let phi: Vec<usize> = (1..=n).filter_map(|i| header.iter().position(|h| *h == format!("phi_hat_{i}"))).collect();
+    let phi: Vec<usize> =
+        (1..=n).filter_map(|i| header.iter().position(|h| *h == format!("phi_hat_{i}"))).collect();
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').collect();

@@ -128,7 +128,8 @@ fn scripted_switches_show_in_the_trace_from_their_cycle() {
     let marks: Vec<u64> = rows.iter().filter(|r| r.switch.is_some()).map(|r| r.cycle).collect();
     assert_eq!(marks, [400, 900]);
     let rep =
-        controller_svc::run_folder::report(&cfg4, LawName::STsmc2.into(), "test", &rows, rows.len() as u64).unwrap();
+        controller_svc::run_folder::report(&cfg4, LawName::STsmc2.into(), "test", &rows, rows.len() as u64)
+            .unwrap();
     assert_eq!(rep.switches.len(), 2);
     assert_eq!(
         (rep.switches[0].from, rep.switches[0].to, rep.switches[0].transfer),

@@ -112,3 +112,56 @@ fn a_lockstep_cycle_on_the_shared_cycle_allocates_nothing() {
     assert_eq!(steps, 3000);
     assert_eq!(n, 0, "the lockstep cycle allocated");
 }
+
+#[test]
+fn a_supervised_cycle_allocates_nothing() {
+    let paper =
+        RigConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper-sim.toml")).unwrap();
+    let cfg = paper
+        .edit(|f| {
+            f.controller.as_mut().unwrap().active = ftc_shared::config::control::ControlChoice::Supervisor;
+            let eso = f.eso.as_mut().unwrap();
+            eso.fault_lower = Some(ftc_shared::config::check::PerJoint::All(-1.5));
+            eso.fault_upper = Some(ftc_shared::config::check::PerJoint::All(1.5));
+            f.supervisor.max_apply_delay_us = 500.0;
+        })
+        .unwrap();
+    let (encoder, dac) = cfg.drive();
+    let mut plant = Plant::new(cfg.plant_params().clone(), cfg.initial_state());
+    let mut controller = Controller::<3>::from_config(&cfg).unwrap();
+    let (mut end, mut side) = control_port::ring(&cfg, &controller);
+    let (mut applied, mut allocations, mut automatic) = ([0.0; 3], 0, 0);
+    // The fault at 5 s (cycle 2500): the supervisor escalates; at 4000 it is pinned, at 4500 handed
+    // back; every 700th frame is a stale one and the timing rule books it.
+    for k in 0..5000u64 {
+        match k {
+            4000 => assert!(matches!(end.submit(&ControlRequest::supervise(false)), Submitted::Answer(_))),
+            4500 => assert!(matches!(end.submit(&ControlRequest::supervise(true)), Submitted::Answer(_))),
+            _ => {}
+        }
+        let (out, n) = count(|| {
+            side.take_commands(&mut controller);
+            let status = if k % 700 == 699 { ftc_shared::ipc::frames::status::STALE_STATE } else { 0 };
+            let frame = EncoderFrame {
+                k,
+                t_latch_ns: 0,
+                applied_nm: applied,
+                counts: encoder.latch(&plant.state().q),
+                status,
+            };
+            controller.note_apply_delay(100_000);
+            let out = controller.answer(&frame);
+            let dac_out = dac.write(&out.tau_nm);
+            plant.step(&DriveInput { tau_nm: dac_out.applied_nm, brake: false }, cfg.period_s()).unwrap();
+            side.after_cycle(&mut controller, &out, None, cfg.period_s());
+            applied = dac_out.applied_nm.into();
+            out
+        });
+        end.outcomes();
+        allocations += n;
+        automatic += usize::from(out.switch.is_some_and(|m| m.reason.is_some()));
+        assert!(out.supervisor.is_some());
+    }
+    assert_eq!(allocations, 0, "the supervised cycle allocated");
+    assert!(automatic >= 1, "the supervisor switched ({automatic})");
+}

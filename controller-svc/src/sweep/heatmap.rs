@@ -66,7 +66,13 @@ fn grids(points: &[Point]) -> Vec<Grid> {
 }
 
 /// The worst-joint post-fault peak of (point, law), and whether it is lost.
-fn peak(o: &Outcome, laws: &[ControlChoice], point: usize, law: ControlChoice, th: Thresholds) -> Option<(f64, bool)> {
+fn peak(
+    o: &Outcome,
+    laws: &[ControlChoice],
+    point: usize,
+    law: ControlChoice,
+    th: Thresholds,
+) -> Option<(f64, bool)> {
     let li = laws.iter().position(|l| *l == law)?;
     let r = o.results.get(point * laws.len() + li)?.as_ref()?;
     let lost = r.lost(th);

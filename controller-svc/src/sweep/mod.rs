@@ -182,7 +182,12 @@ pub fn trace_path(dir: &Path, point: usize, law: ControlChoice) -> PathBuf {
     dir.join(format!("p{point:05}-{law}")).join("trace.csv")
 }
 
-fn keep_trace(dir: &Path, point: usize, law: ControlChoice, rows: &[TraceRow<JOINTS>]) -> std::io::Result<()> {
+fn keep_trace(
+    dir: &Path,
+    point: usize,
+    law: ControlChoice,
+    rows: &[TraceRow<JOINTS>],
+) -> std::io::Result<()> {
     let path = trace_path(dir, point, law);
     if let Some(parent) = path.parent() {
         std::fs::create_dir_all(parent)?;

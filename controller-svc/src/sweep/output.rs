@@ -6,7 +6,7 @@
 use super::figures::Thresholds;
 use super::spec::Point;
 use super::{Outcome, RunResult, Sweep};
-use ftc_shared::config::control::{Guard, ControlChoice};
+use ftc_shared::config::control::{ControlChoice, Guard};
 use ftc_shared::JOINTS;
 use std::fmt::Write as _;
 use std::path::Path;

@@ -201,7 +201,10 @@ pub struct UnknownControlChoice(pub String);
 impl std::str::FromStr for ControlChoice {
     type Err = UnknownControlChoice;
     fn from_str(s: &str) -> Result<Self, UnknownControlChoice> {
-        ControlChoice::ALL.into_iter().find(|l| l.as_str() == s).ok_or_else(|| UnknownControlChoice(s.to_owned()))
+        ControlChoice::ALL
+            .into_iter()
+            .find(|l| l.as_str() == s)
+            .ok_or_else(|| UnknownControlChoice(s.to_owned()))
     }
 }
 
@@ -223,4 +226,3 @@ impl fmt::Display for Transfer {
         })
     }
 }
-

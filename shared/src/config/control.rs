@@ -12,7 +12,6 @@ use crate::config::supervisor::{SupervisorParams, SupervisorSection};
 use crate::model::dynamics::VecN;
 use serde::{Deserialize, Serialize};
 
-
 /// How the singular term Λ|x|^(Λ−I)·ẋ is made finite (MODEL.md, "The three control laws").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
@@ -65,7 +64,6 @@ pub struct ControllerSection {
 fn default_blend_cycles() -> u32 {
     25
 }
-
 
 fn default_rejoin() -> f64 {
     2.0
@@ -277,7 +275,9 @@ fn supervised<const N: usize>(
     eso: &EsoParams<N>,
     rate_hz: f64,
 ) -> Result<SupervisorParams, ConfigError> {
-    for (key, set) in [("eso.fault_lower", eso.fault_lower.is_some()), ("eso.fault_upper", eso.fault_upper.is_some())] {
+    for (key, set) in
+        [("eso.fault_lower", eso.fault_lower.is_some()), ("eso.fault_upper", eso.fault_upper.is_some())]
+    {
         if !set {
             return Err(c.invalid(
                 key,
@@ -332,7 +332,10 @@ fn resolve_eso<const N: usize>(c: &Checker<'_>, eso: &EsoSection) -> Result<EsoP
     Ok(EsoParams { alpha: eso.alpha, epsilon: eso.epsilon, lpf_v: eso.lpf_v, fault_upper, fault_lower })
 }
 
-fn resolve_baseline<const N: usize>(c: &Checker<'_>, b: &BaselineSection) -> Result<BaselineParams<N>, ConfigError> {
+fn resolve_baseline<const N: usize>(
+    c: &Checker<'_>,
+    b: &BaselineSection,
+) -> Result<BaselineParams<N>, ConfigError> {
     c.positive("law.baseline.u_s", b.u_s)?;
     Ok(BaselineParams {
         c: c.per_joint("law.baseline.c", &b.c, positive, "> 0")?,
@@ -342,7 +345,10 @@ fn resolve_baseline<const N: usize>(c: &Checker<'_>, b: &BaselineSection) -> Res
     })
 }
 
-fn resolve_s_tsmc1<const N: usize>(c: &Checker<'_>, s1: &STsmc1Section) -> Result<STsmc1Params<N>, ConfigError> {
+fn resolve_s_tsmc1<const N: usize>(
+    c: &Checker<'_>,
+    s1: &STsmc1Section,
+) -> Result<STsmc1Params<N>, ConfigError> {
     c.positive("law.s-tsmc1.u_s", s1.u_s)?;
     Ok(STsmc1Params {
         psi: c.per_joint("law.s-tsmc1.psi", &s1.psi, positive, "> 0")?,
@@ -355,7 +361,10 @@ fn resolve_s_tsmc1<const N: usize>(c: &Checker<'_>, s1: &STsmc1Section) -> Resul
     })
 }
 
-fn resolve_s_tsmc2<const N: usize>(c: &Checker<'_>, s2: &STsmc2Section) -> Result<STsmc2Params<N>, ConfigError> {
+fn resolve_s_tsmc2<const N: usize>(
+    c: &Checker<'_>,
+    s2: &STsmc2Section,
+) -> Result<STsmc2Params<N>, ConfigError> {
     c.positive("law.s-tsmc2.u_s", s2.u_s)?;
     Ok(STsmc2Params {
         psi: c.per_joint("law.s-tsmc2.psi", &s2.psi, positive, "> 0")?,

@@ -94,12 +94,27 @@ impl RigConfig {
         Self::parse(&text, path)
     }
 
-    /// Parses and checks config text that claims to come from `path`.
-    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let file: RigFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
+    /// Reads and parses a config file, makes `change` to it, then checks it: an override (the
+    /// command line's) that a file needs to be valid — `--thresholds` for a supervised rig.
+    pub fn load_edited(path: &Path, change: impl FnOnce(&mut RigFile)) -> Result<Self, ConfigError> {
+        let file_name = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Read { file: file_name.clone(), reason: e.to_string() })?;
+        let mut file = Self::parse_file(&text, path)?;
+        change(&mut file);
+        Self::resolve(file, path.to_owned(), None)
+    }
+
+    fn parse_file(text: &str, path: &Path) -> Result<RigFile, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
             file: path.display().to_string(),
             message: e.to_string().trim_end().replace('\n', "\n  "),
-        })?;
+        })
+    }
+
+    /// Parses and checks config text that claims to come from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let file = Self::parse_file(text, path)?;
         Self::resolve(file, path.to_owned(), None)
     }
 

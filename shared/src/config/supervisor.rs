@@ -103,7 +103,12 @@ impl SupervisorSection {
         let share = self.max_late_share;
         c.require("supervisor.max_late_share", share, share > 0.0 && share <= 1.0, "0 < share ≤ 1")?;
         let delay = self.max_apply_delay_us;
-        c.require("supervisor.max_apply_delay_us", delay, (0.0..1e6).contains(&delay), "0 ≤ µs < 1e6 (0: off)")?;
+        c.require(
+            "supervisor.max_apply_delay_us",
+            delay,
+            (0.0..1e6).contains(&delay),
+            "0 ≤ µs < 1e6 (0: off)",
+        )?;
         let cycles = |s: f64| (s * rate_hz).round() as u64;
         Ok(SupervisorParams {
             nominal: self.nominal,
@@ -116,7 +121,7 @@ impl SupervisorSection {
             delay_robust: self.delay_robust,
             max_late_share: share,
             timing_window_cycles: self.timing_window_cycles,
-            max_apply_delay_ns: (delay > 0.0).then(|| (delay * 1e3) as u64),
+            max_apply_delay_ns: (delay > 0.0).then_some((delay * 1e3) as u64),
             healthy_cycles: cycles(self.healthy_s),
         })
     }

@@ -23,8 +23,8 @@ pub mod request {
 }
 
 /// Kinds of automatic switch counted, by the supervisor's reason (1 fault, 2 fault cleared,
-/// 3 timing, 4 timing healthy) at `reason − 1`.
-pub const REASONS: usize = 4;
+/// 3 timing, 4 timing healthy, 5 handed back) at `reason − 1`.
+pub const REASONS: usize = 5;
 
 /// `ControlResponse::code`.
 pub mod code {

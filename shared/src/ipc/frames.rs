@@ -214,7 +214,7 @@ pub struct TelemetryFrame {
     /// (bit i = joint i+1) in the next.
     pub supervisor: u32,
     /// On a switch's first cycle: why the supervisor asked for it (1 fault, 2 fault cleared,
-    /// 3 timing, 4 timing healthy); 0 for an operator's, a script's or no switch.
+    /// 3 timing, 4 timing healthy, 5 handed back); 0 for an operator's, a script's or no switch.
     pub switch_reason: u32,
 }
 

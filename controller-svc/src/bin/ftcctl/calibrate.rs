@@ -46,7 +46,9 @@ pub fn run(a: &CalibrateArgs) -> Result<(), Failure> {
     }
     let laws: Vec<LawName> = match a.controller.map(LawChoice::choice) {
         None | Some(None) => LawName::ALL.to_vec(),
-        Some(Some(c)) => vec![c.law().ok_or_else(|| usage("calibrate under the laws, not the supervisor"))?],
+        Some(Some(c)) => {
+            vec![c.law().ok_or_else(|| usage("calibrate under the laws, not the supervisor"))?]
+        }
     };
     let cfg = RigConfig::load(&a.config).map_err(usage)?;
     let cfg = cfg
@@ -57,7 +59,8 @@ pub fn run(a: &CalibrateArgs) -> Result<(), Failure> {
             f.rig.mode = a.mode;
         })
         .map_err(usage)?;
-    std::fs::create_dir_all(&a.out).map_err(|e| runtime(format!("cannot create {}: {e}", a.out.display())))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| runtime(format!("cannot create {}: {e}", a.out.display())))?;
     eprintln!(
         "ftcctl calibrate: {} without its faults, {:?}, {} Hz for {} s, under {} → {}",
         a.config.display(),

@@ -214,8 +214,10 @@ fn control_json(r: &ControlResponse) -> serde_json::Value {
 pub fn supervisor_json(r: &ControlResponse) -> serde_json::Value {
     use controller_svc::supervisor::{Mode, Reason};
     let Some(state) = Mode::from_code(r.supervisor) else { return serde_json::Value::Null };
-    let by_reason: serde_json::Map<_, _> =
-        Reason::ALL.iter().map(|w| (w.as_str().to_owned(), r.auto_switches[w.code() as usize - 1].into())).collect();
+    let by_reason: serde_json::Map<_, _> = Reason::ALL
+        .iter()
+        .map(|w| (w.as_str().to_owned(), r.auto_switches[w.code() as usize - 1].into()))
+        .collect();
     serde_json::json!({
         "state": state.name(),
         "text": state.to_string(),

@@ -224,8 +224,14 @@ pub fn runtime(message: impl ToString) -> Failure {
 
 /// Loads the config and applies the overrides; every check, including the controller's.
 pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Result<RigConfig, Failure> {
-    let loaded = RigConfig::load(&args.config).map_err(usage)?;
     let thresholds = args.thresholds.as_deref().map(read_thresholds).transpose()?;
+    // The thresholds go in before the first check: a supervised config may need them to be valid.
+    let loaded = RigConfig::load_edited(&args.config, |f| {
+        if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
+            t.apply(eso);
+        }
+    })
+    .map_err(usage)?;
     let overridden = |e: ConfigError| usage(format!("{e} (after the command-line overrides)"));
     let cfg = loaded
         .edit(|f| {
@@ -240,9 +246,6 @@ pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Resul
             if let Some(ctl) = f.controller.as_mut() {
                 ctl.guard = args.guard.unwrap_or(ctl.guard);
                 ctl.velocity = args.velocity.unwrap_or(ctl.velocity);
-            }
-            if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
-                t.apply(eso);
             }
         })
         .map_err(overridden)?;

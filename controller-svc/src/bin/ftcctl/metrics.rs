@@ -307,6 +307,27 @@ fn controller_figures(e: &mut DescriptorEncoder, c: &ControlResponse) -> Result<
         e,
         ("eso_disturbance_estimate", "φ̂, the ESO's estimate of the lumped disturbance (rad/s², Eq. 7)", None),
         joint_series(&c.phi_hat),
+    )?;
+    supervisor_figures(e, c)
+}
+
+/// The supervisor's state (1 for it) and its automatic switches by reason; nothing when no
+/// supervisor runs the rig.
+fn supervisor_figures(e: &mut DescriptorEncoder, c: &ControlResponse) -> Result<(), std::fmt::Error> {
+    use controller_svc::supervisor::{Mode, Reason};
+    let Some(now) = Mode::from_code(c.supervisor) else { return Ok(()) };
+    family(
+        e,
+        ("supervisor_state", "The fault supervisor's state (1 for it)", None),
+        ["nominal", "fault", "holding", "timing", "manual"]
+            .map(|s| (vec![("state", s.to_owned())], flag(now.name() == s))),
+    )?;
+    family(
+        e,
+        ("supervisor_switches", "The fault supervisor's automatic switches, by reason", None),
+        Reason::ALL.map(|r| {
+            (vec![("reason", r.as_str().to_owned())], counter(c.auto_switches[r.code() as usize - 1]))
+        }),
     )
 }
 
@@ -375,6 +396,10 @@ mod tests {
         c.e = [0.001, -0.002, 0.0];
         c.switches[control_channel::switch_index(LawName::STsmc1.id(), transfer::HARD)] = 3;
         let text = render("lab", Scrape { bridge: Some(b), controller: Some(c) }).unwrap();
+        assert!(!text.contains("supervisor"), "no supervisor, no supervisor series\n{text}");
+        (c.supervisor, c.auto_switches) =
+            (controller_svc::supervisor::Mode::Fault { joints: 2 }.code(), [1, 0, 2, 0, 0]);
+        let text = render("lab", Scrape { bridge: Some(b), controller: Some(c) }).unwrap();
         for line in [
             "ftc_up{rig=\"lab\"} 1",
             "ftc_cycles_total{rig=\"lab\"} 100",
@@ -385,6 +410,9 @@ mod tests {
             "ftc_active_law{rig=\"lab\",law=\"s-tsmc1\"} 1",
             "ftc_switches_total{rig=\"lab\",law=\"s-tsmc1\",transfer=\"hard\"} 3",
             "ftc_tracking_error_abs_radians{rig=\"lab\",joint=\"2\"} 0.002",
+            "ftc_supervisor_state{rig=\"lab\",state=\"fault\"} 1",
+            "ftc_supervisor_state{rig=\"lab\",state=\"nominal\"} 0",
+            "ftc_supervisor_switches_total{rig=\"lab\",reason=\"timing\"} 2",
         ] {
             assert!(text.lines().any(|l| l == line), "{line} missing from\n{text}");
         }

@@ -104,16 +104,14 @@ fn axes(a: &SweepArgs, file: Option<&Axes>) -> Result<Option<Axes>, Failure> {
 
 /// Everything checked, nothing run yet.
 fn prepare(a: &SweepArgs) -> Result<Sweep, Failure> {
-    let base = RigConfig::load(&a.config).map_err(usage)?;
     let thresholds = a.thresholds.as_deref().map(crate::read_thresholds).transpose()?;
-    let base = base
-        .edit(|f| {
-            f.rig.duration_s = a.duration.unwrap_or(f.rig.duration_s);
-            if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
-                t.apply(eso);
-            }
-        })
-        .map_err(usage)?;
+    let base = RigConfig::load_edited(&a.config, |f| {
+        f.rig.duration_s = a.duration.unwrap_or(f.rig.duration_s);
+        if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
+            t.apply(eso);
+        }
+    })
+    .map_err(usage)?;
     let defaults = sweep::defaults(&base).map_err(usage)?;
     let file = a
         .spec

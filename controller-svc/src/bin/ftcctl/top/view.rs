@@ -5,6 +5,7 @@
 
 use super::app::{App, FaultStep, Prompt, HISTORY};
 use crate::client::{law_name, recent_stops, state_name};
+use controller_svc::supervisor::Mode;
 use ftc_shared::ipc::bridge::{drive_state, BridgeResponse, RECENT_S};
 use ftc_shared::ipc::control::ControlResponse;
 use ftc_shared::JOINTS;
@@ -98,6 +99,14 @@ fn header(frame: &mut Frame, area: Rect, rig: &str, app: &App) {
         }
         Some(c) => format!("law {}", law_name(c.active)),
         None => "law ? (the controller does not answer)".to_owned(),
+    };
+    // The supervisor's state beside the law, when it runs the rig.
+    let law = match app.controller.as_ref().and_then(|c| Some((c, Mode::from_code(c.supervisor)?))) {
+        Some((c, m)) => {
+            let n: u64 = c.auto_switches.iter().sum();
+            format!("{law} · supervisor {m} ({n} automatic switches)")
+        }
+        None => law,
     };
     let t_s = b.cycle as f64 / b.rate_hz.max(1e-9);
     let floor = if b.floor_miss_ratio.is_finite() {
