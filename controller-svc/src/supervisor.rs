@@ -6,8 +6,9 @@
 //!   has stayed inside its band for `hold_s` (the hold outlasts a fault's zero crossings);
 //! - `delay_robust` while the timing is poor (the share of late, held, stale or skipped cycles
 //!   over a window, or the filtered apply delay, above its limit), until good for `healthy_s`.
-//!   The timing rule comes first: a fault seen meanwhile is kept in the books and its law
-//!   takes over once the timing is healthy again.
+//!   The timing rule comes first, and φ̂ is not trusted meanwhile: the fault's books stand still
+//!   on a poor cycle and while the rule holds, so a stall's disturbance of φ̂ confirms no fault;
+//!   a fault confirmed before stays, and its law takes over once the timing is healthy again.
 //!
 //! An operator's switch pins the law (`manual`); `supervise auto` hands it back. The state is a
 //! few words of `Copy` data: a step allocates nothing, and the same frames give the same
@@ -250,11 +251,16 @@ impl<const N: usize> Supervisor<N> {
     /// Books one cycle; the law wanted now (`None` while manual).
     pub fn observe(&mut self, obs: &Observation<N>) -> Option<Wanted> {
         let before = self.cause();
-        self.book_fault(obs);
         self.book_timing(obs);
+        // φ̂ is not to be trusted across stale, late or skipped frames: while the timing is poor
+        // the fault's books stand still (a real fault is still flagged once it is good again).
+        if !obs.timing_bad && !self.timing.unhealthy {
+            self.book_fault(obs);
+        }
         let now = self.cause();
         if now != before {
             self.reason = match (before, now) {
+                (Cause::Timing, Cause::Fault) => Reason::TimingHealthy,
                 (_, Cause::Fault) => Reason::Fault,
                 (_, Cause::Timing) => Reason::Timing,
                 (Cause::Timing, Cause::Nominal) => Reason::TimingHealthy,
@@ -443,18 +449,28 @@ mod tests {
     }
 
     #[test]
-    fn timing_comes_first_and_a_fault_seen_meanwhile_follows() {
+    fn timing_comes_first_and_phi_is_not_trusted_meanwhile() {
         let mut p = policy();
         p.delay_robust = LawName::STsmc1;
         let mut s = Supervisor::<3>::new(p);
+        // Flags on poor cycles and while the rule holds confirm nothing.
         for k in 0..4 {
             s.observe(&Observation { timing_bad: true, ..obs(k, true) });
         }
         assert_eq!(s.mode(), Mode::Timing);
-        let laws: Vec<_> = (4..40).map(|k| s.observe(&obs(k, true)).unwrap().law).collect();
+        let laws: Vec<_> = (4..40).map(|k| s.observe(&obs(k, k < 20)).unwrap().law).collect();
         assert_eq!(laws[0], LawName::STsmc1);
-        assert_eq!(*laws.last().unwrap(), LawName::STsmc2);
-        assert_eq!(s.observe(&obs(40, true)).unwrap().reason, Reason::Fault);
+        assert_eq!(*laws.last().unwrap(), LawName::Baseline, "no fault was booked: {laws:?}");
+        // A fault confirmed before the timing turned poor stays, and its law follows.
+        let mut s = Supervisor::<3>::new(p);
+        run(&mut s, 0, &[true, true]);
+        for k in 2..6 {
+            s.observe(&Observation { timing_bad: true, ..obs(k, false) });
+        }
+        assert_eq!(s.mode(), Mode::Timing);
+        let laws: Vec<_> = (6..40).map(|k| s.observe(&obs(k, true)).unwrap().law).collect();
+        assert_eq!((laws[0], *laws.last().unwrap()), (LawName::STsmc1, LawName::STsmc2));
+        assert_eq!(s.observe(&obs(40, true)).unwrap().reason, Reason::TimingHealthy);
     }
 
     #[test]

@@ -32,6 +32,10 @@ pub struct ReplayArgs {
     /// Singular-term guard (overrides the config's).
     #[arg(long, value_enum)]
     pub guard: Option<Guard>,
+    /// Replace the config's [eso] thresholds with this file's (`ftcctl calibrate`), e.g. to see
+    /// what `--controller supervisor` would have done on the recorded run.
+    #[arg(long, value_name = "FILE")]
+    pub thresholds: Option<PathBuf>,
     /// Replay through the real controller-svc over iceoryx2, in lockstep.
     #[arg(long)]
     pub through_service: bool,
@@ -85,10 +89,14 @@ fn config(args: &ReplayArgs, rec: &Recording, scratch: &Scratch) -> Result<(RigC
             (cfg, "recording".to_owned())
         }
     };
+    let thresholds = args.thresholds.as_deref().map(crate::read_thresholds).transpose()?;
     let cfg = cfg
         .edit(|f| {
             if let Some(c) = f.controller.as_mut() {
                 c.guard = args.guard.unwrap_or(c.guard);
+            }
+            if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
+                t.apply(eso);
             }
         })
         .map_err(usage)?;
