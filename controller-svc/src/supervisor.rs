@@ -276,6 +276,9 @@ impl<const N: usize> Supervisor<N> {
             Cause::Fault => (p.on_fault, p.blend_cycles),
             Cause::Timing => (p.delay_robust, p.blend_cycles),
         };
+        // No blend: the incoming law still starts from the present state (S-TSMC1's integral at
+        // zero), its torque whole from the first cycle — a one-cycle bumpless switch.
+        let blend_cycles = blend_cycles.max(1);
         Some(Wanted { law, reason: self.reason, transfer: p.transfer, blend_cycles })
     }
 

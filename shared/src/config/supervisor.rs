@@ -25,8 +25,11 @@ pub struct SupervisorSection {
     pub hold_s: f64,
     /// How an automatic switch passes the torque on.
     pub transfer: Transfer,
-    /// Blend of a bumpless escalation (to `on_fault` or `delay_robust`): short, since the
-    /// fault's peak comes within tens of ms.
+    /// Blend of a bumpless escalation (to `on_fault` or `delay_robust`); 0 or 1 = none: the
+    /// incoming law starts from the present state and its torque counts whole from the first
+    /// cycle. None by default: the fault's peak comes within tens of ms, and blending two
+    /// sliding-mode laws through a severe fault's transient was measured to be worse than
+    /// either (docs/supervisor.md).
     pub blend_cycles: u32,
     /// Blend of a bumpless return to `nominal`.
     pub return_blend_cycles: u32,
@@ -51,7 +54,7 @@ impl Default for SupervisorSection {
             debounce_cycles: 2,
             hold_s: 3.0,
             transfer: Transfer::Bumpless,
-            blend_cycles: 3,
+            blend_cycles: 0,
             return_blend_cycles: 50,
             delay_robust: LawName::Baseline,
             max_late_share: 0.2,
@@ -94,7 +97,7 @@ impl SupervisorSection {
             c.require(key, f64::from(v), (lo..=hi).contains(&v), &format!("{lo} ≤ {key} ≤ {hi}"))
         };
         count("supervisor.debounce_cycles", self.debounce_cycles, 1, 1000)?;
-        count("supervisor.blend_cycles", self.blend_cycles, 1, MAX_BLEND_CYCLES)?;
+        count("supervisor.blend_cycles", self.blend_cycles, 0, MAX_BLEND_CYCLES)?;
         count("supervisor.return_blend_cycles", self.return_blend_cycles, 1, MAX_BLEND_CYCLES)?;
         count("supervisor.timing_window_cycles", self.timing_window_cycles, 1, MAX_TIMING_WINDOW)?;
         let seconds = |key: &str, v: f64| c.require(key, v, (0.0..=3600.0).contains(&v), "0 ≤ s ≤ 3600");
