@@ -272,7 +272,7 @@ impl Service<'_> {
         let controller = &mut self.controller;
         let scripted = self.script.due(f.k).map(|s| {
             let req = SwitchRequest { to: s.to, transfer: s.transfer, blend_cycles: 0, requested_ns: None };
-            (s, controller.request_switch(req))
+            (s, controller.request_operator_switch(req))
         });
         // In safe stop the controller stands by; leaving it, the next cycle rejoins smoothly.
         let out = controller.answer(f);
@@ -293,6 +293,8 @@ impl Service<'_> {
             std::thread::yield_now();
             let run_delay = &self.run_delay;
             self.lateness.record((f.k, f.t_latch_ns, t0), self.wake, || run_delay.now_ns(), t1 - t0);
+            // The supervisor's timing rule sees this cycle's apply delay (latch → torque sent).
+            self.controller.note_apply_delay(t1.saturating_sub(f.t_latch_ns));
         }
         let latency_ns = out.switch.and_then(|m| m.requested_ns).map(|t| t1.saturating_sub(t));
         self.telemetry_out.send(telemetry::frame(&out, t1 - t0, latency_ns))?;

@@ -202,3 +202,40 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
     assert_eq!(r.code, code::REFUSED);
     assert!(r.message().contains("still blending"), "{}", r.message());
 }
+
+#[test]
+fn a_reload_changes_the_supervisors_policy_not_whether_it_runs() {
+    use controller_svc::controller::LawSet;
+    use ftc_shared::config::check::PerJoint;
+    use ftc_shared::config::control::ControlChoice;
+    let thresholds = |f: &mut ftc_shared::config::sections::RigFile| {
+        let eso = f.eso.as_mut().unwrap();
+        (eso.fault_lower, eso.fault_upper) = (Some(PerJoint::All(-2.0)), Some(PerJoint::All(2.0)));
+    };
+    let supervised = cfg()
+        .edit(|f| {
+            thresholds(f);
+            f.controller.as_mut().unwrap().active = ControlChoice::Supervisor;
+        })
+        .unwrap();
+    let mut c = Controller::<3>::from_config(&supervised).unwrap();
+    let hold = |c: &Controller<3>| c.supervisor().map(|s| s.policy().hold_cycles);
+    assert_eq!(hold(&c), Some(1500), "3 s at 500 Hz");
+    let mut k = 0;
+    let mut reload = |c: &mut Controller<3>, from: &RigConfig| {
+        let mut set = LawSet::from_config(from).unwrap();
+        set.keep_unreloaded(c.params());
+        c.stage_reload(set);
+        c.cycle(&CycleInput { k, encoder_counts: [0; 3], applied_prev_nm: VecN::zeros(), integrate: true });
+        k += 1;
+    };
+    reload(&mut c, &supervised.edit(|f| f.supervisor.hold_s = 1.0).unwrap());
+    assert_eq!(hold(&c), Some(500), "the reloaded policy is in force");
+    // A file that chooses a fixed law: the supervisor keeps running, on the policy it had.
+    reload(&mut c, &cfg().edit(thresholds).unwrap());
+    assert_eq!(hold(&c), Some(500));
+    // A fixed-law controller does not become supervised by a reload.
+    let mut fixed = Controller::<3>::from_config(&cfg().edit(thresholds).unwrap()).unwrap();
+    reload(&mut fixed, &supervised);
+    assert_eq!(hold(&fixed), None);
+}

@@ -216,6 +216,20 @@ fn replay_with_another_law_reports_how_far_its_torques_are() {
     assert!(md.contains("does not react"), "{md}");
 }
 
+/// The byte ranges of the chunk records' bodies in an MCAP file (opcode 0x06; records are an
+/// opcode byte and a little-endian u64 length after the 8-byte magic).
+fn chunk_bodies(file: &[u8]) -> Vec<(usize, usize)> {
+    let (mut pos, mut chunks) = (8, Vec::new());
+    while pos + 9 <= file.len() {
+        let len = u64::from_le_bytes(file[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        if file[pos] == 0x06 {
+            chunks.push((pos + 9, pos + 9 + len));
+        }
+        pos += 9 + len;
+    }
+    chunks
+}
+
 /// `ftcctl` with `args` exits 2 naming `expect`, and `out` stays empty.
 fn refused(args: &[&str], out: &Path, expect: &str) {
     let o = Command::new(bin("ftcctl")).args(args).output().unwrap();
@@ -254,11 +268,16 @@ fn truncated_corrupt_and_foreign_recordings_exit_2_and_write_nothing() {
     let truncated = file("truncated.mcap", &good[..good.len() / 2]);
     refused(&["replay", &truncated, "--out", o], &out, "not a complete MCAP file");
     refused(&["mcap-info", &truncated], &out, "not a complete MCAP file");
-    // Bytes flipped anywhere in the data: a clear error every time, never a crash (the MCAP
-    // library trusts a chunk's inner lengths before its CRC; ftc checks the CRC first).
+    // Bytes flipped anywhere in the data — the chunks, at each eighth of the file: a clear error
+    // every time, never a crash (the MCAP library trusts a chunk's inner lengths before its CRC;
+    // ftc checks the CRC first). A message index between chunks is never read, so a flip there
+    // changes nothing: the positions are moved into the chunk at or after them.
+    let chunks = chunk_bodies(&good);
     for eighth in 1..8 {
         let mut flipped = good.clone();
-        let at = flipped.len() * eighth / 8;
+        let want = flipped.len() * eighth / 8;
+        let (start, end) = *chunks.iter().find(|(_, end)| *end > want + 64).expect("a chunk there");
+        let at = want.max(start).min(end - 64);
         for b in &mut flipped[at..at + 64] {
             *b ^= 0x5a;
         }
