@@ -192,13 +192,11 @@ fn zenoh_config(args: &Args) -> Result<zenoh::Config, String> {
     Ok(config)
 }
 
-fn run(args: Args) -> Result<(), String> {
-    let stop = StopFlag::install().map_err(|e| format!("cannot install the signal handlers: {e}"))?;
-    let side = if args.connect.is_some() { Side::Remote } else { Side::Rig };
-    if args.fifo_priority > 0 {
-        // Before zenoh starts its threads: they inherit the policy of the thread that makes them.
+/// Before zenoh starts its threads: they inherit the policy of the thread that makes them.
+fn apply_fifo(priority: u8) {
+    if priority > 0 {
         let settings = RealtimeSettings {
-            fifo_priority: args.fifo_priority,
+            fifo_priority: priority,
             cpus: Vec::new(),
             lock_memory: false,
             require: false,
@@ -207,16 +205,27 @@ fn run(args: Args) -> Result<(), String> {
             tracing::warn!("real-time setting {refused}; carrying on without it");
         }
     }
-    let session = zenoh::open(zenoh_config(&args)?).wait().map_err(|e| format!("zenoh: {e}"))?;
-    let plan = match side {
+}
+
+/// Which stream and channel lives on which host: from the rig itself, or from its gateway.
+fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<Plan, String> {
+    Ok(match side {
         Side::Rig => {
-            Plan { side, mode: wait_for_rig(&args, &stop)?, remote_controller: args.remote_controller }
+            Plan { side, mode: wait_for_rig(args, stop)?, remote_controller: args.remote_controller }
         }
         Side::Remote => {
-            let info = wait_for_rig_gateway(&session, &args, &stop)?;
+            let info = wait_for_rig_gateway(session, args, stop)?;
             Plan { side, mode: info.mode, remote_controller: info.remote_controller }
         }
-    };
+    })
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let stop = StopFlag::install().map_err(|e| format!("cannot install the signal handlers: {e}"))?;
+    let side = if args.connect.is_some() { Side::Remote } else { Side::Rig };
+    apply_fifo(args.fifo_priority);
+    let session = zenoh::open(zenoh_config(&args)?).wait().map_err(|e| format!("zenoh: {e}"))?;
+    let plan = plan(&args, side, &session, &stop)?;
     let counts = Arc::new(Counts::default());
     let allow_control = args.allow_control || side == Side::Remote;
     let info = Info {
@@ -236,15 +245,37 @@ fn run(args: Args) -> Result<(), String> {
         plan.remote_controller,
         if args.allow_control { "allowed" } else { "refused" },
     );
+    let mut threads = stream_threads(&plan, &session, &args.rig, &counts, &stop)?;
+    threads.push(channel_thread::<Control>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+    threads.push(channel_thread::<Bridge>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+    threads.push(channel_thread::<Plant>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+    let failure = serve_status(&session, &info, &counts, &mut threads, &stop)?;
+    for (_, handle) in threads {
+        let _ = handle.join();
+    }
+    tracing::info!("stopped; {}", counts.snapshot().line());
+    match failure {
+        Some(why) => Err(why),
+        None => Ok(()),
+    }
+}
 
-    let mut threads: Vec<(String, std::thread::JoinHandle<Result<(), String>>)> = Vec::new();
+/// One thread per stream, carrying it out to zenoh or in from it.
+fn stream_threads(
+    plan: &Plan,
+    session: &Session,
+    rig: &str,
+    counts: &Arc<Counts>,
+    stop: &StopFlag,
+) -> Result<Vec<Named>, String> {
+    let mut threads = Vec::new();
     let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
     for (index, stream) in streams.into_iter().enumerate() {
         let carry = Carry {
             session: session.clone(),
-            rig: args.rig.clone(),
+            rig: rig.to_owned(),
             mode: plan.mode,
-            counts: Arc::clone(&counts),
+            counts: Arc::clone(counts),
             stop: stop.clone(),
             index,
             cycle_path: plan.cycle_path(stream),
@@ -262,11 +293,19 @@ fn run(args: Args) -> Result<(), String> {
         .map_err(|e| format!("cannot start a thread: {e}"))?;
         threads.push((name, handle));
     }
-    threads.push(channel_thread::<Control>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
-    threads.push(channel_thread::<Bridge>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
-    threads.push(channel_thread::<Plant>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
+    Ok(threads)
+}
 
-    let status_key = keys::gateway(&args.rig, side.as_str());
+/// Says `ready`, answers the gateway's status queries and logs its counts every 10 s until a stop
+/// or until a carrying thread ends on its own (a failure: it stops the rest and says why).
+fn serve_status(
+    session: &Session,
+    info: &Info,
+    counts: &Counts,
+    threads: &mut Vec<Named>,
+    stop: &StopFlag,
+) -> Result<Option<String>, String> {
+    let status_key = keys::gateway(&info.rig, info.side.as_str());
     let queryable =
         session.declare_queryable(&status_key).wait().map_err(|e| format!("{status_key}: {e}"))?;
     // Like the services: `ready` on stdout once everything carries.
@@ -276,7 +315,6 @@ fn run(args: Args) -> Result<(), String> {
         let _ = writeln!(out, "ready").and_then(|()| out.flush());
     }
     let mut last_line = Instant::now();
-    let mut failure = None;
     while !stop.is_set() {
         if let Ok(Some(query)) = queryable.recv_timeout(Duration::from_millis(100)) {
             let now = Info { counts: Some(counts.snapshot()), ..info.clone() };
@@ -289,7 +327,6 @@ fn run(args: Args) -> Result<(), String> {
             last_line = Instant::now();
             tracing::info!("{}", counts.snapshot().line());
         }
-        // A carrying thread that ended on its own failed: say why and stop the rest.
         if let Some(i) = threads.iter().position(|(_, h)| h.is_finished() && !stop.is_set()) {
             let (name, handle) = threads.swap_remove(i);
             let why = match handle.join() {
@@ -297,18 +334,11 @@ fn run(args: Args) -> Result<(), String> {
                 Ok(Err(why)) => format!("{name}: {why}"),
                 Err(_) => format!("{name}: panicked"),
             };
-            failure = Some(why);
             stop.set();
+            return Ok(Some(why));
         }
     }
-    for (_, handle) in threads {
-        let _ = handle.join();
-    }
-    tracing::info!("stopped; {}", counts.snapshot().line());
-    match failure {
-        Some(why) => Err(why),
-        None => Ok(()),
-    }
+    Ok(None)
 }
 
 type Named = (String, std::thread::JoinHandle<Result<(), String>>);

@@ -360,6 +360,29 @@ fn law_of(f: &TorqueFrame) -> Option<LawName> {
     u8::try_from(f.controller_id).ok().and_then(LawName::from_id)
 }
 
+/// `[deadline] recovery` as the monitor takes it.
+fn recovery(d: &ftc_shared::config::DeadlineSection) -> Recovery {
+    match d.recovery {
+        RecoveryMode::Manual => Recovery::Manual,
+        RecoveryMode::Auto => Recovery::Auto { good_cycles: d.auto_good_cycles },
+    }
+}
+
+/// The trips' chain, limits and reference (`[safety]`, the trajectory and its rejoin).
+fn trip_setup(cfg: &RigConfig) -> TripSetup {
+    let safety = &cfg.file().safety;
+    TripSetup {
+        chain: cfg.chain().clone(),
+        limits: TripLimits {
+            following_error_rad: safety.following_error_rad,
+            joint_limits: safety.joint_limits,
+            velocity_limits: safety.velocity_limits,
+        },
+        trajectory: cfg.trajectory().clone(),
+        rejoin_s: cfg.control_params().map_or(2.0, |p| p.rejoin_s),
+    }
+}
+
 /// Runs the config's scenario on the wall clock; returns the deadline report.
 pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
     let (encoder, dac) = cfg.drive();
@@ -384,11 +407,6 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
         floor_p99_us = floor_jitter.percentiles_us().p99, floor_miss_ratio,
         "hw-bridge: realtime run starts"
     );
-    let recovery = match d.recovery {
-        RecoveryMode::Manual => Recovery::Manual,
-        RecoveryMode::Auto => Recovery::Auto { good_cycles: d.auto_good_cycles },
-    };
-    let safety = &cfg.file().safety;
     let params = cfg.control_params().ok();
     let mut cycle = Cycle {
         timing: Timing {
@@ -409,21 +427,12 @@ pub fn run(cfg: &RigConfig) -> Result<DeadlineReport, BridgeError> {
             &ports.plant_in,
         ),
         encoder,
-        monitor: DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery }),
+        monitor: DeadlineMonitor::new(Policy { max_hold_cycles: d.max_hold_cycles, recovery: recovery(d) }),
         plant_lost_ticks: u64::from(d.plant_lost_cycles),
         stale_ticks: 0,
         counts: [0; JOINTS],
         stalls: Stalls::default(),
-        trips: TripSetup {
-            chain: cfg.chain().clone(),
-            limits: TripLimits {
-                following_error_rad: safety.following_error_rad,
-                joint_limits: safety.joint_limits,
-                velocity_limits: safety.velocity_limits,
-            },
-            trajectory: cfg.trajectory().clone(),
-            rejoin_s: params.as_ref().map_or(2.0, |p| p.rejoin_s),
-        },
+        trips: trip_setup(cfg),
         rejoin: None,
         q_prev: None,
         books: Books::default(),

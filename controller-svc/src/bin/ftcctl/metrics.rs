@@ -222,6 +222,11 @@ fn bridge_figures(e: &mut DescriptorEncoder, b: &BridgeResponse) -> Result<(), s
         ("miss", "(late + missed) / cycles since the start", Some(Unit::Other("ratio".into()))),
         gauge(b.miss_ratio),
     )?;
+    floor_and_latency(e, b)
+}
+
+/// The machine's floor (when one was timed) and the latency histogram.
+fn floor_and_latency(e: &mut DescriptorEncoder, b: &BridgeResponse) -> Result<(), std::fmt::Error> {
     if b.floor_miss_ratio.is_finite() {
         one(
             e,
