@@ -1,4 +1,4 @@
-//! The zenoh key expressions of a rig (README, "Two hosts"): every key starts `ftc/<rig>/`.
+//! The zenoh key expressions of a rig (docs/two-hosts.md): every key starts `ftc/<rig>/`.
 //!
 //! - `stream/<name>`: each frame of a stream (`encoder`, `torque`, `drive`, `plant`,
 //!   `telemetry`), its `#[repr(C)]` bytes as iceoryx2 carries them (little-endian, no padding:

@@ -39,7 +39,7 @@ const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
     after_help = "On the rig's host:   ftcctl gateway --rig NAME [--listen tcp/ADDR:PORT] [--allow-control]\n\
                   On another host:     ftcctl gateway --rig NAME --connect tcp/ADDR:PORT\n\
                   Key expressions: ftc/<rig>/stream/<name>, ftc/<rig>/json/telemetry, \
-                  ftc/<rig>/channel/<name>, ftc/<rig>/gateway/{rig,remote} (README, \"Two hosts\")."
+                  ftc/<rig>/channel/<name>, ftc/<rig>/gateway/{rig,remote} (docs/two-hosts.md)."
 )]
 struct Args {
     /// The rig to carry.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The figures of the two-host gateway (README, "Two hosts"), side by side in one run: the rig's
+# The figures of the two-host gateway (docs/two-hosts.md), side by side in one run: the rig's
 # real-time figures at 500 Hz, 1 kHz and 2 kHz with its controller local and on the other host,
 # the machine's floor, a remote request's round trip and the telemetry a remote client gets.
 # Needs root (two network namespaces joined by a veth pair, as tests/src/hosts.rs makes them) and

@@ -1,4 +1,4 @@
-"""A non-Rust zenoh client of an ftc gateway (tests/tests/network.rs; README, "Two hosts").
+"""A non-Rust zenoh client of an ftc gateway (tests/tests/network.rs; docs/two-hosts.md).
 
 Usage: zenoh_reader.py ENDPOINT RIG SECONDS
 

@@ -1,4 +1,4 @@
-//! `[supervisor]`: the policy of the fault supervisor (README/docs, "The supervisor"). It joins the
+//! `[supervisor]`: the policy of the fault supervisor (docs/supervisor.md). It joins the
 //! ESO's detection flags (Section 6.2's thresholds on φ̂) to hot swap: the nominal law while
 //! nothing is wrong, the fault-tolerant law from the cycle a fault is confirmed, back after φ̂
 //! has stayed inside its band for `hold_s`; and a delay-robust law while the loop's timing is
