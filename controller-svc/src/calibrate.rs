@@ -85,22 +85,6 @@ impl Calibration {
         Calibration { envelope, margin, fault_lower, fault_upper, runs, cycles }
     }
 
-    /// How close `rows` came to the band: the largest |φ̂| as a share of the band's bound on the
-    /// same side (1 = on the threshold), and its joint and cycle.
-    pub fn closest(&self, run: &PhiTrace) -> (f64, usize, u64) {
-        let mut best = (0.0, 0, 0);
-        for (cycle, _, phi) in &run.points {
-            for (j, v) in phi.iter().enumerate() {
-                let bound = if *v >= 0.0 { self.fault_upper[j] } else { self.fault_lower[j] };
-                let share = if bound * v > 0.0 { v / bound } else { 0.0 };
-                if share > best.0 {
-                    best = (share, j + 1, *cycle);
-                }
-            }
-        }
-        best
-    }
-
     /// `thresholds.toml`: an `[eso]` table a config or `--thresholds FILE` takes, with the
     /// envelope and the margin in comments.
     pub fn toml(&self, source: &str) -> String {

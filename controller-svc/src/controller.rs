@@ -112,7 +112,7 @@ pub struct Controller<const N: usize> {
     retired: Option<Box<LawSet<N>>>,
     active: LawName,
     /// The fault supervisor, when it runs the rig; the reason of the switch it asked for.
-    supervisor: Option<Supervisor<N>>,
+    supervisor: Option<Supervisor>,
     pending_reason: Option<Reason>,
     /// The apply delay the supervisor's timing rule sees: the lockstep rig's own, or measured.
     apply_delay_ns: Option<u64>,
@@ -458,31 +458,24 @@ impl<const N: usize> Controller<N> {
             return;
         }
         let flags = if fresh { out.fault } else { [false; N] };
-        let obs = Observation {
-            k: out.k,
-            flags,
-            phi_hat: out.phi_hat,
-            timing_bad,
-            apply_delay_ns: self.apply_delay_ns,
-        };
+        let obs = Observation { k: out.k, flags, timing_bad, apply_delay_ns: self.apply_delay_ns };
         let wanted = sup.observe(&obs);
         out.supervisor = Some(sup.mode());
         let Some(w) = wanted.filter(|w| w.law != self.active) else { return };
-        if self.pending.is_none() && self.blend.is_none() {
-            let req = SwitchRequest {
-                to: w.law,
-                transfer: w.transfer,
-                blend_cycles: w.blend_cycles,
-                requested_ns: None,
-            };
-            if self.request_switch(req).is_ok() {
-                self.pending_reason = Some(w.reason);
-            }
+        // Refused while another switch waits or blends: asked again at the next cycle.
+        let req = SwitchRequest {
+            to: w.law,
+            transfer: w.transfer,
+            blend_cycles: w.blend_cycles,
+            requested_ns: None,
+        };
+        if self.request_switch(req) == Ok(SwitchAccepted::Scheduled) {
+            self.pending_reason = Some(w.reason);
         }
     }
 
     /// The supervisor, when it runs the rig.
-    pub fn supervisor(&self) -> Option<&Supervisor<N>> {
+    pub fn supervisor(&self) -> Option<&Supervisor> {
         self.supervisor.as_ref()
     }
 

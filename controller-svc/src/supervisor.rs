@@ -16,7 +16,6 @@
 
 use ftc_shared::config::control::{LawName, Transfer};
 use ftc_shared::config::supervisor::{SupervisorParams, MAX_TIMING_WINDOW};
-use ftc_shared::model::dynamics::VecN;
 
 /// Why the supervisor switched law.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -138,7 +137,6 @@ pub struct Observation<const N: usize> {
     pub k: u64,
     /// The ESO's flags this cycle (φ̂ outside its band).
     pub flags: [bool; N],
-    pub phi_hat: VecN<N>,
     /// The cycle came late, held, stale or after skipped ticks.
     pub timing_bad: bool,
     /// The apply delay measured for the cycle before (tick → torque sent), if known.
@@ -177,7 +175,7 @@ struct TimingBook {
 
 /// The supervisor of one controller.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Supervisor<const N: usize> {
+pub struct Supervisor {
     policy: SupervisorParams,
     manual: bool,
     /// Consecutive flagged cycles, and the joints flagged in them.
@@ -187,11 +185,9 @@ pub struct Supervisor<const N: usize> {
     timing: TimingBook,
     /// Why the wanted law last changed.
     reason: Reason,
-    /// The φ̂ of the cycle the last fault was confirmed.
-    phi_at_detection: VecN<N>,
 }
 
-impl<const N: usize> Supervisor<N> {
+impl Supervisor {
     pub fn new(policy: SupervisorParams) -> Self {
         Supervisor {
             policy,
@@ -208,7 +204,6 @@ impl<const N: usize> Supervisor<N> {
                 good_since: None,
             },
             reason: Reason::FaultCleared,
-            phi_at_detection: VecN::zeros(),
         }
     }
 
@@ -229,15 +224,6 @@ impl<const N: usize> Supervisor<N> {
         self.manual = manual;
     }
 
-    pub fn is_manual(&self) -> bool {
-        self.manual
-    }
-
-    /// φ̂ when the last fault was confirmed.
-    pub fn phi_at_detection(&self) -> &VecN<N> {
-        &self.phi_at_detection
-    }
-
     pub fn mode(&self) -> Mode {
         match (self.manual, self.timing.unhealthy, self.fault) {
             (true, _, _) => Mode::Manual,
@@ -249,7 +235,7 @@ impl<const N: usize> Supervisor<N> {
     }
 
     /// Books one cycle; the law wanted now (`None` while manual).
-    pub fn observe(&mut self, obs: &Observation<N>) -> Option<Wanted> {
+    pub fn observe<const N: usize>(&mut self, obs: &Observation<N>) -> Option<Wanted> {
         let before = self.cause();
         self.book_timing(obs);
         // φ̂ is not to be trusted across stale, late or skipped frames: while the timing is poor
@@ -291,7 +277,7 @@ impl<const N: usize> Supervisor<N> {
     }
 
     /// Debounce, then hold: a flag during the hold returns to the fault at once.
-    fn book_fault(&mut self, obs: &Observation<N>) {
+    fn book_fault<const N: usize>(&mut self, obs: &Observation<N>) {
         let flagged = obs.flags.iter().enumerate().filter(|(_, f)| **f).fold(0u8, |m, (j, _)| m | 1 << j);
         if flagged == 0 {
             (self.run, self.run_joints) = (0, 0);
@@ -302,7 +288,6 @@ impl<const N: usize> Supervisor<N> {
         let hold = self.policy.hold_cycles;
         self.fault = match self.fault {
             None if self.run >= self.policy.debounce_cycles => {
-                self.phi_at_detection = obs.phi_hat;
                 Some(FaultBook { joints: self.run_joints, clear_since: None })
             }
             None => None,
@@ -320,7 +305,7 @@ impl<const N: usize> Supervisor<N> {
     }
 
     /// The share of poor cycles over the window, the filtered delay, and the way back.
-    fn book_timing(&mut self, obs: &Observation<N>) {
+    fn book_timing<const N: usize>(&mut self, obs: &Observation<N>) {
         let p = &self.policy;
         let t = &mut self.timing;
         let window = p.timing_window_cycles.max(1);
@@ -366,23 +351,17 @@ mod tests {
     }
 
     fn obs(k: u64, flag: bool) -> Observation<3> {
-        Observation {
-            k,
-            flags: [false, flag, false],
-            phi_hat: VecN::<3>::new(0.0, if flag { -9.0 } else { 0.0 }, 0.0),
-            timing_bad: false,
-            apply_delay_ns: None,
-        }
+        Observation { k, flags: [false, flag, false], timing_bad: false, apply_delay_ns: None }
     }
 
     /// Runs `flags` from cycle `k0`; the wanted law after each.
-    fn run(s: &mut Supervisor<3>, k0: u64, flags: &[bool]) -> Vec<LawName> {
+    fn run(s: &mut Supervisor, k0: u64, flags: &[bool]) -> Vec<LawName> {
         flags.iter().enumerate().map(|(i, f)| s.observe(&obs(k0 + i as u64, *f)).unwrap().law).collect()
     }
 
     #[test]
     fn debounce_confirms_a_fault_only_after_consecutive_flags() {
-        let mut s = Supervisor::<3>::new(policy());
+        let mut s = Supervisor::new(policy());
         assert_eq!(s.mode(), Mode::Nominal);
         // One flag, a gap, one flag: never two in a row.
         let laws = run(&mut s, 0, &[true, false, true, false]);
@@ -392,12 +371,11 @@ mod tests {
         assert_eq!(s.mode(), Mode::Fault { joints: 0b010 });
         assert_eq!(s.mode().to_string(), "fault on joint 2");
         assert_eq!(s.observe(&obs(6, true)).unwrap().reason, Reason::Fault);
-        assert_eq!(s.phi_at_detection()[1], -9.0);
     }
 
     #[test]
     fn the_hold_outlasts_a_crossing_and_then_returns() {
-        let mut s = Supervisor::<3>::new(policy());
+        let mut s = Supervisor::new(policy());
         run(&mut s, 0, &[true, true]);
         // 10 cycles of hold at 1 kHz: 9 clear cycles stay on the fault law, a flag restarts it.
         let laws = run(&mut s, 2, &[false; 9]);
@@ -415,7 +393,7 @@ mod tests {
 
     #[test]
     fn manual_pins_and_auto_takes_the_books_as_they_are() {
-        let mut s = Supervisor::<3>::new(policy());
+        let mut s = Supervisor::new(policy());
         s.set_manual(true);
         assert_eq!(s.observe(&obs(0, true)), None);
         assert_eq!(s.observe(&obs(1, true)), None);
@@ -431,7 +409,7 @@ mod tests {
     fn poor_timing_prefers_the_delay_robust_law_until_healthy() {
         let mut p = policy();
         p.delay_robust = LawName::STsmc1;
-        let mut s = Supervisor::<3>::new(p);
+        let mut s = Supervisor::new(p);
         let timed = |k: u64, bad: bool| Observation { timing_bad: bad, ..obs(k, false) };
         // 3 of 10 is the limit, not past it; the fourth poor cycle is.
         for k in 0..3 {
@@ -446,7 +424,7 @@ mod tests {
         assert_eq!(s.observe(&timed(40, false)).unwrap().reason, Reason::TimingHealthy);
         // A delay limit: the filtered delay above it is poor timing too.
         p.max_apply_delay_ns = Some(300_000);
-        let mut s = Supervisor::<3>::new(p);
+        let mut s = Supervisor::new(p);
         let slow = |k| Observation { apply_delay_ns: Some(400_000), ..obs(k, false) };
         assert_eq!(s.observe(&slow(0)).unwrap().law, LawName::STsmc1);
     }
@@ -455,7 +433,7 @@ mod tests {
     fn timing_comes_first_and_phi_is_not_trusted_meanwhile() {
         let mut p = policy();
         p.delay_robust = LawName::STsmc1;
-        let mut s = Supervisor::<3>::new(p);
+        let mut s = Supervisor::new(p);
         // Flags on poor cycles and while the rule holds confirm nothing.
         for k in 0..4 {
             s.observe(&Observation { timing_bad: true, ..obs(k, true) });
@@ -465,7 +443,7 @@ mod tests {
         assert_eq!(laws[0], LawName::STsmc1);
         assert_eq!(*laws.last().unwrap(), LawName::Baseline, "no fault was booked: {laws:?}");
         // A fault confirmed before the timing turned poor stays, and its law follows.
-        let mut s = Supervisor::<3>::new(p);
+        let mut s = Supervisor::new(p);
         run(&mut s, 0, &[true, true]);
         for k in 2..6 {
             s.observe(&Observation { timing_bad: true, ..obs(k, false) });

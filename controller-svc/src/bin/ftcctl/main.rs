@@ -227,9 +227,7 @@ pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Resul
     let thresholds = args.thresholds.as_deref().map(read_thresholds).transpose()?;
     // The thresholds go in before the first check: a supervised config may need them to be valid.
     let loaded = RigConfig::load_edited(&args.config, |f| {
-        if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
-            t.apply(eso);
-        }
+        crate::put_thresholds(thresholds.as_ref(), f);
     })
     .map_err(usage)?;
     let overridden = |e: ConfigError| usage(format!("{e} (after the command-line overrides)"));
@@ -283,6 +281,13 @@ pub fn all_choices(cfg: &RigConfig) -> Result<(Vec<ControlChoice>, Option<&'stat
 /// naming the key.
 pub fn with_law(cfg: &RigConfig, choice: ControlChoice) -> Result<RigConfig, Failure> {
     controller_svc::sim::with_choice(cfg, choice).map_err(usage)
+}
+
+/// `--thresholds`' bands in place of the file's `[eso]` ones (checked when the file is).
+pub fn put_thresholds(thresholds: Option<&ThresholdsFile>, f: &mut ftc_shared::config::RigFile) {
+    if let (Some(t), Some(eso)) = (thresholds, f.eso.as_mut()) {
+        t.apply(eso);
+    }
 }
 
 /// `--thresholds FILE`: the `[eso]` thresholds of a `thresholds.toml` (`ftcctl calibrate`).

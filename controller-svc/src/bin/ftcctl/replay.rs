@@ -95,9 +95,7 @@ fn config(args: &ReplayArgs, rec: &Recording, scratch: &Scratch) -> Result<(RigC
             if let Some(c) = f.controller.as_mut() {
                 c.guard = args.guard.unwrap_or(c.guard);
             }
-            if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
-                t.apply(eso);
-            }
+            crate::put_thresholds(thresholds.as_ref(), f);
         })
         .map_err(usage)?;
     Ok((cfg, source))

@@ -107,9 +107,7 @@ fn prepare(a: &SweepArgs) -> Result<Sweep, Failure> {
     let thresholds = a.thresholds.as_deref().map(crate::read_thresholds).transpose()?;
     let base = RigConfig::load_edited(&a.config, |f| {
         f.rig.duration_s = a.duration.unwrap_or(f.rig.duration_s);
-        if let (Some(t), Some(eso)) = (&thresholds, f.eso.as_mut()) {
-            t.apply(eso);
-        }
+        crate::put_thresholds(thresholds.as_ref(), f);
     })
     .map_err(usage)?;
     let defaults = sweep::defaults(&base).map_err(usage)?;
