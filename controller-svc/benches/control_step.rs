@@ -1,7 +1,7 @@
 //! One full control step per law: encoder counts → decoder → ESO → law (with M and h) → τ.
 #![allow(clippy::expect_used)]
 
-use controller_svc::controller::{Controller, CycleInput};
+use controller_svc::control::controller::{Controller, CycleInput};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::RigConfig;

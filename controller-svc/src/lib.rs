@@ -1,26 +1,16 @@
 //! The controller of an ftc rig: the extended state observer, the synchronisation error, the
-//! three sliding-mode laws of Le & Kang 2020, the control cycle that ties them together, and the
-//! in-process lockstep simulation with its reports.
+//! three sliding-mode laws of Le & Kang 2020 and the cycle that ties them together; the service
+//! that runs them; the records a run leaves; the in-process runs, reports and studies.
+//!
+//! Layers, bottom first; each imports only from those below it (`tests/tests/module_layers.rs`):
+//! 1. [`control`] — the mathematics and one control cycle, no I/O;
+//! 2. [`recording`] — how a cycle is written down: `trace.csv` rows and `run.mcap`;
+//! 3. [`service`] — the controller as a process on iceoryx2, its control port and telemetry;
+//! 4. [`run`] — `sim`, replay, reports, the run folder, plots, comparison, calibration;
+//! 5. [`sweep`] — the parameter studies, many runs at once.
 
-pub mod calibrate;
-pub mod compare;
-pub mod control_port;
-pub mod controller;
-pub mod eso;
-pub mod frame_clock;
-pub mod hot_swap;
-pub mod lateness;
-pub mod law;
-pub mod plot;
+pub mod control;
 pub mod recording;
-pub mod replay;
-pub mod report;
-pub mod run_folder;
+pub mod run;
 pub mod service;
-pub mod sim;
-pub mod sliding_surface;
-pub mod supervisor;
 pub mod sweep;
-pub mod sync_error;
-pub mod telemetry;
-pub mod trace;

@@ -18,10 +18,10 @@ struct Cli {
     controller: Option<ftc_shared::config::control::ControlChoice>,
     /// Test rigs only: answer cycle CYCLE MS milliseconds late (repeatable), e.g. 2600:20.
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
-    inject_delay: Vec<controller_svc::service::InjectedDelay>,
+    inject_delay: Vec<controller_svc::service::process::InjectedDelay>,
     /// Switch law at cycle CYCLE (the first cycle under LAW), bumpless unless `:hard` (repeatable).
     #[arg(long = "switch-at", value_name = "CYCLE:LAW[:hard]")]
-    switch_at: Vec<controller_svc::hot_swap::ScriptedSwitch>,
+    switch_at: Vec<controller_svc::control::hot_swap::ScriptedSwitch>,
     /// Write this service's part of the report (controller.json) into DIR on exit.
     /// Default under systemd: `$STATE_DIRECTORY`.
     #[arg(long, value_name = "DIR")]
@@ -52,9 +52,12 @@ fn main() -> ExitCode {
         Some(dir) => Some(dir.join("controller.json")),
         None => ftc_shared::service::process::state_file("controller.json"),
     };
-    let options =
-        controller_svc::service::ServiceOptions { delays: cli.inject_delay, script: cli.switch_at, report };
-    match controller_svc::service::serve(&cfg, &options) {
+    let options = controller_svc::service::process::ServiceOptions {
+        delays: cli.inject_delay,
+        script: cli.switch_at,
+        report,
+    };
+    match controller_svc::service::process::serve(&cfg, &options) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("controller-svc: {e}");

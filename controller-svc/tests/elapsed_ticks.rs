@@ -3,7 +3,7 @@
 //! ticks, and the ESO bridges the gap in steps of one period.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use controller_svc::controller::{Controller, CycleInput};
+use controller_svc::control::controller::{Controller, CycleInput};
 use ftc_shared::config::RigConfig;
 use ftc_shared::model::dynamics::VecN;
 use std::path::Path;

@@ -2,11 +2,11 @@
 //! the control thread's end of the hand-over (without IPC).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use controller_svc::control_port::{self, Submitted};
-use controller_svc::controller::{Controller, CycleInput, CycleOutput};
-use controller_svc::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
-use controller_svc::sim::simulate;
-use controller_svc::trace::TraceRow;
+use controller_svc::control::controller::{Controller, CycleInput, CycleOutput};
+use controller_svc::control::hot_swap::{SwitchAccepted, SwitchRefusal, SwitchRequest, Transfer};
+use controller_svc::recording::trace::TraceRow;
+use controller_svc::run::sim::simulate;
+use controller_svc::service::control_port::{self, Submitted};
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::RigConfig;
 use ftc_shared::ipc::control::{code, state, ControlRequest};
@@ -127,9 +127,14 @@ fn scripted_switches_show_in_the_trace_from_their_cycle() {
     assert_eq!((rows[400].blend, rows[424].blend, rows[425].blend, rows[900].blend), (0.04, 1.0, 1.0, 1.0));
     let marks: Vec<u64> = rows.iter().filter(|r| r.switch.is_some()).map(|r| r.cycle).collect();
     assert_eq!(marks, [400, 900]);
-    let rep =
-        controller_svc::run_folder::report(&cfg4, LawName::STsmc2.into(), "test", &rows, rows.len() as u64)
-            .unwrap();
+    let rep = controller_svc::run::run_folder::report(
+        &cfg4,
+        LawName::STsmc2.into(),
+        "test",
+        &rows,
+        rows.len() as u64,
+    )
+    .unwrap();
     assert_eq!(rep.switches.len(), 2);
     assert_eq!(
         (rep.switches[0].from, rep.switches[0].to, rep.switches[0].transfer),
@@ -205,7 +210,7 @@ fn the_control_end_hands_switches_to_the_cycle_and_answers_once_they_ran() {
 
 #[test]
 fn a_reload_changes_the_supervisors_policy_not_whether_it_runs() {
-    use controller_svc::controller::LawSet;
+    use controller_svc::control::controller::LawSet;
     use ftc_shared::config::check::PerJoint;
     use ftc_shared::config::control::ControlChoice;
     let thresholds = |f: &mut ftc_shared::config::sections::RigFile| {

@@ -4,8 +4,8 @@
 //! and `ftcctl sim` run (`ftc_shared::drive::lockstep`), on the in-process drive.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use controller_svc::control_port::{self, Submitted};
-use controller_svc::controller::{Controller, CycleInput};
+use controller_svc::control::controller::{Controller, CycleInput};
+use controller_svc::service::control_port::{self, Submitted};
 use ftc_shared::config::control::{Guard, LawName, VelocitySource};
 use ftc_shared::config::RigConfig;
 use ftc_shared::drive::in_process::{InProcessDrive, InProcessError};

@@ -1,8 +1,8 @@
 //! The paper's Section 5 scenario, closed loop at 500 Hz, for all three laws.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use controller_svc::run_folder::{report, LawFigures};
-use controller_svc::sim::simulate;
+use controller_svc::run::run_folder::{report, LawFigures};
+use controller_svc::run::sim::simulate;
 use ftc_shared::config::control::{Guard, LawName};
 use ftc_shared::config::RigConfig;
 use std::path::Path;
@@ -64,7 +64,7 @@ fn the_product_guard_also_stays_finite() {
 
 #[test]
 fn a_singular_sync_matrix_and_an_unstable_eso_rate_are_refused() {
-    use controller_svc::controller::Controller;
+    use controller_svc::control::controller::Controller;
     use ftc_shared::config::{ConfigError, PerJoint};
     let cfg = paper().edit(|f| f.law.as_mut().unwrap().s_tsmc2.psi = PerJoint::All(1.0)).unwrap();
     match Controller::<3>::from_config(&cfg).unwrap_err() {

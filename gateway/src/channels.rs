@@ -9,6 +9,7 @@
 //! `--allow-control`, unless the rig's gateway was started with it. A query of the wrong size or
 //! an unknown kind is refused with an error reply and counted; nothing reaches the rig.
 
+use crate::error::{CarryError, LinkError, QueryError};
 use crate::keys;
 use crate::status::{add, worth_logging, Counts};
 use ftc_shared::ipc::bridge::{self as bridge_channel, BridgeRequest, BridgeResponse};
@@ -107,57 +108,63 @@ impl Channel for Plant {
 }
 
 /// What the host of a channel's process does with one query's payload: the response's bytes, or
-/// the reason it is refused as malformed.
+/// why the query gets an error reply (malformed, or the process did not answer), counted by kind.
 pub fn answer_query<C: Channel>(
     payload: &[u8],
     allow_control: bool,
     caller: &mut Caller<C::Req, C::Resp>,
     counts: &Counts,
-) -> Result<Vec<u8>, String> {
-    if payload.len() != std::mem::size_of::<C::Req>() {
-        let n = add(&counts.malformed_requests);
-        let why = format!(
-            "refused by the gateway: {} bytes is no {} request ({} bytes)",
-            payload.len(),
-            C::NAME,
-            std::mem::size_of::<C::Req>()
-        );
-        if worth_logging(n) {
-            tracing::warn!("{why} ({n} malformed requests so far)");
+) -> Result<Vec<u8>, QueryError> {
+    let answer = respond::<C>(payload, allow_control, caller);
+    match &answer {
+        Ok(Reply::Answered(_)) => {
+            add(&counts.answered_requests);
         }
-        return Err(why);
-    }
-    let mut request: C::Req = bytemuck::pod_read_unaligned(payload);
-    match C::changes_rig(&request) {
-        None => {
-            let n = add(&counts.malformed_requests);
-            let why = format!("refused by the gateway: not a {} request kind", C::NAME);
-            if worth_logging(n) {
-                tracing::warn!("{why} ({n} malformed requests so far)");
-            }
-            Err(why)
-        }
-        Some(true) if !allow_control => {
+        Ok(Reply::ReadOnly(_)) => {
             let n = add(&counts.refused_requests);
             if worth_logging(n) {
                 tracing::warn!("refused a {} request that changes the rig ({n} so far)", C::NAME);
             }
+        }
+        Err(QueryError::Unanswered(_)) => {
+            add(&counts.unanswered_requests);
+        }
+        Err(why) => {
+            let n = add(&counts.malformed_requests);
+            if worth_logging(n) {
+                tracing::warn!("{why} ({n} malformed requests so far)");
+            }
+        }
+    }
+    answer.map(|(Reply::Answered(bytes) | Reply::ReadOnly(bytes))| bytes)
+}
+
+/// A query's response: the process's answer, or the gateway's refusal of a change.
+enum Reply {
+    Answered(Vec<u8>),
+    ReadOnly(Vec<u8>),
+}
+
+fn respond<C: Channel>(
+    payload: &[u8],
+    allow_control: bool,
+    caller: &mut Caller<C::Req, C::Resp>,
+) -> Result<Reply, QueryError> {
+    let want = std::mem::size_of::<C::Req>();
+    if payload.len() != want {
+        return Err(QueryError::WrongSize { got: payload.len(), channel: C::NAME, want });
+    }
+    let mut request: C::Req = bytemuck::pod_read_unaligned(payload);
+    match C::changes_rig(&request) {
+        None => Err(QueryError::UnknownKind { channel: C::NAME }),
+        Some(true) if !allow_control => {
             let message = "refused: this rig is read-only over the network; \
                            start its gateway with --allow-control to let remote hosts change it";
-            Ok(bytemuck::bytes_of(&C::refused(message)).to_vec())
+            Ok(Reply::ReadOnly(bytemuck::bytes_of(&C::refused(message)).to_vec()))
         }
         Some(_) => {
             C::restamp(&mut request);
-            match caller.call(request, LOCAL_TIMEOUT) {
-                Ok(response) => {
-                    add(&counts.answered_requests);
-                    Ok(bytemuck::bytes_of(&response).to_vec())
-                }
-                Err(e) => {
-                    add(&counts.unanswered_requests);
-                    Err(e.to_string())
-                }
-            }
+            Ok(Reply::Answered(bytemuck::bytes_of(&caller.call(request, LOCAL_TIMEOUT)?).to_vec()))
         }
     }
 }
@@ -169,20 +176,23 @@ pub fn serve_queries<C: Channel>(
     allow_control: bool,
     counts: Arc<Counts>,
     stop: StopFlag,
-) -> Result<(), String> {
+) -> Result<(), CarryError> {
     let key = keys::channel(&rig, C::NAME);
-    let queryable = session.declare_queryable(&key).wait().map_err(|e| format!("{key}: {e}"))?;
+    let queryable = session
+        .declare_queryable(&key)
+        .wait()
+        .map_err(|e| CarryError::Zenoh { key: key.clone(), why: e.to_string() })?;
     let mut caller = Caller::<C::Req, C::Resp>::new(&rig, C::NAME);
     while !stop.is_set() {
         let query = match queryable.recv_timeout(TURN) {
             Ok(Some(query)) => query,
             Ok(None) => continue,
-            Err(e) => return Err(format!("{key}: {e}")),
+            Err(e) => return Err(CarryError::Zenoh { key, why: e.to_string() }),
         };
         let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let sent = match answer_query::<C>(&payload, allow_control, &mut caller, &counts) {
             Ok(bytes) => query.reply(&key, bytes).wait(),
-            Err(why) => query.reply_err(why).wait(),
+            Err(why) => query.reply_err(why.to_string()).wait(),
         };
         if let Err(e) = sent {
             tracing::warn!("{key}: the reply was not sent: {e}");
@@ -198,12 +208,10 @@ pub fn forward_requests<C: Channel>(
     rig: String,
     counts: Arc<Counts>,
     stop: StopFlag,
-) -> Result<(), String> {
+) -> Result<(), CarryError> {
     let key = keys::channel(&rig, C::NAME);
-    let node = RigNode::new(&rig, &format!("gateway-{}", C::NAME), ftc_shared::config::Mode::Realtime)
-        .map_err(|e| e.to_string())?;
-    let server =
-        ChannelServer::<C::Req, C::Resp>::new(node.node(), &rig, C::NAME).map_err(|e| e.to_string())?;
+    let node = RigNode::new(&rig, &format!("gateway-{}", C::NAME), ftc_shared::config::Mode::Realtime)?;
+    let server = ChannelServer::<C::Req, C::Resp>::new(node.node(), &rig, C::NAME)?;
     while !stop.is_set() {
         let pending = match server.receive() {
             Ok(Some(p)) => p,
@@ -211,42 +219,52 @@ pub fn forward_requests<C: Channel>(
                 std::thread::sleep(Duration::from_millis(1));
                 continue;
             }
-            Err(e) => return Err(e.to_string()),
+            Err(e) => return Err(e.into()),
         };
         let request = *pending.payload();
-        match ask_remote::<C>(&session, &key, &request) {
+        let response = match ask_remote::<C>(&session, &key, &request) {
             Ok(response) => {
                 add(&counts.answered_requests);
-                if let Err(e) = server.answer(pending, response) {
-                    tracing::warn!("{key}: {e}");
-                }
+                response
             }
+            // The far side said why: the client hears it now, not after its timeout.
+            Err(LinkError::Refused(why)) => {
+                add(&counts.unanswered_requests);
+                C::refused(&format!("the rig's host did not answer: {why}"))
+            }
+            // Nothing came back: the client's timeout tells the operator.
             Err(why) => {
                 add(&counts.unanswered_requests);
                 tracing::warn!("{key}: no answer over the link: {why}");
+                continue;
             }
+        };
+        if let Err(e) = server.answer(pending, response) {
+            tracing::warn!("{key}: {e}");
         }
     }
     Ok(())
 }
 
 /// One request across the link: the response, or why there is none.
-pub fn ask_remote<C: Channel>(session: &Session, key: &str, request: &C::Req) -> Result<C::Resp, String> {
+pub fn ask_remote<C: Channel>(session: &Session, key: &str, request: &C::Req) -> Result<C::Resp, LinkError> {
     let replies = session
         .get(key)
         .payload(ZBytes::from(bytemuck::bytes_of(request).to_vec()))
         .timeout(REMOTE_TIMEOUT)
         .wait()
-        .map_err(|e| e.to_string())?;
-    let reply = replies.recv().map_err(|_| format!("no gateway answered {key}"))?;
+        .map_err(|e| LinkError::Query { key: key.to_owned(), why: e.to_string() })?;
+    let reply = replies.recv().map_err(|_| LinkError::NoAnswer { key: key.to_owned() })?;
     match reply.result() {
         Ok(sample) => {
             let bytes = sample.payload().to_bytes();
             if bytes.len() != std::mem::size_of::<C::Resp>() {
-                return Err(format!("a {}-byte answer is no {} response", bytes.len(), C::NAME));
+                return Err(LinkError::WrongSize { got: bytes.len(), channel: C::NAME });
             }
             Ok(bytemuck::pod_read_unaligned(&bytes))
         }
-        Err(e) => Err(e.payload().try_to_string().map(|s| s.into_owned()).unwrap_or_else(|_| "error".into())),
+        Err(e) => Err(LinkError::Refused(
+            e.payload().try_to_string().map(|s| s.into_owned()).unwrap_or_else(|_| "error".into()),
+        )),
     }
 }

@@ -8,12 +8,14 @@
 //! its torque, telemetry and control channel come across the link instead.
 
 mod channels;
+mod error;
 mod keys;
 mod status;
 mod streams;
 
 use channels::{Bridge, Channel, Control, Plant};
 use clap::Parser;
+use error::{CarryError, GatewayError, ThreadEnd};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{rig_mode, Stream};
@@ -159,22 +161,22 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(why) => {
             eprintln!("ftcctl gateway: {why}");
-            ExitCode::from(1)
+            ExitCode::from(why.exit_code())
         }
     }
 }
 
 /// The zenoh config: the file's, with this gateway's endpoint and no multicast scouting (a
 /// gateway talks to the peer it is told of, not to whatever answers on the LAN).
-fn zenoh_config(args: &Args) -> Result<zenoh::Config, String> {
+fn zenoh_config(args: &Args) -> Result<zenoh::Config, GatewayError> {
     let mut config = match &args.zenoh_config {
-        Some(path) => {
-            zenoh::Config::from_file(path).map_err(|e| format!("zenoh config {}: {e}", path.display()))?
-        }
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| GatewayError::ConfigFile { path: path.clone(), why: e.to_string() })?,
         None => zenoh::Config::default(),
     };
-    let mut set = |key: &str, value: String| {
-        config.insert_json5(key, &value).map_err(|e| format!("zenoh config {key} = {value}: {e}"))
+    let mut set = |key: &'static str, value: String| match config.insert_json5(key, &value) {
+        Ok(()) => Ok(()),
+        Err(e) => Err(GatewayError::ConfigKey { key, value, why: e.to_string() }),
     };
     set("mode", "\"peer\"".into())?;
     set("scouting/multicast/enabled", "false".into())?;
@@ -208,7 +210,7 @@ fn apply_fifo(priority: u8) {
 }
 
 /// Which stream and channel lives on which host: from the rig itself, or from its gateway.
-fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<Plan, String> {
+fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<Plan, GatewayError> {
     Ok(match side {
         Side::Rig => {
             Plan { side, mode: wait_for_rig(args, stop)?, remote_controller: args.remote_controller }
@@ -220,11 +222,12 @@ fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<P
     })
 }
 
-fn run(args: Args) -> Result<(), String> {
-    let stop = StopFlag::install().map_err(|e| format!("cannot install the signal handlers: {e}"))?;
+fn run(args: Args) -> Result<(), GatewayError> {
+    let stop = StopFlag::install().map_err(GatewayError::Signals)?;
     let side = if args.connect.is_some() { Side::Remote } else { Side::Rig };
     apply_fifo(args.fifo_priority);
-    let session = zenoh::open(zenoh_config(&args)?).wait().map_err(|e| format!("zenoh: {e}"))?;
+    let session =
+        zenoh::open(zenoh_config(&args)?).wait().map_err(|e| GatewayError::Session(e.to_string()))?;
     let plan = plan(&args, side, &session, &stop)?;
     let counts = Arc::new(Counts::default());
     let allow_control = args.allow_control || side == Side::Remote;
@@ -267,7 +270,7 @@ fn stream_threads(
     rig: &str,
     counts: &Arc<Counts>,
     stop: &StopFlag,
-) -> Result<Vec<Named>, String> {
+) -> Result<Vec<Named>, GatewayError> {
     let mut threads = Vec::new();
     let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
     for (index, stream) in streams.into_iter().enumerate() {
@@ -290,7 +293,7 @@ fn stream_threads(
             Stream::Plant => thread.spawn(move || streams::carry::<PlantFrame>(carry, stream, out)),
             _ => thread.spawn(move || streams::carry::<TelemetryFrame>(carry, stream, out)),
         }
-        .map_err(|e| format!("cannot start a thread: {e}"))?;
+        .map_err(GatewayError::Thread)?;
         threads.push((name, handle));
     }
     Ok(threads)
@@ -304,10 +307,12 @@ fn serve_status(
     counts: &Counts,
     threads: &mut Vec<Named>,
     stop: &StopFlag,
-) -> Result<Option<String>, String> {
+) -> Result<Option<GatewayError>, GatewayError> {
     let status_key = keys::gateway(&info.rig, info.side.as_str());
-    let queryable =
-        session.declare_queryable(&status_key).wait().map_err(|e| format!("{status_key}: {e}"))?;
+    let queryable = session
+        .declare_queryable(&status_key)
+        .wait()
+        .map_err(|e| GatewayError::Zenoh { key: status_key.clone(), why: e.to_string() })?;
     // Like the services: `ready` on stdout once everything carries.
     {
         use std::io::Write;
@@ -328,20 +333,20 @@ fn serve_status(
             tracing::info!("{}", counts.snapshot().line());
         }
         if let Some(i) = threads.iter().position(|(_, h)| h.is_finished() && !stop.is_set()) {
-            let (name, handle) = threads.swap_remove(i);
-            let why = match handle.join() {
-                Ok(Ok(())) => format!("{name}: ended"),
-                Ok(Err(why)) => format!("{name}: {why}"),
-                Err(_) => format!("{name}: panicked"),
+            let (thread, handle) = threads.swap_remove(i);
+            let end = match handle.join() {
+                Ok(Ok(())) => ThreadEnd::Returned,
+                Ok(Err(why)) => ThreadEnd::Failed(why),
+                Err(_) => ThreadEnd::Panicked,
             };
             stop.set();
-            return Ok(Some(why));
+            return Ok(Some(GatewayError::ThreadEnded { thread, end }));
         }
     }
     Ok(None)
 }
 
-type Named = (String, std::thread::JoinHandle<Result<(), String>>);
+type Named = (String, std::thread::JoinHandle<Result<(), CarryError>>);
 
 /// The thread of one channel: its queryable where its process runs, else its local server.
 fn channel_thread<C: Channel>(
@@ -351,7 +356,7 @@ fn channel_thread<C: Channel>(
     allow_control: bool,
     counts: &Arc<Counts>,
     stop: &StopFlag,
-) -> Result<Named, String> {
+) -> Result<Named, GatewayError> {
     let (session, rig, counts, stop) = (session.clone(), rig.to_owned(), Arc::clone(counts), stop.clone());
     let here = plan.served_here(C::NAME);
     let name = format!("{} {}", if here { "queries" } else { "requests" }, C::NAME);
@@ -364,16 +369,18 @@ fn channel_thread<C: Channel>(
                 channels::forward_requests::<C>(session, rig, counts, stop)
             }
         })
-        .map_err(|e| format!("cannot start a thread: {e}"))?;
+        .map_err(GatewayError::Thread)?;
     Ok((name, handle))
 }
 
 /// The rig's host: the rig's mode, once its bridge has made its streams.
-fn wait_for_rig(args: &Args, stop: &StopFlag) -> Result<Mode, String> {
+fn wait_for_rig(args: &Args, stop: &StopFlag) -> Result<Mode, GatewayError> {
     let start = Instant::now();
     let mut said = false;
     loop {
-        if let Some(mode) = rig_mode(&args.rig).map_err(|e| e.to_string())? {
+        if let Some(mode) =
+            rig_mode(&args.rig).map_err(|source| GatewayError::LookUp { rig: args.rig.clone(), source })?
+        {
             return Ok(mode);
         }
         if !said {
@@ -381,14 +388,14 @@ fn wait_for_rig(args: &Args, stop: &StopFlag) -> Result<Mode, String> {
             said = true;
         }
         if stop.is_set() || start.elapsed().as_secs_f64() > args.wait_s {
-            return Err(format!("rig {} did not appear on this host within {} s", args.rig, args.wait_s));
+            return Err(GatewayError::NoRig { rig: args.rig.clone(), wait_s: args.wait_s });
         }
         std::thread::sleep(Duration::from_millis(100));
     }
 }
 
 /// The other host: the rig host's gateway's info, once it answers.
-fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Result<Info, String> {
+fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Result<Info, GatewayError> {
     let key = keys::gateway(&args.rig, Side::Rig.as_str());
     let start = Instant::now();
     let mut said = false;
@@ -397,16 +404,14 @@ fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Resu
             .get(&key)
             .timeout(Duration::from_millis(500))
             .wait()
-            .map_err(|e| format!("{key}: {e}"))?;
+            .map_err(|e| GatewayError::Zenoh { key: key.clone(), why: e.to_string() })?;
         if let Ok(reply) = replies.recv() {
             if let Ok(sample) = reply.result() {
                 let bytes = sample.payload().to_bytes();
-                let info: Info = serde_json::from_slice(&bytes).map_err(|e| format!("{key}: {e}"))?;
+                let info: Info = serde_json::from_slice(&bytes)
+                    .map_err(|why| GatewayError::BadStatus { key: key.clone(), why })?;
                 if info.frame_bytes != FRAME_BYTES {
-                    return Err(format!(
-                        "the rig's gateway carries frames of {:?} bytes, this build {:?}: both hosts need one ftc build",
-                        info.frame_bytes, FRAME_BYTES
-                    ));
+                    return Err(GatewayError::OtherBuild { theirs: info.frame_bytes, ours: FRAME_BYTES });
                 }
                 return Ok(info);
             }
@@ -420,12 +425,11 @@ fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Resu
             said = true;
         }
         if stop.is_set() || start.elapsed().as_secs_f64() > args.wait_s {
-            return Err(format!(
-                "no gateway of rig {} answered at {} within {} s",
-                args.rig,
-                args.connect.as_deref().unwrap_or(""),
-                args.wait_s
-            ));
+            return Err(GatewayError::NoRigGateway {
+                rig: args.rig.clone(),
+                at: args.connect.clone().unwrap_or_default(),
+                wait_s: args.wait_s,
+            });
         }
         std::thread::sleep(Duration::from_millis(200));
     }

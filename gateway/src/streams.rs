@@ -9,11 +9,13 @@
 //! stalls only the gateway); in real time a congested link drops frames rather than queue old
 //! ones. A frame from the link of the wrong size is refused and counted.
 
+use crate::error::CarryError;
 use crate::keys;
 use crate::status::{add, worth_logging, Counts};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::TelemetryFrame;
 use ftc_shared::ipc::stream::{Outlet, RigNode, Stream};
+use ftc_shared::ipc::IpcError;
 use ftc_shared::platform::stop::StopFlag;
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
@@ -53,7 +55,7 @@ pub fn carry<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
     carry: Carry,
     stream: Stream,
     out: bool,
-) -> Result<(), String> {
+) -> Result<(), CarryError> {
     if out {
         export::<T>(carry, stream)
     } else {
@@ -65,11 +67,9 @@ pub fn carry<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
 pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
     carry: Carry,
     stream: Stream,
-) -> Result<(), String> {
-    let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)
-        .map_err(|e| e.to_string())?;
-    let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }
-        .map_err(|e| e.to_string())?;
+) -> Result<(), CarryError> {
+    let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)?;
+    let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }?;
     let key = keys::stream(&carry.rig, stream);
     let priority = if carry.cycle_path { Priority::RealTime } else { Priority::Data };
     let publisher = carry
@@ -79,7 +79,7 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
         .priority(priority)
         .express(carry.cycle_path)
         .wait()
-        .map_err(|e| format!("{key}: {e}"))?;
+        .map_err(|e| zenoh_error(&key, e))?;
     let json = match stream {
         Stream::Telemetry => Some(
             carry
@@ -87,12 +87,12 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
                 .declare_publisher(keys::json_telemetry(&carry.rig))
                 .congestion_control(carry.congestion())
                 .wait()
-                .map_err(|e| format!("{key}: {e}"))?,
+                .map_err(|e| zenoh_error(&key, e))?,
         ),
         _ => None,
     };
     while !carry.stop.is_set() {
-        let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO).map_err(|e| e.to_string())? else {
+        let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO)? else {
             continue;
         };
         if let Err(e) = publisher.put(bytemuck::bytes_of(&frame).to_vec()).wait() {
@@ -122,15 +122,14 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
 pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
     carry: Carry,
     stream: Stream,
-) -> Result<(), String> {
-    let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)
-        .map_err(|e| e.to_string())?;
-    let outlet = node.outlet::<T>(stream).map_err(|e| {
-        format!("{e} (is the process that produces '{}' running on this host too?)", stream.as_str())
-    })?;
+) -> Result<(), CarryError> {
+    let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)?;
+    let outlet = node
+        .outlet::<T>(stream)
+        .map_err(|source| CarryError::ProducedHere { stream: stream.as_str(), source })?;
     let key = keys::stream(&carry.rig, stream);
     let end = Mutex::new(ImportEnd { outlet, _node: node });
-    let failed: Arc<Mutex<Option<String>>> = Arc::default();
+    let failed: Arc<Mutex<Option<IpcError>>> = Arc::default();
     let (counts, index, failure, name) =
         (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
     let subscriber = carry
@@ -157,16 +156,16 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
                 }
                 Err(e) => {
                     if let Ok(mut f) = failure.lock() {
-                        f.get_or_insert_with(|| e.to_string());
+                        f.get_or_insert(e);
                     }
                 }
             }
         })
         .wait()
-        .map_err(|e| format!("{key}: {e}"))?;
+        .map_err(|e| zenoh_error(&key, e))?;
     while !carry.stop.is_set() {
-        if let Some(why) = failed.lock().ok().and_then(|f| f.clone()) {
-            return Err(why);
+        if let Some(source) = failed.lock().ok().and_then(|mut f| f.take()) {
+            return Err(CarryError::Publish { key, source });
         }
         std::thread::sleep(TURN);
     }
@@ -186,3 +185,7 @@ struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
 // every handle made from it, nothing outside refers to them, and the mutex around it lets one
 // thread at a time touch any of them.
 unsafe impl<T: Debug + Copy + ZeroCopySend + 'static> Send for ImportEnd<T> {}
+
+fn zenoh_error(key: &str, e: impl std::fmt::Display) -> CarryError {
+    CarryError::Zenoh { key: key.to_owned(), why: e.to_string() }
+}

@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Old and new build side by side in one run: the lockstep throughput bench (in-process `ftcctl
-# sim` and three-process `ftcctl up`) and the control-step bench, alternating old and new, five
-# times each; prints each figure's median of five and the new/old ratio.
+# sim` with and without run.mcap, three-process `ftcctl up` with each wait) and the control-step
+# bench, alternating old and new, five times each; prints each figure's median of five and the
+# new/old ratio. Each lockstep bench run is one repeat without the run.mcap pairs unless
+# FTC_BENCH_REPEATS / FTC_BENCH_MCAP_PAIRS say otherwise (the old side must know the knobs).
+# FTC_OLD_VS_NEW_SKIP_CONTROL=1 leaves the control-step bench out (a change it cannot see).
 #
 #   tests/bench/old_vs_new.sh <old-commit> [runs]
 #
@@ -10,11 +13,16 @@
 set -euo pipefail
 old=${1:?usage: tests/bench/old_vs_new.sh <old-commit> [runs]}
 runs=${2:-5}
+export FTC_BENCH_REPEATS=${FTC_BENCH_REPEATS:-1} FTC_BENCH_MCAP_PAIRS=${FTC_BENCH_MCAP_PAIRS:-0}
 root=$(cd "$(dirname "$0")/../.." && pwd)
 tree=$root/target/bench-old/tree
 otarget=$root/target/bench-old/target
 out=$root/target/bench-old/results
 mkdir -p "$out"
+# The registry crates build the same in both trees: start the old target from the new one's.
+if [ ! -d "$otarget/release" ] && [ -d "$root/target/release" ]; then
+  mkdir -p "$otarget" && cp -a "$root/target/release" "$otarget/"
+fi
 if [ ! -d "$tree" ]; then
   git -C "$root" worktree add --detach "$tree" "$old" >/dev/null
 fi
@@ -33,15 +41,28 @@ pick() { printf "%s\n" "$@" | grep "/$name-" | head -1 || { echo "no $name bench
 name=control_step; ocs=$(pick "${obins[@]}"); ncs=$(pick "${nbins[@]}")
 name=lockstep_throughput; olt=$(pick "${obins[@]}"); nlt=$(pick "${nbins[@]}")
 
-: >"$out/lockstep.txt"; : >"$out/control.txt"
+: >"$out/lockstep.txt"; : >"$out/control.txt"; rm -f "$out"/lockstep-*.log
 for i in $(seq 1 "$runs"); do
   for side in old new; do
     if [ $side = old ]; then lt=$olt; cs=$ocs; t=$otarget; d=$tree; else lt=$nlt; cs=$ncs; t=$root/target; d=$root; fi
     echo "run $i/$runs: $side" >&2
-    r=$(cd "$d" && CARGO_TARGET_DIR=$t "$lt")
-    sim=$(echo "$r" | awk '/in-process/ {print $(NF-1)}')
-    up=$(echo "$r" | awk '/three processes/ {for (i=1;i<=NF;i++) if ($i=="cycles/s") {print $(i-1); exit}}')
-    echo "$side sim $sim" >>"$out/lockstep.txt"; echo "$side up $up" >>"$out/lockstep.txt"
+    (cd "$d" && CARGO_TARGET_DIR=$t "$lt") | tee -a "$out/lockstep-$side.log" | python3 -c '
+import re, sys
+side = sys.argv[1]
+figures = {
+    "sim": r"in-process ftcctl sim, --no-mcap\s+(\S+) cycles/s",
+    "sim_mcap_share": r"in-process ftcctl sim, run.mcap .*= (\S+) of --no-mcap",
+    "up_event": r"ftcctl up, event-only waits\s+(\S+) cycles/s",
+    "up_poll": r"ftcctl up, poll \d+ µs then event\s+(\S+) cycles/s",
+}
+text = sys.stdin.read()
+for name, pattern in figures.items():
+    m = re.search(pattern, text)
+    if not m:
+        sys.exit(f"the lockstep bench printed no {name}")
+    print(side, name, m.group(1))
+' "$side" >>"$out/lockstep.txt"
+    [ "${FTC_OLD_VS_NEW_SKIP_CONTROL:-0}" = 1 ] && continue
     (cd "$d" && "$cs" --bench --warm-up-time 2 --measurement-time 5 --noplot 2>/dev/null) |
       python3 -c '
 import re, sys
@@ -67,7 +88,10 @@ def load(f):
         side, name, v = line.split()
         d[(name, side)].append(float(v))
     return d
+import os
 for f, unit, better in [("lockstep.txt", "cycles/s", "higher"), ("control.txt", "ns", "lower")]:
+    if not os.path.getsize(f"{out}/{f}"):
+        continue
     d = load(f)
     for name in sorted({n for n, _ in d}):
         o, n = statistics.median(d[(name, "old")]), statistics.median(d[(name, "new")])

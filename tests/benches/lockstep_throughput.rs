@@ -12,10 +12,11 @@
 //!    (PlantFrame, 104 bytes) and each of the two waits, but no work.
 //!
 //! `cargo bench -p ftc-tests --bench lockstep_throughput`; the peers are this binary re-run with
-//! `--peer`.
+//! `--peer`. `FTC_BENCH_REPEATS` (default 5) and `FTC_BENCH_MCAP_PAIRS` (default 15) make a
+//! shorter run, e.g. for `tests/bench/old_vs_new.sh`, which repeats the whole bench itself.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use controller_svc::sim::simulate;
+use controller_svc::run::sim::simulate;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::ipc::stream::{RigNode, Stream};
@@ -33,10 +34,15 @@ struct PingFrame {
     data: [f64; 12],
 }
 
+/// Runs of each figure (its median is printed).
 const REPEATS: usize = 5;
 
 /// Pairs of lockstep `up` runs with and without `run.mcap`.
 const MCAP_PAIRS: usize = 15;
+
+fn knob(name: &str, default: usize) -> usize {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
 
 fn leak(s: String) -> &'static str {
     Box::leak(s.into_boxed_str())
@@ -194,7 +200,9 @@ fn main() {
     let (mut sim, mut up_event, mut up_poll, mut floor_event, mut floor_poll) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut sim_mcap = Vec::new();
-    for run in 0..REPEATS {
+    let (repeats, mcap_pairs) =
+        (knob("FTC_BENCH_REPEATS", REPEATS).max(1), knob("FTC_BENCH_MCAP_PAIRS", MCAP_PAIRS));
+    for run in 0..repeats {
         sim.push(in_process(&cfg, false));
         sim_mcap.push(in_process(&cfg, true));
         up_event.push(three_process(duration, run, 0, true).0);
@@ -203,8 +211,8 @@ fn main() {
         floor_poll.push(ping_pong(cycles, polled));
     }
     let (mut with, mut without, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-    for pair in 0..MCAP_PAIRS {
-        let run = REPEATS + pair;
+    for pair in 0..mcap_pairs {
+        let run = repeats + pair;
         let (a, b) = if pair % 2 == 0 {
             let a = three_process(duration, run, poll_us, true);
             (a, three_process(duration, run, poll_us, false))
@@ -219,7 +227,7 @@ fn main() {
     let (sim, sim_mcap) = (median(sim), median(sim_mcap));
     let (up_event, up_poll) = (median(up_event), median(up_poll));
     let (floor_event, floor_poll) = (median(floor_event), median(floor_poll));
-    println!("lockstep throughput, {cycles} cycles, median of {REPEATS} (ftcctl up records run.mcap unless --no-mcap):");
+    println!("lockstep throughput, {cycles} cycles, median of {repeats} (ftcctl up records run.mcap unless --no-mcap):");
     println!("  in-process ftcctl sim, --no-mcap      {sim:>9.0} cycles/s");
     println!(
         "  in-process ftcctl sim, run.mcap       {sim_mcap:>9.0} cycles/s   = {:.3} of --no-mcap",
@@ -232,21 +240,23 @@ fn main() {
     );
     let rates = |v: &[(f64, f64)]| median(v.iter().map(|r| r.0).collect());
     let cpu = |v: &[(f64, f64)]| median(v.iter().map(|r| r.1).collect());
-    println!(
-        "  ftcctl up, poll, run.mcap / --no-mcap  {:>9.0} / {:.0} cycles/s (medians of {MCAP_PAIRS} pairs)",
-        rates(&with),
-        rates(&without)
-    );
-    let (q1, q2, q3) = quartiles(ratios);
-    println!(
-        "    run.mcap costs {:.1} % of the cycles/s (median pair ratio {q2:.3}, quartiles {q1:.3} … {q3:.3})",
-        (1.0 - q2) * 100.0
-    );
-    println!(
-        "    ftcctl's own CPU per cycle: {:.2} µs with run.mcap, {:.2} µs without (medians)",
-        cpu(&with),
-        cpu(&without)
-    );
+    if mcap_pairs > 0 {
+        println!(
+            "  ftcctl up, poll, run.mcap / --no-mcap  {:>9.0} / {:.0} cycles/s (medians of {mcap_pairs} pairs)",
+            rates(&with),
+            rates(&without)
+        );
+        let (q1, q2, q3) = quartiles(ratios);
+        println!(
+            "    run.mcap costs {:.1} % of the cycles/s (median pair ratio {q2:.3}, quartiles {q1:.3} … {q3:.3})",
+            (1.0 - q2) * 100.0
+        );
+        println!(
+            "    ftcctl's own CPU per cycle: {:.2} µs with run.mcap, {:.2} µs without (medians)",
+            cpu(&with),
+            cpu(&without)
+        );
+    }
     println!("  ping-pong floor, event-only           {floor_event:>9.0} cycles/s   (4 hops, 104-byte frames, no work)");
     println!("  ping-pong floor, poll {poll_us} µs           {floor_poll:>9.0} cycles/s");
     println!(

@@ -1,5 +1,6 @@
 //! The layering of the code, checked from the `crate::` paths in every source file:
-//! - in `shared`, a layer imports only from the layers below it (`shared/src/lib.rs` lists them);
+//! - in `shared` and `controller-svc`, a layer imports only from the layers below it (each crate's
+//!   `src/lib.rs` lists them);
 //! - in every crate, no two modules import each other, nor does any longer cycle exist.
 //!
 //! A module is a file: `config/mod.rs` is `config`, `config/check.rs` is `config::check`. A path
@@ -12,12 +13,35 @@ use std::path::{Path, PathBuf};
 /// `shared`'s layers, bottom first.
 const LAYERS: &[&str] = &["platform", "model", "emulation|monitor", "config", "ipc", "drive", "service"];
 
-fn rank(module: &str) -> Option<usize> {
+/// `controller-svc`'s layers, bottom first: the mathematics, the records of a cycle, the running
+/// service, the runs and their reports, the studies of many runs.
+const CONTROLLER_LAYERS: &[&str] = &["control", "recording", "service", "run", "sweep"];
+
+fn rank_in(layers: &[&str], module: &str) -> Option<usize> {
     let top = module.split("::").next().unwrap();
     if top == "test_support" {
         return Some(0);
     }
-    LAYERS.iter().position(|l| l.split('|').any(|n| n == top))
+    layers.iter().position(|l| l.split('|').any(|n| n == top))
+}
+
+fn rank(module: &str) -> Option<usize> {
+    rank_in(LAYERS, module)
+}
+
+/// Each import of `g` that reaches a layer above its own, as `from → to`.
+fn upward_imports(layers: &[&str], g: &BTreeMap<String, BTreeSet<String>>) -> Vec<String> {
+    let mut upward = Vec::new();
+    for (m, deps) in g {
+        let r =
+            rank_in(layers, m).unwrap_or_else(|| panic!("{m} is in no layer; add its folder to the table"));
+        for d in deps {
+            if rank_in(layers, d).unwrap() > r {
+                upward.push(format!("{m} → {d}"));
+            }
+        }
+    }
+    upward
 }
 
 fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -119,23 +143,36 @@ fn cycle(g: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
 fn shared_imports_only_downwards() {
     let g = graph(&ftc_tests::root().join("shared/src"));
     assert!(g.len() > 15, "the modules of shared: {:?}", g.keys());
-    let mut upward = Vec::new();
-    for (m, deps) in &g {
-        let r = rank(m).unwrap_or_else(|| panic!("{m} is in no layer; add its folder to LAYERS"));
-        for d in deps {
-            if rank(d).unwrap() > r {
-                upward.push(format!("{m} → {d}"));
-            }
-        }
-    }
+    let upward = upward_imports(LAYERS, &g);
     assert!(upward.is_empty(), "imports from a layer above: {upward:?}");
     let folders: BTreeSet<&str> = g.keys().map(|m| m.split("::").next().unwrap()).collect();
     assert!(folders.len() >= 4, "layer folders: {folders:?}");
 }
 
 #[test]
+fn controller_svc_imports_only_downwards() {
+    let src = ftc_tests::root().join("controller-svc/src");
+    let g = graph(&src);
+    assert!(g.len() > 25, "the modules of controller-svc: {:?}", g.keys());
+    let upward = upward_imports(CONTROLLER_LAYERS, &g);
+    assert!(upward.is_empty(), "imports from a layer above: {upward:?}");
+    // Every layer is a folder of `.rs` files, and nothing sits beside them but the crate roots.
+    for layer in CONTROLLER_LAYERS {
+        let dir = src.join(layer);
+        assert!(dir.join("mod.rs").is_file(), "{layer}/ is a module folder");
+        assert!(
+            g.keys().filter(|m| m.starts_with(&format!("{layer}::"))).count() >= 2,
+            "{layer}/ holds modules"
+        );
+    }
+    let loose: Vec<&String> =
+        g.keys().filter(|m| !m.contains("::") && rank_in(CONTROLLER_LAYERS, m).is_none()).collect();
+    assert!(loose.is_empty(), "modules outside the layers: {loose:?}");
+}
+
+#[test]
 fn no_crate_has_a_module_cycle() {
-    for krate in ["shared", "controller-svc", "hw-bridge", "plant-sim"] {
+    for krate in ["shared", "controller-svc", "ftcctl", "hw-bridge", "plant-sim", "gateway"] {
         let g = graph(&ftc_tests::root().join(krate).join("src"));
         assert!(!g.is_empty(), "{krate} has modules");
         if let Some(c) = cycle(&g) {
@@ -156,4 +193,11 @@ fn the_check_finds_a_cycle_and_an_upward_import() {
     assert_eq!(cycle(&g), None);
     assert!(rank("service::process").unwrap() > rank("ipc::stream").unwrap());
     assert_eq!(rank("emulation::plant"), rank("monitor::stats"));
+    // An upward import in controller-svc's table: the law reaching for the service.
+    g.insert("control::law".to_owned(), BTreeSet::from(["service::telemetry".to_owned()]));
+    g.insert("service::telemetry".to_owned(), BTreeSet::from(["control::law".to_owned()]));
+    g.remove("a");
+    g.remove("b");
+    g.remove("c");
+    assert_eq!(upward_imports(CONTROLLER_LAYERS, &g), ["control::law → service::telemetry"]);
 }

@@ -414,9 +414,9 @@ impl Recorded for TelemetryFrame {
         out.num("switch_latency_us", if latency == u64::MAX { f64::NAN } else { latency as f64 / 1e3 });
         out.num("compute_us", self.compute_ns as f64 / 1e3);
         out.int("flags", u64::from(self.flags));
-        let state = crate::supervisor::Mode::from_code(self.supervisor);
+        let state = crate::control::supervisor::Mode::from_code(self.supervisor);
         out.text("supervisor", &state.map_or(String::new(), |m| m.to_string()));
-        let reason = crate::supervisor::Reason::from_code(self.switch_reason);
+        let reason = crate::control::supervisor::Reason::from_code(self.switch_reason);
         out.text("switch_reason", reason.map_or("", |r| r.as_str()));
     }
 }

@@ -1,10 +1,13 @@
-//! `run.mcap`: every run as an MCAP file (the robotics recording format that Foxglove and
-//! rosbag2 read), and the recordings read back for `ftcctl replay` and `ftcctl mcap-info`.
-//! [`codec`] says how a frame is stored, [`writer`] writes a run as it goes, [`reader`] reads it.
+//! The two records of a run's cycles. [`trace`]: `trace.csv`, one row a cycle, which the reports
+//! and plots read. `run.mcap`: every frame as an MCAP file (the robotics recording format that
+//! Foxglove and rosbag2 read), and the recordings read back for `ftcctl replay` and `ftcctl
+//! mcap-info`: [`codec`] says how a frame is stored, [`writer`] writes a run as it goes, [`tap`]
+//! picks the frames to keep, [`reader`] reads it.
 
 pub mod codec;
 pub mod reader;
 pub mod tap;
+pub mod trace;
 pub mod writer;
 
 pub use reader::{ReadError, Recording};

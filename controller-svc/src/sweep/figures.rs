@@ -3,7 +3,7 @@
 //! tolerance; the synchronisation spread, the largest torque, the clamped cycles, and whether the
 //! arm was lost.
 
-use crate::trace::TraceRow;
+use crate::recording::trace::TraceRow;
 use serde::Serialize;
 
 /// Thresholds of a sweep.

@@ -7,7 +7,7 @@ use super::figures::Thresholds;
 use super::output::guard_name;
 use super::spec::Point;
 use super::{Outcome, Sweep};
-use crate::plot::{register_font, PlotError};
+use crate::run::plot::{register_font, PlotError};
 use ftc_shared::config::control::ControlChoice;
 use plotters::prelude::*;
 use std::path::Path;

@@ -9,9 +9,9 @@ pub mod heatmap;
 pub mod output;
 pub mod spec;
 
-use crate::controller::Controller;
-use crate::sim::{simulate, SimError};
-use crate::trace::{write_csv, TraceRow};
+use crate::control::controller::Controller;
+use crate::recording::trace::{write_csv, TraceRow};
+use crate::run::sim::{simulate, SimError};
 use figures::{RunFigures, Thresholds};
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{ConfigError, FaultSection, RigConfig};

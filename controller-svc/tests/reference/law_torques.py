@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The torques `controller-svc/src/law.rs`'s tests pin, computed from MODEL.md's formulas alone
+"""The torques `controller-svc/src/control/law.rs`'s tests pin, computed from MODEL.md's formulas alone
 (plain Python, no ftc code): tau = M (qdd_d + ff + K1 sat(S) - phi_hat) + H, per law and guard.
 
 Run: python3 controller-svc/tests/reference/law_torques.py   (prints one line per case)

@@ -1,9 +1,9 @@
 //! A run folder: `trace.csv`, `report.json`, `report.md`, `config.toml` (with a copy of the URDF,
 //! so the run can be repeated from its folder) and the plots; for several laws, `comparison.*`.
 
-use crate::plot;
-use crate::report::{self, Report};
-use crate::trace::{self, TraceRow};
+use crate::recording::trace::{self, TraceRow};
+use crate::run::plot;
+use crate::run::report::{self, Report};
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::monitor::stats::DeadlineReport;

@@ -1,13 +1,13 @@
 //! `ftcctl calibrate`: fault-detection thresholds from fault-free runs of the scenario
-//! (`controller_svc::calibrate`). Lockstep runs each law once in process (they are
+//! (`controller_svc::run::calibrate`). Lockstep runs each law once in process (they are
 //! deterministic); real time runs `ftcctl up --mode realtime` `--runs` times per law, so the band
 //! covers the real rig's jitter and stalls.
 
 use crate::{runtime, usage, Failure, LawChoice};
 use clap::Args;
-use controller_svc::calibrate::{Calibration, PhiTrace, DEFAULT_MARGIN};
-use controller_svc::run_folder;
-use controller_svc::sim::simulate;
+use controller_svc::run::calibrate::{Calibration, PhiTrace, DEFAULT_MARGIN};
+use controller_svc::run::run_folder;
+use controller_svc::run::sim::simulate;
 use ftc_shared::config::control::{ControlChoice, LawName};
 use ftc_shared::config::{Mode, RigConfig};
 use std::path::{Path, PathBuf};
@@ -122,7 +122,7 @@ fn realtime(cfg: &RigConfig, laws: &[LawName], a: &CalibrateArgs) -> Result<Vec<
 }
 
 fn read_run(dir: &Path, name: &str) -> Result<PhiTrace, Failure> {
-    let (_, rows) = controller_svc::trace::read_csv(&dir.join("trace.csv")).map_err(runtime)?;
+    let (_, rows) = controller_svc::recording::trace::read_csv(&dir.join("trace.csv")).map_err(runtime)?;
     Ok(PhiTrace::of_samples(name, &rows))
 }
 

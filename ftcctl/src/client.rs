@@ -212,7 +212,7 @@ fn control_json(r: &ControlResponse) -> serde_json::Value {
 
 /// The supervisor's state and automatic switches by reason; null when it does not run the rig.
 pub fn supervisor_json(r: &ControlResponse) -> serde_json::Value {
-    use controller_svc::supervisor::{Mode, Reason};
+    use controller_svc::control::supervisor::{Mode, Reason};
     let Some(state) = Mode::from_code(r.supervisor) else { return serde_json::Value::Null };
     let by_reason: serde_json::Map<_, _> = Reason::ALL
         .iter()

@@ -4,11 +4,11 @@
 //! torques bit for bit, and another law answers "what would it have commanded on that input"
 //! (open loop). The drive and plant frames in the outputs are the recording's.
 
-use crate::controller::Controller;
-use crate::hot_swap::{SwitchRefusal, SwitchRequest, Transfer};
+use crate::control::controller::Controller;
+use crate::control::hot_swap::{SwitchRefusal, SwitchRequest, Transfer};
+use crate::recording::trace::TraceRow;
 use crate::recording::{McapLog, ReadError, RecordError, Recording};
-use crate::telemetry;
-use crate::trace::TraceRow;
+use crate::service::telemetry;
 use ftc_shared::config::control::{ControlChoice, LawName};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame, NO_SWITCH};
@@ -130,7 +130,7 @@ pub fn in_process(
     switches: &[RecordedSwitch],
     run: &RecordedRun,
 ) -> Result<Replayed, ReplayError> {
-    let mut controller = Controller::from_config(&crate::sim::with_choice(cfg, law)?)?;
+    let mut controller = Controller::from_config(&crate::run::sim::with_choice(cfg, law)?)?;
     // A lockstep run's delay is its config's (the controller knows it); a real-time one's measured.
     let realtime = cfg.file().rig.mode == ftc_shared::config::Mode::Realtime;
     let delays: BTreeMap<u64, u64> = run

@@ -14,11 +14,11 @@
 //! measurement interpolated linearly between the two frames — each step the stable one of Eq. 8
 //! at the control rate. A gap over [`MAX_CATCH_UP`] ticks restarts the ESO from the measurement.
 
-use crate::eso::Eso;
-use crate::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
-use crate::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
-use crate::supervisor::{Mode, Observation, Reason, Supervisor};
-use crate::sync_error::SyncMatrix;
+use crate::control::eso::Eso;
+use crate::control::hot_swap::{Blend, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
+use crate::control::law::{Baseline, ControlLaw, LawInput, ModelTerms, STsmc1, STsmc2, Shaping};
+use crate::control::supervisor::{Mode, Observation, Reason, Supervisor};
+use crate::control::sync_error::SyncMatrix;
 use ftc_shared::config::control::{ControlParams, LawName, PerLaw, VelocitySource, MAX_BLEND_CYCLES};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::emulation::drive::{Encoder, EncoderDecoder};

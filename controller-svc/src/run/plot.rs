@@ -1,7 +1,7 @@
 //! PNG plots of a run (the paper's Figures 4–6 and torque) and of a comparison of laws, drawn
 //! with plotters and an embedded DejaVu font, so they need nothing installed on the machine.
 
-use crate::trace::TraceRow;
+use crate::recording::trace::TraceRow;
 use ftc_shared::config::control::ControlChoice;
 use plotters::prelude::*;
 use std::path::Path;

@@ -17,9 +17,9 @@ mod twin;
 mod up;
 
 use clap::{Args, Parser, Subcommand};
-use controller_svc::controller::Controller;
-use controller_svc::hot_swap::{ScriptedSwitch, SwitchScript, Transfer};
-use controller_svc::run_folder::LawFigures;
+use controller_svc::control::controller::Controller;
+use controller_svc::control::hot_swap::{ScriptedSwitch, SwitchScript, Transfer};
+use controller_svc::run::run_folder::LawFigures;
 use ftc_shared::config::control::{ControlChoice, Guard, LawName, ThresholdsFile, VelocitySource};
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::ipc::bridge::request;
@@ -101,7 +101,7 @@ pub struct GatewayArgs {
 /// Runs ftc-gateway (beside ftcctl) in this process's place: signals and the exit code are its.
 fn gateway(args: &GatewayArgs) -> Result<(), Failure> {
     use std::os::unix::process::CommandExt;
-    let path = supervise::sibling("ftc-gateway").map_err(runtime)?;
+    let path = supervise::sibling("ftc-gateway")?;
     let err = std::process::Command::new(&path).args(&args.args).exec();
     Err(runtime(format!("cannot run {}: {err}", path.display())))
 }
@@ -118,7 +118,7 @@ pub struct CompareArgs {
 }
 
 fn compare(args: &CompareArgs) -> Result<(), Failure> {
-    use controller_svc::compare::{self, CompareError};
+    use controller_svc::run::compare::{self, CompareError};
     let c = compare::compare(&args.run_a, &args.run_b).map_err(|e| match e {
         CompareError::Write { .. } => runtime(e),
         other => usage(other),
@@ -222,6 +222,12 @@ pub fn runtime(message: impl ToString) -> Failure {
     Failure { code: 1, message: message.to_string() }
 }
 
+impl From<supervise::ChildError> for Failure {
+    fn from(e: supervise::ChildError) -> Self {
+        Failure { code: e.exit_code(), message: e.to_string() }
+    }
+}
+
 /// Loads the config and applies the overrides; every check, including the controller's.
 pub fn load(args: &RunArgs, rig_name: Option<&str>, mode: Option<Mode>) -> Result<RigConfig, Failure> {
     let thresholds = args.thresholds.as_deref().map(read_thresholds).transpose()?;
@@ -280,7 +286,7 @@ pub fn all_choices(cfg: &RigConfig) -> Result<(Vec<ControlChoice>, Option<&'stat
 /// `cfg` run by `choice` (`[controller] active`); the supervisor without thresholds exits 2
 /// naming the key.
 pub fn with_law(cfg: &RigConfig, choice: ControlChoice) -> Result<RigConfig, Failure> {
-    controller_svc::sim::with_choice(cfg, choice).map_err(usage)
+    controller_svc::run::sim::with_choice(cfg, choice).map_err(usage)
 }
 
 /// `--thresholds`' bands in place of the file's `[eso]` ones (checked when the file is).

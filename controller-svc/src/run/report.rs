@@ -1,9 +1,9 @@
 //! `report.json` and `report.md`: tracking figures over the whole run and per phase (before and
 //! after the first fault), computed from the trace. `report.json` has stable keys and a `schema`.
 
-use crate::hot_swap::Transfer;
-use crate::supervisor::Reason;
-use crate::trace::{CycleFlags, TraceRow};
+use crate::control::hot_swap::Transfer;
+use crate::control::supervisor::Reason;
+use crate::recording::trace::{CycleFlags, TraceRow};
 use ftc_shared::config::control::{ControlChoice, Guard, LawName, VelocitySource};
 use ftc_shared::monitor::stats::{DeadlineReport, Percentiles};
 use serde::Serialize;

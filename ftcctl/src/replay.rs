@@ -6,11 +6,11 @@
 use crate::supervise::Supervised;
 use crate::{runtime, usage, Failure, LawChoice};
 use clap::Args;
-use controller_svc::hot_swap::Transfer;
+use controller_svc::control::hot_swap::Transfer;
+use controller_svc::recording::trace;
 use controller_svc::recording::{self, McapLog, Recording, RunInfo};
-use controller_svc::replay::{self, Difference, RecordedRun, RecordedSwitch, ReplayReport, Replayed};
-use controller_svc::run_folder;
-use controller_svc::trace;
+use controller_svc::run::replay::{self, Difference, RecordedRun, RecordedSwitch, ReplayReport, Replayed};
+use controller_svc::run::run_folder;
 use ftc_shared::config::control::{ControlChoice, Guard};
 use ftc_shared::config::{Mode, RigConfig, Role};
 use ftc_shared::ipc::frames::{status, EncoderFrame, TelemetryFrame, TorqueFrame};
@@ -229,8 +229,8 @@ fn through_service(
     let mut argv = vec!["--config".to_owned(), cfg_path.display().to_string()];
     argv.extend(script);
     let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
-    let mut child = Supervised::spawn(Role::Controller, &argv, false).map_err(runtime)?;
-    child.wait_ready(Duration::from_secs(20)).map_err(runtime)?;
+    let mut child = Supervised::spawn(Role::Controller, &argv, false)?;
+    child.wait_ready(Duration::from_secs(20))?;
     let result = feed(&rig, svc_cfg.file().realtime.poll(Role::Bridge), run, &mut child);
     child.terminate(Duration::from_secs(3));
     result

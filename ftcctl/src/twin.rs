@@ -5,10 +5,10 @@
 //! against the zero-delay twin, the law as the paper simulated it (`twin-0/`).
 
 use crate::{runtime, Failure};
-use controller_svc::compare;
-use controller_svc::hot_swap::ScriptedSwitch;
-use controller_svc::run_folder;
-use controller_svc::sim::simulate;
+use controller_svc::control::hot_swap::ScriptedSwitch;
+use controller_svc::run::compare;
+use controller_svc::run::run_folder;
+use controller_svc::run::sim::simulate;
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::monitor::stats::DeadlineReport;

@@ -5,9 +5,11 @@
 //! newest snapshot the cycle thread left; a switch goes to the cycle thread as a command, and its
 //! answer comes back once the first cycle under the new law has run (or the switch is refused).
 
-use crate::controller::{Controller, CycleOutput, LawSet};
-use crate::hot_swap::{ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer};
-use crate::supervisor::Mode as SupervisorMode;
+use crate::control::controller::{Controller, CycleOutput, LawSet};
+use crate::control::hot_swap::{
+    ScriptedSwitch, SwitchAccepted, SwitchMark, SwitchRefusal, SwitchRequest, Transfer,
+};
+use crate::control::supervisor::Mode as SupervisorMode;
 use ftc_shared::config::control::{ControlParams, LawName, UnknownLawName};
 use ftc_shared::config::{Mode, RigConfig};
 use ftc_shared::ipc::channel::ChannelServer;

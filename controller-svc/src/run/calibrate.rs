@@ -3,8 +3,8 @@
 //! large uncertainties"; here they are measured), and the band proposed lies a stated margin
 //! beyond it: `lower = min − margin·span`, `upper = max + margin·span`, span = max − min.
 
-use crate::plot::{self, Panel, PlotError, Series};
-use crate::trace::{CycleFlags, TraceRow, TraceSample};
+use crate::recording::trace::{CycleFlags, TraceRow, TraceSample};
+use crate::run::plot::{self, Panel, PlotError, Series};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;

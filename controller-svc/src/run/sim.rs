@@ -2,11 +2,11 @@
 //! (encoder registers, DAC) that the bridge uses, so both paths produce the same numbers
 //! (MODEL.md, "One control cycle").
 
-use crate::controller::{Controller, CycleOutput};
-use crate::hot_swap::{ScriptedSwitch, SwitchRefusal, SwitchRequest, SwitchScript};
+use crate::control::controller::{Controller, CycleOutput};
+use crate::control::hot_swap::{ScriptedSwitch, SwitchRefusal, SwitchRequest, SwitchScript};
+use crate::recording::trace::TraceRow;
 use crate::recording::{McapLog, RecordError};
-use crate::telemetry;
-use crate::trace::TraceRow;
+use crate::service::telemetry;
 use ftc_shared::config::control::{ControlChoice, LawName};
 use ftc_shared::config::{ConfigError, RigConfig};
 use ftc_shared::drive::in_process::{InProcessDrive, InProcessError};

@@ -5,7 +5,7 @@
 
 use super::app::{App, FaultStep, Prompt, HISTORY};
 use crate::client::{law_name, recent_stops, state_name};
-use controller_svc::supervisor::Mode;
+use controller_svc::control::supervisor::Mode;
 use ftc_shared::ipc::bridge::{drive_state, BridgeResponse, RECENT_S};
 use ftc_shared::ipc::control::ControlResponse;
 use ftc_shared::JOINTS;

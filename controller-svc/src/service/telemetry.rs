@@ -6,13 +6,13 @@
 //! invented. With a recording ([`Tap`]) it also records the five streams into `run.mcap` as the
 //! frames come, the encoder and torque streams included.
 
-use crate::controller::CycleOutput;
-use crate::hot_swap::{SwitchMark, Transfer};
+use crate::control::controller::CycleOutput;
+use crate::control::hot_swap::{SwitchMark, Transfer};
+use crate::control::supervisor::{Mode as SupervisorMode, Reason};
 use crate::recording::tap::Tap;
+use crate::recording::trace::CycleFlags;
+use crate::recording::trace::TraceRow;
 use crate::recording::{McapLog, RecordError};
-use crate::supervisor::{Mode as SupervisorMode, Reason};
-use crate::trace::CycleFlags;
-use crate::trace::TraceRow;
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{

@@ -14,6 +14,33 @@ use std::time::{Duration, Instant};
 
 const TAIL_LINES: usize = 12;
 
+/// Why a child of ftcctl could not be started or did not come up. A child that refused its own
+/// arguments or config (its exit code 2) makes the verb's failure a usage error too.
+#[derive(Debug, thiserror::Error)]
+pub enum ChildError {
+    #[error("cannot find ftcctl's own path: {0}")]
+    OwnPath(#[source] std::io::Error),
+    #[error("cannot find {name} next to ftcctl ({}); build the workspace: cargo build --release", path.display())]
+    NotBuilt { name: String, path: PathBuf },
+    #[error("cannot start {}: {source}", path.display())]
+    Start { path: PathBuf, source: std::io::Error },
+    /// `report`: the child, how it ended and its last stderr lines.
+    #[error("{report}")]
+    EndedBeforeReady { status: ExitStatus, report: String },
+    #[error("{report}")]
+    NotReady { report: String },
+}
+
+impl ChildError {
+    /// ftcctl's exit code for it: 2 when the child refused what it was given, else 1.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            ChildError::EndedBeforeReady { status, .. } if status.code() == Some(2) => 2,
+            _ => 1,
+        }
+    }
+}
+
 /// A supervised child.
 #[derive(Debug)]
 pub struct Supervised {
@@ -27,16 +54,13 @@ pub struct Supervised {
 }
 
 /// The executable `name` next to this one.
-pub fn sibling(name: &str) -> Result<PathBuf, String> {
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find ftcctl's own path: {e}"))?;
+pub fn sibling(name: &str) -> Result<PathBuf, ChildError> {
+    let exe = std::env::current_exe().map_err(ChildError::OwnPath)?;
     let path = exe.parent().unwrap_or(Path::new(".")).join(name);
     if path.is_file() {
         Ok(path)
     } else {
-        Err(format!(
-            "cannot find {name} next to ftcctl ({}); build the workspace: cargo build --release",
-            path.display()
-        ))
+        Err(ChildError::NotBuilt { name: name.to_owned(), path })
     }
 }
 
@@ -53,7 +77,7 @@ pub fn describe(status: &ExitStatus) -> String {
 
 impl Supervised {
     /// Starts `role`'s process with `args`; with `echo`, its stderr is copied to ours, prefixed.
-    pub fn spawn(role: Role, args: &[&str], echo: bool) -> Result<Self, String> {
+    pub fn spawn(role: Role, args: &[&str], echo: bool) -> Result<Self, ChildError> {
         let name = role.process();
         let path = sibling(name)?;
         let mut cmd = Command::new(&path);
@@ -66,7 +90,7 @@ impl Supervised {
                 Ok(())
             });
         }
-        let mut child = cmd.spawn().map_err(|e| format!("cannot start {}: {e}", path.display()))?;
+        let mut child = cmd.spawn().map_err(|source| ChildError::Start { path: path.clone(), source })?;
         let (tx, ready) = mpsc::channel();
         if let Some(out) = child.stdout.take() {
             std::thread::spawn(move || {
@@ -110,17 +134,19 @@ impl Supervised {
     }
 
     /// Waits for the `ready` line; an error names the child and how it ended.
-    pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), String> {
+    pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), ChildError> {
         let start = Instant::now();
         loop {
             if self.ready.recv_timeout(Duration::from_millis(10)).is_ok() {
                 return Ok(());
             }
             if let Some(status) = self.poll() {
-                return Err(self.failure(&format!("ended before it was ready ({})", describe(&status))));
+                let report = self.failure(&format!("ended before it was ready ({})", describe(&status)));
+                return Err(ChildError::EndedBeforeReady { status, report });
             }
             if start.elapsed() > timeout {
-                return Err(self.failure(&format!("was not ready within {} s", timeout.as_secs())));
+                let report = self.failure(&format!("was not ready within {} s", timeout.as_secs()));
+                return Err(ChildError::NotReady { report });
             }
         }
     }

@@ -1,9 +1,9 @@
 //! `trace.csv`: one row per control cycle. Floats are written in Rust's shortest round-trip form,
 //! so they read back to the same bits.
 
-use crate::controller::CycleOutput;
-use crate::hot_swap::SwitchMark;
-use crate::supervisor::Mode;
+use crate::control::controller::CycleOutput;
+use crate::control::hot_swap::SwitchMark;
+use crate::control::supervisor::Mode;
 use ftc_shared::config::control::LawName;
 use ftc_shared::model::dynamics::VecN;
 use std::io::{self, Write};

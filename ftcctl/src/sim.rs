@@ -2,12 +2,12 @@
 
 use crate::{default_out, law, load, runtime, summary_line, usage, Failure, LawChoice, RunArgs};
 use clap::Args;
-use controller_svc::hot_swap::ScriptedSwitch;
+use controller_svc::control::hot_swap::ScriptedSwitch;
+use controller_svc::recording::trace::TraceRow;
 use controller_svc::recording::{self, McapLog, RunInfo};
-use controller_svc::report::Report;
-use controller_svc::run_folder::{self, LawFigures};
-use controller_svc::sim::simulate;
-use controller_svc::trace::TraceRow;
+use controller_svc::run::report::Report;
+use controller_svc::run::run_folder::{self, LawFigures};
+use controller_svc::run::sim::simulate;
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::RigConfig;
 use ftc_shared::JOINTS;

@@ -9,8 +9,8 @@
 //!
 //! with ε = Te, ε̇ = Tė and g the guarded singular term.
 
-use crate::sliding_surface::{sat, sig_pow, singular_term};
-use crate::sync_error::SyncMatrix;
+use crate::control::sliding_surface::{sat, sig_pow, singular_term};
+use crate::control::sync_error::SyncMatrix;
 use ftc_shared::config::control::{BaselineParams, Guard, LawName, STsmc1Params, STsmc2Params};
 use ftc_shared::model::dynamics::{MatN, VecN};
 

@@ -5,7 +5,7 @@
 //!
 //! Δτ_k = τ_k − τ_(k−1) (commanded) counts only where cycles k−1 and k are both compared.
 
-use crate::trace::{self, TraceReadError, TraceSample};
+use crate::recording::trace::{self, TraceReadError, TraceSample};
 use ftc_shared::config::{ConfigError, RigConfig};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -227,7 +227,7 @@ pub fn compare(dir_a: &Path, dir_b: &Path) -> Result<Comparison, CompareError> {
     let post_fault_peak_rad =
         phases.iter().find(|p| p.name == "after_fault").map(|p| p.worst_joint.max_abs_e_rad);
     Ok(Comparison {
-        schema: crate::report::SCHEMA,
+        schema: crate::run::report::SCHEMA,
         a: a.dir.display().to_string(),
         b: b.dir.display().to_string(),
         rate_hz: a.cfg.file().rig.rate_hz,

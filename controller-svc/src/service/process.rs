@@ -3,13 +3,13 @@
 //! cycles — after the torque is sent — it hands switches to and from the control thread
 //! (`control_port`), which serves `ftc/<rig>/control`.
 
-use crate::control_port;
-use crate::control_port::CycleSide;
-use crate::controller::Controller;
-use crate::frame_clock::FrameClock;
-use crate::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
-use crate::lateness::{Lateness, RunDelay, Wake};
-use crate::telemetry;
+use crate::control::controller::Controller;
+use crate::control::hot_swap::{ScriptedSwitch, SwitchRequest, SwitchScript};
+use crate::service::control_port;
+use crate::service::control_port::CycleSide;
+use crate::service::frame_clock::FrameClock;
+use crate::service::lateness::{Lateness, RunDelay, Wake};
+use crate::service::telemetry;
 use ftc_shared::config::{ConfigError, Mode, RigConfig};
 use ftc_shared::ipc::frames::{status, torque_flags, EncoderFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{Inlet, Outlet, Stream};

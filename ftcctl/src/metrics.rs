@@ -319,7 +319,7 @@ fn controller_figures(e: &mut DescriptorEncoder, c: &ControlResponse) -> Result<
 /// The supervisor's state (1 for it) and its automatic switches by reason; nothing when no
 /// supervisor runs the rig.
 fn supervisor_figures(e: &mut DescriptorEncoder, c: &ControlResponse) -> Result<(), std::fmt::Error> {
-    use controller_svc::supervisor::{Mode, Reason};
+    use controller_svc::control::supervisor::{Mode, Reason};
     let Some(now) = Mode::from_code(c.supervisor) else { return Ok(()) };
     family(
         e,
@@ -403,7 +403,7 @@ mod tests {
         let text = render("lab", Scrape { bridge: Some(b), controller: Some(c) }).unwrap();
         assert!(!text.contains("supervisor"), "no supervisor, no supervisor series\n{text}");
         (c.supervisor, c.auto_switches) =
-            (controller_svc::supervisor::Mode::Fault { joints: 2 }.code(), [1, 0, 2, 0, 0]);
+            (controller_svc::control::supervisor::Mode::Fault { joints: 2 }.code(), [1, 0, 2, 0, 0]);
         let text = render("lab", Scrape { bridge: Some(b), controller: Some(c) }).unwrap();
         for line in [
             "ftc_up{rig=\"lab\"} 1",

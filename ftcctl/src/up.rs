@@ -7,10 +7,10 @@
 use crate::supervise::{describe, Supervised};
 use crate::{default_out, law, load, runtime, summary_line, usage, with_law, Failure, RunArgs};
 use clap::Args;
-use controller_svc::hot_swap::ScriptedSwitch;
+use controller_svc::control::hot_swap::ScriptedSwitch;
 use controller_svc::recording::{self, McapLog, RunInfo};
-use controller_svc::run_folder::{self, LawFigures};
-use controller_svc::telemetry::Recorder;
+use controller_svc::run::run_folder::{self, LawFigures};
+use controller_svc::service::telemetry::Recorder;
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{Mode, RigConfig, Role};
 use ftc_shared::platform::cpu::{self, CpuUse};
@@ -177,8 +177,8 @@ impl<'a> Rig<'a> {
         }
         let name = role.process();
         let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
-        let mut child = Supervised::spawn(role, &argv, self.args.verbose).map_err(runtime)?;
-        child.wait_ready(READY_TIMEOUT).map_err(runtime)?;
+        let mut child = Supervised::spawn(role, &argv, self.args.verbose)?;
+        child.wait_ready(READY_TIMEOUT)?;
         if !self.args.run.quiet {
             eprintln!("ftcctl up: {name} ready (pid {})", child.pid());
         }
@@ -356,7 +356,7 @@ fn finish_mcap(
 }
 
 /// The run's figures on stdout: tracking, what it left out, deadlines, speed, restarts.
-fn print_summary(rep: &controller_svc::report::Report, rows: usize, gaps: u64, ended: &Supervision) {
+fn print_summary(rep: &controller_svc::run::report::Report, rows: usize, gaps: u64, ended: &Supervision) {
     println!("{}", summary_line(&LawFigures::of(rep)));
     let x = &rep.tracking.excluded_cycles;
     if x.count > 0 {
@@ -371,7 +371,7 @@ fn print_summary(rep: &controller_svc::report::Report, rows: usize, gaps: u64, e
         );
     }
     if let Some(d) = &rep.deadline {
-        print!("{}", controller_svc::report::deadline_markdown(d));
+        print!("{}", controller_svc::run::report::deadline_markdown(d));
     }
     println!(
         "{rows} cycles through three processes in {:.2} s ({:.0} cycles/s); telemetry gaps: {gaps}",
@@ -449,7 +449,8 @@ fn services_markdown(
     if !listed.is_empty() {
         let _ = writeln!(s, "\nCPU share over the run (100 % = one CPU): {}.", listed.join(", "));
     }
-    let lateness = part::<controller_svc::lateness::LatenessReport>(services, "controller", "lateness");
+    let lateness =
+        part::<controller_svc::service::lateness::LatenessReport>(services, "controller", "lateness");
     if let Some(l) = lateness {
         let _ = writeln!(s, "\n{}", l.summary());
     }

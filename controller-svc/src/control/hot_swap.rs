@@ -5,7 +5,7 @@
 //! the incoming law over `blend_cycles`, both laws computing. Hard: the incoming law as it is
 //! (no initialisation) and its torque from the first cycle on.
 
-use crate::supervisor::Reason;
+use crate::control::supervisor::Reason;
 pub use ftc_shared::config::control::Transfer;
 use ftc_shared::config::control::{LawName, MAX_BLEND_CYCLES};
 use std::fmt;
