@@ -121,3 +121,27 @@ fn every_service_refuses_bad_input_with_a_clear_message() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn the_gateway_names_what_is_wrong_and_exits_by_its_kind() {
+    let dir = scratch("bad-gateway");
+    let zenoh_config = dir.join("zenoh.json5");
+    std::fs::write(&zenoh_config, "{ mode: ").unwrap();
+    // A config it cannot read: what the operator gave is wrong, exit 2, naming the file.
+    let o = Command::new(bin("ftcctl"))
+        .args(["gateway", "--rig", "test-bad-gw", "--zenoh-config", zenoh_config.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("zenoh config") && err.contains("zenoh.json5"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    // No such rig on this host: the world failed it, exit 1, saying how long it waited.
+    let o = Command::new(bin("ftcctl"))
+        .args(["gateway", "--rig", "test-bad-gw-absent", "--listen", "tcp/127.0.0.1:0", "--wait-s", "0.3"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("rig test-bad-gw-absent did not appear on this host within 0.3 s"), "{err}");
+}
