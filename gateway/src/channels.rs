@@ -178,16 +178,13 @@ pub fn serve_queries<C: Channel>(
     stop: StopFlag,
 ) -> Result<(), CarryError> {
     let key = keys::channel(&rig, C::NAME);
-    let queryable = session
-        .declare_queryable(&key)
-        .wait()
-        .map_err(|e| CarryError::Zenoh { key: key.clone(), why: e.to_string() })?;
+    let queryable = session.declare_queryable(&key).wait().map_err(|e| CarryError::zenoh(&key, e))?;
     let mut caller = Caller::<C::Req, C::Resp>::new(&rig, C::NAME);
     while !stop.is_set() {
         let query = match queryable.recv_timeout(TURN) {
             Ok(Some(query)) => query,
             Ok(None) => continue,
-            Err(e) => return Err(CarryError::Zenoh { key, why: e.to_string() }),
+            Err(e) => return Err(CarryError::zenoh(&key, e)),
         };
         let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let sent = match answer_query::<C>(&payload, allow_control, &mut caller, &counts) {

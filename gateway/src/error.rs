@@ -72,6 +72,13 @@ pub enum CarryError {
     Publish { key: String, source: IpcError },
 }
 
+impl CarryError {
+    /// What zenoh said about `key`.
+    pub fn zenoh(key: &str, e: impl std::fmt::Display) -> Self {
+        CarryError::Zenoh { key: key.to_owned(), why: e.to_string() }
+    }
+}
+
 /// Why a request carried across the link has no answer.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {

@@ -79,7 +79,7 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
         .priority(priority)
         .express(carry.cycle_path)
         .wait()
-        .map_err(|e| zenoh_error(&key, e))?;
+        .map_err(|e| CarryError::zenoh(&key, e))?;
     let json = match stream {
         Stream::Telemetry => Some(
             carry
@@ -87,7 +87,7 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
                 .declare_publisher(keys::json_telemetry(&carry.rig))
                 .congestion_control(carry.congestion())
                 .wait()
-                .map_err(|e| zenoh_error(&key, e))?,
+                .map_err(|e| CarryError::zenoh(&key, e))?,
         ),
         _ => None,
     };
@@ -162,7 +162,7 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
             }
         })
         .wait()
-        .map_err(|e| zenoh_error(&key, e))?;
+        .map_err(|e| CarryError::zenoh(&key, e))?;
     while !carry.stop.is_set() {
         if let Some(source) = failed.lock().ok().and_then(|mut f| f.take()) {
             return Err(CarryError::Publish { key, source });
@@ -185,7 +185,3 @@ struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
 // every handle made from it, nothing outside refers to them, and the mutex around it lets one
 // thread at a time touch any of them.
 unsafe impl<T: Debug + Copy + ZeroCopySend + 'static> Send for ImportEnd<T> {}
-
-fn zenoh_error(key: &str, e: impl std::fmt::Display) -> CarryError {
-    CarryError::Zenoh { key: key.to_owned(), why: e.to_string() }
-}

@@ -4,23 +4,16 @@
 //! `#[allow(clippy::too_many_arguments)]` and no clippy threshold raised instead.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 const MAX_LINES: usize = 80;
 
-fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        let name = p.file_name().unwrap().to_string_lossy().into_owned();
-        if p.is_dir() {
-            if !matches!(name.as_str(), "target" | "patches" | "tests" | "benches" | ".git" | "node_modules")
-            {
-                sources(&p, out);
-            }
-        } else if name.ends_with(".rs") {
-            out.push(p);
-        }
-    }
+/// The files the rule covers.
+fn sources() -> Vec<PathBuf> {
+    ftc_tests::rust_sources(
+        &ftc_tests::root(),
+        &["target", "patches", "tests", "benches", ".git", "node_modules"],
+    )
 }
 
 /// Each function of `text` as (name, first line, length in lines).
@@ -62,8 +55,7 @@ fn functions(text: &str) -> Vec<(String, usize, usize)> {
 
 #[test]
 fn no_function_is_over_80_lines() {
-    let mut files = Vec::new();
-    sources(&ftc_tests::root(), &mut files);
+    let files = sources();
     assert!(files.len() > 80, "source files found: {}", files.len());
     let mut all = Vec::new();
     for f in &files {
@@ -81,8 +73,7 @@ fn no_function_is_over_80_lines() {
 
 #[test]
 fn no_lint_is_waved_through_for_length_or_arguments() {
-    let mut files = Vec::new();
-    sources(&ftc_tests::root(), &mut files);
+    let files = sources();
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
         for lint in ["too_many_arguments", "too_many_lines"] {

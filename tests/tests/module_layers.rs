@@ -44,17 +44,6 @@ fn upward_imports(layers: &[&str], g: &BTreeMap<String, BTreeSet<String>>) -> Ve
     upward
 }
 
-fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            sources(&p, out);
-        } else if p.extension().is_some_and(|x| x == "rs") {
-            out.push(p);
-        }
-    }
-}
-
 /// The module a file is (relative to the crate's `src`); `None` for a crate root or a binary's
 /// separate tree.
 fn module_of(src: &Path, file: &Path) -> Option<String> {
@@ -70,8 +59,7 @@ fn module_of(src: &Path, file: &Path) -> Option<String> {
 
 /// Module → the modules its `crate::` paths name (itself left out).
 fn graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
-    let mut files = Vec::new();
-    sources(src, &mut files);
+    let files = ftc_tests::rust_sources(src, &[]);
     let modules: BTreeMap<String, PathBuf> =
         files.iter().filter_map(|f| Some((module_of(src, f)?, f.clone()))).collect();
     let mut g = BTreeMap::new();
