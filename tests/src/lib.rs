@@ -159,6 +159,27 @@ pub fn requires(what: &str, have: bool) -> bool {
     panic!("this test needs {what}; run it where that holds (CI runs as root with systemd-analyze), or skip it explicitly with {SKIP_ENV_TESTS}=1");
 }
 
+/// Whether `check` runs and succeeds; when it does not and the tests run as root (CI), Debian's
+/// `packages` are installed first (after an `apt-get update` if the first try fails).
+pub fn have_or_install(check: &[&str], packages: &[&str]) -> bool {
+    let there = || Command::new(check[0]).args(&check[1..]).output().is_ok_and(|o| o.status.success());
+    if !there() && is_root() {
+        let apt = |args: &[&str]| {
+            Command::new("apt-get")
+                .args(args)
+                .env("DEBIAN_FRONTEND", "noninteractive")
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        let install = |_: ()| apt(&[&["install", "-y", "-q"], packages].concat());
+        if !install(()) {
+            apt(&["update", "-q"]);
+            install(());
+        }
+    }
+    there()
+}
+
 /// True when the tests run as root.
 pub fn is_root() -> bool {
     // SAFETY: geteuid has no preconditions.

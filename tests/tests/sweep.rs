@@ -214,3 +214,116 @@ fn ctrl_c_keeps_the_finished_runs_and_writes_them() {
     assert_eq!(csv.lines().count() as u64, finished + 1, "one row per finished run");
     assert!(std::fs::read_to_string(out.join("sweep.md")).unwrap().contains("interrupted"));
 }
+
+/// `ftcctl sweep merge DIRS --out OUT`.
+fn merge(dirs: &[&Path], out: &Path) -> Output {
+    let mut c = Command::new(bin("ftcctl"));
+    c.args(["sweep", "merge"]).args(dirs).arg("--out").arg(out).arg("--quiet");
+    c.output().unwrap()
+}
+
+fn same_files(a: &Path, b: &Path) {
+    let mut n = 0;
+    for f in std::fs::read_dir(a).unwrap() {
+        let name = f.unwrap().file_name();
+        let (x, y) =
+            (std::fs::read(a.join(&name)).unwrap(), std::fs::read(b.join(&name)).unwrap_or_default());
+        assert!(x == y, "{name:?} differs between {} and {}", a.display(), b.display());
+        n += 1;
+    }
+    assert_eq!(n, 5, "sweep.csv, sweep.json, sweep.md and two maps");
+}
+
+/// Copies a shard folder and edits its manifest.
+fn altered(from: &Path, to: &Path, edit: impl Fn(&mut serde_json::Value)) {
+    std::fs::create_dir_all(to).unwrap();
+    for f in ["shard.json", "runs.jsonl", "shard.csv"] {
+        std::fs::copy(from.join(f), to.join(f)).unwrap();
+    }
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(to.join("shard.json")).unwrap()).unwrap();
+    edit(&mut m);
+    std::fs::write(to.join("shard.json"), serde_json::to_string(&m).unwrap()).unwrap();
+}
+
+#[test]
+fn two_shards_merge_to_the_one_machine_bytes_resume_from_their_journal_and_a_bad_set_is_refused_by_name() {
+    let _slot = ftc_tests::busy_slot();
+    let base = scratch("sweep-shards");
+    let (whole, s1, s2) = (base.join("whole"), base.join("s1"), base.join("s2"));
+    ok(&small_sweep(&whole, "2", &[]));
+    ok(&small_sweep(&s1, "1", &["--shard", "1/2"]));
+    ok(&small_sweep(&s2, "2", &["--shard", "2/2"]));
+    // Points 0 and 2 are shard 1's, 1 and 3 shard 2's: six runs each.
+    let rows = |d: &Path| std::fs::read_to_string(d.join("shard.csv")).unwrap().lines().count() - 1;
+    assert_eq!((rows(&s1), rows(&s2)), (6, 6));
+    ok(&merge(&[&s2, &s1], &base.join("merged")));
+    same_files(&whole, &base.join("merged"));
+
+    // A complete shard run again does nothing; a partial one does only what is missing.
+    let again = small_sweep(&s1, "1", &["--shard", "1/2"]);
+    ok(&again);
+    assert!(
+        String::from_utf8_lossy(&again.stdout).contains("nothing to run"),
+        "{}",
+        String::from_utf8_lossy(&again.stdout)
+    );
+    let partial = base.join("s2-partial");
+    altered(&s2, &partial, |m| m["complete"] = false.into());
+    let journal = std::fs::read_to_string(partial.join("runs.jsonl")).unwrap();
+    let first: Vec<&str> = journal.lines().take(2).collect();
+    let torn = &journal.lines().nth(2).unwrap()[..20];
+    std::fs::write(partial.join("runs.jsonl"), format!("{}\n{torn}", first.join("\n"))).unwrap();
+    let resumed = small_sweep(&partial, "1", &["--shard", "2/2"]);
+    ok(&resumed);
+    let said = String::from_utf8_lossy(&resumed.stdout);
+    assert!(said.contains("shard 2/2: 2 of its 6 runs from an earlier attempt"), "{said}");
+    ok(&merge(&[&s1, &partial], &base.join("merged-resumed")));
+    same_files(&whole, &base.join("merged-resumed"));
+
+    // Each bad set exits 2 naming what is wrong, and writes nothing.
+    let foreign = base.join("foreign");
+    ok(&small_sweep(&foreign, "2", &["--shard", "2/2", "--lost-rad", "0.2"]));
+    let (twice, build, unfinished, empty) =
+        (base.join("twice"), base.join("build"), base.join("unfinished"), base.join("empty"));
+    altered(&s1, &twice, |_| {});
+    altered(&s2, &build, |m| m["build"] = "0.1.0 0123456789abcdef".into());
+    altered(&s2, &unfinished, |m| m["complete"] = false.into());
+    std::fs::create_dir_all(&empty).unwrap();
+    let cases: [(&str, Vec<&Path>, String); 6] = [
+        ("missing", vec![&s1], "shards missing: 2, of 2".to_owned()),
+        (
+            "twice",
+            vec![&s1, &twice, &s2],
+            format!("shard 1/2 is given twice: {} and {}", s1.display(), twice.display()),
+        ),
+        (
+            "foreign",
+            vec![&s1, &foreign],
+            format!("{} is shard 2/2 of another sweep than {}", foreign.display(), s1.display()),
+        ),
+        (
+            "build",
+            vec![&s1, &build],
+            format!("{} was run by another build (0.1.0 0123456789abcdef)", build.display()),
+        ),
+        (
+            "unfinished",
+            vec![&s1, &unfinished],
+            format!("{}: shard 2/2 is not complete", unfinished.display()),
+        ),
+        ("empty", vec![&s1, &empty], format!("{}: no shard.json", empty.display())),
+    ];
+    for (what, dirs, want) in cases {
+        let out = base.join(format!("merged-{what}"));
+        let o = merge(&dirs, &out);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains(&want), "{what}: wanted `{want}` in: {err}");
+        assert!(!out.join("sweep.csv").exists(), "{what}: a merge was written");
+    }
+    // A shard folder of another sweep is not overwritten without --force.
+    let o = small_sweep(&foreign, "1", &["--shard", "2/2"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("of another sweep or build"));
+}

@@ -16,21 +16,7 @@ fn tmux(args: &[&str]) -> String {
 
 /// tmux, installed from Debian's packages when it is missing and the tests run as root (CI).
 fn have_tmux() -> bool {
-    let there = || Command::new("tmux").arg("-V").output().is_ok_and(|o| o.status.success());
-    if !there() && ftc_tests::is_root() {
-        let apt = |args: &[&str]| {
-            Command::new("apt-get")
-                .args(args)
-                .env("DEBIAN_FRONTEND", "noninteractive")
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        if !apt(&["install", "-y", "-q", "tmux"]) {
-            apt(&["update", "-q"]);
-            apt(&["install", "-y", "-q", "tmux"]);
-        }
-    }
-    there()
+    ftc_tests::have_or_install(&["tmux", "-V"], &["tmux"])
 }
 
 /// The pane, once it shows every one of `want` (fails after 20 s, showing the pane).

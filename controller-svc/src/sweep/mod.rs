@@ -7,11 +7,12 @@
 pub mod figures;
 pub mod heatmap;
 pub mod output;
+pub mod shard;
 pub mod spec;
 
 use crate::control::controller::Controller;
 use crate::recording::trace::{write_csv, TraceRow};
-use crate::run::sim::{simulate, SimError};
+use crate::run::sim::simulate;
 use figures::{RunFigures, Thresholds};
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{ConfigError, FaultSection, RigConfig};
@@ -105,13 +106,19 @@ impl Sweep {
     }
 }
 
+/// Why a run failed, in the words of `sim`'s error (kept as text: a shard's failed runs reach
+/// `sweep merge` from another machine).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct RunFailed(pub String);
+
 /// One run's outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
     pub point: usize,
     pub law: ControlChoice,
     /// The figures, or why the run failed (a failed run counts as lost).
-    pub figures: Result<RunFigures, SimError>,
+    pub figures: Result<RunFigures, RunFailed>,
 }
 
 impl RunResult {
@@ -128,44 +135,65 @@ pub struct Outcome {
     pub interrupted: bool,
 }
 
-/// Runs the sweep on `jobs` threads; `keep_traces` writes each run's `trace.csv` under it;
-/// `stop` ends it after the runs in progress; `progress(done)` after each run.
-pub fn run(
+/// How a sweep's runs are carried out.
+pub struct Runner<'a> {
+    /// Runs at once.
+    pub jobs: usize,
+    /// Write each run's `trace.csv` under this folder.
+    pub keep_traces: Option<&'a Path>,
+    /// Ends the sweep after the runs in progress.
+    pub stop: &'a StopFlag,
+    /// Called after each run with the number done.
+    pub progress: &'a (dyn Fn(usize) + Sync),
+    /// Called with each finished run by the worker that ran it (a shard's journal); an error
+    /// stops the sweep and is returned.
+    pub finished: &'a (dyn Fn(usize, &RunResult) -> std::io::Result<()> + Sync),
+}
+
+impl std::fmt::Debug for Runner<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Runner").field("jobs", &self.jobs).field("keep_traces", &self.keep_traces).finish()
+    }
+}
+
+/// Runs every run of the sweep.
+pub fn run(sweep: &Sweep, runner: &Runner) -> Result<Outcome, std::io::Error> {
+    let all: Vec<usize> = (0..sweep.runs()).collect();
+    run_some(sweep, &all, vec![None; sweep.runs()], runner)
+}
+
+/// Runs the runs `todo` (indices in run order) that `prior` has no result for; `prior` holds a
+/// result or `None` for every run. `interrupted` says whether some run of `todo` is left undone.
+pub fn run_some(
     sweep: &Sweep,
-    jobs: usize,
-    keep_traces: Option<&Path>,
-    stop: &StopFlag,
-    progress: &(dyn Fn(usize) + Sync),
+    todo: &[usize],
+    prior: Vec<Option<RunResult>>,
+    runner: &Runner,
 ) -> Result<Outcome, std::io::Error> {
-    let n = sweep.runs();
+    let todo: Vec<usize> =
+        todo.iter().copied().filter(|&i| prior.get(i).is_some_and(Option::is_none)).collect();
+    let done = AtomicUsize::new(prior.iter().flatten().count());
     let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; n]);
+    let results = Mutex::new(prior);
     let failed_io: Mutex<Option<std::io::Error>> = Mutex::new(None);
     std::thread::scope(|s| {
-        for _ in 0..jobs.clamp(1, n.max(1)) {
+        for _ in 0..runner.jobs.clamp(1, todo.len().max(1)) {
             s.spawn(|| loop {
-                if stop.is_set() {
+                let Some(&i) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { return };
+                if runner.stop.is_set() {
                     return;
                 }
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= n {
-                    return;
-                }
-                let (point, law) = (i / sweep.laws.len(), sweep.laws[i % sweep.laws.len()]);
-                let cfg = &sweep.configs[point];
-                let rows = simulate(cfg, law, &[], &mut |_, _| {}, None);
-                if let (Some(dir), Ok(rows)) = (keep_traces, &rows) {
-                    if let Err(e) = keep_trace(dir, point, law, rows) {
+                let result =
+                    run_one(sweep, i, runner.keep_traces).and_then(|r| (runner.finished)(i, &r).map(|()| r));
+                match result {
+                    Ok(r) => results.lock().unwrap_or_else(|p| p.into_inner())[i] = Some(r),
+                    Err(e) => {
                         failed_io.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(e);
-                        stop.set();
+                        runner.stop.set();
+                        return;
                     }
                 }
-                let onset = sweep.points[point].onset_s;
-                let figures = rows.map(|rows| RunFigures::of(&rows, onset, sweep.thresholds));
-                results.lock().unwrap_or_else(|p| p.into_inner())[i] =
-                    Some(RunResult { point, law, figures });
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+                (runner.progress)(done.fetch_add(1, Ordering::Relaxed) + 1);
             });
         }
     });
@@ -173,8 +201,21 @@ pub fn run(
         return Err(e);
     }
     let results = results.into_inner().unwrap_or_else(|p| p.into_inner());
-    let interrupted = results.iter().any(Option::is_none);
+    let interrupted = todo.iter().any(|&i| results[i].is_none());
     Ok(Outcome { results, interrupted })
+}
+
+/// Run `i`: point `i / laws`, law `i % laws`.
+fn run_one(sweep: &Sweep, i: usize, keep_traces: Option<&Path>) -> std::io::Result<RunResult> {
+    let (point, law) = (i / sweep.laws.len(), sweep.laws[i % sweep.laws.len()]);
+    let rows = simulate(&sweep.configs[point], law, &[], &mut |_, _| {}, None);
+    if let (Some(dir), Ok(rows)) = (keep_traces, &rows) {
+        keep_trace(dir, point, law, rows)?;
+    }
+    let onset = sweep.points[point].onset_s;
+    let figures =
+        rows.map(|rows| RunFigures::of(&rows, onset, sweep.thresholds)).map_err(|e| RunFailed(e.to_string()));
+    Ok(RunResult { point, law, figures })
 }
 
 /// `traces/p<point>-<law>/trace.csv`.

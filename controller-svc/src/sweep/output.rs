@@ -81,13 +81,18 @@ fn finished(o: &Outcome) -> impl Iterator<Item = &RunResult> {
 }
 
 pub fn write_csv(dir: &Path, sweep: &Sweep, o: &Outcome) -> std::io::Result<()> {
+    write_rows(&dir.join("sweep.csv"), sweep, o)
+}
+
+/// The finished runs' rows, as `sweep.csv` has them, into `path` (a shard's `shard.csv`).
+pub fn write_rows(path: &Path, sweep: &Sweep, o: &Outcome) -> std::io::Result<()> {
     let mut text = header();
     text.push('\n');
     for r in finished(o) {
         text.push_str(&row(&sweep.points[r.point], r, sweep.thresholds));
         text.push('\n');
     }
-    std::fs::write(dir.join("sweep.csv"), text)
+    std::fs::write(path, text)
 }
 
 pub fn write_json(dir: &Path, sweep: &Sweep, o: &Outcome) -> std::io::Result<()> {
