@@ -33,7 +33,9 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Print the mass matrix, bias C(q,q̇)q̇ + G(q) and gravity G(q) as one JSON object.
+    /// Print the mass matrix, bias C(q,q̇)q̇ + G(q) and gravity G(q) as one JSON object; with
+    /// --tau also q̈ by the plant's path (CRBA + Cholesky, `qdd`) and by the articulated-body
+    /// algorithm (`qdd_aba`), every number in its shortest exact decimal.
     Dynamics {
         /// The robot's URDF.
         #[arg(long)]
@@ -44,6 +46,9 @@ enum Command {
         /// Joint velocities (rad/s), comma-separated; zero when omitted.
         #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
         qd: Option<Values>,
+        /// Joint torques (N·m), comma-separated: adds the forward dynamics.
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
+        tau: Option<Values>,
     },
 }
 
@@ -72,7 +77,7 @@ fn joint_vector(name: &str, v: &[f64]) -> Result<VecN<JOINTS>, String> {
     }
 }
 
-fn dynamics(urdf: &Path, q: &[f64], qd: Option<&[f64]>) -> Result<String, String> {
+fn dynamics(urdf: &Path, q: &[f64], qd: Option<&[f64]>, tau: Option<&[f64]>) -> Result<String, String> {
     let chain = Chain::<JOINTS>::from_urdf_file(urdf).map_err(|e| e.to_string())?;
     let q = joint_vector("q", q)?;
     let qd = match qd {
@@ -82,7 +87,7 @@ fn dynamics(urdf: &Path, q: &[f64], qd: Option<&[f64]>) -> Result<String, String
     let (m, h) = chain.mass_and_bias(&q, &qd);
     let g = chain.gravity_torque(&q);
     let rows: Vec<Vec<f64>> = (0..JOINTS).map(|i| m.row(i).iter().copied().collect()).collect();
-    let out = serde_json::json!({
+    let mut out = serde_json::json!({
         "urdf": urdf.display().to_string(),
         "q": q.as_slice(),
         "qd": qd.as_slice(),
@@ -90,14 +95,23 @@ fn dynamics(urdf: &Path, q: &[f64], qd: Option<&[f64]>) -> Result<String, String
         "bias": h.as_slice(),
         "gravity": g.as_slice(),
     });
+    if let Some(tau) = tau {
+        let tau = joint_vector("tau", tau)?;
+        let qdd = chain.forward_dynamics(&q, &qd, &tau).map_err(|e| e.to_string())?;
+        let qdd_aba = chain.forward_dynamics_aba(&q, &qd, &tau).map_err(|e| e.to_string())?;
+        out["tau"] = serde_json::json!(tau.as_slice());
+        out["qdd"] = serde_json::json!(qdd.as_slice());
+        out["qdd_aba"] = serde_json::json!(qdd_aba.as_slice());
+    }
     serde_json::to_string_pretty(&out).map_err(|e| e.to_string())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match (&cli.command, &cli.config) {
-        (Some(Command::Dynamics { urdf, q, qd }), _) => {
-            dynamics(urdf, &q.0, qd.as_ref().map(|v| v.0.as_slice()))
+        (Some(Command::Dynamics { urdf, q, qd, tau }), _) => {
+            let values = |v: &Option<Values>| v.as_ref().map(|v| v.0.clone());
+            dynamics(urdf, &q.0, values(qd).as_deref(), values(tau).as_deref())
         }
         (None, Some(config)) => {
             ftc_shared::service::process::init_logging();

@@ -4,6 +4,7 @@
 
 pub mod hosts;
 pub mod service;
+pub mod slurm;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

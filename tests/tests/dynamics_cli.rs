@@ -1,4 +1,5 @@
-//! `plant-sim dynamics` prints the model's M, h and G as JSON, negative numbers in both spellings.
+//! `plant-sim dynamics` prints the model's M, h and G as JSON, negative numbers in both spellings;
+//! its q̈ (the plant's path and the articulated-body algorithm) agrees with Pinocchio's.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_tests::{bin, config};
@@ -38,4 +39,25 @@ fn refuses_wrong_counts_and_missing_files_with_a_message() {
     assert!(!ok && err.contains("3 joints"), "{err}");
     let (ok, _, err) = run(&["--urdf", "/nonexistent.urdf", "--q", "0,0,0"]);
     assert!(!ok && err.contains("/nonexistent.urdf"), "{err}");
+}
+
+#[test]
+fn forward_dynamics_agree_with_pinocchio_over_random_states() {
+    let script = ftc_tests::root().join("tests/python/aba_pinocchio.py");
+    let urdf = config("fara_at2_3dof.urdf");
+    let o = Command::new(ftc_tests::python())
+        .arg(script)
+        .arg(bin("plant-sim"))
+        .arg(&urdf)
+        .args(["2000", "30"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    println!("{report}");
+    assert_eq!(report["states"], 2000);
+    for path in ["qdd", "qdd_aba"] {
+        let worst = report["worst_relative"][path].as_f64().unwrap();
+        assert!(worst <= 1e-12, "{path}: worst relative difference from Pinocchio {worst}");
+    }
 }

@@ -1,6 +1,8 @@
 //! Rigid-body dynamics of a serial chain (MODEL.md, Eq. 5): the mass matrix M(q) by the composite
 //! rigid body algorithm, the bias h = C(q,q̇)q̇ + G(q) and G(q) by recursive Newton–Euler, and
-//! forward dynamics by Cholesky. Fixed-size nalgebra types only: no heap allocation per call.
+//! forward dynamics q̈ = M⁻¹(τ − h) by Cholesky (the plant's path) or by Featherstone's
+//! articulated-body algorithm (`articulated.rs`, its cross-check). Fixed-size nalgebra types only:
+//! no heap allocation per call.
 //!
 //! Frames: body i's frame is its joint frame; `R_i` maps body-i vectors into body i−1 (the base
 //! for i = 0) and `p_i` is body i's origin in body i−1.
@@ -14,8 +16,10 @@ pub type MatN<const N: usize> = SMatrix<f64, N, N>;
 /// The pose of every body at one q.
 #[derive(Clone, Copy, Debug)]
 pub struct Kinematics<const N: usize> {
-    rot: [Matrix3<f64>; N],
-    pos: [Vector3<f64>; N],
+    /// `R_i`: body-i vectors into body i−1.
+    pub(crate) rot: [Matrix3<f64>; N],
+    /// `p_i`: body i's origin in body i−1.
+    pub(crate) pos: [Vector3<f64>; N],
 }
 
 /// M(q) was not positive definite (a broken model or a NaN state).
@@ -62,7 +66,8 @@ impl<const N: usize> Chain<N> {
         (self.mass_matrix_at(&k), self.rnea_at(&k, qd, &VecN::zeros(), true))
     }
 
-    /// q̈ = M⁻¹(τ − h) (Cholesky).
+    /// q̈ = M⁻¹(τ − h) (CRBA, RNEA and Cholesky): what the plant integrates. For three joints
+    /// this is faster than the articulated-body algorithm (docs/benchmarks.md, "Forward dynamics").
     pub fn forward_dynamics(
         &self,
         q: &VecN<N>,
@@ -237,6 +242,66 @@ mod tests {
         let tau = VecN::<3>::new(10.0, -50.0, 20.0);
         let qdd = c.forward_dynamics(&q, &qd, &tau).unwrap();
         assert!((c.rnea(&q, &qd, &qdd) - tau).norm() < 1e-9);
+    }
+
+    /// A chain of `N` bodies with random axes, frames, masses and inertias: every convention of
+    /// the algorithms exercised, not only the FARA's axes.
+    fn random_chain<const N: usize>(rng: &mut rand::rngs::StdRng) -> Chain<N> {
+        let mut c = fara();
+        let mut unit = || Vector3::<f64>::from_fn(|_, _| rng.gen_range(-1.0..1.0)).normalize();
+        let axes: Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> =
+            (0..N).map(|_| (unit(), unit(), unit())).collect();
+        let bodies = std::array::from_fn(|i| {
+            let mut b = c.bodies[i % 3].clone();
+            let (axis, turn, com) = axes[i];
+            b.axis = axis;
+            b.origin_rotation = nalgebra::Rotation3::from_scaled_axis(turn * 1.3).into_inner();
+            b.origin_position = turn.cross(&com) * 0.4 + com * 0.2;
+            b.com_m = com * 0.15;
+            b.mass_kg = 1.0 + 3.0 * com.x.abs();
+            let r = nalgebra::Rotation3::from_scaled_axis(com * 0.7).into_inner();
+            b.inertia_com = r * Matrix3::from_diagonal(&Vector3::new(0.05, 0.08, 0.11)) * r.transpose();
+            b
+        });
+        c.gravity = unit() * 9.81;
+        Chain { name: "random".into(), bodies, tool: None, gravity: c.gravity }
+    }
+
+    #[test]
+    fn the_articulated_body_algorithm_gives_the_q_dd_of_crba_and_cholesky() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(23);
+        let fara = fara();
+        for n in 0..2000 {
+            let chain = if n % 2 == 0 { fara.clone() } else { random_chain::<3>(&mut rng) };
+            let mut r = |s: f64| VecN::<3>::from_fn(|_, _| rng.gen_range(-s..s));
+            let (q, qd, tau) = (r(std::f64::consts::PI), r(3.0), r(100.0));
+            let aba = chain.forward_dynamics_aba(&q, &qd, &tau).unwrap();
+            let crba = chain.forward_dynamics(&q, &qd, &tau).unwrap();
+            assert!((aba - crba).norm() <= 1e-12 * crba.norm().max(1.0), "{n}: {aba} vs {crba}");
+            assert!((chain.rnea(&q, &qd, &aba) - tau).norm() <= 1e-10 * tau.norm().max(1.0));
+        }
+    }
+
+    #[test]
+    fn the_articulated_body_algorithm_never_turns_a_non_finite_state_into_a_finite_q_dd() {
+        let c = fara();
+        for i in 0..3 {
+            let mut q = VecN::<3>::zeros();
+            q[i] = f64::NAN;
+            let qdd = c.forward_dynamics_aba(&q, &VecN::zeros(), &VecN::zeros());
+            assert!(
+                qdd.is_err() || qdd.is_ok_and(|a| a.iter().any(|v| !v.is_finite())),
+                "joint {i}: {qdd:?}"
+            );
+        }
+        // An inertia that vanishes along its axis (a massless last link) is refused.
+        let mut broken = fara();
+        broken.bodies[2].mass_kg = 0.0;
+        broken.bodies[2].inertia_com = Matrix3::zeros();
+        assert_eq!(
+            broken.forward_dynamics_aba(&VecN::zeros(), &VecN::zeros(), &VecN::zeros()),
+            Err(NotPositiveDefinite)
+        );
     }
 
     #[test]
