@@ -212,7 +212,9 @@ impl Recording {
             return Err(ReadError::FrameType { path: self.p(), topic, found, expected: expected.to_owned() });
         }
         let size = std::mem::size_of::<F>();
-        let mut out = Vec::with_capacity(channel.messages as usize);
+        // The count is the file's word: a hint bounded by the file's own size, never trusted.
+        let hint = channel.messages.min(self.map.len() as u64 / size as u64);
+        let mut out = Vec::with_capacity(hint as usize);
         for m in mcap::MessageStream::new(&self.map).map_err(|e| self.corrupt(e))? {
             let m = m.map_err(|e| self.corrupt(e))?;
             if m.channel.id != channel.id {
