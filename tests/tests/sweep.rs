@@ -273,7 +273,11 @@ fn two_shards_merge_to_the_one_machine_bytes_resume_from_their_journal_and_a_bad
     let journal = std::fs::read_to_string(partial.join("runs.jsonl")).unwrap();
     let first: Vec<&str> = journal.lines().take(2).collect();
     let torn = &journal.lines().nth(2).unwrap()[..20];
-    std::fs::write(partial.join("runs.jsonl"), format!("{}\n{torn}", first.join("\n"))).unwrap();
+    // Two whole runs, a line that is not text (a disk's garbage) and a run cut by a kill.
+    let mut bytes = format!("{}\n", first.join("\n")).into_bytes();
+    bytes.extend_from_slice(b"\xff\xfe{\"run\": 1\x80}\n");
+    bytes.extend_from_slice(torn.as_bytes());
+    std::fs::write(partial.join("runs.jsonl"), bytes).unwrap();
     let resumed = small_sweep(&partial, "1", &["--shard", "2/2"]);
     ok(&resumed);
     let said = String::from_utf8_lossy(&resumed.stdout);

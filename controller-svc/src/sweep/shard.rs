@@ -17,7 +17,7 @@ use ftc_shared::config::control::ControlChoice;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
-use std::io::{BufRead, Write as _};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -253,13 +253,13 @@ impl Journal {
         let path = dir.join(JOURNAL);
         let mut results = vec![None; sweep.runs()];
         let mut kept = String::new();
-        if let Ok(f) = std::fs::File::open(&path) {
-            for line in std::io::BufReader::new(f).lines() {
-                let line = line?;
-                let Some((i, r)) = decode(&line, sweep) else { continue };
+        if let Ok(bytes) = std::fs::read(&path) {
+            // Bytes that are not text (a disk's garbage) are a line like any torn one: dropped.
+            for line in bytes.split(|b| *b == b'\n').filter_map(|l| std::str::from_utf8(l).ok()) {
+                let Some((i, r)) = decode(line, sweep) else { continue };
                 if id.owns(r.point) && results[i].is_none() {
                     results[i] = Some(r);
-                    kept.push_str(&line);
+                    kept.push_str(line);
                     kept.push('\n');
                 }
             }
