@@ -1,6 +1,7 @@
 //! Writes `run.mcap` as a run goes: two channels per stream (`/encoder/raw` and `/encoder`, …),
-//! lz4-compressed chunks of about 1 MiB flushed as they fill (memory stays bounded on a day-long
-//! run), and at the end the attachments (config, URDF, report), the metadata and the summary and
+//! lz4-compressed chunks closed and flushed at about 1 MiB or 1 s of log time, whichever comes
+//! first (memory stays bounded on a day-long run; a killed recorder's `.part` holds every closed
+//! chunk), and at the end the attachments (config, URDF, report), the metadata and the summary and
 //! index sections, so a reader can seek. The file is written as `run.mcap.part` and renamed when
 //! it is complete: a file named `.mcap` is always whole.
 //!
@@ -18,6 +19,11 @@ use std::path::{Path, PathBuf};
 
 /// Target uncompressed chunk size.
 const CHUNK_BYTES: u64 = 1 << 20;
+
+/// A chunk is closed once it spans this much log time, full or not: a recorder killed mid-run
+/// loses at most about a second (log time, not the wall's, so a lockstep file stays reproducible).
+/// Both closes are the recorder's own (the MCAP writer's size limit is off), so one clock decides.
+const CHUNK_SPAN_NS: u64 = 1_000_000_000;
 
 /// The spool's write buffer: the recorder touches the disk once per this many bytes.
 const SPOOL_BUFFER: usize = 1 << 20;
@@ -71,6 +77,9 @@ pub struct McapLog {
     json: JsonWriter,
     /// Frames kept for [`McapLog::finish`] ([`McapLog::spool_until_finish`]).
     spool: Option<Spool>,
+    /// Log time of the open chunk's first message, and its message bytes so far.
+    chunk_since_ns: Option<u64>,
+    chunk_bytes: u64,
 }
 
 /// Frames appended as they come, each as its stream's slot (1 byte), its publish time (8 bytes,
@@ -108,7 +117,7 @@ impl McapLog {
         let mcap_err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Lz4))
-            .chunk_size(Some(CHUNK_BYTES))
+            .chunk_size(None)
             .profile("")
             .library(concat!("ftc ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
@@ -130,6 +139,8 @@ impl McapLog {
             channels,
             json: JsonWriter::default(),
             spool: None,
+            chunk_since_ns: None,
+            chunk_bytes: 0,
         })
     }
 
@@ -194,8 +205,16 @@ impl McapLog {
         let p = &self.path;
         let err =
             |e: mcap::McapError| RecordError::Mcap { path: p.display().to_string(), reason: e.to_string() };
-        self.writer.write_to_known_channel(&header(raw), codec::raw(frame)).map_err(err)?;
+        let since = *self.chunk_since_ns.get_or_insert(log_time);
+        if log_time.saturating_sub(since) >= CHUNK_SPAN_NS || self.chunk_bytes >= CHUNK_BYTES {
+            self.writer.flush().map_err(err)?;
+            (self.chunk_since_ns, self.chunk_bytes) = (Some(log_time), 0);
+        }
+        let bytes = codec::raw(frame);
+        self.writer.write_to_known_channel(&header(raw), bytes).map_err(err)?;
         let body = self.json.message(frame, tick_s);
+        // A message record: its opcode and length (9 bytes), its header (22) and its data.
+        self.chunk_bytes += (2 * 31 + bytes.len() + body.len()) as u64;
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
     }
 
@@ -397,6 +416,29 @@ mod tests {
         let (a, b) = (messages(&a), messages(&b));
         assert_eq!(a.len(), 30);
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_chunk_closes_after_a_second_of_log_time_and_is_on_disk_before_the_file_is_finished() {
+        let d = dir("span");
+        let mut log = McapLog::create(&d.join("run.mcap"), &info()).unwrap();
+        // 2.5 s at 500 Hz of small frames: far below 1 MiB, so only the span closes chunks.
+        for k in 0..1250u64 {
+            let mut e = EncoderFrame::zeroed();
+            e.k = k;
+            log.record(&e, 0).unwrap();
+        }
+        // Unfinished, the part already holds the closed chunks: what a SIGKILL would leave.
+        let part = std::fs::read(d.join("run.mcap.part")).unwrap();
+        let chunks = part.windows(7).filter(|w| *w == b"\x03\0\0\0lz4").count();
+        assert!(chunks >= 2, "{chunks} chunks on disk before finish");
+        let done = log.finish(&[]).unwrap();
+        let bytes = std::fs::read(done).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let spans: Vec<(u64, u64)> =
+            summary.chunk_indexes.iter().map(|c| (c.message_start_time, c.message_end_time)).collect();
+        assert_eq!(spans.len(), 3, "{spans:?}");
+        assert!(spans.iter().all(|(a, b)| b - a < CHUNK_SPAN_NS), "{spans:?}");
     }
 
     #[test]
