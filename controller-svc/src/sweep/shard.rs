@@ -251,19 +251,7 @@ impl Journal {
         id: ShardId,
     ) -> std::io::Result<(Journal, Vec<Option<RunResult>>)> {
         let path = dir.join(JOURNAL);
-        let mut results = vec![None; sweep.runs()];
-        let mut kept = String::new();
-        if let Ok(bytes) = std::fs::read(&path) {
-            // Bytes that are not text (a disk's garbage) are a line like any torn one: dropped.
-            for line in bytes.split(|b| *b == b'\n').filter_map(|l| std::str::from_utf8(l).ok()) {
-                let Some((i, r)) = decode(line, sweep) else { continue };
-                if id.owns(r.point) && results[i].is_none() {
-                    results[i] = Some(r);
-                    kept.push_str(line);
-                    kept.push('\n');
-                }
-            }
-        }
+        let (results, kept) = parse_journal(&std::fs::read(&path).unwrap_or_default(), sweep, id);
         std::fs::write(&path, kept)?;
         let file = std::fs::OpenOptions::new().append(true).open(&path)?;
         Ok((Journal { file: Mutex::new(file) }, results))
@@ -275,6 +263,22 @@ impl Journal {
         line.push('\n');
         self.file.lock().unwrap_or_else(|p| p.into_inner()).write_all(line.as_bytes())
     }
+}
+
+/// A journal's whole runs of shard `id`, by run index (the first of a run given twice), and the
+/// lines that hold them. A torn line, or bytes that are not text (a disk's garbage), are dropped.
+fn parse_journal(bytes: &[u8], sweep: &Sweep, id: ShardId) -> (Vec<Option<RunResult>>, String) {
+    let mut results = vec![None; sweep.runs()];
+    let mut kept = String::new();
+    for line in bytes.split(|b| *b == b'\n').filter_map(|l| std::str::from_utf8(l).ok()) {
+        let Some((i, r)) = decode(line, sweep) else { continue };
+        if id.owns(r.point) && results[i].is_none() {
+            results[i] = Some(r);
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    (results, kept)
 }
 
 /// A journal line as run `i`'s result, when it is one of `sweep`'s runs.
@@ -369,13 +373,14 @@ pub fn gather(sweep: &Sweep, set: &[(PathBuf, Manifest)]) -> Result<Vec<Option<R
     let mut all = vec![None; sweep.runs()];
     for (dir, m) in set {
         let id = m.id();
-        let text = std::fs::read_to_string(dir.join(JOURNAL)).map_err(|e| MergeError::NotAShard {
+        let bytes = std::fs::read(dir.join(JOURNAL)).map_err(|e| MergeError::NotAShard {
             dir: dir.display().to_string(),
             reason: format!("{JOURNAL}: {e}"),
         })?;
+        let (results, _) = parse_journal(&bytes, sweep, id);
         let mut done = 0;
-        for (i, r) in text.lines().filter_map(|l| decode(l, sweep)) {
-            if id.owns(r.point) && all[i].is_none() {
+        for (i, r) in results.into_iter().enumerate() {
+            if let (Some(r), None) = (r, &all[i]) {
                 all[i] = Some(r);
                 done += 1;
             }
