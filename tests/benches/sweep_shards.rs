@@ -8,7 +8,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_tests::slurm::{have_slurm, Cluster};
-use ftc_tests::{bin, config, root, scratch};
+use ftc_tests::{bin, config, scratch};
 use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
@@ -90,20 +90,8 @@ fn main() {
     }
     let cluster = Cluster::start(&dir.join("cluster"));
     let study = dir.join("slurm");
-    let slurm_dir = root().join("config/slurm");
     let t0 = Instant::now();
-    let array = cluster.submit({
-        let mut c = cluster.sbatch(&dir, &bin("ftcctl"));
-        c.args(["--array=1-4", "--output", "log-%A_%a.out"]).arg(slurm_dir.join("sweep.sbatch"));
-        c.arg(&study).args(flags());
-        c
-    });
-    let merge_job = cluster.submit({
-        let mut c = cluster.sbatch(&dir, &bin("ftcctl"));
-        c.args([&format!("--dependency=afterok:{array}"), "--output", "log-merge.out"]);
-        c.arg(slurm_dir.join("merge.sbatch")).arg(&study);
-        c
-    });
+    let (array, merge_job) = cluster.submit_sweep(&dir, &bin("ftcctl"), (4, &study, &flags()));
     cluster.wait_done(&format!("{array},{merge_job}"), Duration::from_secs(1800));
     let slurm = t0.elapsed();
     same_csv(&dir.join("one"), &study.join("merged"));

@@ -66,18 +66,30 @@ impl Cluster {
         c
     }
 
-    /// `sbatch --parsable` from `chdir`, with `FTCCTL` set to `ftcctl`: add the job's arguments.
-    pub fn sbatch(&self, chdir: &Path, ftcctl: &Path) -> Command {
-        let mut c = self.command("sbatch");
-        c.args(["--parsable", "--chdir"]).arg(chdir).env("FTCCTL", ftcctl);
-        c
-    }
-
-    /// Runs a prepared `sbatch` and returns the job's id.
-    pub fn submit(&self, mut sbatch: Command) -> String {
-        let out = sbatch.output().unwrap();
-        assert!(out.status.success(), "sbatch: {}", String::from_utf8_lossy(&out.stderr));
-        String::from_utf8(out.stdout).unwrap().trim().to_owned()
+    /// Submits the shipped `config/slurm/sweep.sbatch` as a `tasks`-task array over `flags` into
+    /// `study`, and `merge.sbatch` after it, from `chdir` (logs `log-<job>_<task>.out` and
+    /// `log-merge.out`) with `FTCCTL` = `ftcctl`; returns the two job ids.
+    pub fn submit_sweep(
+        &self,
+        chdir: &Path,
+        ftcctl: &Path,
+        (tasks, study, flags): (usize, &Path, &[String]),
+    ) -> (String, String) {
+        let scripts = crate::root().join("config/slurm");
+        let submit = |args: &[&str], script: &str, rest: &[&std::ffi::OsStr]| {
+            let mut c = self.command("sbatch");
+            c.args(["--parsable", "--chdir"]).arg(chdir).env("FTCCTL", ftcctl).args(args);
+            let out = c.arg(scripts.join(script)).args(rest).output().unwrap();
+            assert!(out.status.success(), "sbatch {script}: {}", String::from_utf8_lossy(&out.stderr));
+            String::from_utf8(out.stdout).unwrap().trim().to_owned()
+        };
+        let mut rest = vec![study.as_os_str()];
+        rest.extend(flags.iter().map(std::ffi::OsStr::new));
+        let array =
+            submit(&[&format!("--array=1-{tasks}"), "--output", "log-%A_%a.out"], "sweep.sbatch", &rest);
+        let after = format!("--dependency=afterok:{array}");
+        let merge = submit(&[&after, "--output", "log-merge.out"], "merge.sbatch", &[study.as_os_str()]);
+        (array, merge)
     }
 
     /// Waits until none of `jobs` (comma-separated ids) is queued or running.

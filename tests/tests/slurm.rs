@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_tests::slurm::{have_slurm, read, Cluster};
-use ftc_tests::{bin, config, root, scratch};
+use ftc_tests::{bin, config, scratch};
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
@@ -49,19 +49,7 @@ fn a_four_shard_slurm_array_requeued_mid_shard_merges_to_the_one_machine_sweep()
 
     let cluster = Cluster::start(&dir.join("cluster"));
     let study = dir.join("study");
-    let slurm = root().join("config/slurm");
-    let array = cluster.submit({
-        let mut c = cluster.sbatch(&dir, &ftcctl);
-        c.args(["--array=1-4", "--output", "log-%A_%a.out"]).arg(slurm.join("sweep.sbatch"));
-        c.arg(&study).args(&flags);
-        c
-    });
-    let merge = cluster.submit({
-        let mut c = cluster.sbatch(&dir, &ftcctl);
-        c.args([&format!("--dependency=afterok:{array}"), "--output", "log-merge.out"]);
-        c.arg(slurm.join("merge.sbatch")).arg(&study);
-        c
-    });
+    let (array, merge) = cluster.submit_sweep(&dir, &ftcctl, (4, &study, &flags));
 
     // Task 2 killed (a requeue: SIGTERM, then back to pending) once its journal holds a run, and
     // made eligible at once (a requeued job waits two minutes by default).
