@@ -1,5 +1,6 @@
 //! `ftcctl mcap-info FILE`: what a recording holds — its run, channels, message counts, time
-//! range, each stream's cycles and the gaps between them, its attachments.
+//! range, each stream's cycles and the gaps between them, its attachments; and whether it is
+//! truncated (its recorder never finished it), with the last cycle it holds.
 
 use crate::{usage, Failure};
 use clap::Args;
@@ -57,6 +58,10 @@ fn cycles_of<F: Recorded>(rec: &Recording) -> Result<StreamCycles, ReadError> {
 #[derive(Debug, Serialize)]
 struct Info {
     file: String,
+    /// The recorder never finished the file: it holds the frames up to `last_cycle`.
+    truncated: bool,
+    /// The last cycle every stream with frames holds (each stream's own is in `streams`).
+    last_cycle: Option<u64>,
     metadata: std::collections::BTreeMap<String, String>,
     messages: u64,
     start_ns: u64,
@@ -102,6 +107,8 @@ fn info(args: &McapInfoArgs) -> Result<Info, ReadError> {
     let attachments = rec.attachments()?.into_iter().map(|(n, d)| (n, d.len())).collect();
     Ok(Info {
         file: args.file.display().to_string(),
+        truncated: rec.is_truncated(),
+        last_cycle: streams.iter().filter_map(|s| s.last_cycle).min(),
         metadata: rec.metadata()?,
         messages,
         start_ns,
@@ -136,6 +143,13 @@ pub fn run(args: &McapInfoArgs) -> Result<(), Failure> {
         format!("{:.6} s", i.start_ns as f64 / 1e9)
     };
     println!("{} messages, log time from {start} over {span:.3} s", i.messages);
+    if i.truncated {
+        let last = i.last_cycle.map_or("none".to_owned(), |k| k.to_string());
+        println!(
+            "truncated: its recorder never finished it (killed, or out of disk); its complete chunks hold \
+             every stream up to cycle {last}"
+        );
+    }
     println!("\n{:<4} {:<18} {:<12} {:<24} {:>10}", "id", "topic", "encoding", "schema", "messages");
     for c in &i.channels {
         println!(

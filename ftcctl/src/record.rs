@@ -156,7 +156,12 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
         StopFlag::install().map_err(|e| runtime(format!("cannot install the signal handlers: {e}")))?;
     let node = RigNode::new(rig, &format!("record-{}", std::process::id()), mode).map_err(runtime)?;
     let inlets = Inlets::open(&node)?;
-    let log = McapLog::create(&args.out, &info).map_err(runtime)?;
+    let files = match &cfg {
+        Some(c) => config_files(c)?,
+        None => Vec::new(),
+    };
+    let mut log = McapLog::create(&args.out, &info).map_err(runtime)?;
+    log.attach_now(&files).map_err(runtime)?;
     let mut tap = Tap::new(log, mode, None);
     // Every stream is recorded from the cycle after the newest one its tap already held.
     tap.start_after(inlets.set_aside().map_err(runtime)?);
@@ -170,11 +175,7 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
     let why = record(args, mode, &inlets, &mut tap, &stop)?;
     let (counts, gaps) = (tap.counts(), tap.gaps());
     let log = tap.finish().map_err(runtime)?;
-    let files = match &cfg {
-        Some(c) => config_files(c)?,
-        None => Vec::new(),
-    };
-    let path = log.finish(&files).map_err(runtime)?;
+    let path = log.finish(&[]).map_err(runtime)?;
     say_what_was_recorded(&path, why, counts, gaps, cfg.is_some());
     Ok(())
 }

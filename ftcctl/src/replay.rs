@@ -104,6 +104,13 @@ fn config(args: &ReplayArgs, rec: &Recording, scratch: &Scratch) -> Result<(RigC
 pub fn run(args: &ReplayArgs) -> Result<(), Failure> {
     let rec = Recording::open(&args.file).map_err(usage)?;
     let run = RecordedRun::read(&rec).map_err(usage)?;
+    if rec.is_truncated() {
+        eprintln!(
+            "ftcctl replay: {} is truncated (its recorder never finished it): replaying what it holds, up to cycle {}",
+            args.file.display(),
+            run.encoder.last().map_or(0, |f| f.k)
+        );
+    }
     let scratch = Scratch::new("config")?;
     let (cfg, source) = config(args, &rec, &scratch)?;
     let recorded_rate = run.metadata.get("rate_hz").and_then(|r| r.parse::<f64>().ok());

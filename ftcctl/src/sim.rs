@@ -43,7 +43,10 @@ fn run_one(
     let mut log = if mcap {
         std::fs::create_dir_all(dir).map_err(|e| runtime(format!("cannot create {}: {e}", dir.display())))?;
         let info = RunInfo::of(cfg, law.as_str(), "lockstep-in-process");
-        Some(McapLog::create(&dir.join(recording::FILE), &info).map_err(runtime)?)
+        run_folder::write_config(dir, cfg, law).map_err(runtime)?;
+        let mut log = McapLog::create(&dir.join(recording::FILE), &info).map_err(runtime)?;
+        log.attach_now(&recording::config_attachments(dir, cfg)).map_err(runtime)?;
+        Some(log)
     } else {
         None
     };

@@ -149,10 +149,8 @@ impl<'a> Rig<'a> {
         let mode = if self.realtime { "realtime" } else { "lockstep" };
         let info = RunInfo::of(&self.cfg, self.law.as_str(), mode);
         let mut log = McapLog::create(&self.out.join(recording::FILE), &info).map_err(runtime)?;
-        if !self.realtime {
-            // The lockstep rig's processes keep both CPUs busy: the file is written after the run.
-            log.spool_until_finish().map_err(runtime)?;
-        }
+        // Written as the run goes, in lockstep too: a killed `up` leaves a readable run.mcap.part.
+        log.attach_now(&recording::config_attachments(&self.out, &self.cfg)).map_err(runtime)?;
         Ok(Some(log))
     }
 

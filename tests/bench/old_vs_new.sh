@@ -4,7 +4,8 @@
 # bench, alternating old and new, five times each; prints each figure's median of five and the
 # new/old ratio. Each lockstep bench run is one repeat without the run.mcap pairs unless
 # FTC_BENCH_REPEATS / FTC_BENCH_MCAP_PAIRS say otherwise (the old side must know the knobs).
-# FTC_OLD_VS_NEW_SKIP_CONTROL=1 leaves the control-step bench out (a change it cannot see).
+# FTC_OLD_VS_NEW_SKIP_CONTROL=1 leaves the control-step bench out (a change it cannot see). With
+# FTC_BENCH_MCAP_PAIRS > 0 it also prints the pairs' figures: the recording up, --no-mcap, their ratio.
 #
 #   tests/bench/old_vs_new.sh <old-commit> [runs]
 #
@@ -61,6 +62,17 @@ for name, pattern in figures.items():
     if not m:
         sys.exit(f"the lockstep bench printed no {name}")
     print(side, name, m.group(1))
+# With FTC_BENCH_MCAP_PAIRS > 0: the recording lockstep up beside --no-mcap, pair by pair.
+pairs = {
+    "up_pairs_mcap": (r"run.mcap / --no-mcap\s+(\S+) / ", 1),
+    "up_pairs_no_mcap": (r"run.mcap / --no-mcap\s+\S+ / (\S+) cycles/s", 1),
+    "up_pairs_ratio": (r"median pair ratio (\S+),", 1),
+    "ftcctl_cpu_us_mcap": (r"CPU per cycle: (\S+) µs with run.mcap", 1),
+}
+for name, (pattern, group) in pairs.items():
+    m = re.search(pattern, text)
+    if m:
+        print(side, name, m.group(group))
 ' "$side" >>"$out/lockstep.txt"
     [ "${FTC_OLD_VS_NEW_SKIP_CONTROL:-0}" = 1 ] && continue
     (cd "$d" && "$cs" --bench --warm-up-time 2 --measurement-time 5 --noplot 2>/dev/null) |

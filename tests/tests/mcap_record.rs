@@ -265,9 +265,19 @@ fn truncated_corrupt_and_foreign_recordings_exit_2_and_write_nothing() {
         std::fs::write(&p, bytes).unwrap();
         p.to_str().unwrap().to_owned()
     };
-    let truncated = file("truncated.mcap", &good[..good.len() / 2]);
-    refused(&["replay", &truncated, "--out", o], &out, "not a complete MCAP file");
-    refused(&["mcap-info", &truncated], &out, "not a complete MCAP file");
+    // Cut before its first chunk of frames: nothing to read. Cut halfway: what it holds is read
+    // (a recorder killed mid-run), and said to be truncated.
+    let header_only = file("header-only.mcap", &good[..200]);
+    refused(&["replay", &header_only, "--out", o], &out, "not a readable MCAP file");
+    refused(&["mcap-info", &header_only], &out, "not a readable MCAP file");
+    let half = file("half.mcap", &good[..good.len() / 2]);
+    let info = run_ok(Command::new(bin("ftcctl")).args(["mcap-info", &half]));
+    assert!(info.contains("truncated"), "{info}");
+    let replayed = scratch("mcap-bad-half-replay");
+    let r = replay(Path::new(&half), &replayed, &[]);
+    let compared = r["difference"]["cycles_compared"].as_u64().unwrap();
+    assert!(compared > 100 && compared < CYCLES as u64, "{compared}");
+    assert_eq!(r["difference"]["differing_cycles"], 0);
     // Bytes flipped anywhere in the data — the chunks, at each eighth of the file: a clear error
     // every time, never a crash (the MCAP library trusts a chunk's inner lengths before its CRC;
     // ftc checks the CRC first). A message index between chunks is never read, so a flip there
@@ -287,7 +297,7 @@ fn truncated_corrupt_and_foreign_recordings_exit_2_and_write_nothing() {
     refused(
         &["replay", &file("text.mcap", b"not an mcap file at all"), "--out", o],
         &out,
-        "not a complete MCAP",
+        "not a readable MCAP",
     );
 
     let encoder = [0u8; std::mem::size_of::<EncoderFrame>()];
@@ -438,4 +448,93 @@ fn record_attached_to_a_realtime_rig_counts_what_it_could_not_keep() {
     assert_eq!(enc.last().unwrap().k, 2999, "{up_out}");
     let plant: Vec<PlantFrame> = own.frames().unwrap();
     assert_eq!(plant.first().unwrap().k, 0, "the state at rest before the clock is cycle 0");
+}
+
+/// Kills `ftcctl up` (SIGKILL) once its rig reached `at`, right after asking its cycle: the
+/// run.mcap.part it leaves is read by MCAP's Python library up to a cycle within a second of it,
+/// `mcap-info` says truncated, and `replay` replays it. Returns the part, the asked cycle and
+/// the last cycle Python read.
+fn kill_up_mid_run(name: &str, mode_args: &[&str], cfg: &Path, at: u64) -> (PathBuf, u64, u64) {
+    let dir = scratch(&format!("mcap-killed-{name}"));
+    let rig = format!("mcap-kill-{name}");
+    let run = dir.join("run");
+    let mut args = vec!["--config", cfg.to_str().unwrap(), "--duration", "30", "--rig", &rig, "--quiet"];
+    args.extend(mode_args);
+    args.extend(["--out", run.to_str().unwrap()]);
+    let mut up = up_in_background(&args);
+    assert!(ftc_tests::wait_for_cycle(&rig, at).is_some(), "the rig runs");
+    let asked = ftc_tests::rig_status(&rig).expect("status")["cycle"].as_u64().unwrap();
+    up.kill().unwrap();
+    up.wait().unwrap();
+    // Its children get SIGTERM from the kernel (PR_SET_PDEATHSIG) and stop the rig.
+    let start = std::time::Instant::now();
+    while ftc_tests::rig_status(&rig).is_some() {
+        assert!(start.elapsed().as_secs() < 30, "the rig outlived its ftcctl");
+    }
+    let part = run.join("run.mcap.part");
+    assert!(part.exists() && !run.join("run.mcap").exists(), "a killed up leaves the part");
+    assert!(!run.join("run.mcap.spool").exists(), "and no spool");
+    let script = ftc_tests::root().join("tests/python/read_truncated_mcap.py");
+    let o = Command::new(ftc_tests::python()).arg(script).arg(&part).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_ne!(v["ended"], "footer", "{v}");
+    assert!(v["chunks"].as_u64().unwrap() >= 2, "{v}");
+    let last = v["last_cycle"]["/encoder"].as_u64().unwrap();
+    let rate = 500;
+    assert!(
+        last.abs_diff(asked) <= rate,
+        "{name}: the file ends at cycle {last}, the rig was at {asked}: {v}"
+    );
+    // The recorder takes each stream's waiting frames in turn, so their ends differ by a batch.
+    for topic in ["/torque", "/drive", "/telemetry", "/plant"] {
+        let k = v["last_cycle"][topic].as_u64().unwrap();
+        assert!(k.abs_diff(asked) <= rate, "{name}: {topic} ends at {k}, the rig was at {asked}");
+    }
+    let info = run_ok(Command::new(bin("ftcctl")).args(["mcap-info", part.to_str().unwrap()]));
+    assert!(info.contains("truncated"), "{info}");
+    let json = run_ok(Command::new(bin("ftcctl")).args(["mcap-info", "--json", part.to_str().unwrap()]));
+    let i: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(i["truncated"], true);
+    assert!(i["last_cycle"].as_u64().unwrap().abs_diff(asked) <= rate, "{i}");
+    assert!(info.contains("config.toml"), "the config is attached at the start: {info}");
+    (part, asked, last)
+}
+
+#[test]
+fn a_killed_lockstep_up_leaves_a_recording_that_replays_its_trace_up_to_the_kill() {
+    let _slot = busy_slot();
+    let cfg = config("paper-sim.toml");
+    let (part, _, last) = kill_up_mid_run("lockstep", &[], &cfg, 3000);
+    let out = scratch("mcap-killed-lockstep-replay");
+    let r = replay(&part, &out, &[]);
+    let d = &r["difference"];
+    assert_eq!(d["differing_cycles"], 0, "{d}");
+    let compared = d["cycles_compared"].as_u64().unwrap();
+    assert!(compared + 500 >= last, "{compared} cycles compared, the file holds {last}");
+    // The run is deterministic: the replay's trace is the uninterrupted run's, row for row.
+    let whole = scratch("mcap-killed-lockstep-whole");
+    run_ok(
+        Command::new(bin("ftcctl"))
+            .args(["sim", "--config", cfg.to_str().unwrap(), "--duration", "30"])
+            .args(["--quiet", "--no-mcap", "--out", whole.to_str().unwrap()]),
+    );
+    let ours = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let full = std::fs::read_to_string(whole.join("trace.csv")).unwrap();
+    let rows = ours.lines().count();
+    assert!(rows as u64 + 500 >= last, "{rows} rows");
+    let differing = ours.lines().zip(full.lines()).position(|(a, b)| a != b);
+    assert_eq!(differing, None, "the replay's trace differs from the whole run's at that line");
+}
+
+#[test]
+fn a_killed_realtime_up_leaves_a_recording_readable_up_to_the_kill() {
+    let _slot = realtime_slot();
+    let dir = scratch("mcap-killed-rt-cfg");
+    let cfg = realtime_config(&dir, &[]);
+    let (part, asked, _) = kill_up_mid_run("realtime", &["--mode", "realtime"], &cfg, 1500);
+    let out = scratch("mcap-killed-realtime-replay");
+    let r = replay(&part, &out, &[]);
+    let compared = r["difference"]["cycles_compared"].as_u64().unwrap();
+    assert!(compared + 500 >= asked, "{compared} cycles compared; the rig was at {asked}");
 }

@@ -37,15 +37,28 @@ impl RunInfo {
 /// The run folder's files a recording carries: `config.toml`, the URDF it names and the reports
 /// (those that exist), so a recording alone can be replayed.
 pub fn folder_attachments(dir: &Path, cfg: &RigConfig) -> Vec<AttachedFile> {
+    let mut files = config_attachments(dir, cfg);
+    files.extend(read_files(dir, [("report.json", "application/json"), ("report.md", "text/markdown")]));
+    files
+}
+
+/// The files a run starts with, attached before its first frame ([`McapLog::attach_now`]): its
+/// `config.toml` and the URDF it names, so a recording cut short can still be replayed.
+pub fn config_attachments(dir: &Path, cfg: &RigConfig) -> Vec<AttachedFile> {
     let urdf = cfg.urdf_path().file_name().map(|n| n.to_string_lossy().into_owned());
-    let mut files = vec![("config.toml".to_owned(), "application/toml")];
+    let mut files = read_files(dir, [("config.toml", "application/toml")]);
     if let Some(u) = urdf {
-        files.push((u, "application/xml"));
+        files.extend(read_files(dir, [(u.as_str(), "application/xml")]));
     }
-    files.push(("report.json".to_owned(), "application/json"));
-    files.push(("report.md".to_owned(), "text/markdown"));
+    files
+}
+
+/// The `(name, media type)` files of `dir` that exist.
+fn read_files<'a>(dir: &Path, files: impl IntoIterator<Item = (&'a str, &'static str)>) -> Vec<AttachedFile> {
     files
         .into_iter()
-        .filter_map(|(name, media)| std::fs::read(dir.join(&name)).ok().map(|data| (name, media, data)))
+        .filter_map(|(name, media)| {
+            std::fs::read(dir.join(name)).ok().map(|data| (name.to_owned(), media, data))
+        })
         .collect()
 }

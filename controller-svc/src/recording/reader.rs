@@ -1,8 +1,12 @@
-//! Reads a `run.mcap` back: its summary (a file without one was not finished: truncated), the
-//! `ftc` metadata, the attachments, and each stream's raw frames, checked against this build's
-//! frame types (type name and layout) and joint count.
+//! Reads a `run.mcap` back: the `ftc` metadata, the attachments, and each stream's raw frames,
+//! checked against this build's frame types (type name and layout) and joint count. A finished
+//! file is read through its summary; one its recorder never finished (killed mid-run: no summary,
+//! no end magic) is salvaged: every whole record up to the cut is read, the `ftc.start` metadata
+//! stands in for the final `ftc` record, and [`Recording::is_truncated`] says so.
 
 use super::codec::{self, Recorded, LAYOUT_ENCODING, RAW_ENCODING};
+use super::writer::{FINAL_METADATA, START_METADATA};
+use ftc_shared::ipc::frames::EncoderFrame;
 use ftc_shared::ipc::stream::Stream;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -12,7 +16,7 @@ use std::path::{Path, PathBuf};
 pub enum ReadError {
     #[error("{path}: cannot read: {reason}")]
     Io { path: String, reason: String },
-    #[error("{path}: not a complete MCAP file (truncated, or not MCAP): {reason}")]
+    #[error("{path}: not a readable MCAP file (truncated, or not MCAP): {reason}")]
     Truncated { path: String, reason: String },
     #[error("{path}: corrupt: {reason}")]
     Corrupt { path: String, reason: String },
@@ -54,6 +58,22 @@ pub struct RecordedMessage {
 pub struct Recording {
     path: PathBuf,
     map: memmap2::Mmap,
+    /// The bytes of whole records: the file, or up to the cut of a truncated one.
+    end: usize,
+    truncated: bool,
+    contents: Contents,
+}
+
+/// What the summary lists, or what a scan of a truncated file found.
+#[derive(Default)]
+struct Contents {
+    channels: Vec<ChannelInfo>,
+    /// Each channel's schema data, by channel id.
+    schemas: BTreeMap<u16, Vec<u8>>,
+    /// First and last log time (ns), and the number of messages.
+    time: (u64, u64, u64),
+    metadata: Option<BTreeMap<String, String>>,
+    attachments: Vec<(String, Vec<u8>)>,
 }
 
 impl std::fmt::Debug for Recording {
@@ -71,7 +91,7 @@ pub fn known_topics() -> Vec<String> {
 }
 
 impl Recording {
-    /// Opens `path` and checks that it is a finished MCAP file.
+    /// Opens `path`: a finished MCAP file, or one cut short (its whole records are read).
     pub fn open(path: &Path) -> Result<Self, ReadError> {
         let p = path.display().to_string();
         let file = std::fs::File::open(path)
@@ -81,13 +101,18 @@ impl Recording {
         // report as corruption rather than undefined behaviour in safe code reading a `&[u8]`.
         let map = unsafe { memmap2::Mmap::map(&file) }
             .map_err(|e| ReadError::Io { path: p.clone(), reason: e.to_string() })?;
-        let rec = Recording { path: path.to_owned(), map };
-        if !rec.map.ends_with(MAGIC) || !rec.map.starts_with(MAGIC) {
-            let reason = "it does not begin and end with MCAP's magic bytes".to_owned();
-            return Err(ReadError::Truncated { path: p, reason });
+        let cut = |reason: &str| ReadError::Truncated { path: p.clone(), reason: reason.to_owned() };
+        if !map.starts_with(MAGIC) {
+            return Err(cut("it does not begin with MCAP's magic bytes"));
         }
-        scan(&rec.map).map_err(|reason| ReadError::Corrupt { path: p.clone(), reason })?;
-        rec.summary()?;
+        let finished = map.ends_with(MAGIC) && matches!(mcap::Summary::read(&map), Ok(Some(_)));
+        let end = scan(&map, !finished).map_err(|reason| ReadError::Corrupt { path: p.clone(), reason })?;
+        let contents = Contents::default();
+        let mut rec = Recording { path: path.to_owned(), map, end, truncated: !finished, contents };
+        rec.contents = if finished { rec.summarized()? } else { rec.salvaged()? };
+        if rec.truncated && rec.contents.time.2 == 0 {
+            return Err(cut("it was cut before its first complete chunk of frames"));
+        }
         Ok(rec)
     }
 
@@ -95,72 +120,89 @@ impl Recording {
         &self.path
     }
 
+    /// The recorder never finished the file (it was killed, or its disk filled): only the whole
+    /// records before the cut are read, and the metadata is what the recorder knew at its start.
+    pub fn is_truncated(&self) -> bool {
+        self.truncated
+    }
+
     fn p(&self) -> String {
         self.path.display().to_string()
     }
 
-    fn summary(&self) -> Result<mcap::Summary, ReadError> {
-        match mcap::Summary::read(&self.map) {
-            Ok(Some(s)) => Ok(s),
-            Ok(None) => {
-                Err(ReadError::Truncated { path: self.p(), reason: "it has no summary section".into() })
-            }
-            Err(e) => Err(ReadError::Truncated { path: self.p(), reason: e.to_string() }),
+    /// A finished file's contents, from its summary.
+    fn summarized(&self) -> Result<Contents, ReadError> {
+        let no_summary = |reason: String| ReadError::Truncated { path: self.p(), reason };
+        let s = mcap::Summary::read(&self.map)
+            .map_err(|e| no_summary(e.to_string()))?
+            .ok_or_else(|| no_summary("it has no summary section".into()))?;
+        let counts = s.stats.as_ref().map(|st| st.channel_message_counts.clone()).unwrap_or_default();
+        let mut c = Contents::default();
+        for ch in s.channels.values() {
+            let (name, encoding, data) = ch
+                .schema
+                .as_ref()
+                .map_or(Default::default(), |sc| (sc.name.clone(), sc.encoding.clone(), sc.data.to_vec()));
+            c.channels.push(ChannelInfo {
+                id: ch.id,
+                topic: ch.topic.clone(),
+                message_encoding: ch.message_encoding.clone(),
+                schema_name: name,
+                schema_encoding: encoding,
+                messages: counts.get(&ch.id).copied().unwrap_or(0),
+            });
+            c.schemas.insert(ch.id, data);
         }
+        c.channels.sort_by_key(|ch| ch.id);
+        c.time = s
+            .stats
+            .as_ref()
+            .map_or((0, 0, 0), |st| (st.message_start_time, st.message_end_time, st.message_count));
+        if let Some(index) = s.metadata_indexes.iter().find(|i| i.name == FINAL_METADATA) {
+            c.metadata = Some(mcap::read::metadata(&self.map, index).map_err(|e| self.corrupt(e))?.metadata);
+        }
+        for index in &s.attachment_indexes {
+            let a = mcap::read::attachment(&self.map, index).map_err(|e| self.corrupt(e))?;
+            c.attachments.push((a.name, a.data.into_owned()));
+        }
+        Ok(c)
+    }
+
+    /// A truncated file's contents, from its whole records (see [`Salvage`]).
+    fn salvaged(&self) -> Result<Contents, ReadError> {
+        let mut salvage = Salvage::default();
+        let records = mcap::read::ChunkFlattener::new_with_options(&self.map[..self.end], options(true))
+            .map_err(|e| self.corrupt(e))?;
+        for record in records {
+            salvage.take(record.map_err(|e| self.corrupt(e))?);
+        }
+        Ok(salvage.contents())
+    }
+
+    /// The messages of the whole records, in file order.
+    fn stream(&self) -> Result<mcap::MessageStream<'_>, ReadError> {
+        mcap::MessageStream::new_with_options(&self.map[..self.end], options(self.truncated))
+            .map_err(|e| self.corrupt(e))
     }
 
     /// The channels, by id, with their message counts.
     pub fn channels(&self) -> Result<Vec<ChannelInfo>, ReadError> {
-        let s = self.summary()?;
-        let counts = s.stats.as_ref().map(|st| st.channel_message_counts.clone()).unwrap_or_default();
-        let mut out: Vec<ChannelInfo> = s
-            .channels
-            .values()
-            .map(|c| ChannelInfo {
-                id: c.id,
-                topic: c.topic.clone(),
-                message_encoding: c.message_encoding.clone(),
-                schema_name: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                schema_encoding: c.schema.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
-                messages: counts.get(&c.id).copied().unwrap_or(0),
-            })
-            .collect();
-        out.sort_by_key(|c| c.id);
-        Ok(out)
+        Ok(self.contents.channels.clone())
     }
 
-    /// The first and last log time (ns) and the number of messages, from the statistics.
+    /// The first and last log time (ns) and the number of messages.
     pub fn time_range(&self) -> Result<(u64, u64, u64), ReadError> {
-        let s = self.summary()?;
-        Ok(s.stats
-            .map(|st| (st.message_start_time, st.message_end_time, st.message_count))
-            .unwrap_or((0, 0, 0)))
+        Ok(self.contents.time)
     }
 
-    /// The `ftc` metadata record.
+    /// The `ftc` metadata record (of a truncated file: what its recorder knew at the start).
     pub fn metadata(&self) -> Result<BTreeMap<String, String>, ReadError> {
-        let s = self.summary()?;
-        for index in &s.metadata_indexes {
-            if index.name == "ftc" {
-                let m = mcap::read::metadata(&self.map, index)
-                    .map_err(|e| ReadError::Corrupt { path: self.p(), reason: e.to_string() })?;
-                return Ok(m.metadata);
-            }
-        }
-        Err(ReadError::NoMetadata { path: self.p() })
+        self.contents.metadata.clone().ok_or_else(|| ReadError::NoMetadata { path: self.p() })
     }
 
     /// The attachments: name → bytes.
     pub fn attachments(&self) -> Result<Vec<(String, Vec<u8>)>, ReadError> {
-        let s = self.summary()?;
-        s.attachment_indexes
-            .iter()
-            .map(|index| {
-                mcap::read::attachment(&self.map, index)
-                    .map(|a| (a.name, a.data.into_owned()))
-                    .map_err(|e| ReadError::Corrupt { path: self.p(), reason: e.to_string() })
-            })
-            .collect()
+        Ok(self.contents.attachments.clone())
     }
 
     /// Refuses channels ftc does not write, and a joint count other than this build's.
@@ -193,11 +235,11 @@ impl Recording {
             .find(|c| c.topic == topic)
             .ok_or_else(|| ReadError::MissingChannel { path: self.p(), topic: topic.clone() })?;
         let expected = codec::type_name::<F>();
-        let layout_ok = {
-            let s = self.summary()?;
-            let ch = &s.channels[&channel.id];
-            ch.schema.as_ref().is_some_and(|sc| sc.data.as_ref() == codec::layout_json::<F>().as_bytes())
-        };
+        let layout_ok = self
+            .contents
+            .schemas
+            .get(&channel.id)
+            .is_some_and(|data| data.as_slice() == codec::layout_json::<F>().as_bytes());
         if channel.schema_name != expected
             || channel.message_encoding != RAW_ENCODING
             || channel.schema_encoding != LAYOUT_ENCODING
@@ -215,7 +257,7 @@ impl Recording {
         // The count is the file's word: a hint bounded by the file's own size, never trusted.
         let hint = channel.messages.min(self.map.len() as u64 / size as u64);
         let mut out = Vec::with_capacity(hint as usize);
-        for m in mcap::MessageStream::new(&self.map).map_err(|e| self.corrupt(e))? {
+        for m in self.stream()? {
             let m = m.map_err(|e| self.corrupt(e))?;
             if m.channel.id != channel.id {
                 continue;
@@ -235,7 +277,7 @@ impl Recording {
     pub fn json(&self, stream: Stream) -> Result<Vec<serde_json::Value>, ReadError> {
         let topic = format!("/{}", stream.as_str());
         let mut out = Vec::new();
-        for m in mcap::MessageStream::new(&self.map).map_err(|e| self.corrupt(e))? {
+        for m in self.stream()? {
             let m = m.map_err(|e| self.corrupt(e))?;
             if m.channel.topic != topic {
                 continue;
@@ -251,7 +293,7 @@ impl Recording {
     /// Every message, in the order written.
     pub fn messages(&self) -> Result<Vec<RecordedMessage>, ReadError> {
         let mut out = Vec::new();
-        for m in mcap::MessageStream::new(&self.map).map_err(|e| self.corrupt(e))? {
+        for m in self.stream()? {
             let m = m.map_err(|e| self.corrupt(e))?;
             out.push(RecordedMessage {
                 topic: m.channel.topic.clone(),
@@ -280,15 +322,20 @@ const MAX_CHUNK_BYTES: u64 = 1 << 30;
 /// Walks the file's top-level records before the MCAP library parses them: every length must
 /// fit in the file, and every chunk must inflate to its stated size and CRC. The library trusts
 /// the lengths inside a chunk before it checks the chunk's CRC, so a corrupt one would be a huge
-/// allocation there; here it is an error.
-fn scan(bytes: &[u8]) -> Result<(), String> {
+/// allocation there; here it is an error. Returns where the whole records end: the file's end,
+/// or (`cut`, a file its recorder never finished) before a last record the cut tore.
+fn scan(bytes: &[u8], cut: bool) -> Result<usize, String> {
     let le64 = |at: usize| bytes.get(at..at + 8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])));
+    let stop = if cut { bytes.len() } else { bytes.len().saturating_sub(MAGIC.len()) };
     let mut at = MAGIC.len();
-    while at + 9 <= bytes.len().saturating_sub(MAGIC.len()) {
+    while at + 9 <= stop {
         let op = bytes[at];
         let len = le64(at + 1).unwrap_or(u64::MAX);
         let body = at + 9;
-        let room = (bytes.len() - body) as u64;
+        let room = (stop - body) as u64;
+        if len > room && cut {
+            return Ok(at);
+        }
         if len > room {
             return Err(format!("record 0x{op:02x} at byte {at} claims {len} bytes; {room} remain"));
         }
@@ -298,7 +345,7 @@ fn scan(bytes: &[u8]) -> Result<(), String> {
         }
         at = body + len as usize;
     }
-    Ok(())
+    Ok(if cut { at } else { bytes.len() })
 }
 
 /// A chunk record's body: message_start_time, message_end_time, uncompressed_size (u64 each),
@@ -339,4 +386,95 @@ fn check_chunk(body: &[u8]) -> Result<(), String> {
         return Err("its CRC does not match its contents".to_owned());
     }
     Ok(())
+}
+
+/// The reader's options: a truncated file has no end magic.
+fn options(truncated: bool) -> enumset::EnumSet<mcap::read::Options> {
+    if truncated {
+        enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic)
+    } else {
+        enumset::EnumSet::empty()
+    }
+}
+
+/// What a truncated file's records say, gathered in one pass: schemas and channels as they come,
+/// messages counted per channel, the start and final metadata, the attachments, and tick 0's wall
+/// time from the first encoder frame (log time − k·T), for a start record that did not know it.
+#[derive(Default)]
+struct Salvage {
+    schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
+    channels: BTreeMap<u16, mcap::records::Channel>,
+    counts: BTreeMap<u16, u64>,
+    time: Option<(u64, u64, u64)>,
+    start: Option<BTreeMap<String, String>>,
+    finals: Option<BTreeMap<String, String>>,
+    attachments: Vec<(String, Vec<u8>)>,
+    tick0: Option<u64>,
+}
+
+impl Salvage {
+    fn take(&mut self, record: mcap::records::Record<'_>) {
+        use mcap::records::Record;
+        match record {
+            Record::Schema { header, data } => {
+                self.schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
+            }
+            Record::Channel(ch) => {
+                self.channels.insert(ch.id, ch);
+            }
+            Record::Message { header, data } => {
+                *self.counts.entry(header.channel_id).or_default() += 1;
+                let t = header.log_time;
+                self.time = Some(self.time.map_or((t, t, 1), |(a, b, n)| (a.min(t), b.max(t), n + 1)));
+                if self.tick0.is_none() {
+                    self.tick0 = self.encoder_tick0(header.channel_id, t, &data);
+                }
+            }
+            Record::Metadata(m) if m.name == START_METADATA => self.start = Some(m.metadata),
+            Record::Metadata(m) if m.name == FINAL_METADATA => self.finals = Some(m.metadata),
+            Record::Attachment { header, data, .. } => {
+                self.attachments.push((header.name, data.into_owned()))
+            }
+            _ => {}
+        }
+    }
+
+    /// Tick 0's wall time from an encoder frame on `/encoder/raw` logged at `t`.
+    fn encoder_tick0(&self, channel: u16, t: u64, data: &[u8]) -> Option<u64> {
+        let raw = format!("/{}/raw", Stream::Encoder.as_str());
+        self.channels.get(&channel).filter(|c| c.topic == raw)?;
+        let f: EncoderFrame = codec::from_raw(data)?;
+        let period: u64 = self.start.as_ref()?.get("period_ns")?.parse().ok()?;
+        t.checked_sub(f.k.checked_mul(period)?)
+    }
+
+    fn contents(self) -> Contents {
+        let mut c = Contents {
+            time: self.time.unwrap_or_default(),
+            attachments: self.attachments,
+            ..Default::default()
+        };
+        for (id, ch) in &self.channels {
+            let (name, encoding, data) = self.schemas.get(&ch.schema_id).cloned().unwrap_or_default();
+            c.channels.push(ChannelInfo {
+                id: *id,
+                topic: ch.topic.clone(),
+                message_encoding: ch.message_encoding.clone(),
+                schema_name: name,
+                schema_encoding: encoding,
+                messages: self.counts.get(id).copied().unwrap_or(0),
+            });
+            c.schemas.insert(*id, data);
+        }
+        let tick0 = self.tick0.unwrap_or(0);
+        c.metadata = self.finals.or(self.start.map(|mut m| {
+            if m.get("mode").is_some_and(|v| v == "realtime")
+                && m.get("start_wall_ns").is_none_or(|v| v == "0")
+            {
+                m.insert("start_wall_ns".into(), tick0.to_string());
+            }
+            m
+        }));
+        c
+    }
 }

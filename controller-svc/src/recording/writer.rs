@@ -1,32 +1,33 @@
-//! Writes `run.mcap` as a run goes: two channels per stream (`/encoder/raw` and `/encoder`, …),
-//! lz4-compressed chunks closed and flushed at about 1 MiB or 1 s of log time, whichever comes
-//! first (memory stays bounded on a day-long run; a killed recorder's `.part` holds every closed
-//! chunk), and at the end the attachments (config, URDF, report), the metadata and the summary and
-//! index sections, so a reader can seek. The file is written as `run.mcap.part` and renamed when
-//! it is complete: a file named `.mcap` is always whole.
-//!
-//! A lockstep rig keeps both CPUs busy, and every microsecond the recorder spends there is taken
-//! from the chain; so it can [spool](McapLog::spool_until_finish) instead: while the run goes each
-//! frame's bytes are appended to `run.mcap.spool` (a copy, no encoding or compression), and
-//! [`McapLog::finish`] writes the MCAP file from it, the same messages in the same order.
+//! Writes `run.mcap` as a run goes, in every mode: first the channels, an `ftc.start` metadata
+//! record (what the run is, as known at its start) and the files known then ([`McapLog::attach_now`]:
+//! config, URDF); then two channels per stream (`/encoder/raw` and `/encoder`, …) in lz4 chunks
+//! closed and flushed at about 1 MiB or half a second of log time, whichever comes first (memory
+//! stays bounded on a day-long run, and a recorder killed mid-run leaves a `.part` whose every
+//! closed chunk is readable: [`super::reader`] salvages it); at the end the `ftc` metadata, the
+//! other attachments (reports) and the summary and index sections, so a reader can seek. The file
+//! is written as `run.mcap.part` and renamed when it is complete: a file named `.mcap` is whole.
 
 use super::codec::{self, JsonWriter, Recorded, LAYOUT_ENCODING, RAW_ENCODING};
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// Target uncompressed chunk size.
 const CHUNK_BYTES: u64 = 1 << 20;
 
 /// A chunk is closed once it spans this much log time, full or not: a recorder killed mid-run
-/// loses at most about a second (log time, not the wall's, so a lockstep file stays reproducible).
+/// loses at most this and its last batch, well within a second (log time, not the wall's, so a
+/// lockstep file stays reproducible).
 /// Both closes are the recorder's own (the MCAP writer's size limit is off), so one clock decides.
-const CHUNK_SPAN_NS: u64 = 1_000_000_000;
+const CHUNK_SPAN_NS: u64 = 500_000_000;
 
-/// The spool's write buffer: the recorder touches the disk once per this many bytes.
-const SPOOL_BUFFER: usize = 1 << 20;
+/// The metadata record written at the start: what the run is, as known then.
+pub const START_METADATA: &str = "ftc.start";
+
+/// The metadata record written at the end: the final word (tick 0's wall time, the cycles).
+pub const FINAL_METADATA: &str = "ftc";
 
 /// Writing the recording failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -75,18 +76,11 @@ pub struct McapLog {
     /// Per stream, in `Stream` order: encoder, torque, drive, plant, telemetry.
     channels: [Channels; 5],
     json: JsonWriter,
-    /// Frames kept for [`McapLog::finish`] ([`McapLog::spool_until_finish`]).
-    spool: Option<Spool>,
+    /// Names of the files attached so far ([`McapLog::attach_now`]).
+    attached: Vec<String>,
     /// Log time of the open chunk's first message, and its message bytes so far.
     chunk_since_ns: Option<u64>,
     chunk_bytes: u64,
-}
-
-/// Frames appended as they come, each as its stream's slot (1 byte), its publish time (8 bytes,
-/// little-endian) and its raw bytes (the slot says how many).
-struct Spool {
-    path: PathBuf,
-    file: BufWriter<File>,
 }
 
 impl std::fmt::Debug for McapLog {
@@ -129,7 +123,7 @@ impl McapLog {
         add::<PlantFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
         add::<TelemetryFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
         let period_ns = (1e9 / info.rate_hz).round() as u64;
-        Ok(McapLog {
+        let mut log = McapLog {
             writer,
             path: path.to_owned(),
             part,
@@ -138,14 +132,20 @@ impl McapLog {
             info: info.clone(),
             channels,
             json: JsonWriter::default(),
-            spool: None,
+            attached: Vec::new(),
             chunk_since_ns: None,
             chunk_bytes: 0,
-        })
+        };
+        // On disk before the first frame, so a file cut short still says what it holds.
+        let start = log.metadata(START_METADATA);
+        log.writer.write_metadata(&start).map_err(mcap_err)?;
+        log.writer.flush().map_err(mcap_err)?;
+        Ok(log)
     }
 
-    /// The `ftc` metadata record, written at the end (real time learns tick 0's wall time late).
-    fn metadata(&self) -> mcap::records::Metadata {
+    /// The `name` metadata record: `ftc.start` at the start, `ftc` at the end (real time learns
+    /// tick 0's wall time late, and an attached recorder its cycles).
+    fn metadata(&self, name: &str) -> mcap::records::Metadata {
         let (info, period_ns) = (&self.info, self.period_ns);
         let metadata = BTreeMap::from([
             ("rig".to_owned(), info.rig.clone()),
@@ -158,7 +158,43 @@ impl McapLog {
             ("start_wall_ns".to_owned(), self.start_wall_ns.to_string()),
             ("ftc_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
         ]);
-        mcap::records::Metadata { name: "ftc".into(), metadata }
+        mcap::records::Metadata { name: name.into(), metadata }
+    }
+
+    /// Attaches `files` (name, media type, bytes) now, before the frames, so a file cut short
+    /// carries them (the config a replay needs); [`McapLog::finish`] leaves out those it is given
+    /// again.
+    pub fn attach_now(&mut self, files: &[AttachedFile]) -> Result<(), RecordError> {
+        for file in files {
+            self.attach(file)?;
+        }
+        let p = &self.path;
+        self.writer
+            .flush()
+            .map_err(|e| RecordError::Mcap { path: p.display().to_string(), reason: e.to_string() })
+    }
+
+    fn attach(&mut self, (name, media_type, data): &AttachedFile) -> Result<(), RecordError> {
+        if self.attached.contains(name) {
+            return Ok(());
+        }
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let attachment = mcap::Attachment {
+            log_time: self.start_wall_ns,
+            create_time: now,
+            name: name.clone(),
+            media_type: (*media_type).to_owned(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        self.writer.attach(&attachment).map_err(|e| RecordError::Mcap {
+            path: self.path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        self.attached.push(name.clone());
+        Ok(())
     }
 
     /// The file this becomes.
@@ -179,19 +215,7 @@ impl McapLog {
     /// Records `frame` on its stream's two channels; `published_ns` is when it was sent (wall
     /// clock, ns) or 0 to use the log time.
     pub fn record<F: Recorded>(&mut self, frame: &F, published_ns: u64) -> Result<(), RecordError> {
-        let slot = slot(F::STREAM);
-        self.channels[slot].messages += 1;
-        let Some(spool) = &mut self.spool else { return self.write(frame, published_ns) };
-        let file = &mut spool.file;
-        let written = file
-            .write_all(&[slot as u8])
-            .and_then(|()| file.write_all(&published_ns.to_le_bytes()))
-            .and_then(|()| file.write_all(codec::raw(frame)));
-        written.map_err(|e| RecordError::Io { path: spool.path.display().to_string(), reason: e.to_string() })
-    }
-
-    /// Writes `frame`'s two messages.
-    fn write<F: Recorded>(&mut self, frame: &F, published_ns: u64) -> Result<(), RecordError> {
+        self.channels[slot(F::STREAM)].messages += 1;
         let k = frame.cycle();
         let log_time = self.log_time_ns(k);
         let publish_time = if published_ns == 0 { log_time } else { published_ns };
@@ -218,58 +242,6 @@ impl McapLog {
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
     }
 
-    /// From now on, keep the frames in `run.mcap.spool` and write the MCAP file in
-    /// [`McapLog::finish`]: for a lockstep rig, whose processes poll and keep both CPUs busy, the
-    /// recorder only copies bytes while it runs. Memory stays bounded (a 1 MiB buffer); the spool
-    /// is removed when the file is done.
-    pub fn spool_until_finish(&mut self) -> Result<(), RecordError> {
-        let path = self.path.with_extension("mcap.spool");
-        let io =
-            |e: std::io::Error| RecordError::Io { path: path.display().to_string(), reason: e.to_string() };
-        let file = BufWriter::with_capacity(SPOOL_BUFFER, File::create(&path).map_err(io)?);
-        self.spool = Some(Spool { path, file });
-        Ok(())
-    }
-
-    /// Writes the spooled frames, in the order they came.
-    fn write_spool(&mut self, spool: Spool) -> Result<(), RecordError> {
-        let p = spool.path.display().to_string();
-        let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
-        // Flushed and closed before it is read back.
-        spool.file.into_inner().map_err(|e| io(e.into_error()))?;
-        let mut from = BufReader::with_capacity(SPOOL_BUFFER, File::open(&spool.path).map_err(io)?);
-        let mut bytes = [0u8; 1 + 8 + MAX_FRAME];
-        loop {
-            match from.read_exact(&mut bytes[..1]) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
-                Err(e) => return Err(io(e)),
-            }
-            let slot = usize::from(bytes[0]);
-            let size =
-                FRAME_SIZES.get(slot).copied().ok_or_else(|| io(std::io::ErrorKind::InvalidData.into()))?;
-            from.read_exact(&mut bytes[1..9 + size]).map_err(io)?;
-            let published_ns = u64::from_le_bytes(bytes[1..9].try_into().unwrap_or_default());
-            let raw = &bytes[9..9 + size];
-            match slot {
-                0 => self.write_raw::<EncoderFrame>(raw, published_ns)?,
-                1 => self.write_raw::<TorqueFrame>(raw, published_ns)?,
-                2 => self.write_raw::<DriveFrame>(raw, published_ns)?,
-                3 => self.write_raw::<PlantFrame>(raw, published_ns)?,
-                _ => self.write_raw::<TelemetryFrame>(raw, published_ns)?,
-            }
-        }
-        std::fs::remove_file(&spool.path).map_err(io)
-    }
-
-    fn write_raw<F: Recorded>(&mut self, raw: &[u8], published_ns: u64) -> Result<(), RecordError> {
-        let frame: F = codec::from_raw(raw).ok_or_else(|| RecordError::Io {
-            path: self.path.display().to_string(),
-            reason: "a spooled frame has the wrong size".to_owned(),
-        })?;
-        self.write(&frame, published_ns)
-    }
-
     /// Messages recorded per stream (encoder, torque, drive, plant, telemetry).
     pub fn counts(&self) -> [u64; 5] {
         self.channels.map(|c| c.messages)
@@ -280,24 +252,10 @@ impl McapLog {
     pub fn finish(mut self, files: &[AttachedFile]) -> Result<PathBuf, RecordError> {
         let p = self.path.display().to_string();
         let err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
-        if let Some(spool) = self.spool.take() {
-            self.write_spool(spool)?;
-        }
-        let metadata = self.metadata();
+        let metadata = self.metadata(FINAL_METADATA);
         self.writer.write_metadata(&metadata).map_err(err)?;
-        for (name, media_type, data) in files {
-            let attachment = mcap::Attachment {
-                log_time: self.start_wall_ns,
-                create_time: now,
-                name: name.clone(),
-                media_type: (*media_type).to_owned(),
-                data: std::borrow::Cow::Borrowed(data),
-            };
-            self.writer.attach(&attachment).map_err(err)?;
+        for file in files {
+            self.attach(file)?;
         }
         self.writer.finish().map_err(err)?;
         drop(self.writer);
@@ -309,35 +267,10 @@ impl McapLog {
     /// Leaves no half-written file behind (an interrupted run keeps what `finish` was given).
     pub fn abandon(self) {
         let part = self.part.clone();
-        let spool = self.spool.as_ref().map(|s| s.path.clone());
         drop(self);
         let _ = std::fs::remove_file(part);
-        if let Some(spool) = spool {
-            let _ = std::fs::remove_file(spool);
-        }
     }
 }
-
-/// Bytes of each stream's frame, by slot.
-const FRAME_SIZES: [usize; 5] = [
-    size_of::<EncoderFrame>(),
-    size_of::<TorqueFrame>(),
-    size_of::<DriveFrame>(),
-    size_of::<PlantFrame>(),
-    size_of::<TelemetryFrame>(),
-];
-
-/// The largest frame.
-const MAX_FRAME: usize = {
-    let (mut max, mut i) = (0, 0);
-    while i < FRAME_SIZES.len() {
-        if FRAME_SIZES[i] > max {
-            max = FRAME_SIZES[i];
-        }
-        i += 1;
-    }
-    max
-};
 
 /// Adds `F`'s two channels.
 fn add<F: Recorded>(
@@ -358,7 +291,7 @@ fn add<F: Recorded>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recording::reader::Recording;
+    use crate::recording::reader::{ReadError, Recording};
     use bytemuck::Zeroable;
 
     fn info() -> RunInfo {
@@ -401,25 +334,7 @@ mod tests {
     }
 
     #[test]
-    fn a_spooled_recording_has_the_same_messages_as_one_written_as_it_goes() {
-        let d = dir("spool");
-        let mut direct = McapLog::create(&d.join("direct.mcap"), &info()).unwrap();
-        fill(&mut direct);
-        let mut spooled = McapLog::create(&d.join("spooled.mcap"), &info()).unwrap();
-        spooled.spool_until_finish().unwrap();
-        fill(&mut spooled);
-        assert!(d.join("spooled.mcap.spool").exists());
-        assert_eq!(spooled.counts(), direct.counts());
-        let (a, b) = (direct.finish(&[]).unwrap(), spooled.finish(&[]).unwrap());
-        assert!(!d.join("spooled.mcap.spool").exists(), "the spool is removed once the file is done");
-        let messages = |p: &Path| Recording::open(p).unwrap().messages().unwrap();
-        let (a, b) = (messages(&a), messages(&b));
-        assert_eq!(a.len(), 30);
-        assert_eq!(a, b);
-    }
-
-    #[test]
-    fn a_chunk_closes_after_a_second_of_log_time_and_is_on_disk_before_the_file_is_finished() {
+    fn a_chunk_closes_after_half_a_second_of_log_time_and_is_on_disk_before_the_file_is_finished() {
         let d = dir("span");
         let mut log = McapLog::create(&d.join("run.mcap"), &info()).unwrap();
         // 2.5 s at 500 Hz of small frames: far below 1 MiB, so only the span closes chunks.
@@ -431,23 +346,86 @@ mod tests {
         // Unfinished, the part already holds the closed chunks: what a SIGKILL would leave.
         let part = std::fs::read(d.join("run.mcap.part")).unwrap();
         let chunks = part.windows(7).filter(|w| *w == b"\x03\0\0\0lz4").count();
-        assert!(chunks >= 2, "{chunks} chunks on disk before finish");
+        assert!(chunks >= 4, "{chunks} chunks on disk before finish");
         let done = log.finish(&[]).unwrap();
         let bytes = std::fs::read(done).unwrap();
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let spans: Vec<(u64, u64)> =
             summary.chunk_indexes.iter().map(|c| (c.message_start_time, c.message_end_time)).collect();
-        assert_eq!(spans.len(), 3, "{spans:?}");
+        // The channels' own chunk (closed by the start metadata), then one per half second.
+        assert_eq!(spans.len(), 6, "{spans:?}");
         assert!(spans.iter().all(|(a, b)| b - a < CHUNK_SPAN_NS), "{spans:?}");
     }
 
     #[test]
-    fn an_abandoned_spooled_recording_leaves_no_file() {
+    fn a_part_cut_anywhere_reads_back_as_truncated_with_a_prefix_of_the_frames() {
+        let d = dir("cut");
+        let mut log = McapLog::create(&d.join("run.mcap"), &info()).unwrap();
+        log.attach_now(&[("config.toml".to_owned(), "application/toml", b"[rig]".to_vec())]).unwrap();
+        for k in 0..1250u64 {
+            let mut e = EncoderFrame::zeroed();
+            e.k = k;
+            log.record(&e, 0).unwrap();
+            let mut t = TorqueFrame::zeroed();
+            (t.k, t.tau_nm[1]) = (k, k as f64);
+            log.record(&t, 0).unwrap();
+        }
+        // What a SIGKILL leaves: the closed chunks, and whatever the buffer had written of the next.
+        let part = std::fs::read(d.join("run.mcap.part")).unwrap();
+        let whole: Vec<EncoderFrame> = Recording::open(&log.finish(&[]).unwrap()).unwrap().frames().unwrap();
+        let (mut read, mut refused) = (0, 0);
+        for cut in (0..part.len()).step_by(997).chain([part.len()]) {
+            let p = d.join(format!("cut-{cut}.mcap"));
+            std::fs::write(&p, &part[..cut]).unwrap();
+            match Recording::open(&p) {
+                Ok(rec) => {
+                    assert!(rec.is_truncated());
+                    assert_eq!(rec.metadata().unwrap()["rig"], "writer-test", "the start's metadata");
+                    assert_eq!(rec.attachments().unwrap()[0].0, "config.toml");
+                    let enc: Vec<EncoderFrame> = rec.frames().unwrap();
+                    let tau: Vec<TorqueFrame> = rec.frames().unwrap();
+                    assert_eq!(enc[..], whole[..enc.len()], "a prefix, cut at {cut}");
+                    assert!(tau.iter().zip(&enc).all(|(t, e)| t.k == e.k && t.tau_nm[1] == t.k as f64));
+                    let counts = rec.channels().unwrap();
+                    assert_eq!(
+                        counts.iter().find(|c| c.topic == "/encoder").unwrap().messages,
+                        enc.len() as u64
+                    );
+                    read += 1;
+                }
+                Err(e) => {
+                    assert!(matches!(e, ReadError::Truncated { .. }), "cut at {cut}: {e}");
+                    refused += 1;
+                }
+            }
+        }
+        assert!(read > 10 && refused > 0, "{read} read, {refused} refused");
+    }
+
+    #[test]
+    fn an_abandoned_recording_leaves_no_file() {
         let d = dir("abandon");
         let mut log = McapLog::create(&d.join("run.mcap"), &info()).unwrap();
-        log.spool_until_finish().unwrap();
         fill(&mut log);
         log.abandon();
         assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn files_attached_at_the_start_are_on_disk_at_once_and_not_attached_twice() {
+        let d = dir("attach");
+        let mut log = McapLog::create(&d.join("run.mcap"), &info()).unwrap();
+        let config = ("config.toml".to_owned(), "application/toml", b"[rig]".to_vec());
+        log.attach_now(std::slice::from_ref(&config)).unwrap();
+        let part = std::fs::read(d.join("run.mcap.part")).unwrap();
+        assert!(part.windows(11).any(|w| w == b"config.toml"), "attached before any frame");
+        assert!(part.windows(9).any(|w| w == START_METADATA.as_bytes()), "with the start metadata");
+        fill(&mut log);
+        let report = ("report.md".to_owned(), "text/markdown", b"# run".to_vec());
+        let done = log.finish(&[config, report]).unwrap();
+        let rec = Recording::open(&done).unwrap();
+        let names: Vec<String> = rec.attachments().unwrap().into_iter().map(|(n, _)| n).collect();
+        assert_eq!(names, ["config.toml", "report.md"]);
+        assert_eq!(rec.metadata().unwrap()["cycles"], "3");
     }
 }

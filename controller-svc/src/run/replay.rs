@@ -47,10 +47,10 @@ pub struct RecordedRun {
 
 impl RecordedRun {
     /// Every stream of `rec`, checked to be ftc's with this build's frames; the encoder frames
-    /// must come in cycle order.
+    /// must come in cycle order. Of a truncated recording, the cycles it holds whole.
     pub fn read(rec: &Recording) -> Result<Self, ReplayError> {
         rec.check_ftc()?;
-        let run = RecordedRun {
+        let mut run = RecordedRun {
             encoder: rec.frames()?,
             torque: rec.frames()?,
             drive: rec.frames()?,
@@ -58,6 +58,9 @@ impl RecordedRun {
             telemetry: rec.frames()?,
             metadata: rec.metadata()?,
         };
+        if rec.is_truncated() {
+            run.keep_whole_cycles();
+        }
         let path = rec.path().display().to_string();
         if run.encoder.is_empty() {
             return Err(ReplayError::Empty { path });
@@ -68,6 +71,28 @@ impl RecordedRun {
             }
         }
         Ok(run)
+    }
+
+    /// A recording cut short ends its streams at different cycles (its recorder takes each
+    /// stream's frames in turn): keeps the cycles whose every part is in, a cycle's row also
+    /// needing the next drive frame (its status) and the next plant frame (its true φ).
+    fn keep_whole_cycles(&mut self) {
+        let last = |ks: Option<u64>| ks.unwrap_or(0);
+        let whole = [
+            last(self.encoder.last().map(|f| f.k)),
+            last(self.torque.last().map(|f| f.k)),
+            last(self.telemetry.last().map(|f| f.k)),
+            last(self.drive.last().map(|f| f.k)).saturating_sub(1),
+            last(self.plant.last().map(|f| f.k)).saturating_sub(1),
+        ]
+        .into_iter()
+        .min()
+        .unwrap_or(0);
+        self.encoder.retain(|f| f.k <= whole);
+        self.torque.retain(|f| f.k <= whole);
+        self.telemetry.retain(|f| f.k <= whole);
+        self.drive.retain(|f| f.k <= whole + 1);
+        self.plant.retain(|f| f.k <= whole + 1);
     }
 
     /// The law the run started with (its first telemetry or torque frame).
