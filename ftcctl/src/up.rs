@@ -35,10 +35,14 @@ pub struct UpArgs {
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
     pub inject_delay: Vec<String>,
     /// `on-failure`: restart plant-sim or controller-svc when it dies, as systemd's
-    /// `Restart=on-failure` would (at most 5 restarts); the bridge holds and safe-stops meanwhile.
-    /// `no` (default): a dead child ends the run.
+    /// `Restart=on-failure` would (at most `--max-restarts`); the bridge holds and safe-stops
+    /// meanwhile. `no` (default): a dead child ends the run.
     #[arg(long, value_enum, default_value_t = Restart::No)]
     pub restart: Restart,
+    /// The most restarts `--restart on-failure` makes in one run (systemd's `StartLimitBurst`);
+    /// one more death ends the run.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub max_restarts: u32,
     /// Realtime: afterwards run the lockstep twin — the same config and law, each torque applied
     /// the measured median delay after its tick — into RUN/twin, and compare the two
     /// (compare.md, compare.json, report.json `twin`).
@@ -57,12 +61,9 @@ pub struct UpArgs {
 pub enum Restart {
     /// A dead child ends the run.
     No,
-    /// Restart plant-sim or controller-svc (at most 5 times).
+    /// Restart plant-sim or controller-svc (at most `--max-restarts` times).
     OnFailure,
 }
-
-/// Restarts `--restart on-failure` allows in one run.
-const MAX_RESTARTS: u32 = 5;
 
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(3);
@@ -265,7 +266,7 @@ impl<'a> Rig<'a> {
         Ok(Supervision { interrupted, restarts, wall_s: t0.elapsed().as_secs_f64(), cpu })
     }
 
-    /// A child failed: restarted in its place (`--restart on-failure`, at most `MAX_RESTARTS`;
+    /// A child failed: restarted in its place (`--restart on-failure`, at most `--max-restarts`;
     /// never hw-bridge, the run's clock: a new one would start a new run), else the run fails.
     fn restart_or_fail(
         &self,
@@ -274,12 +275,10 @@ impl<'a> Rig<'a> {
         restarts: &mut u32,
     ) -> Result<(), Failure> {
         let what = format!("failed: {}", describe(status));
-        if self.args.restart == Restart::OnFailure && child.role != Role::Bridge && *restarts < MAX_RESTARTS {
+        let most = self.args.max_restarts;
+        if self.args.restart == Restart::OnFailure && child.role != Role::Bridge && *restarts < most {
             *restarts += 1;
-            eprintln!(
-                "ftcctl up: {} {what}; restarting it ({restarts} of at most {MAX_RESTARTS})",
-                child.name
-            );
+            eprintln!("ftcctl up: {} {what}; restarting it ({restarts} of at most {most})", child.name);
             return match self.start(child.role) {
                 Ok(new) => {
                     *child = new;
