@@ -89,12 +89,12 @@ class Rig:
         self.stress = []
         self.rss = {}
 
-    def ftcctl(self, *args, timeout=10):
+    def ftcctl(self, *args, timeout=10, whole=False):
         p = subprocess.run([str(self.bin / "ftcctl"), *args, "--rig", self.name], capture_output=True, text=True, timeout=timeout)
-        return p.returncode, (p.stdout + p.stderr).strip()[-300:]
+        return p.returncode, p.stdout if whole else (p.stdout + p.stderr).strip()[-300:]
 
     def status(self):
-        code, text = self.ftcctl("status", "--json", "--timeout-ms", "500")
+        code, text = self.ftcctl("status", "--json", "--timeout-ms", "500", whole=True)
         try:
             return json.loads(text) if code == 0 else None
         except json.JSONDecodeError:
@@ -238,6 +238,7 @@ def main():
     ap.add_argument("--seconds", type=float, required=True)
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--schedule-only", action="store_true")
+    ap.add_argument("--check-only", action="store_true", help="check the invariants of a finished campaign in --out again")
     a = ap.parse_args()
     events = schedule(a.seed, a.seconds)
     out = Path(a.out)
@@ -250,20 +251,28 @@ def main():
     if a.schedule_only:
         return 0
     rig = Rig(a.bin, out, a.seconds, a.seed)
+    if a.check_only:
+        saved = json.loads((out / "campaign.json").read_text())
+        rig.rss, rig.net = saved["rss"], None
+        rows = invariants.check(rig, saved["events"], saved["up_exit"], set(saved["shm_before"]), shm_files)
+        return invariants.table(rows, saved["events"], out)
     before = shm_files()
     try:
         rig.start(a.config)
         log = campaign(rig, events)
     finally:
-        if rig.gateway:
-            rig.gateway.kill()
+        if rig.gateway and rig.gateway.poll() is None:
+            # The campaign's own end: a clean stop, so the gateway's iceoryx2 node goes with it.
+            rig.gateway.terminate()
+            rig.gateway.wait(timeout=10)
         for s in rig.stress:
             s.wait()
         if rig.net:
             rig.net.close()
     code = rig.up.wait(timeout=120)
     (out / "events.json").write_text(json.dumps(log, indent=1))
-    (out / "rss.json").write_text(json.dumps(rig.rss, indent=1))
+    saved = {"events": log, "rss": rig.rss, "up_exit": code, "shm_before": sorted(before)}
+    (out / "campaign.json").write_text(json.dumps(saved))
     rows = invariants.check(rig, log, code, before, shm_files)
     return invariants.table(rows, log, out)
 

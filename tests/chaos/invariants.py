@@ -82,13 +82,15 @@ def num(v):
 
 
 def expected_stop(e):
-    """The stop cause an event must cause, if any."""
+    """The stop causes an event must cause one of, if any. A restarted plant-sim starts a new arm
+    at its initial state: the bridge sees it as a lost plant, or, when it came back within
+    `plant_lost_cycles`, as a following error."""
     if e["kind"] == "kill":
-        return "controller_missing" if e["target"] == "controller-svc" else "plant_lost"
+        return {"controller_missing"} if e["target"] == "controller-svc" else {"plant_lost", "following_error"}
     if e["kind"] == "freeze" and e["target"] == "controller-svc":
-        return "controller_missing"
+        return {"controller_missing"}
     if e["kind"] == "freeze" and e["target"] == "plant-sim" and e["ms"] >= 150:
-        return "plant_lost"
+        return {"plant_lost"}
     return None
 
 
@@ -109,7 +111,7 @@ def stops_caused(log, stops):
         if not cause or not e.get("done") or e.get("cycle") is None:
             continue
         k = e["cycle"]
-        hit = next((i for i, s in enumerate(stops) if i > last and s["code"] == cause and k - 5 <= s["cycle"] <= k + 3 * RATE), None)
+        hit = next((i for i, s in enumerate(stops) if i > last and s["code"] in cause and k - 5 <= s["cycle"] <= k + 3 * RATE), None)
         if hit is not None:
             last, matched = hit, matched + 1
         elif held_at(stops, k) is None:
@@ -159,7 +161,7 @@ def check_switches(rows, log, tele):
 def check_faults(rows, log, plant):
     """An injected fault changes the joint's true disturbance at once: the mean of φ over the
     50 cycles after the injection differs from the 50 before by more than their noise."""
-    phi = {p["cycle"]: [num(x) for x in p["phi_true_prev"]] for p in plant}
+    phi = {p["cycle"]: [num(p[f"phi_true_prev_{j}"]) for j in (1, 2, 3)] for p in plant}
     missing, seen = [], 0
     for e in log:
         if e["kind"] != "fault" or not e.get("done") or e.get("cycle") is None:
@@ -179,21 +181,36 @@ def check_faults(rows, log, plant):
                  f"{seen} seen" + (f"; not seen {missing[:3]}" if missing else "")))
 
 
-def check_tracking(rows, run, drive, limit_rad, efforts):
+def restarts(log, stops):
+    """Cycles from each plant-sim kill to the first stop after it: a restarted plant-sim is a new
+    arm at its initial state, judged by the bridge's trip on its first fresh latch, not here."""
+    spans = []
+    for e in log:
+        if e["kind"] == "kill" and e["target"] == "plant-sim" and e.get("cycle") is not None:
+            end = next((s["cycle"] for s in stops if s["cycle"] >= e["cycle"]), e["cycle"])
+            spans.append((e["cycle"], end))
+    return spans
+
+
+def check_tracking(rows, run, drive, limit_rad, efforts, spans):
     with open(run / "trace.csv") as f:
         r = list(csv.DictReader(f))
-    worst, over = 0.0, 0
+    worst, over, restarted = 0.0, 0, 0
     for row in r:
         if any(x in row["flags"] for x in ("safe_stop", "rejoin")):
+            continue
+        if any(a <= int(row["cycle"]) <= b for a, b in spans):
+            restarted += 1
             continue
         err = max(abs(num(row[f"q_true_{j}"]) - num(row[f"q_des_{j}"])) for j in (1, 2, 3))
         worst = max(worst, err)
         over += err > limit_rad + 0.005
     rows.append(("true |q - q_d| within the following-error trip outside safe stops", over == 0,
-                 f"worst {worst:.4f} rad over {len(r)} rows (trip {limit_rad} rad)"))
+                 f"worst {worst:.4f} rad over {len(r) - restarted} rows (trip {limit_rad} rad); "
+                 f"{restarted} rows of restarted plants before their trip left out"))
     bad, held, streak, worst_tau = 0, 0, 0, 0.0
     for d in sorted(drive, key=lambda d: d["cycle"]):
-        tau = [num(x) for x in d["tau_applied"]]
+        tau = [num(d[f"tau_applied_{j}"]) for j in (1, 2, 3)]
         st = int(d["status"])
         if any(not math.isfinite(t) or abs(t) > e + 1e-9 for t, e in zip(tau, efforts)):
             bad += 1
@@ -210,7 +227,7 @@ def check_memory(rows, rss):
     grew = []
     for proc, samples in rss.items():
         first = next(((t, kb) for t, kb in samples if t >= samples[0][0] + 60), None)
-        if first is None or samples[-1][0] - first[0] < 60:
+        if first is None or samples[-1][0] - first[0] < 20:
             continue
         growth = samples[-1][1] / first[1] - 1
         grew.append((growth, proc))
@@ -273,7 +290,7 @@ def check(rig, log, up_code, before, now):
     check_stops(rows, deadline, log, drive)
     check_switches(rows, log, tele)
     check_faults(rows, log, plant)
-    check_tracking(rows, run, drive, limit, efforts(run))
+    check_tracking(rows, run, drive, limit, efforts(run), restarts(log, deadline["safe_stop_events"]))
     check_memory(rows, rig.rss)
     check_link(rows, rig, log, deadline["safe_stop_events"])
     check_leftovers(rows, before, now)

@@ -20,6 +20,8 @@ def session(endpoint):
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("listen/endpoints", "[]")
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # No shared-memory segments: this reader is killed at the campaign's end and would leave them.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return zenoh.open(conf)
 
 

@@ -1,4 +1,4 @@
-//! The chaos campaign's short version (`tests/chaos/run.sh 75 29`): a real-time rig under a seeded
+//! The chaos campaign's short version (`tests/chaos/run.sh 90 29`): a real-time rig under a seeded
 //! schedule with every kind of event at least once — kills, freezes, switches, faults and their
 //! clears, good and bad reloads, CPU stress, the gateway killed and its link cut — and every
 //! invariant of its table holding. The schedule printed for the seed is the same on a second draw.
@@ -7,7 +7,7 @@
 use ftc_tests::{bin, realtime_slot, scratch};
 use std::process::Command;
 
-const SECONDS: &str = "75";
+const SECONDS: &str = "90";
 const SEED: &str = "29";
 
 fn run_sh(out: &std::path::Path, extra_env: &[(&str, &str)]) -> std::process::Output {
