@@ -23,7 +23,8 @@ fn run_sh(out: &std::path::Path, extra_env: &[(&str, &str)]) -> std::process::Ou
 
 #[test]
 fn a_seeded_chaos_campaign_keeps_every_invariant() {
-    if !ftc_tests::requires("root (a network namespace for the link's cuts; stress-ng)", ftc_tests::is_root()) {
+    if !ftc_tests::requires("root (a network namespace for the link's cuts; stress-ng)", ftc_tests::is_root())
+    {
         return;
     }
     assert!(ftc_tests::have_or_install(&["stress-ng", "--version"], &["stress-ng"]), "stress-ng");
@@ -47,7 +48,18 @@ fn a_seeded_chaos_campaign_keeps_every_invariant() {
     let py = ftc_tests::python();
     let o = Command::new(py)
         .arg(ftc_tests::root().join("tests/chaos/campaign.py"))
-        .args(["--bin", "x", "--config", "x", "--seconds", SECONDS, "--seed", SEED, "--schedule-only", "--out"])
+        .args([
+            "--bin",
+            "x",
+            "--config",
+            "x",
+            "--seconds",
+            SECONDS,
+            "--seed",
+            SEED,
+            "--schedule-only",
+            "--out",
+        ])
         .arg(&again)
         .output()
         .unwrap();
