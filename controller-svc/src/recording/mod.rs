@@ -5,13 +5,14 @@
 //! picks the frames to keep, [`reader`] reads it.
 
 pub mod codec;
+pub mod compact;
 pub mod reader;
 pub mod tap;
 pub mod trace;
 pub mod writer;
 
 pub use reader::{ReadError, Recording};
-pub use writer::{AttachedFile, McapLog, RecordError, RunInfo};
+pub use writer::{AttachedFile, Live, McapLog, RecordError, RunInfo};
 
 use ftc_shared::config::RigConfig;
 use std::path::Path;

@@ -29,6 +29,17 @@ pub const START_METADATA: &str = "ftc.start";
 /// The metadata record written at the end: the final word (tick 0's wall time, the cycles).
 pub const FINAL_METADATA: &str = "ftc";
 
+/// How the chunks are compressed while the run goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Live {
+    /// lz4 as they are written (real time, `sim`, `record`: the recorder has CPU to spare).
+    Lz4,
+    /// Stored as they are while the run goes and compressed by [`McapLog::finish`]
+    /// ([`super::compact`]): a lockstep rig keeps both CPUs busy, and lz4 was two fifths of the
+    /// recorder's work there. A killed recorder leaves an uncompressed, readable part.
+    Plain,
+}
+
 /// Writing the recording failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RecordError {
@@ -81,6 +92,7 @@ pub struct McapLog {
     /// Log time of the open chunk's first message, and its message bytes so far.
     chunk_since_ns: Option<u64>,
     chunk_bytes: u64,
+    live: Live,
 }
 
 impl std::fmt::Debug for McapLog {
@@ -102,15 +114,20 @@ pub(super) fn slot(stream: ftc_shared::ipc::stream::Stream) -> usize {
 }
 
 impl McapLog {
-    /// Starts `path` (written as `path.part` until [`McapLog::finish`]).
+    /// Starts `path` (written as `path.part` until [`McapLog::finish`]), lz4 as it goes.
     pub fn create(path: &Path, info: &RunInfo) -> Result<Self, RecordError> {
+        Self::create_with(path, info, Live::Lz4)
+    }
+
+    /// Starts `path`, its chunks compressed as `live` says.
+    pub fn create_with(path: &Path, info: &RunInfo, live: Live) -> Result<Self, RecordError> {
         let part = path.with_extension("mcap.part");
         let p = path.display().to_string();
         let file =
             File::create(&part).map_err(|e| RecordError::Io { path: p.clone(), reason: e.to_string() })?;
         let mcap_err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
         let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Lz4))
+            .compression((live == Live::Lz4).then_some(mcap::Compression::Lz4))
             .chunk_size(None)
             .profile("")
             .library(concat!("ftc ", env!("CARGO_PKG_VERSION")))
@@ -135,6 +152,7 @@ impl McapLog {
             attached: Vec::new(),
             chunk_since_ns: None,
             chunk_bytes: 0,
+            live,
         };
         // On disk before the first frame, so a file cut short still says what it holds.
         let start = log.metadata(START_METADATA);
@@ -259,8 +277,17 @@ impl McapLog {
         }
         self.writer.finish().map_err(err)?;
         drop(self.writer);
-        std::fs::rename(&self.part, &self.path)
-            .map_err(|e| RecordError::Io { path: p.clone(), reason: e.to_string() })?;
+        let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
+        if self.live == Live::Plain {
+            let packed = self.path.with_extension("mcap.lz4.part");
+            let library = concat!("ftc ", env!("CARGO_PKG_VERSION"));
+            super::compact::lz4(&self.part, &packed, library)
+                .map_err(|reason| RecordError::Mcap { path: p.clone(), reason })?;
+            std::fs::rename(&packed, &self.path).map_err(io)?;
+            std::fs::remove_file(&self.part).map_err(io)?;
+        } else {
+            std::fs::rename(&self.part, &self.path).map_err(io)?;
+        }
         Ok(self.path)
     }
 
@@ -400,6 +427,30 @@ mod tests {
             }
         }
         assert!(read > 10 && refused > 0, "{read} read, {refused} refused");
+    }
+
+    #[test]
+    fn a_plain_recording_is_compressed_at_finish_with_the_same_records() {
+        let d = dir("plain");
+        let files = [("config.toml".to_owned(), "application/toml", b"[rig]".to_vec())];
+        let start = |live: Live| {
+            let mut log = McapLog::create_with(&d.join(format!("{live:?}.mcap")), &info(), live).unwrap();
+            log.attach_now(&files).unwrap();
+            fill(&mut log);
+            log
+        };
+        let (a, b) = (start(Live::Lz4), start(Live::Plain));
+        let part = std::fs::read(d.join("Plain.mcap.part")).unwrap();
+        assert!(!part.windows(7).any(|w| w == b"\x03\0\0\0lz4"), "uncompressed while it goes");
+        let (a, b) = (a.finish(&[]).unwrap(), b.finish(&[]).unwrap());
+        assert!(!d.join("Plain.mcap.part").exists() && !d.join("Plain.mcap.lz4.part").exists());
+        let (ra, rb) = (Recording::open(&a).unwrap(), Recording::open(&b).unwrap());
+        assert_eq!(ra.messages().unwrap(), rb.messages().unwrap());
+        assert_eq!(ra.attachments().unwrap(), rb.attachments().unwrap());
+        assert_eq!(ra.metadata().unwrap(), rb.metadata().unwrap());
+        assert_eq!(ra.channels().unwrap(), rb.channels().unwrap());
+        let bytes = std::fs::read(&b).unwrap();
+        assert!(bytes.windows(7).any(|w| w == b"\x03\0\0\0lz4"), "lz4 once finished");
     }
 
     #[test]
