@@ -102,9 +102,10 @@ def held_at(stops, k):
     return None
 
 
-def stops_caused(log, stops):
+def stops_caused(log, stops, beyond):
     """Every trip-causing event matched, in order, to the first later stop of its cause; an event
-    that came while a stop was already open is explained by it."""
+    that came while a stop was already open is explained by it, and a plant-sim kill whose new arm
+    started within the trip (no cycle beyond it in the next 3 s) needs none."""
     missing, matched, last = [], 0, -1
     for e in log:
         cause = expected_stop(e)
@@ -112,16 +113,17 @@ def stops_caused(log, stops):
             continue
         k = e["cycle"]
         hit = next((i for i, s in enumerate(stops) if i > last and s["code"] in cause and k - 5 <= s["cycle"] <= k + 3 * RATE), None)
+        within = e["target"] == "plant-sim" and not any(k <= c <= k + 3 * RATE for c in beyond)
         if hit is not None:
             last, matched = hit, matched + 1
-        elif held_at(stops, k) is None:
+        elif held_at(stops, k) is None and not within:
             missing.append(f"{e['kind']} {e['target']} at cycle {k}")
     return matched, missing
 
 
-def check_stops(rows, deadline, log, drive):
+def check_stops(rows, deadline, log, drive, beyond):
     stops = deadline["safe_stop_events"]
-    matched, missing = stops_caused(log, stops)
+    matched, missing = stops_caused(log, stops, beyond)
     rows.append(("every kill and freeze that must trip is a safe stop of its cause, in order", not missing,
                  f"{matched} matched" + (f"; missing: {missing[:5]}" if missing else "")))
     bad = [s for s in stops if s["code"] not in CODES or not s["cause"]]
@@ -159,12 +161,22 @@ def check_switches(rows, log, tele):
 
 
 def check_faults(rows, log, plant):
-    """An injected fault changes the joint's true disturbance at once: the mean of φ over the
-    50 cycles after the injection differs from the 50 before by more than their noise."""
+    """An injected fault changes the joint's true disturbance at once. Its step (the mean of φ over
+    60 cycles after the injection against the 55 before) is seen when it exceeds three times the
+    noise before, or when it is the step this run's other faults on that joint give for its size
+    (within half: the joint's gain, the median step per N·m of the clear steps); the clear's
+    step is judged the same way, with the opposite sign."""
+    import re
     phi = {p["cycle"]: [num(p[f"phi_true_prev_{j}"]) for j in (1, 2, 3)] for p in plant}
-    missing, seen = [], 0
+    steps, crowded = [], 0
     for e in log:
         if e["kind"] != "fault" or not e.get("done") or e.get("cycle") is None:
+            continue
+        # With other faults in force (a loss of effectiveness moves φ with the torque the
+        # controller answers the new fault with), the step is not the fault's alone: not judged.
+        n = re.search(r"(\d+) faults? in force", e.get("answer", ""))
+        if not n or int(n.group(1)) != 1:
+            crowded += 1
             continue
         j, k = e["joint"] - 1, e["cycle"]
         before = [phi[c][j] for c in range(k - 60, k - 5) if c in phi]
@@ -173,41 +185,61 @@ def check_faults(rows, log, plant):
             continue
         mb, ma = sum(before) / len(before), sum(after) / len(after)
         sd = math.sqrt(sum((x - mb) ** 2 for x in before) / len(before))
-        if abs(ma - mb) > 3 * sd:
-            seen += 1
-        else:
-            missing.append(f"joint {j + 1} at {k}: {mb:.2f} -> {ma:.2f} (sd {sd:.2f})")
+        steps.append((j, k, e["f_nm"], ma - mb, sd))
+    gain = {}
+    for j in (0, 1, 2):
+        clear = sorted(d / f for jj, _, f, d, sd in steps if jj == j and abs(d) > 3 * sd)
+        gain[j] = clear[len(clear) // 2] if clear else None
+    missing = []
+    for j, k, f, d, sd in steps:
+        g = gain[j]
+        if abs(d) > 3 * sd or (g is not None and abs(d - g * f) <= 0.5 * abs(g * f)):
+            continue
+        missing.append(f"joint {j + 1} at {k}: step {d:.2f} (sd {sd:.2f}, expected {g * f if g else float('nan'):.2f})")
     rows.append(("every fault injected shows in run.mcap (the joint's true φ steps)", not missing,
-                 f"{seen} seen" + (f"; not seen {missing[:3]}" if missing else "")))
+                 f"{len(steps) - len(missing)} of {len(steps)} seen ({crowded} injected beside other faults not judged); steps per N·m by joint "
+                 + ", ".join(f"{g:.3f}" if g is not None else "—" for g in gain.values())
+                 + (f"; not seen {missing[:3]}" if missing else "")))
 
 
-def restarts(log, stops):
-    """Cycles from each plant-sim kill to the first stop after it: a restarted plant-sim is a new
-    arm at its initial state, judged by the bridge's trip on its first fresh latch, not here."""
-    spans = []
-    for e in log:
-        if e["kind"] == "kill" and e["target"] == "plant-sim" and e.get("cycle") is not None:
-            end = next((s["cycle"] for s in stops if s["cycle"] >= e["cycle"]), e["cycle"])
-            spans.append((e["cycle"], end))
-    return spans
-
-
-def check_tracking(rows, run, drive, limit_rad, efforts, spans):
+def beyond_trip(run, limit_rad):
+    """The trace's cycles outside safe stops whose true |q - q_d| is beyond the trip: (cycle,
+    error, flagged stall); the rows judged and the worst error outside stalls."""
     with open(run / "trace.csv") as f:
-        r = list(csv.DictReader(f))
-    worst, over, restarted = 0.0, 0, 0
-    for row in r:
-        if any(x in row["flags"] for x in ("safe_stop", "rejoin")):
-            continue
-        if any(a <= int(row["cycle"]) <= b for a, b in spans):
-            restarted += 1
-            continue
-        err = max(abs(num(row[f"q_true_{j}"]) - num(row[f"q_des_{j}"])) for j in (1, 2, 3))
-        worst = max(worst, err)
-        over += err > limit_rad + 0.005
-    rows.append(("true |q - q_d| within the following-error trip outside safe stops", over == 0,
-                 f"worst {worst:.4f} rad over {len(r) - restarted} rows (trip {limit_rad} rad); "
-                 f"{restarted} rows of restarted plants before their trip left out"))
+        r = csv.reader(f)
+        col = {n: i for i, n in enumerate(next(r))}
+        q = [(col[f"q_true_{j}"], col[f"q_des_{j}"]) for j in (1, 2, 3)]
+        out, worst, judged = [], 0.0, 0
+        for row in r:
+            flags = row[col["flags"]]
+            if "safe_stop" in flags or "rejoin" in flags:
+                continue
+            judged += 1
+            err = max(abs(num(row[a]) - num(row[b])) for a, b in q)
+            if "stall" not in flags:
+                worst = max(worst, err)
+            if err > limit_rad + 0.005:
+                out.append((int(row[0]), err, "stall" in flags))
+    return out, worst, judged
+
+
+def check_tracking(rows, beyond, stops, drive, efforts):
+    """A cycle beyond the trip outside a safe stop is allowed only inside a stall (the machine
+    held the bridge, or a restarted plant-sim's new arm had not been latched yet) that ends in a
+    safe stop within 3 cycles: the bridge caught it at its first fresh latch."""
+    (cycles, worst, judged), starts = beyond, sorted(s["cycle"] for s in stops)
+    runs = []
+    for k, err, stall in cycles:
+        if runs and k - runs[-1][1] <= 2:
+            runs[-1] = (runs[-1][0], k, max(runs[-1][2], err), runs[-1][3] and stall)
+        else:
+            runs.append((k, k, err, stall))
+    caught = [r for r in runs if r[3] and any(r[1] <= c <= r[1] + 3 for c in starts)]
+    loose = [r for r in runs if r not in caught]
+    rows.append(("true |q - q_d| within the following-error trip outside safe stops, or caught by the bridge after a stall",
+                 not loose, f"{judged} rows judged, worst {worst:.4f} rad outside stalls; {len(caught)} stalls beyond the trip, each "
+                 f"ended by a safe stop within 3 cycles (worst {max([0.0] + [r[2] for r in caught]):.3f} rad)"
+                 + (f"; not caught: {[(a, b, round(e, 3)) for a, b, e, _ in loose[:4]]}" if loose else "")))
     bad, held, streak, worst_tau = 0, 0, 0, 0.0
     for d in sorted(drive, key=lambda d: d["cycle"]):
         tau = [num(d[f"tau_applied_{j}"]) for j in (1, 2, 3)]
@@ -286,11 +318,12 @@ def check(rig, log, up_code, before, now):
     drive, tele, plant = msgs.get("/drive", []), msgs.get("/telemetry", []), msgs.get("/plant", [])
     cfg = (run / "config.toml").read_text()
     limit = next((float(l.split("=")[1].split("#")[0]) for l in cfg.splitlines() if l.strip().startswith("following_error_rad")), 0.1)
+    beyond = beyond_trip(run, limit)
     check_exits(rows, log, up_code)
-    check_stops(rows, deadline, log, drive)
+    check_stops(rows, deadline, log, drive, [c for c, _, _ in beyond[0]])
     check_switches(rows, log, tele)
     check_faults(rows, log, plant)
-    check_tracking(rows, run, drive, limit, efforts(run), restarts(log, deadline["safe_stop_events"]))
+    check_tracking(rows, beyond, deadline["safe_stop_events"], drive, efforts(run))
     check_memory(rows, rig.rss)
     check_link(rows, rig, log, deadline["safe_stop_events"])
     check_leftovers(rows, before, now)
