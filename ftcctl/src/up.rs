@@ -8,7 +8,7 @@ use crate::supervise::{describe, Supervised};
 use crate::{default_out, law, load, runtime, summary_line, usage, with_law, Failure, RunArgs};
 use clap::Args;
 use controller_svc::control::hot_swap::ScriptedSwitch;
-use controller_svc::recording::{Live, self, McapLog, RunInfo};
+use controller_svc::recording::{self, Live, McapLog, RunInfo};
 use controller_svc::run::run_folder::{self, LawFigures};
 use controller_svc::service::telemetry::Recorder;
 use ftc_shared::config::control::ControlChoice;
@@ -152,8 +152,7 @@ impl<'a> Rig<'a> {
         // Written as the run goes, in lockstep too: a killed `up` leaves a readable run.mcap.part.
         // A lockstep rig keeps both CPUs busy: its chunks are compressed once the run is over.
         let live = if self.realtime { Live::Lz4 } else { Live::Plain };
-        let mut log =
-            McapLog::create_with(&self.out.join(recording::FILE), &info, live).map_err(runtime)?;
+        let mut log = McapLog::create_with(&self.out.join(recording::FILE), &info, live).map_err(runtime)?;
         log.attach_now(&recording::config_attachments(&self.out, &self.cfg)).map_err(runtime)?;
         Ok(Some(log))
     }

@@ -14,7 +14,8 @@ use std::path::Path;
 pub fn lz4(from: &Path, to: &Path, library: &str) -> Result<(), String> {
     let file = File::open(from).map_err(|e| format!("cannot read {}: {e}", from.display()))?;
     // SAFETY: read-only, and the file is this process's own, finished and no longer written.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| format!("cannot map {}: {e}", from.display()))?;
+    let map =
+        unsafe { memmap2::Mmap::map(&file) }.map_err(|e| format!("cannot map {}: {e}", from.display()))?;
     let out = File::create(to).map_err(|e| format!("cannot write {}: {e}", to.display()))?;
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Lz4))
@@ -32,7 +33,10 @@ pub fn lz4(from: &Path, to: &Path, library: &str) -> Result<(), String> {
 }
 
 /// Writes one record of the data section again; false at its end (the summary is the writer's).
-fn copy<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, record: Record<'_>) -> Result<bool, String> {
+fn copy<W: std::io::Write + std::io::Seek>(
+    w: &mut mcap::Writer<W>,
+    record: Record<'_>,
+) -> Result<bool, String> {
     let same = |want: u16, got: u16, what: &str| {
         if want == got {
             Ok(())
@@ -41,15 +45,20 @@ fn copy<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, record: Reco
         }
     };
     match record {
-        Record::Schema { header, data } => {
-            same(header.id, w.add_schema(&header.name, &header.encoding, &data).map_err(|e| e.to_string())?, "schema")?
-        }
+        Record::Schema { header, data } => same(
+            header.id,
+            w.add_schema(&header.name, &header.encoding, &data).map_err(|e| e.to_string())?,
+            "schema",
+        )?,
         Record::Channel(c) => same(
             c.id,
-            w.add_channel(c.schema_id, &c.topic, &c.message_encoding, &c.metadata).map_err(|e| e.to_string())?,
+            w.add_channel(c.schema_id, &c.topic, &c.message_encoding, &c.metadata)
+                .map_err(|e| e.to_string())?,
             "channel",
         )?,
-        Record::Message { header, data } => w.write_to_known_channel(&header, &data).map_err(|e| e.to_string())?,
+        Record::Message { header, data } => {
+            w.write_to_known_channel(&header, &data).map_err(|e| e.to_string())?
+        }
         Record::Metadata(m) => w.write_metadata(&m).map_err(|e| e.to_string())?,
         Record::Attachment { header, data, .. } => {
             let a = mcap::Attachment {
