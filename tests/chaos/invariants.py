@@ -8,6 +8,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -166,7 +167,6 @@ def check_faults(rows, log, plant):
     noise before, or when it is the step this run's other faults on that joint give for its size
     (within half: the joint's gain, the median step per N·m of the clear steps); the clear's
     step is judged the same way, with the opposite sign."""
-    import re
     phi = {p["cycle"]: [num(p[f"phi_true_prev_{j}"]) for j in (1, 2, 3)] for p in plant}
     steps, crowded = [], 0
     for e in log:
@@ -332,7 +332,6 @@ def check(rig, log, up_code, before, now):
 
 def efforts(run):
     """The URDF's effort limits (N·m), joint by joint."""
-    import re
     cfg = (run / "config.toml").read_text()
     urdf = re.search(r'urdf\s*=\s*"([^"]+)"', cfg).group(1)
     path = Path(urdf) if Path(urdf).is_absolute() else run / urdf

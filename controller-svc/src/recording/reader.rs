@@ -76,6 +76,29 @@ struct Contents {
     attachments: Vec<(String, Vec<u8>)>,
 }
 
+impl Contents {
+    /// A channel with its schema (name, encoding, data) and its message count.
+    fn add_channel(
+        &mut self,
+        id: u16,
+        topic: &str,
+        encoding: &str,
+        schema: (String, String, Vec<u8>),
+        messages: u64,
+    ) {
+        let (schema_name, schema_encoding, data) = schema;
+        self.channels.push(ChannelInfo {
+            id,
+            topic: topic.to_owned(),
+            message_encoding: encoding.to_owned(),
+            schema_name,
+            schema_encoding,
+            messages,
+        });
+        self.schemas.insert(id, data);
+    }
+}
+
 impl std::fmt::Debug for Recording {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Recording").field("path", &self.path).finish_non_exhaustive()
@@ -143,15 +166,8 @@ impl Recording {
                 .schema
                 .as_ref()
                 .map_or(Default::default(), |sc| (sc.name.clone(), sc.encoding.clone(), sc.data.to_vec()));
-            c.channels.push(ChannelInfo {
-                id: ch.id,
-                topic: ch.topic.clone(),
-                message_encoding: ch.message_encoding.clone(),
-                schema_name: name,
-                schema_encoding: encoding,
-                messages: counts.get(&ch.id).copied().unwrap_or(0),
-            });
-            c.schemas.insert(ch.id, data);
+            let messages = counts.get(&ch.id).copied().unwrap_or(0);
+            c.add_channel(ch.id, &ch.topic, &ch.message_encoding, (name, encoding, data), messages);
         }
         c.channels.sort_by_key(|ch| ch.id);
         c.time = s
@@ -456,15 +472,8 @@ impl Salvage {
         };
         for (id, ch) in &self.channels {
             let (name, encoding, data) = self.schemas.get(&ch.schema_id).cloned().unwrap_or_default();
-            c.channels.push(ChannelInfo {
-                id: *id,
-                topic: ch.topic.clone(),
-                message_encoding: ch.message_encoding.clone(),
-                schema_name: name,
-                schema_encoding: encoding,
-                messages: self.counts.get(id).copied().unwrap_or(0),
-            });
-            c.schemas.insert(*id, data);
+            let messages = self.counts.get(id).copied().unwrap_or(0);
+            c.add_channel(*id, &ch.topic, &ch.message_encoding, (name, encoding, data), messages);
         }
         let tick0 = self.tick0.unwrap_or(0);
         c.metadata = self.finals.or(self.start.map(|mut m| {

@@ -77,17 +77,12 @@ impl RecordedRun {
     /// stream's frames in turn): keeps the cycles whose every part is in, a cycle's row also
     /// needing the next drive frame (its status) and the next plant frame (its true φ).
     fn keep_whole_cycles(&mut self) {
-        let last = |ks: Option<u64>| ks.unwrap_or(0);
-        let whole = [
-            last(self.encoder.last().map(|f| f.k)),
-            last(self.torque.last().map(|f| f.k)),
-            last(self.telemetry.last().map(|f| f.k)),
-            last(self.drive.last().map(|f| f.k)).saturating_sub(1),
-            last(self.plant.last().map(|f| f.k)).saturating_sub(1),
-        ]
-        .into_iter()
-        .min()
-        .unwrap_or(0);
+        let last = |k: Option<u64>| k.unwrap_or(0);
+        let whole = last(self.encoder.last().map(|f| f.k))
+            .min(last(self.torque.last().map(|f| f.k)))
+            .min(last(self.telemetry.last().map(|f| f.k)))
+            .min(last(self.drive.last().map(|f| f.k)).saturating_sub(1))
+            .min(last(self.plant.last().map(|f| f.k)).saturating_sub(1));
         self.encoder.retain(|f| f.k <= whole);
         self.torque.retain(|f| f.k <= whole);
         self.telemetry.retain(|f| f.k <= whole);
