@@ -5,6 +5,7 @@ run.mcap through MCAP's own Python library) against the campaign's event log (ev
 """
 
 import csv
+import bisect
 import json
 import math
 import os
@@ -162,43 +163,36 @@ def check_switches(rows, log, tele):
 
 
 def check_faults(rows, log, plant):
-    """An injected fault changes the joint's true disturbance at once. Its step (the mean of φ over
-    60 cycles after the injection against the 55 before) is seen when it exceeds three times the
-    noise before, or when it is the step this run's other faults on that joint give for its size
-    (within half: the joint's gain, the median step per N·m of the clear steps); the clear's
-    step is judged the same way, with the opposite sign."""
-    phi = {p["cycle"]: [num(p[f"phi_true_prev_{j}"]) for j in (1, 2, 3)] for p in plant}
-    steps, crowded = [], 0
+    """The plant's frames carry the actuator faults acting on each joint (`actuator_faults_j`):
+    an injection is seen when the count on its joint rises by one within 2 s of the request (from
+    the last frame at or before the cycle the rig was at when it was asked), a clear when it falls
+    to zero. A plant-sim killed within that window restarts with the config's faults only: a live
+    fault it took with it is counted apart, not judged."""
+    acting = sorted((p["cycle"], [int(p[f"actuator_faults_{j}"]) for j in (1, 2, 3)]) for p in plant)
+    cycles = [k for k, _ in acting]
+    kills = [e["at"] for e in log if e["kind"] == "kill" and e["target"] == "plant-sim" and e.get("done")]
+    seen, lost, missing, delays = 0, 0, [], []
     for e in log:
-        if e["kind"] != "fault" or not e.get("done") or e.get("cycle") is None:
+        if e["kind"] not in ("fault", "clear") or not e.get("done") or e.get("cycle") is None:
             continue
-        # With other faults in force (a loss of effectiveness moves φ with the torque the
-        # controller answers the new fault with), the step is not the fault's alone: not judged.
-        n = re.search(r"(\d+) faults? in force", e.get("answer", ""))
-        if not n or int(n.group(1)) != 1:
-            crowded += 1
-            continue
-        j, k = e["joint"] - 1, e["cycle"]
-        before = [phi[c][j] for c in range(k - 60, k - 5) if c in phi]
-        after = [phi[c][j] for c in range(k + 20, k + 80) if c in phi]
-        if len(before) < 20 or len(after) < 20:
-            continue
-        mb, ma = sum(before) / len(before), sum(after) / len(after)
-        sd = math.sqrt(sum((x - mb) ** 2 for x in before) / len(before))
-        steps.append((j, k, e["f_nm"], ma - mb, sd))
-    gain = {}
-    for j in (0, 1, 2):
-        clear = sorted(d / f for jj, _, f, d, sd in steps if jj == j and abs(d) > 3 * sd)
-        gain[j] = clear[len(clear) // 2] if clear else None
-    missing = []
-    for j, k, f, d, sd in steps:
-        g = gain[j]
-        if abs(d) > 3 * sd or (g is not None and abs(d - g * f) <= 0.5 * abs(g * f)):
-            continue
-        missing.append(f"joint {j + 1} at {k}: step {d:.2f} (sd {sd:.2f}, expected {g * f if g else float('nan'):.2f})")
-    rows.append(("every fault injected shows in run.mcap (the joint's true φ steps)", not missing,
-                 f"{len(steps) - len(missing)} of {len(steps)} seen ({crowded} injected beside other faults not judged); steps per N·m by joint "
-                 + ", ".join(f"{g:.3f}" if g is not None else "—" for g in gain.values())
+        j, k0 = e["joint"] - 1, e["cycle"]
+        i = max(bisect.bisect_right(cycles, k0) - 1, 0)
+        before = acting[i][1][j] if acting else 0
+        want = before + 1 if e["kind"] == "fault" else 0
+        hit = next((k for k, n in acting[i:] if k <= k0 + 2 * RATE and n[j] == want), None)
+        if e["kind"] == "clear" and before == 0:
+            hit = k0  # nothing left to clear (its plant restarted): the count stays at zero
+        if hit is not None:
+            seen += 1
+            delays.append(hit - k0)
+        elif any(e["at"] - 1 <= t <= e["at"] + 2 for t in kills):
+            lost += 1
+        else:
+            missing.append(f"{e['kind']} joint {j + 1} at cycle {k0} (count {before}, wanted {want})")
+    delays.sort()
+    median = delays[len(delays) // 2] if delays else None
+    rows.append(("every fault injected and cleared shows in run.mcap (the plant's actuator_faults)", not missing,
+                 f"{seen} seen (median {median} cycles after the request's status cycle), {lost} lost with a plant-sim kill"
                  + (f"; not seen {missing[:3]}" if missing else "")))
 
 

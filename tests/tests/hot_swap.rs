@@ -208,6 +208,13 @@ fn ftcctl_switches_a_real_time_rig_within_two_cycles() {
     // A live fault on the plant's channel: injected, listed, a bad one refused, cleared.
     let o = run("fault", &["inject", "--joint", "3", "--f-nm", "-30", "--rig", rig]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let answer = String::from_utf8_lossy(&o.stdout).into_owned();
+    let injected_s: f64 = answer
+        .split("from t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("the answer says when: {answer}"));
     let listed = String::from_utf8_lossy(&run("fault", &["list", "--rig", rig]).stdout).into_owned();
     assert!(listed.contains("joint 3 from") && listed.contains("-30"), "{listed}");
     let o = run("fault", &["inject", "--joint", "2", "--rho", "1.5", "--rig", rig]);
@@ -248,4 +255,26 @@ fn ftcctl_switches_a_real_time_rig_within_two_cycles() {
         assert!(recorded.contains(cycle), "switch at {cycle} missing from the report: {recorded:?}");
     }
     assert!(rep["switches"].as_array().unwrap().iter().all(|s| s["latency_us"].as_f64().is_some()));
+    faults_show_in_the_recording(&out.join("run/run.mcap"), injected_s);
+}
+
+/// The plant's frames in `run.mcap` carry the faults acting: the config's (the paper's Eq. 34 on
+/// joint 2 from 5 s) and the live one on joint 3, none up to its injection (the answer's time,
+/// printed to the ms), then one, none at the end (cleared).
+fn faults_show_in_the_recording(path: &Path, injected_s: f64) {
+    let rec = controller_svc::recording::Recording::open(path).unwrap();
+    let plant = rec.frames::<ftc_shared::ipc::frames::PlantFrame>().unwrap();
+    assert!(plant
+        .iter()
+        .all(|p| p.actuator_faults[1] == u8::from(p.t_s >= 5.0) && p.actuator_faults[0] == 0));
+    let at = plant.iter().position(|p| p.actuator_faults[2] != 0).expect("the live fault is recorded");
+    assert_eq!(plant[at].actuator_faults[2], 1);
+    // The frame before it was sent before the injection (a frame the recorder missed is no gap).
+    let (before, first) = (plant[at.saturating_sub(1)].t_s, plant[at].t_s);
+    assert!(
+        at > 0 && before <= injected_s + 1e-3,
+        "fault first at {first} s, after {before} s; injected at {injected_s} s"
+    );
+    assert!(first > injected_s - 1e-3, "fault first at {first} s, injected at {injected_s} s");
+    assert_eq!(plant.last().unwrap().actuator_faults[2], 0, "cleared by the end");
 }

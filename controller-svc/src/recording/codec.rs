@@ -28,7 +28,7 @@ pub const LAYOUT_ENCODING: &str = "ftc.repr_c.layout";
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Field {
     pub name: &'static str,
-    /// `u64`, `u32`, `i32`, `i16` or `f64`.
+    /// `u64`, `u32`, `i32`, `i16`, `u8` or `f64`.
     pub ty: &'static str,
     pub count: usize,
     pub offset: usize,
@@ -40,7 +40,8 @@ impl Field {
         let one = match self.ty {
             "u64" | "f64" => 8,
             "u32" | "i32" => 4,
-            _ => 2,
+            "i16" => 2,
+            _ => 1,
         };
         one * self.count
     }
@@ -210,6 +211,34 @@ impl JsonSink for JsonWriter {
     }
 }
 
+/// The JSON message of a frame recorded as `stream`'s raw bytes (a lockstep `up`'s recording gets
+/// its JSON channels from its raw ones once the run is over: [`super::compact`]); `None` when
+/// the bytes are not that stream's frame.
+pub fn json_of_raw<'a>(
+    w: &'a mut JsonWriter,
+    stream: Stream,
+    bytes: &[u8],
+    period_ns: u64,
+) -> Option<&'a [u8]> {
+    fn one<'a, F: Recorded>(w: &'a mut JsonWriter, bytes: &[u8], period_ns: u64) -> Option<&'a [u8]> {
+        let f: F = from_raw(bytes)?;
+        Some(w.message(&f, tick_s(f.cycle(), period_ns)))
+    }
+    match stream {
+        Stream::Encoder => one::<EncoderFrame>(w, bytes, period_ns),
+        Stream::Torque => one::<TorqueFrame>(w, bytes, period_ns),
+        Stream::Drive => one::<DriveFrame>(w, bytes, period_ns),
+        Stream::Plant => one::<PlantFrame>(w, bytes, period_ns),
+        Stream::Telemetry => one::<TelemetryFrame>(w, bytes, period_ns),
+        Stream::Named(_) => None,
+    }
+}
+
+/// Cycle k's tick time (s) at period `period_ns`: the `t` of a frame without a time of its own.
+pub fn tick_s(k: u64, period_ns: u64) -> f64 {
+    k as f64 * period_ns as f64 / 1e9
+}
+
 /// Collects the JSON schema of a frame's messages.
 #[derive(Debug, Default)]
 struct SchemaSink {
@@ -341,7 +370,8 @@ impl Recorded for PlantFrame {
         locked: "u32" * 1,
         fault: "u32" * 1,
         flags: "u32" * 1,
-        _reserved: "u32" * 1,
+        actuator_faults: "u8" * JOINTS,
+        _reserved: "u8" * (4 - JOINTS),
     });
     fn cycle(&self) -> u64 {
         self.k
@@ -356,6 +386,7 @@ impl Recorded for PlantFrame {
         out.int("locked", u64::from(self.locked));
         out.int("fault", u64::from(self.fault));
         out.int("flags", u64::from(self.flags));
+        out.joint_ints("actuator_faults", &self.actuator_faults);
         out.num("apply_delay_us", self.apply_delay_ns as f64 / 1e3);
         out.int("t_sent_ns", self.t_sent_ns);
     }

@@ -34,10 +34,13 @@ pub const FINAL_METADATA: &str = "ftc";
 pub enum Live {
     /// lz4 as they are written (real time, `sim`, `record`: the recorder has CPU to spare).
     Lz4,
-    /// Stored as they are while the run goes and compressed by [`McapLog::finish`]
-    /// ([`super::compact`]): a lockstep rig keeps both CPUs busy, and lz4 was two fifths of the
-    /// recorder's work there. A killed recorder leaves an uncompressed, readable part.
-    Plain,
+    /// Only the raw channels while the run goes, uncompressed; [`McapLog::finish`] adds each raw
+    /// message's JSON twin right after it and compresses ([`super::compact`]), so the finished
+    /// file holds the records `Lz4` writes, in the same order. A lockstep rig keeps both CPUs
+    /// busy and the JSON text was most of the recorder's work there. A killed recorder leaves a
+    /// readable part whose frames are on the raw channels only (the JSON channels are declared,
+    /// empty).
+    RawFirst,
 }
 
 /// Writing the recording failed.
@@ -241,7 +244,6 @@ impl McapLog {
         let sequence = ch.sequence;
         ch.sequence = ch.sequence.wrapping_add(1);
         let (raw, json) = (ch.raw, ch.json);
-        let tick_s = k as f64 * self.period_ns as f64 / 1e9;
         let header =
             |channel_id| mcap::records::MessageHeader { channel_id, sequence, log_time, publish_time };
         let p = &self.path;
@@ -254,9 +256,13 @@ impl McapLog {
         }
         let bytes = codec::raw(frame);
         self.writer.write_to_known_channel(&header(raw), bytes).map_err(err)?;
-        let body = self.json.message(frame, tick_s);
         // A message record: its opcode and length (9 bytes), its header (22) and its data.
-        self.chunk_bytes += (2 * 31 + bytes.len() + body.len()) as u64;
+        self.chunk_bytes += (31 + bytes.len()) as u64;
+        if self.live == Live::RawFirst {
+            return Ok(());
+        }
+        let body = self.json.message(frame, codec::tick_s(k, self.period_ns));
+        self.chunk_bytes += (31 + body.len()) as u64;
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
     }
 
@@ -278,10 +284,10 @@ impl McapLog {
         self.writer.finish().map_err(err)?;
         drop(self.writer);
         let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
-        if self.live == Live::Plain {
+        if self.live == Live::RawFirst {
             let packed = self.path.with_extension("mcap.lz4.part");
             let library = concat!("ftc ", env!("CARGO_PKG_VERSION"));
-            super::compact::lz4(&self.part, &packed, library)
+            super::compact::lz4_with_json(&self.part, &packed, library, self.period_ns)
                 .map_err(|reason| RecordError::Mcap { path: p.clone(), reason })?;
             std::fs::rename(&packed, &self.path).map_err(io)?;
             std::fs::remove_file(&self.part).map_err(io)?;
@@ -320,6 +326,7 @@ mod tests {
     use super::*;
     use crate::recording::reader::{ReadError, Recording};
     use bytemuck::Zeroable;
+    use ftc_shared::ipc::stream::Stream;
 
     fn info() -> RunInfo {
         RunInfo {
@@ -334,7 +341,11 @@ mod tests {
 
     /// Three cycles of every stream, some with a publish time of their own.
     fn fill(log: &mut McapLog) {
-        for k in 0..3u64 {
+        fill_cycles(log, 3);
+    }
+
+    fn fill_cycles(log: &mut McapLog, cycles: u64) {
+        for k in 0..cycles {
             let mut e = EncoderFrame::zeroed();
             (e.k, e.counts[1]) = (k, 100 + k as i32);
             log.record(&e, 0).unwrap();
@@ -430,20 +441,25 @@ mod tests {
     }
 
     #[test]
-    fn a_plain_recording_is_compressed_at_finish_with_the_same_records() {
-        let d = dir("plain");
+    fn a_raw_first_recording_gets_its_json_and_lz4_at_finish_the_same_records_as_lz4() {
+        let d = dir("raw-first");
         let files = [("config.toml".to_owned(), "application/toml", b"[rig]".to_vec())];
         let start = |live: Live| {
             let mut log = McapLog::create_with(&d.join(format!("{live:?}.mcap")), &info(), live).unwrap();
             log.attach_now(&files).unwrap();
-            fill(&mut log);
+            // Past a chunk's half second at 500 Hz: closed chunks are on disk before the finish.
+            fill_cycles(&mut log, 600);
             log
         };
-        let (a, b) = (start(Live::Lz4), start(Live::Plain));
-        let part = std::fs::read(d.join("Plain.mcap.part")).unwrap();
+        let (a, b) = (start(Live::Lz4), start(Live::RawFirst));
+        let part = std::fs::read(d.join("RawFirst.mcap.part")).unwrap();
         assert!(!part.windows(7).any(|w| w == b"\x03\0\0\0lz4"), "uncompressed while it goes");
+        assert!(part.windows(6).any(|w| w == b"/plant"), "with its JSON channels declared");
+        let partial = Recording::open(&d.join("RawFirst.mcap.part")).unwrap();
+        assert!(partial.frames::<PlantFrame>().unwrap().len() >= 250, "closed chunks hold raw frames");
+        assert!(partial.json(Stream::Plant).unwrap().is_empty(), "but no JSON message yet");
         let (a, b) = (a.finish(&[]).unwrap(), b.finish(&[]).unwrap());
-        assert!(!d.join("Plain.mcap.part").exists() && !d.join("Plain.mcap.lz4.part").exists());
+        assert!(!d.join("RawFirst.mcap.part").exists() && !d.join("RawFirst.mcap.lz4.part").exists());
         let (ra, rb) = (Recording::open(&a).unwrap(), Recording::open(&b).unwrap());
         assert_eq!(ra.messages().unwrap(), rb.messages().unwrap());
         assert_eq!(ra.attachments().unwrap(), rb.attachments().unwrap());

@@ -139,7 +139,10 @@ pub struct PlantFrame {
     pub fault: u32,
     /// [`plant_flags`] bits.
     pub flags: u32,
-    pub _reserved: u32,
+    /// Faults acting on each joint at `t_s` (MODEL.md Eq. 4–5), as the plant's schedule stood
+    /// when the frame was sent: a live injection or clear shows from the next frame on.
+    pub actuator_faults: [u8; JOINTS],
+    pub _reserved: [u8; 4 - JOINTS],
 }
 
 impl PlantFrame {
@@ -166,7 +169,8 @@ impl PlantFrame {
             locked: u32::from(plant.is_locked()),
             fault: u32::from(fault),
             flags,
-            _reserved: 0,
+            actuator_faults: plant.params().faults.active_per_joint(s.t),
+            _reserved: [0; 4 - JOINTS],
         }
     }
 }

@@ -48,6 +48,16 @@ impl FaultSchedule {
         tau - rho.component_mul(tau) + self.bias_nm::<N>(t)
     }
 
+    /// How many faults act on each joint at `t` (saturating at 255): what a recording shows of
+    /// the schedule, so an injection or a clear can be found by its cycle (no allocation).
+    pub fn active_per_joint<const N: usize>(&self, t: f64) -> [u8; N] {
+        let mut n = [0u8; N];
+        for f in self.faults.iter().filter(|f| f.is_active(t) && f.joint < N) {
+            n[f.joint] = n[f.joint].saturating_add(1);
+        }
+        n
+    }
+
     /// The first onset, if any fault is scheduled.
     pub fn first_onset_s(&self) -> Option<f64> {
         self.faults.iter().map(|f| f.onset_s).reduce(f64::min)
@@ -83,6 +93,18 @@ mod tests {
                 }]),
             }],
         }
+    }
+
+    #[test]
+    fn the_faults_acting_are_counted_per_joint_from_onset_to_end() {
+        let mut s = eq34();
+        let mut transient = s.faults[0].clone();
+        (transient.onset_s, transient.until_s) = (6.0, Some(7.0));
+        s.faults.push(transient);
+        assert_eq!(s.active_per_joint::<3>(4.99), [0, 0, 0]);
+        assert_eq!(s.active_per_joint::<3>(5.0), [0, 1, 0]);
+        assert_eq!(s.active_per_joint::<3>(6.5), [0, 2, 0]);
+        assert_eq!(s.active_per_joint::<3>(7.0), [0, 1, 0]);
     }
 
     #[test]
