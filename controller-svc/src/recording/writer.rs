@@ -23,6 +23,10 @@ const CHUNK_BYTES: u64 = 1 << 20;
 /// Both closes are the recorder's own (the MCAP writer's size limit is off), so one clock decides.
 const CHUNK_SPAN_NS: u64 = 500_000_000;
 
+/// The file's write buffer: a chunk's worth, so the kernel sees few writes (it is flushed at
+/// every chunk close all the same).
+const WRITE_BUFFER_BYTES: usize = 1 << 18;
+
 /// The metadata record written at the start: what the run is, as known then.
 pub const START_METADATA: &str = "ftc.start";
 
@@ -129,12 +133,18 @@ impl McapLog {
         let file =
             File::create(&part).map_err(|e| RecordError::Io { path: p.clone(), reason: e.to_string() })?;
         let mcap_err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
+        let raw_first = live == Live::RawFirst;
+        // A raw-first part is rewritten at finish, with its CRCs and indexes; while the run goes
+        // they were a third of its recorder's work (a torn chunk is found by its lengths).
         let mut writer = mcap::WriteOptions::new()
-            .compression((live == Live::Lz4).then_some(mcap::Compression::Lz4))
+            .compression((!raw_first).then_some(mcap::Compression::Lz4))
+            .calculate_chunk_crcs(!raw_first)
+            .calculate_data_section_crc(!raw_first)
+            .emit_message_indexes(!raw_first)
             .chunk_size(None)
             .profile("")
             .library(concat!("ftc ", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
+            .create(BufWriter::with_capacity(WRITE_BUFFER_BYTES, file))
             .map_err(mcap_err)?;
         let mut channels = [Channels::default(); 5];
         add::<EncoderFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
