@@ -1,7 +1,7 @@
 //! The recorder's work per cycle, five frames (encoder, torque, drive, plant, telemetry), for each
-//! way of writing them: lz4 as it goes with the JSON channels (real time, `sim`), raw frames only
-//! while the run goes (a lockstep `up`: [`Live::RawFirst`]), and the bare floor of copying the
-//! frames' bytes into a buffered file (what the spool of the build before did).
+//! way of writing them: lz4 as it goes (real time, `sim`), uncompressed without CRCs (a lockstep
+//! `up`: [`Live::Plain`]), and the bare floor of copying the frames' bytes into a buffered file
+//! (what the spool of the build before did, writing the JSON channels after the run).
 #![allow(clippy::expect_used)]
 
 use bytemuck::Zeroable;
@@ -95,7 +95,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("recorder_cycle");
     g.sample_size(20).measurement_time(Duration::from_secs(3));
     g.bench_function("lz4_live_with_json", |b| b.iter_custom(|n| mcap(Live::Lz4, n)));
-    g.bench_function("raw_first", |b| b.iter_custom(|n| mcap(Live::RawFirst, n)));
+    g.bench_function("plain_with_json", |b| b.iter_custom(|n| mcap(Live::Plain, n)));
     g.bench_function("spool_floor", |b| b.iter_custom(spool));
     g.finish();
 }

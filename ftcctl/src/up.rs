@@ -150,9 +150,8 @@ impl<'a> Rig<'a> {
         let mode = if self.realtime { "realtime" } else { "lockstep" };
         let info = RunInfo::of(&self.cfg, self.law.as_str(), mode);
         // Written as the run goes, in lockstep too: a killed `up` leaves a readable run.mcap.part.
-        // A lockstep rig keeps both CPUs busy: only the raw frames are written while it runs;
-        // their JSON twins and the compression come once the run is over.
-        let live = if self.realtime { Live::Lz4 } else { Live::RawFirst };
+        // A lockstep rig keeps both CPUs busy: its chunks are compressed once the run is over.
+        let live = if self.realtime { Live::Lz4 } else { Live::Plain };
         let mut log = McapLog::create_with(&self.out.join(recording::FILE), &info, live).map_err(runtime)?;
         log.attach_now(&recording::config_attachments(&self.out, &self.cfg)).map_err(runtime)?;
         Ok(Some(log))

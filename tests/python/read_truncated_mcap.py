@@ -1,9 +1,9 @@
 """Reads an ftc recording that may have been cut short (its recorder killed) with MCAP's own
 Python library, record by record (StreamReader: no summary needed), up to where the file ends.
-Prints one JSON object: the messages per topic, the last cycle of each stream (from its JSON
-messages' `cycle`, and from its raw frames' `k` as their layout schema places it: a lockstep `up`
-killed mid-run has written only the raw frames), the chunks read whole, and how the file ended
-("footer" for a finished file, else the reader's error).
+Prints one JSON object: the messages per topic, the last cycle of each topic (a JSON channel's
+from its messages' `cycle`, a raw one's from its frames' `k` where their layout schema places it),
+the chunks read whole, and how the file ended ("footer" for a finished file, else the reader's
+error).
 
     python3 read_truncated_mcap.py RUN/run.mcap.part
 """
@@ -44,8 +44,7 @@ def main(path: str) -> None:
                             (cycle,) = struct.unpack_from("<Q", r.data, cycle_at[r.channel_id])
                         else:
                             continue
-                        stream = topic.removesuffix("/raw")
-                        last_cycle[stream] = max(cycle, last_cycle.get(stream, -1))
+                        last_cycle[topic] = max(cycle, last_cycle.get(topic, -1))
                 if isinstance(record, Footer):
                     ended = "footer"
         except McapError as e:

@@ -487,8 +487,10 @@ fn kill_up_mid_run(name: &str, mode_args: &[&str], cfg: &Path, at: u64) -> (Path
         "{name}: the file ends at cycle {last}, the rig was at {asked}: {v}"
     );
     // The recorder takes each stream's waiting frames in turn, so their ends differ by a batch.
-    for topic in ["/torque", "/drive", "/telemetry", "/plant"] {
-        let k = v["last_cycle"][topic].as_u64().unwrap();
+    for topic in
+        ["/torque", "/drive", "/telemetry", "/plant"].iter().flat_map(|t| [t.to_string(), format!("{t}/raw")])
+    {
+        let k = v["last_cycle"][&topic].as_u64().unwrap_or_else(|| panic!("{name}: no {topic} message: {v}"));
         assert!(k.abs_diff(asked) <= rate, "{name}: {topic} ends at {k}, the rig was at {asked}");
     }
     let info = run_ok(Command::new(bin("ftcctl")).args(["mcap-info", part.to_str().unwrap()]));

@@ -211,29 +211,6 @@ impl JsonSink for JsonWriter {
     }
 }
 
-/// The JSON message of a frame recorded as `stream`'s raw bytes (a lockstep `up`'s recording gets
-/// its JSON channels from its raw ones once the run is over: [`super::compact`]); `None` when
-/// the bytes are not that stream's frame.
-pub fn json_of_raw<'a>(
-    w: &'a mut JsonWriter,
-    stream: Stream,
-    bytes: &[u8],
-    period_ns: u64,
-) -> Option<&'a [u8]> {
-    fn one<'a, F: Recorded>(w: &'a mut JsonWriter, bytes: &[u8], period_ns: u64) -> Option<&'a [u8]> {
-        let f: F = from_raw(bytes)?;
-        Some(w.message(&f, tick_s(f.cycle(), period_ns)))
-    }
-    match stream {
-        Stream::Encoder => one::<EncoderFrame>(w, bytes, period_ns),
-        Stream::Torque => one::<TorqueFrame>(w, bytes, period_ns),
-        Stream::Drive => one::<DriveFrame>(w, bytes, period_ns),
-        Stream::Plant => one::<PlantFrame>(w, bytes, period_ns),
-        Stream::Telemetry => one::<TelemetryFrame>(w, bytes, period_ns),
-        Stream::Named(_) => None,
-    }
-}
-
 /// Cycle k's tick time (s) at period `period_ns`: the `t` of a frame without a time of its own.
 pub fn tick_s(k: u64, period_ns: u64) -> f64 {
     k as f64 * period_ns as f64 / 1e9

@@ -38,13 +38,11 @@ pub const FINAL_METADATA: &str = "ftc";
 pub enum Live {
     /// lz4 as they are written (real time, `sim`, `record`: the recorder has CPU to spare).
     Lz4,
-    /// Only the raw channels while the run goes, uncompressed; [`McapLog::finish`] adds each raw
-    /// message's JSON twin right after it and compresses ([`super::compact`]), so the finished
-    /// file holds the records `Lz4` writes, in the same order. A lockstep rig keeps both CPUs
-    /// busy and the JSON text was most of the recorder's work there. A killed recorder leaves a
-    /// readable part whose frames are on the raw channels only (the JSON channels are declared,
-    /// empty).
-    RawFirst,
+    /// Uncompressed while the run goes, without CRCs or message indexes; [`McapLog::finish`]
+    /// compresses and adds them ([`super::compact`]): a lockstep rig keeps both CPUs busy, and
+    /// lz4 and the CRCs were half the recorder's work there. A killed recorder leaves a
+    /// readable part (a torn chunk is found by its lengths).
+    Plain,
 }
 
 /// Writing the recording failed.
@@ -133,14 +131,12 @@ impl McapLog {
         let file =
             File::create(&part).map_err(|e| RecordError::Io { path: p.clone(), reason: e.to_string() })?;
         let mcap_err = |e: mcap::McapError| RecordError::Mcap { path: p.clone(), reason: e.to_string() };
-        let raw_first = live == Live::RawFirst;
-        // A raw-first part is rewritten at finish, with its CRCs and indexes; while the run goes
-        // they were a third of its recorder's work (a torn chunk is found by its lengths).
+        let lz4 = live == Live::Lz4;
         let mut writer = mcap::WriteOptions::new()
-            .compression((!raw_first).then_some(mcap::Compression::Lz4))
-            .calculate_chunk_crcs(!raw_first)
-            .calculate_data_section_crc(!raw_first)
-            .emit_message_indexes(!raw_first)
+            .compression(lz4.then_some(mcap::Compression::Lz4))
+            .calculate_chunk_crcs(lz4)
+            .calculate_data_section_crc(lz4)
+            .emit_message_indexes(lz4)
             .chunk_size(None)
             .profile("")
             .library(concat!("ftc ", env!("CARGO_PKG_VERSION")))
@@ -267,12 +263,8 @@ impl McapLog {
         let bytes = codec::raw(frame);
         self.writer.write_to_known_channel(&header(raw), bytes).map_err(err)?;
         // A message record: its opcode and length (9 bytes), its header (22) and its data.
-        self.chunk_bytes += (31 + bytes.len()) as u64;
-        if self.live == Live::RawFirst {
-            return Ok(());
-        }
         let body = self.json.message(frame, codec::tick_s(k, self.period_ns));
-        self.chunk_bytes += (31 + body.len()) as u64;
+        self.chunk_bytes += (2 * 31 + bytes.len() + body.len()) as u64;
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
     }
 
@@ -294,10 +286,10 @@ impl McapLog {
         self.writer.finish().map_err(err)?;
         drop(self.writer);
         let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
-        if self.live == Live::RawFirst {
+        if self.live != Live::Lz4 {
             let packed = self.path.with_extension("mcap.lz4.part");
             let library = concat!("ftc ", env!("CARGO_PKG_VERSION"));
-            super::compact::lz4_with_json(&self.part, &packed, library, self.period_ns)
+            super::compact::lz4(&self.part, &packed, library)
                 .map_err(|reason| RecordError::Mcap { path: p.clone(), reason })?;
             std::fs::rename(&packed, &self.path).map_err(io)?;
             std::fs::remove_file(&self.part).map_err(io)?;
@@ -451,8 +443,8 @@ mod tests {
     }
 
     #[test]
-    fn a_raw_first_recording_gets_its_json_and_lz4_at_finish_the_same_records_as_lz4() {
-        let d = dir("raw-first");
+    fn a_plain_recording_is_compressed_at_finish_with_the_same_records_as_lz4() {
+        let d = dir("plain");
         let files = [("config.toml".to_owned(), "application/toml", b"[rig]".to_vec())];
         let start = |live: Live| {
             let mut log = McapLog::create_with(&d.join(format!("{live:?}.mcap")), &info(), live).unwrap();
@@ -461,15 +453,14 @@ mod tests {
             fill_cycles(&mut log, 600);
             log
         };
-        let (a, b) = (start(Live::Lz4), start(Live::RawFirst));
-        let part = std::fs::read(d.join("RawFirst.mcap.part")).unwrap();
+        let (a, b) = (start(Live::Lz4), start(Live::Plain));
+        let part = std::fs::read(d.join("Plain.mcap.part")).unwrap();
         assert!(!part.windows(7).any(|w| w == b"\x03\0\0\0lz4"), "uncompressed while it goes");
-        assert!(part.windows(6).any(|w| w == b"/plant"), "with its JSON channels declared");
-        let partial = Recording::open(&d.join("RawFirst.mcap.part")).unwrap();
+        let partial = Recording::open(&d.join("Plain.mcap.part")).unwrap();
         assert!(partial.frames::<PlantFrame>().unwrap().len() >= 250, "closed chunks hold raw frames");
-        assert!(partial.json(Stream::Plant).unwrap().is_empty(), "but no JSON message yet");
+        assert!(partial.json(Stream::Plant).unwrap().len() >= 250, "and their JSON twins");
         let (a, b) = (a.finish(&[]).unwrap(), b.finish(&[]).unwrap());
-        assert!(!d.join("RawFirst.mcap.part").exists() && !d.join("RawFirst.mcap.lz4.part").exists());
+        assert!(!d.join("Plain.mcap.part").exists() && !d.join("Plain.mcap.lz4.part").exists());
         let (ra, rb) = (Recording::open(&a).unwrap(), Recording::open(&b).unwrap());
         assert_eq!(ra.messages().unwrap(), rb.messages().unwrap());
         assert_eq!(ra.attachments().unwrap(), rb.attachments().unwrap());
