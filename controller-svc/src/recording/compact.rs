@@ -1,8 +1,8 @@
 //! A lockstep `up` writes its recording's chunks uncompressed, without CRCs or message indexes,
-//! while the run goes ([`Live::Plain`]: the rig keeps both CPUs busy, and lz4 and the CRCs were
-//! half the recorder's work there) and has them rewritten here once the run is over: the same
-//! records in the same order, in lz4 chunks with their CRCs and indexes. A recorder killed
-//! mid-run leaves the uncompressed part, which reads like any other.
+//! while the run goes ([`Live::Plain`]: the rig keeps both CPUs busy, and lz4 and the CRCs were a
+//! third of the recorder's work there) and has them rewritten here once the run is over: the same
+//! records in the same order, in lz4 chunks with their CRCs and indexes. A recorder killed mid-run
+//! leaves the uncompressed part, which reads like any other.
 //!
 //! [`Live::Plain`]: super::writer::Live::Plain
 

@@ -40,8 +40,8 @@ pub enum Live {
     Lz4,
     /// Uncompressed while the run goes, without CRCs or message indexes; [`McapLog::finish`]
     /// compresses and adds them ([`super::compact`]): a lockstep rig keeps both CPUs busy, and
-    /// lz4 and the CRCs were half the recorder's work there. A killed recorder leaves a
-    /// readable part (a torn chunk is found by its lengths).
+    /// lz4 and the CRCs were a third of the recorder's work there (`benches/recorder.rs`). A
+    /// killed recorder leaves a readable part (a torn chunk is found by its lengths).
     Plain,
 }
 
@@ -262,8 +262,8 @@ impl McapLog {
         }
         let bytes = codec::raw(frame);
         self.writer.write_to_known_channel(&header(raw), bytes).map_err(err)?;
-        // A message record: its opcode and length (9 bytes), its header (22) and its data.
         let body = self.json.message(frame, codec::tick_s(k, self.period_ns));
+        // A message record: its opcode and length (9 bytes), its header (22) and its data.
         self.chunk_bytes += (2 * 31 + bytes.len() + body.len()) as u64;
         self.writer.write_to_known_channel(&header(json), body).map_err(err)
     }
@@ -286,7 +286,7 @@ impl McapLog {
         self.writer.finish().map_err(err)?;
         drop(self.writer);
         let io = |e: std::io::Error| RecordError::Io { path: p.clone(), reason: e.to_string() };
-        if self.live != Live::Lz4 {
+        if self.live == Live::Plain {
             let packed = self.path.with_extension("mcap.lz4.part");
             let library = concat!("ftc ", env!("CARGO_PKG_VERSION"));
             super::compact::lz4(&self.part, &packed, library)
