@@ -179,12 +179,11 @@ def check_faults(rows, log, plant):
         i = max(bisect.bisect_right(cycles, k0) - 1, 0)
         before = acting[i][1][j] if acting else 0
         want = before + 1 if e["kind"] == "fault" else 0
+        # A clear with nothing left (its plant restarted) is seen at once: the count stays zero.
         hit = next((k for k, n in acting[i:] if k <= k0 + 2 * RATE and n[j] == want), None)
-        if e["kind"] == "clear" and before == 0:
-            hit = k0  # nothing left to clear (its plant restarted): the count stays at zero
         if hit is not None:
             seen += 1
-            delays.append(hit - k0)
+            delays.append(max(hit - k0, 0))
         elif any(e["at"] - 1 <= t <= e["at"] + 2 for t in kills):
             lost += 1
         else:
