@@ -292,12 +292,14 @@ def check_link(rows, rig, log, stops):
         for s in stops:
             if k <= s["cycle"] <= k + RATE and not any(c.get("cycle") is not None and c["cycle"] - 5 <= s["cycle"] <= c["cycle"] + 3 * RATE for c in caused):
                 near.append(s["cycle"])
+    # The far reader's log (a check-only pass has no link of its own, but the campaign's log).
+    heard = Path(rig.out) / "listener.jsonl"
     got = 0
-    if rig.net and Path(rig.net.log).exists():
-        lines = [json.loads(l) for l in open(rig.net.log) if l.strip()]
+    if heard.exists():
+        lines = [json.loads(l) for l in open(heard) if l.strip()]
         last_cut = max((e["at"] for e in cuts), default=0)
         got = sum(l["count"] for l in lines if l["t"] > last_cut + 5)
-    ok = not near and (got > 0 or not rig.net)
+    ok = not near and (got > 0 or not heard.exists())
     rows.append(("the link's cuts and the gateway's deaths never hold the rig; the far reader resumes", ok,
                  f"{len(cuts)} link events, unexplained stops near them {near[:5]}; telemetry at the far end after the last: {got}"))
 
