@@ -1,10 +1,12 @@
 //! The recorder's work per cycle, five frames (encoder, torque, drive, plant, telemetry), for each
 //! way of writing them: lz4 as it goes (real time, `sim`), uncompressed without CRCs (a lockstep
 //! `up`: [`Live::Plain`]), and the bare floor of copying the frames' bytes into a buffered file
-//! (what the spool of the build before did, writing the JSON channels after the run).
+//! (what the spool of the build before did, writing the JSON channels after the run); and the
+//! JSON text alone (the five messages, no file).
 #![allow(clippy::expect_used)]
 
 use bytemuck::Zeroable;
+use controller_svc::recording::codec::JsonWriter;
 use controller_svc::recording::{Live, McapLog, RunInfo};
 use criterion::{criterion_group, criterion_main, Criterion};
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
@@ -91,12 +93,27 @@ fn spool(iters: u64) -> Duration {
     spent
 }
 
+fn json_text(iters: u64) -> Duration {
+    let mut w = JsonWriter::default();
+    let mut bytes = 0;
+    let start = Instant::now();
+    for k in 0..iters {
+        let c = Cycle::at(k);
+        bytes += w.message(&c.e, 0.0).len() + w.message(&c.t, 0.0).len() + w.message(&c.d, 0.0).len();
+        bytes += w.message(&c.p, 0.0).len() + w.message(&c.m, 0.0).len();
+    }
+    let spent = start.elapsed();
+    std::hint::black_box(bytes);
+    spent
+}
+
 fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("recorder_cycle");
     g.sample_size(20).measurement_time(Duration::from_secs(3));
     g.bench_function("lz4_live_with_json", |b| b.iter_custom(|n| mcap(Live::Lz4, n)));
     g.bench_function("plain_with_json", |b| b.iter_custom(|n| mcap(Live::Plain, n)));
     g.bench_function("spool_floor", |b| b.iter_custom(spool));
+    g.bench_function("json_text_only", |b| b.iter_custom(json_text));
     g.finish();
 }
 

@@ -165,3 +165,44 @@ fn a_supervised_cycle_allocates_nothing() {
     assert_eq!(allocations, 0, "the supervised cycle allocated");
     assert!(automatic >= 1, "the supervisor switched ({automatic})");
 }
+
+/// The recorder's JSON text: once each frame type's keys are built (its first message), a
+/// message allocates nothing — numbers, non-finite values, law names and the supervisor's state
+/// with its joints (written from its `Display`) included. Not the cycle path (the recorder is
+/// another process), but a lockstep rig shares its two CPUs with it.
+#[test]
+fn the_recorders_json_messages_allocate_nothing_once_their_keys_are_built() {
+    use bytemuck::Zeroable;
+    use controller_svc::control::supervisor::Mode;
+    use controller_svc::recording::codec::JsonWriter;
+    use ftc_shared::ipc::frames::{DriveFrame, PlantFrame, TelemetryFrame, TorqueFrame};
+    let mut w = JsonWriter::default();
+    let (mut m, mut p) = (TelemetryFrame::zeroed(), PlantFrame::zeroed());
+    let (t, d, e) = (TorqueFrame::zeroed(), DriveFrame::zeroed(), EncoderFrame::zeroed());
+    m.supervisor = Mode::Fault { joints: 0b101 }.code();
+    let mut longest = 0;
+    for warm in [true, false] {
+        let (_, n) = count(|| {
+            for k in 0..200u64 {
+                (m.k, p.k) = (k, k);
+                m.e = [k as f64 * 1e-3, f64::NAN, -f64::INFINITY];
+                p.q = [k as f64 / 7.0, -1e300, 5e-324];
+                for len in [
+                    w.message(&m, 0.0).len(),
+                    w.message(&p, 0.0).len(),
+                    w.message(&t, 0.0).len(),
+                    w.message(&d, 0.0).len(),
+                    w.message(&e, 0.0).len(),
+                ] {
+                    longest = longest.max(len);
+                }
+            }
+        });
+        if !warm {
+            assert_eq!(n, 0, "a message allocated");
+        }
+    }
+    let text = String::from_utf8(w.message(&m, 0.0).to_vec()).unwrap();
+    assert!(text.contains(r#""supervisor":"fault on joint 1+3""#), "{text}");
+    assert!(longest > 500, "the telemetry message is written whole ({longest} bytes)");
+}

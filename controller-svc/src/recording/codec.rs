@@ -53,11 +53,14 @@ macro_rules! layout {
     };
 }
 
-/// Where a JSON message's fields go: the message itself, or the schema that describes it.
+/// Where a JSON message's fields go: the message itself, or the schema that describes it. A
+/// frame names the same fields in the same order every time (the writer relies on it).
 pub trait JsonSink {
     fn int(&mut self, name: &str, v: u64);
     fn num(&mut self, name: &str, v: f64);
     fn text(&mut self, name: &str, v: &str);
+    /// A string from its `Display` (written without a `String` of its own).
+    fn display(&mut self, name: &str, v: &dyn std::fmt::Display);
     /// `group_1` … `group_N`.
     fn joints(&mut self, group: &str, v: &[f64; JOINTS]) {
         for (i, x) in v.iter().enumerate() {
@@ -117,77 +120,158 @@ pub fn from_raw<F: Recorded>(bytes: &[u8]) -> Option<F> {
     bytemuck::try_pod_read_unaligned(bytes).ok()
 }
 
-/// Writes one JSON message into a reused buffer.
+/// Writes one JSON message into a reused buffer. Each frame type's keys (`"cycle":`, `,"e_1":`,
+/// …) are built once, at its first message: the recorder's hot path writes every cycle's ~80
+/// numbers, and pushing each key piece by piece was a fifth of its work (perf, stop 35).
 #[derive(Default)]
 pub struct JsonWriter {
-    pub buf: String,
-    floats: ryu::Buffer,
+    buf: Vec<u8>,
     ints: itoa::Buffer,
+    /// Per stream slot ([`super::writer::slot`]), the keys in the order the frame writes them.
+    keys: [Vec<Option<Key>>; 5],
+    /// The message being written: its slot and its next key.
+    slot: usize,
+    next: usize,
+    /// A `Display` value's text before it is escaped (reused).
+    scratch: String,
+}
+
+/// The longest key written in one fixed-size move.
+const KEY_BYTES: usize = 32;
+
+/// A key padded to [`KEY_BYTES`]: the hot path copies it whole, a move the compiler inlines, and
+/// cuts the buffer back to its length (a `memcpy` call for each short key cost more).
+#[derive(Clone, Copy)]
+struct Key {
+    text: [u8; KEY_BYTES],
+    len: usize,
+}
+
+impl Key {
+    /// `None` for a key too long to pad (written in full instead).
+    fn new(text: &str) -> Option<Key> {
+        let mut key = Key { text: [0; KEY_BYTES], len: text.len() };
+        key.text.get_mut(..text.len())?.copy_from_slice(text.as_bytes());
+        Some(key)
+    }
 }
 
 impl std::fmt::Debug for JsonWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("JsonWriter").field("buf", &self.buf).finish_non_exhaustive()
+        let text = String::from_utf8_lossy(&self.buf);
+        f.debug_struct("JsonWriter").field("buf", &text).finish_non_exhaustive()
+    }
+}
+
+/// Collects a frame's keys, in order, as the writer pushes them.
+#[derive(Default)]
+struct KeySink(Vec<Option<Key>>);
+
+impl KeySink {
+    fn key(&mut self, name: &str) {
+        let comma = if self.0.is_empty() { "" } else { "," };
+        self.0.push(Key::new(&format!("{comma}\"{name}\":")));
+    }
+}
+
+impl JsonSink for KeySink {
+    fn int(&mut self, name: &str, _v: u64) {
+        self.key(name);
+    }
+    fn signed(&mut self, name: &str, _v: i64) {
+        self.key(name);
+    }
+    fn num(&mut self, name: &str, _v: f64) {
+        self.key(name);
+    }
+    fn text(&mut self, name: &str, _v: &str) {
+        self.key(name);
+    }
+    fn display(&mut self, name: &str, _v: &dyn std::fmt::Display) {
+        self.key(name);
     }
 }
 
 impl JsonWriter {
-    fn comma(&mut self) {
-        if self.buf.len() > 1 {
-            self.buf.push(',');
-        }
-    }
-
-    // The recorder's hot path writes every cycle's ~80 numbers: keys and numbers are pushed
-    // directly (ryu, itoa), never through `format!`.
     fn key(&mut self, name: &str) {
-        self.comma();
-        self.buf.push('"');
-        self.buf.push_str(name);
-        self.buf.push_str("\":");
+        self.push_key(name, None);
     }
 
     fn joint_key(&mut self, group: &str, i: usize) {
-        self.comma();
-        self.buf.push('"');
-        self.buf.push_str(group);
-        self.buf.push('_');
-        self.buf.push_str(self.ints.format(i + 1));
-        self.buf.push_str("\":");
+        self.push_key(group, Some(i));
+    }
+
+    /// The message's next key, as built at the frame type's first message (a debug build checks
+    /// it is `name`, or `name_N` for joint N).
+    fn push_key(&mut self, name: &str, joint: Option<usize>) {
+        if let Some(Some(key)) = self.keys[self.slot].get(self.next) {
+            debug_assert!(names(&key.text[..key.len], name, joint), "{name} {joint:?} out of order");
+            let len = self.buf.len() + key.len;
+            self.buf.extend_from_slice(&key.text);
+            self.buf.truncate(len);
+        } else {
+            // A key too long to pad; or never reached (a frame writes the same fields every time).
+            let comma = if self.buf.len() > 1 { "," } else { "" };
+            let index = joint.map(|i| format!("_{}", i + 1)).unwrap_or_default();
+            self.buf.extend_from_slice(format!("{comma}\"{name}{index}\":").as_bytes());
+        }
+        self.next += 1;
     }
 
     fn value(&mut self, v: f64) {
         if v.is_finite() {
-            self.buf.push_str(self.floats.format_finite(v));
+            // ryu's shortest round trip, written in place (at most 24 bytes).
+            self.buf.reserve(24);
+            let len = self.buf.len();
+            // SAFETY: `format64` writes at most 24 bytes at the pointer, all ASCII, and returns
+            // how many; the 24 bytes past `len` were reserved just above.
+            unsafe {
+                let written = ryu::raw::format64(v, self.buf.as_mut_ptr().add(len));
+                self.buf.set_len(len + written);
+            }
         } else if v.is_nan() {
-            self.buf.push_str("\"NaN\"");
+            self.buf.extend_from_slice(b"\"NaN\"");
         } else if v > 0.0 {
-            self.buf.push_str("\"Infinity\"");
+            self.buf.extend_from_slice(b"\"Infinity\"");
         } else {
-            self.buf.push_str("\"-Infinity\"");
+            self.buf.extend_from_slice(b"\"-Infinity\"");
         }
+    }
+
+    fn string(&mut self, v: &str) {
+        // Escaped as JSON, straight into the buffer (writing into a Vec cannot fail).
+        let _ = serde_json::to_writer(&mut self.buf, v);
     }
 
     /// `{"cycle":k,"t":t,…}` for `frame` at tick time `tick_s`.
     pub fn message<F: Recorded>(&mut self, frame: &F, tick_s: f64) -> &[u8] {
+        self.slot = super::writer::slot(F::STREAM);
+        if self.keys[self.slot].is_empty() {
+            let mut keys = KeySink::default();
+            keys.int("cycle", 0);
+            keys.num("t", 0.0);
+            frame.json_fields(&mut keys);
+            self.keys[self.slot] = keys.0;
+        }
+        self.next = 0;
         self.buf.clear();
-        self.buf.push('{');
+        self.buf.push(b'{');
         self.int("cycle", frame.cycle());
         self.num("t", frame.time_s(tick_s));
         frame.json_fields(self);
-        self.buf.push('}');
-        self.buf.as_bytes()
+        self.buf.push(b'}');
+        &self.buf
     }
 }
 
 impl JsonSink for JsonWriter {
     fn int(&mut self, name: &str, v: u64) {
         self.key(name);
-        self.buf.push_str(self.ints.format(v));
+        self.buf.extend_from_slice(self.ints.format(v).as_bytes());
     }
     fn signed(&mut self, name: &str, v: i64) {
         self.key(name);
-        self.buf.push_str(self.ints.format(v));
+        self.buf.extend_from_slice(self.ints.format(v).as_bytes());
     }
     fn num(&mut self, name: &str, v: f64) {
         self.key(name);
@@ -195,7 +279,15 @@ impl JsonSink for JsonWriter {
     }
     fn text(&mut self, name: &str, v: &str) {
         self.key(name);
-        let _ = write!(self.buf, "{}", serde_json::Value::from(v));
+        self.string(v);
+    }
+    fn display(&mut self, name: &str, v: &dyn std::fmt::Display) {
+        self.key(name);
+        let mut text = std::mem::take(&mut self.scratch);
+        text.clear();
+        let _ = write!(text, "{v}");
+        self.string(&text);
+        self.scratch = text;
     }
     fn joints(&mut self, group: &str, v: &[f64; JOINTS]) {
         for (i, x) in v.iter().enumerate() {
@@ -206,8 +298,23 @@ impl JsonSink for JsonWriter {
     fn joint_ints<T: Copy + Into<i64>>(&mut self, group: &str, v: &[T; JOINTS]) {
         for (i, x) in v.iter().enumerate() {
             self.joint_key(group, i);
-            self.buf.push_str(self.ints.format((*x).into()));
+            self.buf.extend_from_slice(self.ints.format((*x).into()).as_bytes());
         }
+    }
+}
+
+/// Whether `key` (`,"name":` or `,"name_N":`) is `name`'s, and joint N's when given.
+fn names(key: &[u8], name: &str, joint: Option<usize>) -> bool {
+    let key = key.strip_prefix(b",").unwrap_or(key);
+    let Some(inner) = key.strip_prefix(b"\"").and_then(|k| k.strip_suffix(b"\":")) else {
+        return false;
+    };
+    match joint {
+        None => inner == name.as_bytes(),
+        Some(i) => inner
+            .strip_prefix(name.as_bytes())
+            .and_then(|rest| rest.strip_prefix(b"_"))
+            .is_some_and(|n| n == itoa::Buffer::new().format(i + 1).as_bytes()),
     }
 }
 
@@ -235,6 +342,9 @@ impl JsonSink for SchemaSink {
     }
     fn text(&mut self, name: &str, _v: &str) {
         self.properties.insert(name.into(), serde_json::json!({"type": "string"}));
+    }
+    fn display(&mut self, name: &str, _v: &dyn std::fmt::Display) {
+        self.text(name, "");
     }
 }
 
@@ -422,8 +532,10 @@ impl Recorded for TelemetryFrame {
         out.num("switch_latency_us", if latency == u64::MAX { f64::NAN } else { latency as f64 / 1e3 });
         out.num("compute_us", self.compute_ns as f64 / 1e3);
         out.int("flags", u64::from(self.flags));
-        let state = crate::control::supervisor::Mode::from_code(self.supervisor);
-        out.text("supervisor", &state.map_or(String::new(), |m| m.to_string()));
+        match crate::control::supervisor::Mode::from_code(self.supervisor) {
+            Some(state) => out.display("supervisor", &state),
+            None => out.text("supervisor", ""),
+        }
         let reason = crate::control::supervisor::Reason::from_code(self.switch_reason);
         out.text("switch_reason", reason.map_or("", |r| r.as_str()));
     }
@@ -481,6 +593,24 @@ mod tests {
         got.sort();
         want.sort();
         assert_eq!(got, want);
+    }
+
+    #[test]
+    fn every_number_reads_back_exactly_and_keys_follow_the_schema_after_the_first_message() {
+        let mut w = JsonWriter::default();
+        let mut f: PlantFrame = bytemuck::Zeroable::zeroed();
+        let xs = [0.1, -0.0, 5e-324, -1.7976931348623157e308, 1e21, 123456.789e-30, 1.0 / 3.0];
+        for (k, x) in xs.iter().enumerate() {
+            (f.k, f.q, f.actuator_faults) = (k as u64, [*x, -x, x * 0.5], [k as u8, 0, 255]);
+            let msg: serde_json::Value = serde_json::from_slice(w.message(&f, 0.0)).unwrap();
+            assert_eq!(msg["cycle"], k as u64);
+            for (j, want) in f.q.iter().enumerate() {
+                let got = msg[format!("q_true_{}", j + 1)].as_f64().unwrap();
+                assert_eq!(got.to_bits(), want.to_bits(), "q_true_{} of {x:e}", j + 1);
+            }
+            assert_eq!(msg["actuator_faults_3"], 255);
+            assert_eq!(msg.as_object().unwrap().len(), 19, "every key once: {msg}");
+        }
     }
 
     #[test]
