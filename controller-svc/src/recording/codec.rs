@@ -120,9 +120,10 @@ pub fn from_raw<F: Recorded>(bytes: &[u8]) -> Option<F> {
     bytemuck::try_pod_read_unaligned(bytes).ok()
 }
 
-/// Writes one JSON message into a reused buffer. Each frame type's keys (`"cycle":`, `,"e_1":`,
-/// …) are built once, at its first message: the recorder's hot path writes every cycle's ~80
-/// numbers, and pushing each key piece by piece was a fifth of its work (perf, stop 35).
+/// Writes one JSON message into a reused buffer, allocating nothing once each frame type's keys
+/// (`"cycle":`, `,"e_1":`, …) are built at its first message (`tests/no_alloc.rs`). The recorder
+/// writes every cycle's ~80 numbers: keys were pushed piece by piece (small copies were a fifth of
+/// its time under perf at stop 35) and each text field allocated.
 #[derive(Default)]
 pub struct JsonWriter {
     buf: Vec<u8>,
@@ -140,7 +141,9 @@ pub struct JsonWriter {
 const KEY_BYTES: usize = 32;
 
 /// A key padded to [`KEY_BYTES`]: the hot path copies it whole, a move the compiler inlines, and
-/// cuts the buffer back to its length (a `memcpy` call for each short key cost more).
+/// cuts the buffer back to its length. The `memcpy` calls for keys and floats were 3.0 % and 3.6 %
+/// of ftcctl's time in a lockstep rig under perf; the recorder bench's JSON text did not see the
+/// difference (docs/benchmarks.md).
 #[derive(Clone, Copy)]
 struct Key {
     text: [u8; KEY_BYTES],
