@@ -254,7 +254,10 @@ def main():
     if a.check_only:
         saved = json.loads((out / "campaign.json").read_text())
         rig.rss, rig.net = saved["rss"], None
-        rows = invariants.check(rig, saved["events"], saved["up_exit"], set(saved["shm_before"]), shm_files)
+        # The files left when the rig ended, as the campaign saw them; a campaign saved before
+        # they were kept is judged against the machine's files now.
+        after = set(saved["shm_after"]) if "shm_after" in saved else shm_files()
+        rows = invariants.check(rig, saved["events"], saved["up_exit"], set(saved["shm_before"]), lambda: after)
         return invariants.table(rows, saved["events"], out)
     before = shm_files()
     try:
@@ -271,9 +274,10 @@ def main():
             rig.net.close()
     code = rig.up.wait(timeout=120)
     (out / "events.json").write_text(json.dumps(log, indent=1))
-    saved = {"events": log, "rss": rig.rss, "up_exit": code, "shm_before": sorted(before)}
-    (out / "campaign.json").write_text(json.dumps(saved))
     rows = invariants.check(rig, log, code, before, shm_files)
+    saved = {"events": log, "rss": rig.rss, "up_exit": code, "shm_before": sorted(before),
+             "shm_after": sorted(shm_files())}
+    (out / "campaign.json").write_text(json.dumps(saved))
     return invariants.table(rows, log, out)
 
 

@@ -197,22 +197,27 @@ def check_faults(rows, log, plant):
 
 def beyond_trip(run, limit_rad):
     """The trace's cycles outside safe stops whose true |q - q_d| is beyond the trip: (cycle,
-    error, flagged stall); the rows judged and the worst error outside stalls."""
+    error, flagged stall, stretch); the rows judged and the worst error outside stalls. A stretch
+    numbers the rows beyond the trip between two rows that are not: a missed cycle has no row, so
+    it does not end a stretch."""
     with open(run / "trace.csv") as f:
         r = csv.reader(f)
         col = {n: i for i, n in enumerate(next(r))}
         q = [(col[f"q_true_{j}"], col[f"q_des_{j}"]) for j in (1, 2, 3)]
-        out, worst, judged = [], 0.0, 0
+        out, worst, judged, stretch = [], 0.0, 0, 0
         for row in r:
             flags = row[col["flags"]]
             if "safe_stop" in flags or "rejoin" in flags:
+                stretch += 1
                 continue
             judged += 1
             err = max(abs(num(row[a]) - num(row[b])) for a, b in q)
             if "stall" not in flags:
                 worst = max(worst, err)
             if err > limit_rad + 0.005:
-                out.append((int(row[0]), err, "stall" in flags))
+                out.append((int(row[0]), err, "stall" in flags, stretch))
+            else:
+                stretch += 1
     return out, worst, judged
 
 
@@ -222,17 +227,17 @@ def check_tracking(rows, beyond, stops, drive, efforts):
     safe stop within 3 cycles: the bridge caught it at its first fresh latch."""
     (cycles, worst, judged), starts = beyond, sorted(s["cycle"] for s in stops)
     runs = []
-    for k, err, stall in cycles:
-        if runs and k - runs[-1][1] <= 2:
-            runs[-1] = (runs[-1][0], k, max(runs[-1][2], err), runs[-1][3] and stall)
+    for k, err, stall, stretch in cycles:
+        if runs and runs[-1][4] == stretch:
+            runs[-1] = (runs[-1][0], k, max(runs[-1][2], err), runs[-1][3] and stall, stretch)
         else:
-            runs.append((k, k, err, stall))
+            runs.append((k, k, err, stall, stretch))
     caught = [r for r in runs if r[3] and any(r[1] <= c <= r[1] + 3 for c in starts)]
     loose = [r for r in runs if r not in caught]
     rows.append(("true |q - q_d| within the following-error trip outside safe stops, or caught by the bridge after a stall",
                  not loose, f"{judged} rows judged, worst {worst:.4f} rad outside stalls; {len(caught)} stalls beyond the trip, each "
                  f"ended by a safe stop within 3 cycles (worst {max([0.0] + [r[2] for r in caught]):.3f} rad)"
-                 + (f"; not caught: {[(a, b, round(e, 3)) for a, b, e, _ in loose[:4]]}" if loose else "")))
+                 + (f"; not caught: {[(a, b, round(e, 3)) for a, b, e, _, _ in loose[:4]]}" if loose else "")))
     bad, held, streak, worst_tau = 0, 0, 0, 0.0
     for d in sorted(drive, key=lambda d: d["cycle"]):
         tau = [num(d[f"tau_applied_{j}"]) for j in (1, 2, 3)]
@@ -315,7 +320,7 @@ def check(rig, log, up_code, before, now):
     limit = next((float(l.split("=")[1].split("#")[0]) for l in cfg.splitlines() if l.strip().startswith("following_error_rad")), 0.1)
     beyond = beyond_trip(run, limit)
     check_exits(rows, log, up_code)
-    check_stops(rows, deadline, log, drive, [c for c, _, _ in beyond[0]])
+    check_stops(rows, deadline, log, drive, [c for c, _, _, _ in beyond[0]])
     check_switches(rows, log, tele)
     check_faults(rows, log, plant)
     check_tracking(rows, beyond, deadline["safe_stop_events"], drive, efforts(run))
