@@ -1,8 +1,9 @@
 //! `ftcctl up`: the three processes through iceoryx2. Starts plant-sim, then controller-svc, each
 //! ready before the next; opens the recorder; starts hw-bridge, the clock master. It supervises
-//! them: a child that fails stops the run, the others are stopped, and the failure is named with
-//! its exit status and last stderr lines. At the end it stops the services and writes the run
-//! folder from the telemetry — the same files as `ftcctl sim`.
+//! them: a child that fails stops the run, the others are stopped, the failure is named with its
+//! exit status and last stderr lines, and what was recorded is written as a partial run. At the
+//! end it stops the services and writes the run folder from the telemetry — the same files as
+//! `ftcctl sim`.
 
 use crate::supervise::{describe, Supervised};
 use crate::{default_out, law, load, runtime, summary_line, usage, with_law, Failure, RunArgs};
@@ -34,9 +35,9 @@ pub struct UpArgs {
     /// Test rigs only: make the controller answer cycle CYCLE MS milliseconds late (repeatable).
     #[arg(long = "inject-delay", value_name = "CYCLE:MS")]
     pub inject_delay: Vec<String>,
-    /// `on-failure`: restart plant-sim or controller-svc when it dies, as systemd's
+    /// `on-failure` (real time): restart plant-sim or controller-svc when it dies, as systemd's
     /// `Restart=on-failure` would (at most `--max-restarts`); the bridge holds and safe-stops
-    /// meanwhile. `no` (default): a dead child ends the run.
+    /// meanwhile. `no` (default): a dead child ends the run, as it always does in lockstep.
     #[arg(long, value_enum, default_value_t = Restart::No)]
     pub restart: Restart,
     /// The most restarts `--restart on-failure` makes in one run (systemd's `StartLimitBurst`);
@@ -84,11 +85,21 @@ struct Rig<'a> {
 
 /// How the supervised run ended.
 struct Supervision {
-    interrupted: bool,
+    end: End,
     restarts: u32,
     wall_s: f64,
     /// ftcctl's own CPU over the run: supervisor, relays and the recorder.
     cpu: CpuUse,
+}
+
+/// Why the supervision stopped.
+enum End {
+    /// The bridge ran its cycles and the frames are in.
+    Complete,
+    /// A signal (Ctrl-C, SIGTERM).
+    Interrupted,
+    /// A child died and was not restarted.
+    Failed(Failure),
 }
 
 pub fn run(args: &UpArgs) -> Result<(), Failure> {
@@ -122,6 +133,12 @@ impl<'a> Rig<'a> {
         let realtime = cfg.file().rig.mode == Mode::Realtime;
         if args.twin && !realtime {
             return Err(usage("--twin compares a real-time run with its lockstep twin: add --mode realtime"));
+        }
+        if args.restart == Restart::OnFailure && !realtime {
+            return Err(usage(
+                "--restart on-failure needs --mode realtime: in lockstep the bridge waits for the dead child's \
+                 answer to the cycle it died in, which a new process never saw, so a dead child ends a lockstep run",
+            ));
         }
         let cfg = with_law(&cfg, law)?;
         let script = crate::switch_script(a, &cfg)?;
@@ -235,10 +252,10 @@ impl<'a> Rig<'a> {
     ) -> Result<Supervision, Failure> {
         let (t0, cycles, cpu0) = (Instant::now(), self.cfg.cycles(), cpu::used());
         let (mut restarts, mut last_progress, mut bridge_done) = (0u32, Instant::now(), None::<Instant>);
-        let interrupted = loop {
+        let end = 'watch: loop {
             let got = recorder.poll().map_err(runtime)?;
             if stop.is_set() {
-                break true;
+                break End::Interrupted;
             }
             for child in children.iter_mut() {
                 let Some(status) = child.poll() else { continue };
@@ -246,11 +263,16 @@ impl<'a> Rig<'a> {
                     bridge_done.get_or_insert_with(Instant::now);
                     continue;
                 }
-                self.restart_or_fail(child, &status, &mut restarts)?;
+                if let Err(failed) = self.restart_or_fail(child, &status, &mut restarts) {
+                    if child.role == Role::Bridge {
+                        self.record_watchdog(recorder)?;
+                    }
+                    break 'watch End::Failed(failed);
+                }
             }
             let complete = recorder.complete_cycles();
             if bridge_done.is_some_and(|t| complete == cycles || t.elapsed() > DRAIN_TIMEOUT) {
-                break false;
+                break End::Complete;
             }
             if !self.args.run.quiet && last_progress.elapsed() > Duration::from_secs(2) {
                 let share = complete as f64 * 100.0 / cycles as f64;
@@ -265,7 +287,24 @@ impl<'a> Rig<'a> {
             }
         };
         let cpu = cpu::used().since(cpu0);
-        Ok(Supervision { interrupted, restarts, wall_s: t0.elapsed().as_secs_f64(), cpu })
+        Ok(Supervision { end, restarts, wall_s: t0.elapsed().as_secs_f64(), cpu })
+    }
+
+    /// The bridge died in real time: the plant runs on without drive frames until its drive
+    /// watchdog brakes (`[drive] watchdog_cycles`). Those frames are recorded before the plant is
+    /// stopped, so the recording ends in the drives' safe state.
+    fn record_watchdog(&self, recorder: &mut Recorder) -> Result<(), Failure> {
+        if !self.realtime {
+            return Ok(());
+        }
+        let cycles = u64::from(self.cfg.file().drive.watchdog_cycles) + 25;
+        let until = Instant::now() + Duration::from_secs_f64(cycles as f64 * self.cfg.period_s());
+        while Instant::now() < until {
+            if recorder.poll().map_err(runtime)? == 0 {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        Ok(())
     }
 
     /// A child failed: restarted in its place (`--restart on-failure`, at most `--max-restarts`;
@@ -293,17 +332,32 @@ impl<'a> Rig<'a> {
     }
 
     /// Writes the run folder from the recorded frames and says what happened.
-    fn finish(&self, recorder: Recorder, ended: Supervision) -> Result<(), Failure> {
+    fn finish(&self, recorder: Recorder, mut ended: Supervision) -> Result<(), Failure> {
         let (cfg, law, out, cycles) = (&self.cfg, self.law, &self.out, self.cfg.cycles());
         let (rows, gaps, mcap) = recorder.finish();
         let mode_name = if self.realtime { "realtime" } else { "lockstep" };
         let deadline = if self.realtime { read_deadline(&self.deadline_path) } else { None };
-        if ended.interrupted {
+        let failed = match std::mem::replace(&mut ended.end, End::Complete) {
+            End::Complete => None,
+            End::Interrupted => Some(Failure { code: 130, message: String::new() }),
+            End::Failed(f) => Some(f),
+        };
+        if let Some(Failure { code, message }) = failed {
             let done = rows.len() as u64;
-            run_folder::write_run(out, cfg, law, mode_name, &rows, done, deadline).map_err(runtime)?;
-            finish_mcap(out, cfg, mcap)?;
-            let message = format!("interrupted after {done} of {cycles} cycles; the rig was stopped and the partial run written to {}", out.display());
-            return Err(Failure { code: 130, message });
+            // The failure's own message stays first, whether or not the partial run is written.
+            let written = run_folder::write_run(out, cfg, law, mode_name, &rows, done, deadline)
+                .map_err(|e| e.to_string())
+                .and_then(|_| finish_mcap(out, cfg, mcap).map_err(|f| f.message));
+            let written = match written {
+                Ok(()) => format!("the rig was stopped and the partial run written to {}", out.display()),
+                Err(e) => format!("the rig was stopped; the partial run could not be written: {e}"),
+            };
+            let message = if message.is_empty() {
+                format!("interrupted after {done} of {cycles} cycles; {written}")
+            } else {
+                format!("{message}\n  after {done} of {cycles} cycles {written}")
+            };
+            return Err(Failure { code, message });
         }
         if self.realtime && deadline.is_none() {
             return Err(runtime(format!(

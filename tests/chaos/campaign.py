@@ -1,4 +1,5 @@
-"""A seeded chaos campaign against a real-time ftc rig (tests/chaos/run.sh runs it).
+"""A seeded chaos campaign against a real-time ftc rig, then a bridge killed and a lockstep rig
+(tests/chaos/run.sh runs it).
 
     campaign.py --bin DIR --out DIR --seconds S --seed N [--schedule-only]
 
@@ -14,6 +15,12 @@ events at the same times. Each kind comes once before any repeats, so a short ru
   stress   stress-ng on both cores for 2-6 s
   gateway  SIGKILL of the rig's gateway, restarted 0.2-2 s later
   cut      the gateway's link down for 0.1-2 s (a veth into a network namespace; root only)
+
+Then two short phases on rigs of their own (tests/chaos/phases.py): a real-time rig whose
+hw-bridge, the run's clock, is SIGKILLed (`up` does not restart it: the plant's drive watchdog
+brakes, `up` exits 1 and writes the partial run), and a lockstep rig under freezes, switches,
+faults and reloads drawn from the seed (OUT/lockstep-schedule.json), ended by a SIGKILL of
+controller-svc (in lockstep a dead child ends the run).
 
 At the end the invariants are checked and printed as a table (see `check`); the exit code is 0
 only when every row holds.
@@ -31,6 +38,10 @@ import time
 from pathlib import Path
 
 import invariants
+import phases
+
+# The lockstep phase's wall time: a lockstep rig records about 20 000 cycles a second.
+LOCKSTEP_S, LOCKSTEP_SHORT_S = 20, 8
 
 KINDS = ["kill", "freeze", "switch", "fault", "reload", "stress", "gateway", "cut"]
 WEIGHTS = {"kill": 2, "freeze": 4, "switch": 4, "fault": 2, "reload": 2, "stress": 1, "gateway": 1, "cut": 1}
@@ -62,29 +73,18 @@ def draw(rng, kind):
 
 def schedule(seed, seconds):
     """The campaign's events: (time from the rig's first cycle, kind, parameters), in time order."""
-    rng = random.Random(seed)
-    first = KINDS[:]
-    rng.shuffle(first)
     kinds = [k for k, w in WEIGHTS.items() for _ in range(w)]
-    events, t = [], 5.0
-    while t < seconds - 8:
-        kind = first.pop() if first else rng.choice(kinds)
-        events.append({"t": round(t, 3), "kind": kind, **draw(rng, kind)})
-        t += rng.uniform(1.5, 4.5)
-    for e in list(events):
-        if e["kind"] == "fault":
-            events.append({"t": round(e["t"] + e["clear_after_s"], 3), "kind": "clear", "joint": e["joint"]})
-    return sorted(events, key=lambda e: e["t"])
+    return phases.timeline(random.Random(seed), KINDS, kinds, (5.0, seconds - 8), (1.5, 4.5), draw)
 
 
 class Rig:
     """The rig under test: `ftcctl up` in real time, its gateway and the link's far end."""
 
-    def __init__(self, bindir, out, seconds, seed):
+    def __init__(self, bindir, out, seconds, seed, phase="", link=True):
         self.bin, self.out, self.seconds = Path(bindir), Path(out), seconds
-        self.name = f"chaos-{seed}"
-        self.run = self.out / "run"
-        self.net = invariants.Link.make(seed) if os.geteuid() == 0 else None
+        self.name = f"chaos-{seed}{phase and '-' + phase}"
+        self.run = self.out / (phase or "run")
+        self.net = invariants.Link.make(seed) if link and os.geteuid() == 0 else None
         self.gateway = None
         self.stress = []
         self.rss = {}
@@ -241,12 +241,18 @@ def main():
     ap.add_argument("--check-only", action="store_true", help="check the invariants of a finished campaign in --out again")
     a = ap.parse_args()
     events = schedule(a.seed, a.seconds)
+    lock_s = LOCKSTEP_S if a.seconds >= 600 else LOCKSTEP_SHORT_S
+    lock_events = phases.lockstep_schedule(a.seed, lock_s, draw)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "schedule.json").write_text(json.dumps(events, indent=1))
+    (out / "lockstep-schedule.json").write_text(json.dumps(lock_events, indent=1))
     counts = {k: sum(e["kind"] == k for e in events) for k in KINDS + ["clear"]}
     print(f"schedule (seed {a.seed}, {a.seconds:.0f} s): {len(events)} events: {counts}")
     for e in events:
+        print("  " + json.dumps(e))
+    print(f"then hw-bridge killed on a real-time rig of its own, and a lockstep rig for {lock_s} s: {len(lock_events)} events")
+    for e in lock_events:
         print("  " + json.dumps(e))
     if a.schedule_only:
         return 0
@@ -258,7 +264,13 @@ def main():
         # they were kept is judged against the machine's files now.
         after = set(saved["shm_after"]) if "shm_after" in saved else shm_files()
         rows = invariants.check(rig, saved["events"], saved["up_exit"], set(saved["shm_before"]), lambda: after)
-        return invariants.table(rows, saved["events"], out)
+        log = saved["events"]
+        if "bridge" in saved:
+            rows += phases.bridge_rows(a.bin, out, saved["bridge"])
+            lock = Rig(a.bin, out, lock_s, a.seed, "lockstep", link=False)
+            rows += phases.lockstep_rows(lock, saved["lockstep"], saved["lockstep_exit"], (out / "lockstep-up.log").read_text())
+            log = log + [saved["bridge"]] + saved["lockstep"]
+        return invariants.table(rows, log, out)
     before = shm_files()
     try:
         rig.start(a.config)
@@ -274,12 +286,19 @@ def main():
             rig.net.close()
     code = rig.up.wait(timeout=120)
     (out / "events.json").write_text(json.dumps(log, indent=1))
+    print("the bridge phase: a real-time rig whose hw-bridge is killed", flush=True)
+    killed = phases.bridge(a.bin, out, a.config, a.seed)
+    print(json.dumps(killed), flush=True)
+    print(f"the lockstep phase: {lock_s} s", flush=True)
+    lock = Rig(a.bin, out, lock_s, a.seed, "lockstep", link=False)
+    lock_log, lock_code = phases.lockstep(lock, a.config, lock_events, act)
     rows = invariants.check(rig, log, code, before, shm_files)
+    rows += phases.bridge_rows(a.bin, out, killed)
+    rows += phases.lockstep_rows(lock, lock_log, lock_code, (out / "lockstep-up.log").read_text())
     saved = {"events": log, "rss": rig.rss, "up_exit": code, "shm_before": sorted(before),
-             "shm_after": sorted(shm_files())}
+             "shm_after": sorted(shm_files()), "bridge": killed, "lockstep": lock_log, "lockstep_exit": lock_code}
     (out / "campaign.json").write_text(json.dumps(saved))
-    return invariants.table(rows, log, out)
-
+    return invariants.table(rows, log + [killed] + lock_log, out)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -143,7 +143,7 @@ def check_stops(rows, deadline, log, drive, beyond):
                  f"{len(stops) - len(absent)} of {len(stops)}" + (f"; not at {absent[:5]}" if absent else "")))
 
 
-def check_switches(rows, log, tele):
+def check_switches(rows, log, tele, rate=RATE):
     switches = [(t["cycle"], t["controller"], t["switch_transfer"]) for t in tele if t["switch_from"]]
     missing, at = [], -1
     for e in log:
@@ -152,7 +152,7 @@ def check_switches(rows, log, tele):
         if "already" in e.get("answer", ""):
             continue
         want = "hard" if e["hard"] else "bumpless"
-        hit = next((i for i, (k, law, how) in enumerate(switches) if i > at and law == e["law"] and how == want and e["cycle"] <= k <= e["cycle"] + 3 * RATE), None)
+        hit = next((i for i, (k, law, how) in enumerate(switches) if i > at and law == e["law"] and how == want and e["cycle"] <= k <= e["cycle"] + 3 * rate), None)
         if hit is None:
             missing.append(f"{e['law']} {want} at {e['cycle']}")
         else:
@@ -162,12 +162,13 @@ def check_switches(rows, log, tele):
                  f"{done} made, {len(switches)} in the telemetry" + (f"; missing {missing[:5]}" if missing else "")))
 
 
-def check_faults(rows, log, plant):
+def check_faults(rows, log, plant, rate=RATE):
     """The plant's frames carry the actuator faults acting on each joint (`actuator_faults_j`):
     an injection is seen when the count on its joint rises by one within 2 s of the request (from
     the last frame at or before the cycle the rig was at when it was asked), a clear when it falls
     to zero. A plant-sim killed within that window restarts with the config's faults only: a live
-    fault it took with it is counted apart, not judged."""
+    fault it took with it is counted apart, not judged. `rate`: the rig's cycles per second of wall
+    time (a lockstep rig runs faster than its clock)."""
     acting = sorted((p["cycle"], [int(p[f"actuator_faults_{j}"]) for j in (1, 2, 3)]) for p in plant)
     cycles = [k for k, _ in acting]
     kills = [e["at"] for e in log if e["kind"] == "kill" and e["target"] == "plant-sim" and e.get("done")]
@@ -180,7 +181,7 @@ def check_faults(rows, log, plant):
         before = acting[i][1][j] if acting else 0
         want = before + 1 if e["kind"] == "fault" else 0
         # A clear with nothing left (its plant restarted) is seen at once: the count stays zero.
-        hit = next((k for k, n in acting[i:] if k <= k0 + 2 * RATE and n[j] == want), None)
+        hit = next((k for k, n in acting[i:] if k <= k0 + 2 * rate and n[j] == want), None)
         if hit is not None:
             seen += 1
             delays.append(max(hit - k0, 0))
@@ -276,13 +277,12 @@ def check_leftovers(rows, before, now):
                  f"{len(new)} new" + (f": {new[:4]}" if new else "")))
 
 
-def check_exits(rows, log, up_code):
+def check_exits(rows, log, up_code, up_want=0, name="exit codes as documented (up 0; verbs 0, or 1 with a reason; a bad reload 1)"):
     bad = [e for e in log if "exit" in e and (e["exit"] not in (0, 1) or (e["exit"] == 1 and not e.get("answer")))]
     bad_reload = [e for e in log if e["kind"] == "reload" and not e["good"] and e.get("exit") != 1]
     good_reload = [e for e in log if e["kind"] == "reload" and e["good"] and e.get("exit") != 0]
     refused = sum(e.get("exit") == 1 for e in log)
-    rows.append(("exit codes as documented (up 0; verbs 0, or 1 with a reason; a bad reload 1)",
-                 up_code == 0 and not bad and not bad_reload,
+    rows.append((name, up_code == up_want and not bad and not bad_reload,
                  f"up {up_code}; {refused} verbs refused with a reason; bad reloads {sum(e['kind'] == 'reload' and not e['good'] for e in log)}, good reloads refused {len(good_reload)}"))
 
 
@@ -316,9 +316,7 @@ def check(rig, log, up_code, before, now):
     deadline = report["deadline"]
     msgs = messages(run / "run.mcap")
     drive, tele, plant = msgs.get("/drive", []), msgs.get("/telemetry", []), msgs.get("/plant", [])
-    cfg = (run / "config.toml").read_text()
-    limit = next((float(l.split("=")[1].split("#")[0]) for l in cfg.splitlines() if l.strip().startswith("following_error_rad")), 0.1)
-    beyond = beyond_trip(run, limit)
+    beyond = beyond_trip(run, trip_limit(run))
     check_exits(rows, log, up_code)
     check_stops(rows, deadline, log, drive, [c for c, _, _, _ in beyond[0]])
     check_switches(rows, log, tele)
@@ -328,6 +326,12 @@ def check(rig, log, up_code, before, now):
     check_link(rows, rig, log, deadline["safe_stop_events"])
     check_leftovers(rows, before, now)
     return rows
+
+
+def trip_limit(run):
+    """The run's following-error trip (rad), from its config."""
+    cfg = (run / "config.toml").read_text()
+    return next((float(l.split("=")[1].split("#")[0]) for l in cfg.splitlines() if l.strip().startswith("following_error_rad")), 0.1)
 
 
 def efforts(run):
@@ -342,7 +346,7 @@ def efforts(run):
 def table(rows, log, out):
     kinds = {}
     for e in log:
-        key = e["kind"] + ("" if e.get("done") else " (not done)")
+        key = e["kind"] + (f" ({e['phase']})" if e.get("phase") else "") + ("" if e.get("done") else " (not done)")
         kinds[key] = kinds.get(key, 0) + 1
     deadline = json.loads((Path(out) / "run" / "report.json").read_text())["deadline"]
     lines = ["| invariant | holds | figures |", "|---|---|---|"]

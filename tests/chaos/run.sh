@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A seeded chaos campaign against a real-time rig: kills, freezes, switches, faults, reloads,
 # CPU stress, a gateway killed and its link cut, on a schedule drawn from SEED and printed first;
-# then the invariants as a table (tests/chaos/campaign.py, tests/chaos/invariants.py).
+# then hw-bridge killed on a rig of its own and a lockstep rig under its own events; then the
+# invariants as a table (tests/chaos/campaign.py, phases.py, invariants.py).
 #
 #   tests/chaos/run.sh [SECONDS] [SEED]        (default 1800 s, seed 1)
 #

@@ -119,6 +119,16 @@ fn every_service_refuses_bad_input_with_a_clear_message() {
     if o.status.code() != Some(2) || !err.contains("baseline, s-tsmc1, s-tsmc2") {
         failures.push(format!("--controller pid: exit {:?}, {err}", o.status.code()));
     }
+    // A restart the mode cannot honour: a lockstep bridge waits for the dead child's answer.
+    let o = Command::new(bin("ftcctl"))
+        .args(["up", "--config", config("paper-sim.toml").to_str().unwrap(), "--mode", "lockstep"])
+        .args(["--restart", "on-failure", "--duration", "1", "--rig", "test-bad-restart"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    if o.status.code() != Some(2) || !err.contains("--restart on-failure needs --mode realtime") {
+        failures.push(format!("up --mode lockstep --restart on-failure: exit {:?}, {err}", o.status.code()));
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 

@@ -1,7 +1,9 @@
 //! The chaos campaign's short version (`tests/chaos/run.sh 90 29`): a real-time rig under a seeded
 //! schedule with every kind of event at least once — kills, freezes, switches, faults and their
 //! clears, good and bad reloads, CPU stress, the gateway killed and its link cut — and every
-//! invariant of its table holding. The schedule printed for the seed is the same on a second draw.
+//! invariant of its table holding; then hw-bridge killed on a rig of its own, and a lockstep rig
+//! under freezes, switches, faults and reloads, ended by a kill. The schedules printed for the
+//! seed are the same on a second draw.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_tests::{bin, realtime_slot, scratch};
@@ -43,6 +45,22 @@ fn a_seeded_chaos_campaign_keeps_every_invariant() {
             "no `{kind}` event was carried out:\n{text}"
         );
     }
+    // Then the bridge, the run's clock, killed on a rig of its own, and a lockstep rig under
+    // its own events: each with its rows in the table.
+    for row in [
+        "a killed hw-bridge: up exits 1",
+        "the plant coasts without drive frames",
+        "lockstep: a killed controller-svc",
+    ] {
+        assert!(table.contains(row), "no row `{row}`:\n{table}");
+    }
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("campaign.json")).unwrap()).unwrap();
+    assert_eq!(saved["bridge"]["done"], true, "{}", saved["bridge"]);
+    let lockstep = saved["lockstep"].as_array().unwrap();
+    for kind in ["freeze", "switch", "fault", "reload", "kill"] {
+        assert!(lockstep.iter().any(|e| e["kind"] == kind && e["done"] == true), "lockstep: no `{kind}`");
+    }
     // The schedule is the seed's: drawn again, the same events at the same times.
     let again = scratch("chaos-schedule");
     let py = ftc_tests::python();
@@ -67,4 +85,7 @@ fn a_seeded_chaos_campaign_keeps_every_invariant() {
     let a = std::fs::read_to_string(out.join("schedule.json")).unwrap();
     let b = std::fs::read_to_string(again.join("schedule.json")).unwrap();
     assert_eq!(a, b, "the same seed draws the same schedule");
+    let a = std::fs::read_to_string(out.join("lockstep-schedule.json")).unwrap();
+    let b = std::fs::read_to_string(again.join("lockstep-schedule.json")).unwrap();
+    assert_eq!(a, b, "and the same lockstep phase");
 }

@@ -5,14 +5,15 @@
 //!   (started on the dead one's stale shared memory) brings the rig back by auto recovery;
 //! - plant-sim dies → the bridge sees no fresh plant frames and holds the safe state;
 //! - hw-bridge dies → plant-sim's drive watchdog brakes and controller-svc reports the lost
-//!   bridge; a new bridge starts on the stale files.
+//!   bridge; a new bridge starts on the stale files. Under `ftcctl up`, which does not restart
+//!   the run's clock, the run ends with the partial run written and the braked arm recorded.
 //!
 //! States and the cycles they happen at are asserted, with the tolerance this VM's stalls need;
 //! never a time. Nothing is left behind: every process is reaped, and no node of the rig remains.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_shared::config::Mode;
-use ftc_shared::ipc::frames::DriveFrame;
+use ftc_shared::ipc::frames::{plant_flags, DriveFrame, PlantFrame};
 use ftc_shared::ipc::stream::{RigNode, Stream};
 use ftc_tests::service::start;
 use ftc_tests::{bin, scratch};
@@ -223,4 +224,50 @@ fn up_restarts_a_crashed_controller_on_failure_and_the_run_completes() {
     assert!(stdout.contains("restarted 1 crashed children"), "{stdout}");
     let left = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
     assert!(left.stdout.is_empty(), "no controller left: {}", String::from_utf8_lossy(&left.stdout));
+}
+
+#[test]
+fn up_writes_the_partial_run_when_its_bridge_dies_and_the_recording_ends_with_the_arm_braked() {
+    let _slot = ftc_tests::realtime_slot();
+    let rig = "test-bridge-dies";
+    let dir = scratch("bridge-dies");
+    let cfg = ftc_tests::realtime_config(&dir, &[]);
+    let out = dir.join("run");
+    let up = Command::new(bin("ftcctl"))
+        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "20", "--quiet"])
+        .args(["--rig", rig, "--out", out.to_str().unwrap(), "--restart", "on-failure"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let at = wait_state(rig, "running", |s| running(s) && s["cycle"].as_u64().unwrap_or(0) > 500)["cycle"]
+        .as_u64()
+        .unwrap();
+    let pattern = format!("hw-bridge --config {}", out.join("config.toml").display());
+    let pids = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
+    let pid = String::from_utf8_lossy(&pids.stdout).lines().next().expect("the bridge's pid").to_owned();
+    assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+    let o = up.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    // The run's clock is not restarted: the run ends, named, with what was recorded written.
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("hw-bridge") && stderr.contains("killed by SIGKILL"), "{stderr}");
+    assert!(stderr.contains("partial run written to"), "{stderr}");
+    assert!(!stderr.contains("restarting it"), "{stderr}");
+    assert!(out.join("trace.csv").exists() && out.join("report.json").exists());
+    let rec = controller_svc::recording::Recording::open(&out.join("run.mcap")).unwrap();
+    assert!(!rec.is_truncated(), "run.mcap is finished");
+    let drive: Vec<DriveFrame> = rec.frames().unwrap();
+    let plant: Vec<PlantFrame> = rec.frames().unwrap();
+    let last = drive.last().expect("drive frames").k;
+    assert!(last + 500 >= at, "the recording reaches the kill: last drive frame {last}, status {at}");
+    // After the bridge's last drive frame the plant coasts on its own clock, then its drive
+    // watchdog brakes: the recording ends in the drives' safe state.
+    let after: Vec<&PlantFrame> = plant.iter().filter(|p| p.k > last + 1).collect();
+    assert!(after.len() > 50, "{} plant frames after the last drive frame", after.len());
+    assert!(after.iter().all(|p| p.flags & plant_flags::NO_DRIVE != 0));
+    assert!(after.last().unwrap().locked != 0, "the arm is held by its brake at the end");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
+    assert_eq!(report["drive_watchdog_trips"], 1, "{report}");
 }
