@@ -189,20 +189,27 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back_once() {
     assert!(left.is_empty(), "nodes left behind: {left:?}");
 }
 
-#[test]
-fn up_restarts_a_crashed_controller_on_failure_and_the_run_completes() {
-    let _slot = ftc_tests::realtime_slot();
-    let rig = "test-restart";
-    let dir = scratch("restart");
+/// `ftcctl up --restart on-failure` on a real-time rig for `seconds`, into scratch `name`/run.
+fn up_on_failure(rig: &str, name: &str, seconds: u32) -> (std::path::PathBuf, std::process::Child) {
+    let dir = scratch(name);
     let cfg = ftc_tests::realtime_config(&dir, &[]);
     let out = dir.join("run");
     let up = Command::new(bin("ftcctl"))
-        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "10", "--quiet"])
-        .args(["--rig", rig, "--out", out.to_str().unwrap(), "--restart", "on-failure"])
+        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--quiet"])
+        .args(["--duration", &seconds.to_string(), "--rig", rig, "--out", out.to_str().unwrap()])
+        .args(["--restart", "on-failure"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    (out, up)
+}
+
+#[test]
+fn up_restarts_a_crashed_controller_on_failure_and_the_run_completes() {
+    let _slot = ftc_tests::realtime_slot();
+    let rig = "test-restart";
+    let (out, up) = up_on_failure(rig, "restart", 10);
     wait_state(rig, "running", running);
     let pattern = format!("controller-svc --config {}", out.join("config.toml").display());
     let pids = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
@@ -230,16 +237,7 @@ fn up_restarts_a_crashed_controller_on_failure_and_the_run_completes() {
 fn up_writes_the_partial_run_when_its_bridge_dies_and_the_recording_ends_with_the_arm_braked() {
     let _slot = ftc_tests::realtime_slot();
     let rig = "test-bridge-dies";
-    let dir = scratch("bridge-dies");
-    let cfg = ftc_tests::realtime_config(&dir, &[]);
-    let out = dir.join("run");
-    let up = Command::new(bin("ftcctl"))
-        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--duration", "20", "--quiet"])
-        .args(["--rig", rig, "--out", out.to_str().unwrap(), "--restart", "on-failure"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let (out, up) = up_on_failure(rig, "bridge-dies", 20);
     let at = wait_state(rig, "running", |s| running(s) && s["cycle"].as_u64().unwrap_or(0) > 500)["cycle"]
         .as_u64()
         .unwrap();
