@@ -263,9 +263,12 @@ impl<'a> Rig<'a> {
                     bridge_done.get_or_insert_with(Instant::now);
                     continue;
                 }
-                if let Err(failed) = self.restart_or_fail(child, &status, &mut restarts) {
+                if let Err(mut failed) = self.restart_or_fail(child, &status, &mut restarts) {
                     if child.role == Role::Bridge {
-                        self.record_watchdog(recorder)?;
+                        if let Err(e) = self.record_watchdog(recorder) {
+                            failed.message +=
+                                &format!("\n  and the recorder failed while the plant braked: {}", e.message);
+                        }
                     }
                     break 'watch End::Failed(failed);
                 }
@@ -337,14 +340,14 @@ impl<'a> Rig<'a> {
         let (rows, gaps, mcap) = recorder.finish();
         let mode_name = if self.realtime { "realtime" } else { "lockstep" };
         let deadline = if self.realtime { read_deadline(&self.deadline_path) } else { None };
+        // A failure keeps its own message first; a signal has none.
         let failed = match std::mem::replace(&mut ended.end, End::Complete) {
             End::Complete => None,
-            End::Interrupted => Some(Failure { code: 130, message: String::new() }),
-            End::Failed(f) => Some(f),
+            End::Interrupted => Some((130, None)),
+            End::Failed(f) => Some((f.code, Some(f.message))),
         };
-        if let Some(Failure { code, message }) = failed {
+        if let Some((code, message)) = failed {
             let done = rows.len() as u64;
-            // The failure's own message stays first, whether or not the partial run is written.
             let written = run_folder::write_run(out, cfg, law, mode_name, &rows, done, deadline)
                 .map_err(|e| e.to_string())
                 .and_then(|_| finish_mcap(out, cfg, mcap).map_err(|f| f.message));
@@ -352,10 +355,9 @@ impl<'a> Rig<'a> {
                 Ok(()) => format!("the rig was stopped and the partial run written to {}", out.display()),
                 Err(e) => format!("the rig was stopped; the partial run could not be written: {e}"),
             };
-            let message = if message.is_empty() {
-                format!("interrupted after {done} of {cycles} cycles; {written}")
-            } else {
-                format!("{message}\n  after {done} of {cycles} cycles {written}")
+            let message = match message {
+                None => format!("interrupted after {done} of {cycles} cycles; {written}"),
+                Some(m) => format!("{m}\n  after {done} of {cycles} cycles {written}"),
             };
             return Err(Failure { code, message });
         }
