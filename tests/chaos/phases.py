@@ -12,6 +12,7 @@ Each returns its invariant rows (name, holds, figures) and its events for the ta
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import time
@@ -48,6 +49,12 @@ def wait_cycle(bindir, rig, up, at_least, timeout=60):
     return None
 
 
+def named(text, service):
+    """`up`'s failure names the dead service, how it died, and where the partial run went."""
+    return re.search(rf"ftcctl: {service} \(pid \d+\) failed: killed by SIGKILL", text) is not None \
+        and "the rig was stopped and the partial run written to" in text
+
+
 def bridge(bindir, out, config, seed):
     """Kills the bridge of a real-time rig 4 s into its run (`up --restart on-failure`, which
     restarts the other two only); returns the event with `up`'s exit code."""
@@ -72,7 +79,7 @@ def bridge_rows(bindir, out, event):
     """The bridge phase's rows, from its event and the files it left."""
     run, k, code, pid = Path(out) / "bridge", event["cycle"], event["exit"], event["done"] or None
     text = (Path(out) / "bridge-up.log").read_text()
-    said = "hw-bridge" in text and "SIGKILL" in text and "partial run written" in text
+    said = named(text, "hw-bridge")
     plant = json.loads((run / "plant.json").read_text()) if (run / "plant.json").exists() else {}
     trips = plant.get("drive_watchdog_trips")
     drive, frames = [], []
@@ -153,7 +160,7 @@ def lockstep_rows(rig, log, code, text):
         return [("a lockstep rig under chaos", False, f"it did not start (up {code}): {text[-300:]!r}")]
     rows = []
     killed = log[-1]
-    said = "controller-svc" in text and "SIGKILL" in text and "partial run written" in text
+    said = named(text, "controller-svc")
     rows.append(("lockstep: a killed controller-svc ends the run, exit 1 naming it; the partial run written", code == 1 and said,
                  f"up {code} after {len(log)} events" + ("" if said else f"; up said: {text[-300:]!r}")))
     msgs = invariants.messages(rig.run / "run.mcap") if (rig.run / "run.mcap").exists() else {}
