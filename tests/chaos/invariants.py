@@ -104,11 +104,13 @@ def held_at(stops, k):
     return None
 
 
-def stops_caused(log, stops, beyond):
+def stops_caused(log, stops, beyond, stalled):
     """Every trip-causing event matched, in order, to the first later stop of its cause; an event
     that came while a stop was already open is explained by it, and a plant-sim kill whose new arm
-    started within the trip (no cycle beyond it in the next 3 s) needs none."""
-    missing, matched, last = [], 0, -1
+    started within the trip (no cycle beyond it in the next 3 s) needs none. A stop of another
+    cause that began inside a stall after the event explains it too: the machine held the bridge,
+    and the first trip to fire names the stop (counted apart)."""
+    missing, matched, other, last = [], 0, 0, -1
     for e in log:
         cause = expected_stop(e)
         if not cause or not e.get("done") or e.get("cycle") is None:
@@ -116,18 +118,22 @@ def stops_caused(log, stops, beyond):
         k = e["cycle"]
         hit = next((i for i, s in enumerate(stops) if i > last and s["code"] in cause and k - 5 <= s["cycle"] <= k + 3 * RATE), None)
         within = e["target"] == "plant-sim" and not any(k <= c <= k + 3 * RATE for c in beyond)
+        first = next((s for s in stops if k - 5 <= s["cycle"] <= k + 3 * RATE), None)
         if hit is not None:
             last, matched = hit, matched + 1
+        elif first is not None and first["cycle"] in stalled:
+            other += 1
         elif held_at(stops, k) is None and not within:
             missing.append(f"{e['kind']} {e['target']} at cycle {k}")
-    return matched, missing
+    return matched, other, missing
 
 
-def check_stops(rows, deadline, log, drive, beyond):
+def check_stops(rows, deadline, log, drive, beyond, stalled):
     stops = deadline["safe_stop_events"]
-    matched, missing = stops_caused(log, stops, beyond)
+    matched, other, missing = stops_caused(log, stops, beyond, stalled)
     rows.append(("every kill and freeze that must trip is a safe stop of its cause, in order", not missing,
-                 f"{matched} matched" + (f"; missing: {missing[:5]}" if missing else "")))
+                 f"{matched} matched; {other} stopped first by another cause inside a stall"
+                 + (f"; missing: {missing[:5]}" if missing else "")))
     bad = [s for s in stops if s["code"] not in CODES or not s["cause"]]
     total = sum(deadline["safe_stops_by_code"].values())
     rows.append(("no safe stop without a cause", not bad and total == deadline["safe_stops"],
@@ -198,16 +204,19 @@ def check_faults(rows, log, plant, rate=RATE):
 
 def beyond_trip(run, limit_rad):
     """The trace's cycles outside safe stops whose true |q - q_d| is beyond the trip: (cycle,
-    error, flagged stall, stretch); the rows judged and the worst error outside stalls. A stretch
+    error, flagged stall, stretch); the rows judged, the worst error outside stalls, and the cycles
+    flagged `stall` (the machine held the bridge, or its latch was stale). A stretch
     numbers the rows beyond the trip between two rows that are not: a missed cycle has no row, so
     it does not end a stretch."""
     with open(run / "trace.csv") as f:
         r = csv.reader(f)
         col = {n: i for i, n in enumerate(next(r))}
         q = [(col[f"q_true_{j}"], col[f"q_des_{j}"]) for j in (1, 2, 3)]
-        out, worst, judged, stretch = [], 0.0, 0, 0
+        out, worst, judged, stretch, stalled = [], 0.0, 0, 0, set()
         for row in r:
             flags = row[col["flags"]]
+            if "stall" in flags:
+                stalled.add(int(row[0]))
             if "safe_stop" in flags or "rejoin" in flags:
                 stretch += 1
                 continue
@@ -219,14 +228,14 @@ def beyond_trip(run, limit_rad):
                 out.append((int(row[0]), err, "stall" in flags, stretch))
             else:
                 stretch += 1
-    return out, worst, judged
+    return out, worst, judged, stalled
 
 
 def check_tracking(rows, beyond, stops, drive, efforts):
     """A cycle beyond the trip outside a safe stop is allowed only inside a stall (the machine
     held the bridge, or a restarted plant-sim's new arm had not been latched yet) that ends in a
     safe stop within 3 cycles: the bridge caught it at its first fresh latch."""
-    (cycles, worst, judged), starts = beyond, sorted(s["cycle"] for s in stops)
+    (cycles, worst, judged, _), starts = beyond, sorted(s["cycle"] for s in stops)
     runs = []
     for k, err, stall, stretch in cycles:
         if runs and runs[-1][4] == stretch:
@@ -286,17 +295,20 @@ def check_exits(rows, log, up_code, up_want=0, name="exit codes as documented (u
                  f"up {up_code}; {refused} verbs refused with a reason; bad reloads {sum(e['kind'] == 'reload' and not e['good'] for e in log)}, good reloads refused {len(good_reload)}"))
 
 
-def check_link(rows, rig, log, stops):
+def check_link(rows, rig, log, stops, stalled):
+    """No safe stop within a second after a link cut or a gateway's death, unless an event that
+    trips explains it, or it began inside a stall: the machine held the bridge (a dying gateway
+    frees its memory on a CPU the rig shares), which the stall rows judge (counted apart)."""
     cuts = [e for e in log if e["kind"] in ("cut", "gateway") and e.get("done")]
     caused = [e for e in log if expected_stop(e) or e["kind"] in ("freeze", "stress", "fault", "switch")]
-    near = []
+    near, machine = [], []
     for e in cuts:
         if e.get("cycle") is None:
             continue
         k = e["cycle"]
         for s in stops:
             if k <= s["cycle"] <= k + RATE and not any(c.get("cycle") is not None and c["cycle"] - 5 <= s["cycle"] <= c["cycle"] + 3 * RATE for c in caused):
-                near.append(s["cycle"])
+                (machine if s["cycle"] in stalled else near).append(s["cycle"])
     # The far reader's log (a check-only pass has no link of its own, but the campaign's log).
     heard = Path(rig.out) / "listener.jsonl"
     got = 0
@@ -306,7 +318,8 @@ def check_link(rows, rig, log, stops):
         got = sum(l["count"] for l in lines if l["t"] > last_cut + 5)
     ok = not near and (got > 0 or not heard.exists())
     rows.append(("the link's cuts and the gateway's deaths never hold the rig; the far reader resumes", ok,
-                 f"{len(cuts)} link events, unexplained stops near them {near[:5]}; telemetry at the far end after the last: {got}"))
+                 f"{len(cuts)} link events, unexplained stops near them {near[:5]}, inside a stall {machine[:5]}; "
+                 f"telemetry at the far end after the last: {got}"))
 
 
 def check(rig, log, up_code, before, now):
@@ -318,12 +331,12 @@ def check(rig, log, up_code, before, now):
     drive, tele, plant = msgs.get("/drive", []), msgs.get("/telemetry", []), msgs.get("/plant", [])
     beyond = beyond_trip(run, trip_limit(run))
     check_exits(rows, log, up_code)
-    check_stops(rows, deadline, log, drive, [c for c, _, _, _ in beyond[0]])
+    check_stops(rows, deadline, log, drive, [c for c, _, _, _ in beyond[0]], beyond[3])
     check_switches(rows, log, tele)
     check_faults(rows, log, plant)
     check_tracking(rows, beyond, deadline["safe_stop_events"], drive, efforts(run))
     check_memory(rows, rig.rss)
-    check_link(rows, rig, log, deadline["safe_stop_events"])
+    check_link(rows, rig, log, deadline["safe_stop_events"], beyond[3])
     check_leftovers(rows, before, now)
     return rows
 

@@ -170,7 +170,7 @@ def lockstep_rows(rig, log, code, text):
     whole = len({d["cycle"] for d in drive}) == last + 1
     rows.append(("lockstep: run.mcap holds every cycle up to the kill, none lost", whole and killed.get("cycle") is not None
                  and last >= killed["cycle"], f"{len(drive)} drive frames, cycles 0…{last}; status said {killed.get('cycle')} at the kill"))
-    beyond, worst, judged = invariants.beyond_trip(rig.run, invariants.trip_limit(rig.run)) if (rig.run / "trace.csv").exists() else ([None], 0, 0)
+    beyond, worst, judged, _ = invariants.beyond_trip(rig.run, invariants.trip_limit(rig.run)) if (rig.run / "trace.csv").exists() else ([None], 0, 0, None)
     rows.append(("lockstep: true |q - q_d| within the following-error trip outside safe stops", not beyond,
                  f"{judged} rows judged, worst {worst:.4f} rad; beyond it: {[b[:2] for b in beyond[:3]]}"))
     # The windows the checks allow a request, in cycles: lockstep runs many a second of wall time.
