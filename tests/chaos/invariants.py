@@ -96,6 +96,14 @@ def expected_stop(e):
     return None
 
 
+def stall_first(s, stalled):
+    """The stop began inside a stall the bridge saw before its first missed cycle (or, for a stop
+    of another kind, at it): the machine held the bridge or the plant. A controller held by
+    anything else is missed without a stall."""
+    k = s.get("first_missed", s["cycle"])
+    return any(c in stalled for c in range(k - 2, k + 1))
+
+
 def held_at(stops, k):
     """The stop open over cycle k, if any."""
     for s in stops:
@@ -108,8 +116,8 @@ def stops_caused(log, stops, beyond, stalled):
     """Every trip-causing event matched, in order, to the first later stop of its cause; an event
     that came while a stop was already open is explained by it, and a plant-sim kill whose new arm
     started within the trip (no cycle beyond it in the next 3 s) needs none. A stop of another
-    cause that began inside a stall after the event explains it too: the machine held the bridge,
-    and the first trip to fire names the stop (counted apart)."""
+    cause that began inside a stall after the event explains it too (`stall_first`): the machine
+    held the bridge, and the first trip to fire names the stop (counted apart)."""
     missing, matched, other, last = [], 0, 0, -1
     for e in log:
         cause = expected_stop(e)
@@ -121,7 +129,7 @@ def stops_caused(log, stops, beyond, stalled):
         first = next((s for s in stops if k - 5 <= s["cycle"] <= k + 3 * RATE), None)
         if hit is not None:
             last, matched = hit, matched + 1
-        elif first is not None and first["cycle"] in stalled:
+        elif first is not None and stall_first(first, stalled):
             other += 1
         elif held_at(stops, k) is None and not within:
             missing.append(f"{e['kind']} {e['target']} at cycle {k}")
@@ -297,8 +305,9 @@ def check_exits(rows, log, up_code, up_want=0, name="exit codes as documented (u
 
 def check_link(rows, rig, log, stops, stalled):
     """No safe stop within a second after a link cut or a gateway's death, unless an event that
-    trips explains it, or it began inside a stall: the machine held the bridge (a dying gateway
-    frees its memory on a CPU the rig shares), which the stall rows judge (counted apart)."""
+    trips explains it, or it began inside a stall the bridge saw first (`stall_first`): the machine
+    held it, which the stall rows judge (counted apart). A rig held by the link would show the
+    controller's answers missed without a stall of the bridge."""
     cuts = [e for e in log if e["kind"] in ("cut", "gateway") and e.get("done")]
     caused = [e for e in log if expected_stop(e) or e["kind"] in ("freeze", "stress", "fault", "switch")]
     near, machine = [], []
@@ -308,7 +317,7 @@ def check_link(rows, rig, log, stops, stalled):
         k = e["cycle"]
         for s in stops:
             if k <= s["cycle"] <= k + RATE and not any(c.get("cycle") is not None and c["cycle"] - 5 <= s["cycle"] <= c["cycle"] + 3 * RATE for c in caused):
-                (machine if s["cycle"] in stalled else near).append(s["cycle"])
+                (machine if stall_first(s, stalled) else near).append(s["cycle"])
     # The far reader's log (a check-only pass has no link of its own, but the campaign's log).
     heard = Path(rig.out) / "listener.jsonl"
     got = 0
