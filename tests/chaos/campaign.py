@@ -82,7 +82,7 @@ class Rig:
 
     def __init__(self, bindir, out, seconds, seed, phase="", link=True):
         self.bin, self.out, self.seconds = Path(bindir), Path(out), seconds
-        self.name = f"chaos-{seed}{phase and '-' + phase}"
+        self.name = f"chaos-{seed}" + (f"-{phase}" if phase else "")
         self.run = self.out / (phase or "run")
         self.net = invariants.Link.make(seed) if link and os.geteuid() == 0 else None
         self.gateway = None
@@ -266,7 +266,7 @@ def main():
         rows = invariants.check(rig, saved["events"], saved["up_exit"], set(saved["shm_before"]), lambda: after)
         log = saved["events"]
         if "bridge" in saved:
-            rows += phases.bridge_rows(a.bin, out, saved["bridge"])
+            rows += phases.bridge_rows(out, saved["bridge"])
             lock = Rig(a.bin, out, lock_s, a.seed, "lockstep", link=False)
             rows += phases.lockstep_rows(lock, saved["lockstep"], saved["lockstep_exit"], (out / "lockstep-up.log").read_text())
             log = log + [saved["bridge"]] + saved["lockstep"]
@@ -293,7 +293,7 @@ def main():
     lock = Rig(a.bin, out, lock_s, a.seed, "lockstep", link=False)
     lock_log, lock_code = phases.lockstep(lock, a.config, lock_events, act)
     rows = invariants.check(rig, log, code, before, shm_files)
-    rows += phases.bridge_rows(a.bin, out, killed)
+    rows += phases.bridge_rows(out, killed)
     rows += phases.lockstep_rows(lock, lock_log, lock_code, (out / "lockstep-up.log").read_text())
     saved = {"events": log, "rss": rig.rss, "up_exit": code, "shm_before": sorted(before),
              "shm_after": sorted(shm_files()), "bridge": killed, "lockstep": lock_log, "lockstep_exit": lock_code}

@@ -75,7 +75,7 @@ def bridge(bindir, out, config, seed):
     return {"kind": "kill", "target": "hw-bridge", "phase": "bridge", "cycle": k, "done": pid is not None, "exit": code}
 
 
-def bridge_rows(bindir, out, event):
+def bridge_rows(out, event):
     """The bridge phase's rows, from its event and the files it left."""
     run, k, code, pid = Path(out) / "bridge", event["cycle"], event["exit"], event["done"] or None
     text = (Path(out) / "bridge-up.log").read_text()
