@@ -256,10 +256,10 @@ def main():
         print("  " + json.dumps(e))
     if a.schedule_only:
         return 0
-    rig = Rig(a.bin, out, a.seconds, a.seed)
+    rig = Rig(a.bin, out, a.seconds, a.seed, link=not a.check_only)
     if a.check_only:
         saved = json.loads((out / "campaign.json").read_text())
-        rig.rss, rig.net = saved["rss"], None
+        rig.rss = saved["rss"]
         # The files left when the rig ended, as the campaign saw them; a campaign saved before
         # they were kept is judged against the machine's files now.
         after = set(saved["shm_after"]) if "shm_after" in saved else shm_files()
