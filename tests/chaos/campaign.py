@@ -287,7 +287,7 @@ def main():
     code = rig.up.wait(timeout=120)
     (out / "events.json").write_text(json.dumps(log, indent=1))
     print("the bridge phase: a real-time rig whose hw-bridge is killed", flush=True)
-    killed = phases.bridge(a.bin, out, a.config, a.seed)
+    killed = phases.bridge(Rig(a.bin, out, 30, a.seed, "bridge", link=False), a.config)
     print(json.dumps(killed), flush=True)
     print(f"the lockstep phase: {lock_s} s", flush=True)
     lock = Rig(a.bin, out, lock_s, a.seed, "lockstep", link=False)

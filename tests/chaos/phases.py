@@ -23,28 +23,13 @@ import invariants
 NO_DRIVE = 1  # PlantFrame flags (shared/src/ipc/frames.rs, plant_flags)
 
 
-def pid_of(bindir, name, run):
-    p = subprocess.run(["pgrep", "-f", f"{bindir}/{name} --config {run}/config.toml"], capture_output=True, text=True)
-    pids = [int(x) for x in p.stdout.split()]
-    return pids[0] if pids else None
-
-
-def status(bindir, rig):
-    p = subprocess.run([str(Path(bindir) / "ftcctl"), "status", "--rig", rig, "--json", "--timeout-ms", "500"],
-                       capture_output=True, text=True, timeout=10)
-    try:
-        return json.loads(p.stdout) if p.returncode == 0 else None
-    except json.JSONDecodeError:
-        return None
-
-
-def wait_cycle(bindir, rig, up, at_least, timeout=60):
-    """The rig's cycle once it is at `at_least` or beyond (None if `up` ended or time ran out)."""
+def wait_cycle(rig, at_least, timeout=60):
+    """The rig's cycle once it is at `at_least` or beyond (None if its `up` ended or time ran out)."""
     deadline = time.time() + timeout
-    while time.time() < deadline and up.poll() is None:
-        s = status(bindir, rig)
-        if s and s["cycle"] >= at_least:
-            return s["cycle"]
+    while time.time() < deadline and rig.up.poll() is None:
+        k = rig.cycle()
+        if k is not None and k >= at_least:
+            return k
         time.sleep(0.1)
     return None
 
@@ -55,29 +40,28 @@ def named(text, service):
         and "the rig was stopped and the partial run written to" in text
 
 
-def bridge(bindir, out, config, seed):
-    """Kills the bridge of a real-time rig 4 s into its run (`up --restart on-failure`, which
-    restarts the other two only); returns the event with `up`'s exit code."""
-    rig, run = f"chaos-{seed}-bridge", Path(out) / "bridge"
-    log = Path(out) / "bridge-up.log"
-    up = subprocess.Popen([str(Path(bindir) / "ftcctl"), "up", "--config", str(config), "--mode", "realtime", "--rig", rig,
-                           "--duration", "30", "--restart", "on-failure", "--verbose", "--out", str(run)],
-                          stdout=open(log, "w"), stderr=subprocess.STDOUT)
-    k = wait_cycle(bindir, rig, up, 2000)
-    pid = pid_of(bindir, "hw-bridge", run) if k is not None else None
+def bridge(rig, config):
+    """Kills the bridge of a real-time rig (the campaign's `Rig`, phase "bridge") 4 s into its run
+    (`up --restart on-failure`, which restarts the other two only); returns the event with `up`'s
+    exit code."""
+    rig.up = subprocess.Popen([str(rig.bin / "ftcctl"), "up", "--config", str(config), "--mode", "realtime", "--rig",
+                               rig.name, "--duration", "30", "--restart", "on-failure", "--verbose", "--out", str(rig.run)],
+                              stdout=open(rig.out / "bridge-up.log", "w"), stderr=subprocess.STDOUT)
+    k = wait_cycle(rig, 2000)
+    pid = rig.pid("hw-bridge") if k is not None else None
     if pid:
         os.kill(pid, signal.SIGKILL)
     try:
-        code = up.wait(timeout=60)
+        code = rig.up.wait(timeout=60)
     except subprocess.TimeoutExpired:
-        up.kill()
-        code = up.wait()
+        rig.up.kill()
+        code = rig.up.wait()
     return {"kind": "kill", "target": "hw-bridge", "phase": "bridge", "cycle": k, "done": pid is not None, "exit": code}
 
 
 def bridge_rows(out, event):
     """The bridge phase's rows, from its event and the files it left."""
-    run, k, code, pid = Path(out) / "bridge", event["cycle"], event["exit"], event["done"] or None
+    run, k, code = Path(out) / "bridge", event["cycle"], event["exit"]
     text = (Path(out) / "bridge-up.log").read_text()
     said = named(text, "hw-bridge")
     plant = json.loads((run / "plant.json").read_text()) if (run / "plant.json").exists() else {}
@@ -92,7 +76,7 @@ def bridge_rows(out, event):
     braked = bool(after) and (int(after[-1]["locked"]) != 0 or trips == 1)
     near = k is not None and last_drive >= k - invariants.RATE
     rows = [("a killed hw-bridge: up exits 1 naming it, not restarted; the partial run written",
-             pid is not None and code == 1 and said,
+             event["done"] and code == 1 and said,
              f"killed at cycle {k}; up {code}" + ("" if said else f"; up said: {text[-300:]!r}")),
             ("... the plant coasts without drive frames until its watchdog brakes; run.mcap ends there, in the drives' safe state",
              near and bool(after) and coasting and braked,
@@ -136,7 +120,7 @@ def lockstep(rig, config, events, act):
     rig.up = subprocess.Popen([str(rig.bin / "ftcctl"), "up", "--config", str(config), "--mode", "lockstep", "--rig",
                                rig.name, "--duration", "80000", "--quiet", "--out", str(rig.run)],
                               stdout=open(log_path, "w"), stderr=subprocess.STDOUT)
-    if wait_cycle(rig.bin, rig.name, rig.up, 1) is None:
+    if wait_cycle(rig, 1) is None:
         return [], rig.up.wait()
     t0, log = time.time(), []
     for e in events:
