@@ -212,7 +212,8 @@ impl<'a> Rig<'a> {
         while !stop.is_set() {
             let asked =
                 control_channel::call(name, ControlRequest::new(request::STATUS), Duration::from_millis(500));
-            if let Ok(status) = asked {
+            // A refusal is the far gateway saying no controller answers there yet: keep waiting.
+            if let Some(status) = asked.ok().filter(|s| s.code == control_channel::code::OK) {
                 let realtime = status.mode == 1;
                 if realtime != self.realtime {
                     return Err(runtime(format!(

@@ -7,7 +7,7 @@
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-ROOT=$PWD; BIN=$ROOT/target/release; SECS=${1:-10}; NETEM=${2:-}
+ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
 PY=$ROOT/target/py-readers/bin/python
 W=$(mktemp -d /tmp/ftc-bench-XXXX); PIN=/run/ftc-bench-ns; N=$$
 A=fb${N}a; B=fb${N}b; AADDR=10.250.0.1; EP=tcp/$AADDR:7447
@@ -41,7 +41,7 @@ print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (d['miss_ratio'], d['latency_us'
 }
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
-for rate in 500 1000 2000; do
+for rate in ${RATES:-500 1000 2000}; do
   c=$(cfg $rate realtime)
   on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"

@@ -180,16 +180,16 @@ fn a_dead_or_stalled_gateway_leaves_the_rig_running() {
     wait_for_cycle(&hosts.a, rig, k + 4096);
 }
 
-/// A rig config for the remote-controller runs: `mode`, `duration_s`.
-fn remote_config(dir: &Path, mode: &str, duration_s: f64) -> std::path::PathBuf {
-    realtime_config(
-        dir,
-        &[("duration_s = 20.0", &format!("duration_s = {duration_s:.1}\nmode = \"{mode}\""))],
-    )
+/// A rig config for the remote-controller runs: `mode`, `duration_s`, then `edits`.
+fn remote_config(dir: &Path, mode: &str, duration_s: f64, edits: &[(&str, &str)]) -> std::path::PathBuf {
+    let run = format!("duration_s = {duration_s:.1}\nmode = \"{mode}\"");
+    realtime_config(dir, &[&[("duration_s = 20.0", run.as_str())][..], edits].concat())
 }
 
 /// `ftcctl up --remote-controller` on A with the gateways and controller-svc on B; the run's
-/// output.
+/// output. The controller starts a second after the gateways, as an operator's would: `up` has
+/// asked for it through them by then, and the far gateway's "nobody answers here" is no answer.
+/// A failure in `during` ends the run and says what `up` printed.
 fn remote_controller_run(
     hosts: &TwoHosts,
     rig: &str,
@@ -216,8 +216,14 @@ fn remote_controller_run(
         &[&["--rig", rig, "--listen", &a_end, "--remote-controller"][..], &rt].concat(),
     );
     let _gw_b = gateway(&hosts.b, dir, &[&["--rig", rig, "--connect", &a_end][..], &rt].concat());
+    std::thread::sleep(Duration::from_secs(1));
     let _controller = start_on(&hosts.b, "controller-svc", cfg, rig, dir, &[]);
-    during();
+    if let Err(why) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(during)) {
+        let _ = Command::new("kill").args(["-INT", &up.id().to_string()]).status();
+        let up = up.wait_with_output().unwrap();
+        let why = why.downcast_ref::<String>().cloned().unwrap_or_default();
+        panic!("{why}; up --remote-controller said: {}", text(&up));
+    }
     up.wait_with_output().unwrap()
 }
 
@@ -226,7 +232,7 @@ fn a_controller_on_host_b_runs_the_rig_in_lockstep_bit_identical_to_sim() {
     let Some(hosts) = two_hosts() else { return };
     let _slot = ftc_tests::busy_slot();
     let (rig, dir) = ("test-net-remote-ls", scratch("network-remote-ls"));
-    let cfg = remote_config(&dir, "lockstep", 4.0);
+    let cfg = remote_config(&dir, "lockstep", 4.0, &[]);
     let (up_dir, sim_dir) = (dir.join("up"), dir.join("sim"));
     let up = remote_controller_run(&hosts, rig, &cfg, &up_dir, || {});
     assert!(up.status.success(), "up --remote-controller: {}", text(&up));
@@ -242,16 +248,22 @@ fn a_controller_on_host_b_runs_the_rig_in_lockstep_bit_identical_to_sim() {
     assert_eq!(a, b, "the remote-controller trace differs from ftcctl sim's");
 }
 
+/// The cut is under test, not the link's timing (tests/bench/two_hosts.sh measures that): at
+/// 400 Hz (the ESO's gains want at least ~335 Hz) with 90 % of the period to answer, a remote
+/// answer has 2.25 ms, so the rig's 25 good cycles to recover come whatever the link's jitter.
+/// At 500 Hz and half a period, with a remote loop missing a third of its deadlines on this
+/// machine, the recovery came only by luck (a CI run saw none in 7 s).
 #[test]
 fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
     let Some(hosts) = two_hosts() else { return };
     ftc_tests::twice_on_a_stall("remote controller link cut", || {
         let _slot = ftc_tests::realtime_slot();
         let (rig, dir) = ("test-net-remote-rt", scratch("network-remote-rt"));
-        let cfg = remote_config(&dir, "realtime", 12.0);
+        let edits = [("rate_hz = 500.0", "rate_hz = 400.0"), ("fraction = 0.5", "fraction = 0.9")];
+        let cfg = remote_config(&dir, "realtime", 10.0, &edits);
         let out = dir.join("up");
         let up = remote_controller_run(&hosts, rig, &cfg, &out, || {
-            wait_for_cycle(&hosts.a, rig, 2000);
+            wait_for_cycle(&hosts.a, rig, 1200);
             hosts.a.set_link(false);
             std::thread::sleep(Duration::from_millis(200));
             hosts.a.set_link(true);
@@ -262,7 +274,7 @@ fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
         let events = deadline["safe_stop_events"].as_array().unwrap();
         let cut = events
             .iter()
-            .find(|e| e["code"] == "controller_missing" && e["cycle"].as_u64() > Some(2000))
+            .find(|e| e["code"] == "controller_missing" && e["cycle"].as_u64() > Some(1200))
             .unwrap_or_else(|| panic!("no safe stop for the cut link: {deadline}"));
         assert!(cut["recovered_at"].as_u64().is_some(), "the rig did not recover: {cut}");
         assert!(cut["cause"].as_str().unwrap().contains("controller answers missing"), "{cut}");
