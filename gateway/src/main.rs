@@ -10,6 +10,7 @@
 mod channels;
 mod error;
 mod keys;
+mod stamps;
 mod status;
 mod streams;
 
@@ -69,6 +70,17 @@ struct Args {
     /// behind their polling for tens of milliseconds: give it one above the plant's (e.g. 75).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
     fifo_priority: u8,
+    /// CPUs for the whole gateway (zenoh's threads too), e.g. `1` or `0,1`; default: any.
+    #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
+    cpus: Vec<usize>,
+    /// zenoh's low-latency transport (no batching, a frame written by the thread that puts it;
+    /// zenoh's QoS priorities are then off). Give it to both gateways of a rig.
+    #[arg(long)]
+    lowlatency: bool,
+    /// A diagnostic: stamp each cycle-path frame as this gateway takes and passes it, and write
+    /// the stamps to DIR when it stops (`tests/bench/link_hops.py` makes the per-hop table).
+    #[arg(long, value_name = "DIR")]
+    stamps: Option<PathBuf>,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
     wait_s: f64,
@@ -181,6 +193,10 @@ fn zenoh_config(args: &Args) -> Result<zenoh::Config, GatewayError> {
     set("mode", "\"peer\"".into())?;
     set("scouting/multicast/enabled", "false".into())?;
     set("scouting/gossip/enabled", "false".into())?;
+    if args.lowlatency {
+        set("transport/unicast/lowlatency", "true".into())?;
+        set("transport/unicast/qos/enabled", "false".into())?;
+    }
     match &args.connect {
         Some(endpoint) => {
             set("connect/endpoints", serde_json::json!([endpoint]).to_string())?;
@@ -194,12 +210,13 @@ fn zenoh_config(args: &Args) -> Result<zenoh::Config, GatewayError> {
     Ok(config)
 }
 
-/// Before zenoh starts its threads: they inherit the policy of the thread that makes them.
-fn apply_fifo(priority: u8) {
-    if priority > 0 {
+/// Before zenoh starts its threads: they inherit the policy and the CPUs of the thread that
+/// makes them.
+fn apply_plan(priority: u8, cpus: &[usize]) {
+    if priority > 0 || !cpus.is_empty() {
         let settings = RealtimeSettings {
             fifo_priority: priority,
-            cpus: Vec::new(),
+            cpus: cpus.to_vec(),
             lock_memory: false,
             require: false,
         };
@@ -225,7 +242,7 @@ fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<P
 fn run(args: Args) -> Result<(), GatewayError> {
     let stop = StopFlag::install().map_err(GatewayError::Signals)?;
     let side = if args.connect.is_some() { Side::Remote } else { Side::Rig };
-    apply_fifo(args.fifo_priority);
+    apply_plan(args.fifo_priority, &args.cpus);
     let session =
         zenoh::open(zenoh_config(&args)?).wait().map_err(|e| GatewayError::Session(e.to_string()))?;
     let plan = plan(&args, side, &session, &stop)?;
@@ -248,7 +265,7 @@ fn run(args: Args) -> Result<(), GatewayError> {
         plan.remote_controller,
         if args.allow_control { "allowed" } else { "refused" },
     );
-    let mut threads = stream_threads(&plan, &session, &args.rig, &counts, &stop)?;
+    let mut threads = stream_threads(&plan, &session, &args, &counts, &stop)?;
     threads.push(channel_thread::<Control>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
     threads.push(channel_thread::<Bridge>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
     threads.push(channel_thread::<Plant>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
@@ -267,10 +284,11 @@ fn run(args: Args) -> Result<(), GatewayError> {
 fn stream_threads(
     plan: &Plan,
     session: &Session,
-    rig: &str,
+    args: &Args,
     counts: &Arc<Counts>,
     stop: &StopFlag,
 ) -> Result<Vec<Named>, GatewayError> {
+    let rig = args.rig.as_str();
     let mut threads = Vec::new();
     let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
     for (index, stream) in streams.into_iter().enumerate() {
@@ -282,6 +300,7 @@ fn stream_threads(
             stop: stop.clone(),
             index,
             cycle_path: plan.cycle_path(stream),
+            stamps: args.stamps.clone().filter(|_| plan.cycle_path(stream)),
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

@@ -11,14 +11,17 @@
 
 use crate::error::CarryError;
 use crate::keys;
+use crate::stamps::Stamps;
 use crate::status::{add, worth_logging, Counts};
 use ftc_shared::config::Mode;
-use ftc_shared::ipc::frames::TelemetryFrame;
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{Outlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
+use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::platform::stop::StopFlag;
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use zenoh::qos::{CongestionControl, Priority};
@@ -39,7 +42,19 @@ pub struct Carry {
     pub index: usize,
     /// The stream is on the cycle path across the link.
     pub cycle_path: bool,
+    /// `--stamps DIR`: this stream's frames are stamped (`stamps`).
+    pub stamps: Option<PathBuf>,
 }
+
+/// A stream's frame: its cycle, for the stamps.
+pub trait Frame: Debug + Copy + ZeroCopySend + bytemuck::Pod {
+    fn k(&self) -> u64;
+}
+
+macro_rules! frames {
+    ($($t:ty),*) => { $(impl Frame for $t { fn k(&self) -> u64 { self.k } })* };
+}
+frames!(EncoderFrame, TorqueFrame, DriveFrame, PlantFrame, TelemetryFrame);
 
 impl Carry {
     fn congestion(&self) -> CongestionControl {
@@ -51,11 +66,7 @@ impl Carry {
 }
 
 /// Carries `stream` until `stop`: out to the link when it is produced on this host, else in.
-pub fn carry<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
-    carry: Carry,
-    stream: Stream,
-    out: bool,
-) -> Result<(), CarryError> {
+pub fn carry<T: Frame>(carry: Carry, stream: Stream, out: bool) -> Result<(), CarryError> {
     if out {
         export::<T>(carry, stream)
     } else {
@@ -64,10 +75,7 @@ pub fn carry<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
 }
 
 /// Reads `stream` here and puts its frames on the link until `stop`; telemetry also as JSON.
-pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
-    carry: Carry,
-    stream: Stream,
-) -> Result<(), CarryError> {
+pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> {
     let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)?;
     let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }?;
     let key = keys::stream(&carry.rig, stream);
@@ -91,11 +99,17 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
         ),
         _ => None,
     };
+    let mut stamps = carry.stamps.as_deref().map(Stamps::new);
     while !carry.stop.is_set() {
         let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO)? else {
             continue;
         };
-        if let Err(e) = publisher.put(bytemuck::bytes_of(&frame).to_vec()).wait() {
+        let taken = monotonic_ns();
+        let put = publisher.put(bytemuck::bytes_of(&frame).to_vec()).wait();
+        if let Some(stamps) = &mut stamps {
+            stamps.record(frame.k(), taken, monotonic_ns());
+        }
+        if let Err(e) = put {
             tracing::warn!("{key}: {e}");
             continue;
         }
@@ -112,6 +126,9 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
             }
         }
     }
+    if let Some(stamps) = &stamps {
+        stamps.write(&format!("out-{}", stream.as_str()));
+    }
     Ok(())
 }
 
@@ -119,16 +136,15 @@ pub fn export<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
 /// already has a publisher on this host (its process runs here, or another gateway). Each frame is
 /// published from zenoh's own callback: a thread of ours between the two would cost every frame a
 /// wake-up (~50 µs here), twice a cycle for a remote controller.
-pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
-    carry: Carry,
-    stream: Stream,
-) -> Result<(), CarryError> {
+pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> {
     let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)?;
     let outlet = node
         .outlet::<T>(stream)
         .map_err(|source| CarryError::ProducedHere { stream: stream.as_str(), source })?;
     let key = keys::stream(&carry.rig, stream);
-    let end = Mutex::new(ImportEnd { outlet, _node: node });
+    let stamps = carry.stamps.as_deref().map(Stamps::new);
+    let end = Arc::new(Mutex::new(ImportEnd { outlet, _node: node, stamps }));
+    let end_at_stop = Arc::clone(&end);
     let failed: Arc<Mutex<Option<IpcError>>> = Arc::default();
     let (counts, index, failure, name) =
         (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
@@ -136,6 +152,7 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
         .session
         .declare_subscriber(key.clone())
         .callback(move |sample| {
+            let taken = monotonic_ns();
             let bytes = sample.payload().to_bytes();
             if bytes.len() != std::mem::size_of::<T>() {
                 let n = add(&counts.malformed_frames);
@@ -149,8 +166,12 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
                 return;
             }
             let frame: T = bytemuck::pod_read_unaligned(&bytes);
-            let Ok(end) = end.lock() else { return };
-            match end.outlet.send(frame) {
+            let Ok(mut end) = end.lock() else { return };
+            let sent = end.outlet.send(frame);
+            if let Some(stamps) = &mut end.stamps {
+                stamps.record(frame.k(), taken, monotonic_ns());
+            }
+            match sent {
                 Ok(()) => {
                     add(&counts.frames_in[index]);
                 }
@@ -170,6 +191,9 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
         std::thread::sleep(TURN);
     }
     drop(subscriber);
+    if let Some(stamps) = end_at_stop.lock().ok().as_ref().and_then(|end| end.stamps.as_ref()) {
+        stamps.write(&format!("in-{}", stream.as_str()));
+    }
     Ok(())
 }
 
@@ -178,6 +202,7 @@ pub fn import<T: Debug + Copy + ZeroCopySend + bytemuck::Pod>(
 struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
     outlet: Outlet<T>,
     _node: RigNode,
+    stamps: Option<Stamps>,
 }
 
 // SAFETY: iceoryx2's `ipc` ports are not `Send` because their handles share single-threaded

@@ -5,6 +5,8 @@
 # Needs root (two network namespaces joined by a veth pair, as tests/src/hosts.rs makes them) and
 # a release build (cargo build --release --workspace). Prints a Markdown table.
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
+#   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
+#   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --lowlatency, --cpus 1)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
@@ -39,6 +41,14 @@ figures() { # figures RUN_DIR → "miss p50 p99 floor_miss floor_p99 stops"
 import json,sys; d=json.load(open('$1/deadline.json'))
 print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (d['miss_ratio'], d['latency_us']['p50'], d['latency_us']['p99'], d['floor_miss_ratio'], d['floor_wake_jitter_us']['p99'], d['safe_stops']))"
 }
+# The bare network's floor, before the rig's runs: a UDP ping-pong of a torque frame's size
+# (64 bytes) at 500 Hz between the two namespaces, blocking and polling.
+floor=""
+for mode in blocking polling; do
+  on $B python3 $ROOT/tests/bench/udp_floor.py echo 7500 $mode & echo_pid=$!; sleep 0.5
+  floor="$floor$(on $A python3 $ROOT/tests/bench/udp_floor.py ping 10.250.0.2 7500 $mode 500 2000 64)"$'\n'
+  wait $echo_pid 2>/dev/null || true
+done
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
 for rate in ${RATES:-500 1000 2000}; do
@@ -47,13 +57,28 @@ for rate in ${RATES:-500 1000 2000}; do
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"
   on $A $BIN/ftcctl up --remote-controller --config $c --rig r$rate --out $W/remote-$rate --quiet > $W/remote-$rate.log 2>&1 &
   up=$!
-  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority 75 > /dev/null 2> $W/gwa-$rate.log &
-  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority 75 > /dev/null 2> $W/gwb-$rate.log &
+  mkdir -p $W/stamps-$rate
+  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${GW_PRIO:-75} --stamps $W/stamps-$rate ${GW_ARGS:-} > /dev/null 2> $W/gwa-$rate.log &
+  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} --stamps $W/stamps-$rate ${GW_ARGS:-} > /dev/null 2> $W/gwb-$rate.log &
   sleep 1
   on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$rate.log &
   wait $up
   for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
   echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
+done
+
+echo; echo "The bare network between the hosts (UDP, 64 bytes at 500 Hz, 2000 round trips):"; echo
+echo "| network floor | round trip p50 µs | p90 µs | p99 µs |"; echo "|---|---|---|---|"
+printf '%s' "$floor" | python3 -c "
+import json, sys
+for line in sys.stdin:
+    if line.strip():
+        d = json.loads(line); print('| UDP ping-pong, %s | %.0f | %.0f | %.0f |' % (d['mode'], d['p50_us'], d['p90_us'], d['p99_us']))"
+
+# Where each remote cycle's time went: the gateways' stamps joined with the run's recording.
+for rate in ${RATES:-500 1000 2000}; do
+  echo; echo "Remote cycle at $rate Hz, hop by hop:"; echo
+  $PY tests/bench/link_hops.py $W/stamps-$rate $W/remote-$rate || true
 done
 
 # A request's round trip and the telemetry a remote client reads, on a lockstep rig (as fast as it goes).
