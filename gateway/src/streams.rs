@@ -208,5 +208,6 @@ struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
 // SAFETY: iceoryx2's `ipc` ports are not `Send` because their handles share single-threaded
 // reference counts with the node and service they came from. An `ImportEnd` owns its node and
 // every handle made from it, nothing outside refers to them, and the mutex around it lets one
-// thread at a time touch any of them.
+// thread at a time touch any of them (zenoh's callback, and the import's thread reading the
+// stamps at stop; whichever drops the last `Arc` drops them all together).
 unsafe impl<T: Debug + Copy + ZeroCopySend + 'static> Send for ImportEnd<T> {}
