@@ -3,7 +3,8 @@
 # real-time figures at 500 Hz, 1 kHz and 2 kHz with its controller local and on the other host,
 # the machine's floor, a remote request's round trip and the telemetry a remote client gets.
 # Needs root (two network namespaces joined by a veth pair, as tests/src/hosts.rs makes them) and
-# a release build (cargo build --release --workspace). Prints a Markdown table.
+# a release build (cargo build --release --workspace). Prints Markdown tables: the rig's, the
+# network's floor, each rate's remote cycle hop by hop, the remote requests'.
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
 #   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --lowlatency, --cpus 1)

@@ -8,13 +8,13 @@ one frame's size at the rig's rate, the echo and the client each blocking in rec
 import json, socket, sys, time
 
 
-def recv(s, polling):
+def recv(s):
+    """A datagram: a blocking socket waits in the kernel, a non-blocking one is spun on."""
     while True:
         try:
             return s.recvfrom(2048)
         except BlockingIOError:
-            if not polling:
-                raise
+            pass
 
 
 def echo(port, mode):
@@ -22,7 +22,7 @@ def echo(port, mode):
     s.bind(("0.0.0.0", port))
     s.setblocking(mode == "blocking")
     while True:
-        data, peer = recv(s, mode == "polling")
+        data, peer = recv(s)
         if data == b"end":
             return
         s.sendto(data, peer)
@@ -34,11 +34,13 @@ def ping(addr, port, mode, rate, count, size):
     payload, period, rtt = b"\0" * size, 1.0 / rate, []
     t_next = time.monotonic() + 0.2
     for i in range(count + 50):
-        while time.monotonic() < t_next:
-            time.sleep(max(0.0, t_next - time.monotonic() - 0.0002)) if mode == "blocking" else None
+        # Paced at the rate: blocking sleeps to 200 µs before the send, polling spins.
+        while (now := time.monotonic()) < t_next:
+            if mode == "blocking":
+                time.sleep(max(0.0, t_next - now - 0.0002))
         t = time.perf_counter()
         s.sendto(payload, (addr, port))
-        recv(s, mode == "polling")
+        recv(s)
         if i >= 50:
             rtt.append((time.perf_counter() - t) * 1e6)
         t_next += period
@@ -49,7 +51,7 @@ def ping(addr, port, mode, rate, count, size):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) >= 4 and sys.argv[1] == "echo":
+    if len(sys.argv) == 4 and sys.argv[1] == "echo":
         echo(int(sys.argv[2]), sys.argv[3])
     elif len(sys.argv) == 8 and sys.argv[1] == "ping":
         ping(sys.argv[2], int(sys.argv[3]), sys.argv[4], float(sys.argv[5]), int(sys.argv[6]), int(sys.argv[7]))
