@@ -60,6 +60,7 @@ fn mcap(live: Live, iters: u64) -> Duration {
         rate_hz: 500.0,
         cycles: iters,
         start_wall_ns: 0,
+        arm: Default::default(),
     };
     let mut log = McapLog::create_with(&dir.join("run.mcap"), &info, live).expect("create");
     let start = Instant::now();

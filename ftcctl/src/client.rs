@@ -193,6 +193,8 @@ fn control_json(r: &ControlResponse) -> serde_json::Value {
         "cycle": r.cycle,
         "t_s": r.t_s,
         "phi_hat": r.phi_hat,
+        "q": r.q,
+        "q_des": r.q_des,
         "e": r.e,
         "gap_cycles": r.gap_cycles,
         "switches": LawName::ALL.iter().map(|l| {
@@ -369,37 +371,6 @@ pub fn switch(args: &SwitchArgs) -> Result<(), Failure> {
     control(&args.client, req, |rig, r| println!("rig {rig}: {}", r.message()))
 }
 
-/// A command-line signal: a number is a constant; otherwise terms in the config's vocabulary.
-fn signal_toml(key: &str, value: &str) -> String {
-    let v = value.trim();
-    if v.parse::<f64>().is_ok() {
-        format!("{key} = [{{ kind = \"constant\", value = {v} }}]\n")
-    } else if v.starts_with('[') {
-        format!("{key} = {v}\n")
-    } else {
-        format!("{key} = [{v}]\n")
-    }
-}
-
-/// A fault's ρ and f as the plant's request text, refused when it does not fit the request.
-pub fn fault_text(rho: Option<&str>, f_nm: Option<&str>) -> Result<String, String> {
-    let mut text = String::new();
-    if let Some(r) = rho {
-        text.push_str(&signal_toml("rho", r));
-    }
-    if let Some(f) = f_nm {
-        text.push_str(&signal_toml("f_nm", f));
-    }
-    if text.len() > plant_channel::TEXT_BYTES {
-        return Err(format!(
-            "the fault is {} bytes as TOML; at most {}",
-            text.len(),
-            plant_channel::TEXT_BYTES
-        ));
-    }
-    Ok(text)
-}
-
 /// `ftcctl fault …`.
 pub fn fault(cmd: &FaultCommand) -> Result<(), Failure> {
     let (req, args) = match cmd {
@@ -407,7 +378,7 @@ pub fn fault(cmd: &FaultCommand) -> Result<(), Failure> {
             if rho.is_none() && f_nm.is_none() {
                 return Err(crate::usage("fault inject: give --rho, --f-nm or both"));
             }
-            let text = fault_text(rho.as_deref(), f_nm.as_deref())
+            let text = plant_channel::fault_text(rho.as_deref(), f_nm.as_deref())
                 .map_err(|e| crate::usage(format!("fault inject: {e}")))?;
             (PlantRequest::new(plant_channel::request::INJECT, *joint, &text), client)
         }

@@ -85,13 +85,17 @@ enum Command {
     /// Carry a rig between hosts over zenoh (the ftc-gateway binary; `ftcctl gateway --help`).
     #[command(disable_help_flag = true)]
     Gateway(GatewayArgs),
+    /// A live Foxglove view of a running rig: the arm in 3D, its signals and events (the
+    /// ftc-foxglove binary; `ftcctl foxglove --help`, docs/foxglove.md).
+    #[command(disable_help_flag = true)]
+    Foxglove(GatewayArgs),
     /// Compare two run folders of one scenario (typically a real-time run against its lockstep
     /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
     /// into RUN_B.
     Compare(CompareArgs),
 }
 
-/// Everything after `gateway` goes to ftc-gateway as it is.
+/// Everything after `gateway` (`foxglove`) goes to ftc-gateway (ftc-foxglove) as it is.
 #[derive(Args, Debug)]
 pub struct GatewayArgs {
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -100,8 +104,13 @@ pub struct GatewayArgs {
 
 /// Runs ftc-gateway (beside ftcctl) in this process's place: signals and the exit code are its.
 fn gateway(args: &GatewayArgs) -> Result<(), Failure> {
+    exec_sibling("ftc-gateway", args)
+}
+
+/// Runs `name` (beside ftcctl) with `args` in this process's place.
+fn exec_sibling(name: &str, args: &GatewayArgs) -> Result<(), Failure> {
     use std::os::unix::process::CommandExt;
-    let path = supervise::sibling("ftc-gateway")?;
+    let path = supervise::sibling(name)?;
     let err = std::process::Command::new(&path).args(&args.args).exec();
     Err(runtime(format!("cannot run {}: {err}", path.display())))
 }
@@ -376,6 +385,7 @@ fn main() -> ExitCode {
         Command::Metrics(args) => metrics::run(args),
         Command::Top(args) => top::run(args),
         Command::Gateway(args) => gateway(args),
+        Command::Foxglove(args) => exec_sibling("ftc-foxglove", args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

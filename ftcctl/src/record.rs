@@ -7,6 +7,7 @@
 
 use crate::{runtime, usage, Failure};
 use clap::Args;
+use controller_svc::recording::foxglove::Arm;
 use controller_svc::recording::tap::{Tap, STREAMS};
 use controller_svc::recording::{AttachedFile, McapLog, RunInfo};
 use ftc_shared::config::control::LawName;
@@ -132,6 +133,8 @@ fn ask_rig(rig: &str) -> Result<(Mode, RunInfo), Failure> {
         rate_hz: br.rate_hz,
         cycles: 0,
         start_wall_ns: 0,
+        // The controller's thresholds; the joints' names and the URDF come with --config.
+        arm: Arm { phi_upper: ctl.phi_upper, phi_lower: ctl.phi_lower, ..Arm::default() },
     };
     Ok((mode, info))
 }
@@ -144,7 +147,10 @@ pub fn run(args: &RecordArgs) -> Result<(), Failure> {
     }
     let cfg = args.config.as_ref().map(|p| RigConfig::load(p).map_err(usage)).transpose()?;
     let rig = &args.rig;
-    let (mode, info) = ask_rig(rig)?;
+    let (mode, mut info) = ask_rig(rig)?;
+    if let Some(c) = &cfg {
+        info.arm = Arm { phi_upper: info.arm.phi_upper, phi_lower: info.arm.phi_lower, ..Arm::of(c) };
+    }
     if let Some(c) = cfg.as_ref().filter(|c| c.file().rig.rate_hz != info.rate_hz) {
         return Err(usage(format!(
             "--config runs at {} Hz; rig {rig} runs at {} Hz",

@@ -257,3 +257,18 @@ pub fn twice_on_a_stall(name: &str, test: impl Fn()) {
         test();
     }
 }
+
+/// The Foxglove test client's folder (`tests/foxglove`), its npm packages installed once from its
+/// `package-lock.json` (`npm ci`): `@foxglove/ws-protocol`, `ws`, `protobufjs`, pinned.
+pub fn foxglove_client() -> PathBuf {
+    let dir = root().join("tests").join("foxglove");
+    if !dir.join("node_modules").join(".package-lock.json").exists() {
+        let o = Command::new("npm")
+            .args(["ci", "--no-audit", "--no-fund", "--loglevel=error"])
+            .current_dir(&dir)
+            .output()
+            .expect("run npm (Node.js 20 and npm come with the machine)");
+        assert!(o.status.success(), "npm ci in {}: {}", dir.display(), String::from_utf8_lossy(&o.stderr));
+    }
+    dir
+}

@@ -171,6 +171,7 @@ fn recording(dir: &std::path::Path) -> Vec<u8> {
         rate_hz: 500.0,
         cycles: 20,
         start_wall_ns: 0,
+        arm: Default::default(),
     };
     let mut log = McapLog::create(&dir.join("run.mcap"), &info).unwrap();
     for k in 0..20 {

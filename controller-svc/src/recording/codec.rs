@@ -80,12 +80,24 @@ pub trait Recorded: Copy + std::fmt::Debug + ZeroCopySend + bytemuck::Pod + 'sta
     const STREAM: Stream;
     const LAYOUT: &'static [Field];
     fn cycle(&self) -> u64;
+    /// The frame as what it is (the Foxglove topics read each kind its own way).
+    fn frame(&self) -> FrameRef<'_>;
     /// The frame's JSON fields after `cycle` and `t`; `t_s` is the cycle's time from the start.
     fn json_fields(&self, out: &mut impl JsonSink);
     /// The frame's own time (s) where it has one, else the cycle's tick time `k·T`.
     fn time_s(&self, tick_s: f64) -> f64 {
         tick_s
     }
+}
+
+/// A recorded frame, by kind.
+#[derive(Clone, Copy, Debug)]
+pub enum FrameRef<'a> {
+    Encoder(&'a EncoderFrame),
+    Torque(&'a TorqueFrame),
+    Drive(&'a DriveFrame),
+    Plant(&'a PlantFrame),
+    Telemetry(&'a TelemetryFrame),
 }
 
 /// The frame's iceoryx2 type name (`ftc::EncoderFrame/v1`).
@@ -369,7 +381,7 @@ pub fn json_schema<F: Recorded>() -> String {
     .to_string()
 }
 
-fn law_name(id: u32) -> &'static str {
+pub(super) fn law_name(id: u32) -> &'static str {
     u8::try_from(id).ok().and_then(LawName::from_id).map(LawName::as_str).unwrap_or("unknown")
 }
 
@@ -384,6 +396,9 @@ impl Recorded for EncoderFrame {
     });
     fn cycle(&self) -> u64 {
         self.k
+    }
+    fn frame(&self) -> FrameRef<'_> {
+        FrameRef::Encoder(self)
     }
     fn json_fields(&self, out: &mut impl JsonSink) {
         out.joint_ints("counts", &self.counts);
@@ -406,6 +421,9 @@ impl Recorded for TorqueFrame {
     });
     fn cycle(&self) -> u64 {
         self.k
+    }
+    fn frame(&self) -> FrameRef<'_> {
+        FrameRef::Torque(self)
     }
     fn json_fields(&self, out: &mut impl JsonSink) {
         out.text("controller", law_name(self.controller_id));
@@ -434,6 +452,9 @@ impl Recorded for DriveFrame {
     });
     fn cycle(&self) -> u64 {
         self.k
+    }
+    fn frame(&self) -> FrameRef<'_> {
+        FrameRef::Drive(self)
     }
     fn json_fields(&self, out: &mut impl JsonSink) {
         out.joints("tau_applied", &self.applied_nm);
@@ -465,6 +486,9 @@ impl Recorded for PlantFrame {
     });
     fn cycle(&self) -> u64 {
         self.k
+    }
+    fn frame(&self) -> FrameRef<'_> {
+        FrameRef::Plant(self)
     }
     fn time_s(&self, _tick_s: f64) -> f64 {
         self.t_s
@@ -510,6 +534,9 @@ impl Recorded for TelemetryFrame {
     });
     fn cycle(&self) -> u64 {
         self.k
+    }
+    fn frame(&self) -> FrameRef<'_> {
+        FrameRef::Telemetry(self)
     }
     fn time_s(&self, _tick_s: f64) -> f64 {
         self.t_s

@@ -6,6 +6,7 @@
 
 pub mod codec;
 pub mod compact;
+pub mod foxglove;
 pub mod reader;
 pub mod tap;
 pub mod trace;
@@ -31,6 +32,7 @@ impl RunInfo {
             rate_hz: cfg.file().rig.rate_hz,
             cycles: cfg.cycles(),
             start_wall_ns: 0,
+            arm: foxglove::Arm::of(cfg),
         }
     }
 }

@@ -7,7 +7,8 @@
 //! other attachments (reports) and the summary and index sections, so a reader can seek. The file
 //! is written as `run.mcap.part` and renamed when it is complete: a file named `.mcap` is whole.
 
-use super::codec::{self, JsonWriter, Recorded, LAYOUT_ENCODING, RAW_ENCODING};
+use super::codec::{self, FrameRef, JsonWriter, Recorded, LAYOUT_ENCODING, RAW_ENCODING};
+use super::foxglove::{self, Arm, Event, Events, Topics};
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -70,6 +71,8 @@ pub struct RunInfo {
     /// Wall-clock time of tick 0 (ns since the Unix epoch; 0 in lockstep, whose log times are
     /// k·T from 0).
     pub start_wall_ns: u64,
+    /// The arm, for the Foxglove topics ([`foxglove`]).
+    pub arm: Arm,
 }
 
 /// One stream's two channels and their sequence numbers.
@@ -98,6 +101,23 @@ pub struct McapLog {
     chunk_since_ns: Option<u64>,
     chunk_bytes: u64,
     live: Live,
+    foxglove: Foxglove,
+}
+
+/// The Foxglove topics' channels ([`foxglove`]) and what writes them.
+struct Foxglove {
+    joint_states: u16,
+    desired: u16,
+    signals: u16,
+    log: u16,
+    robot_description: u16,
+    /// Sequence numbers of the five channels, in that order.
+    sequence: [u32; 5],
+    topics: Topics,
+    events: Events,
+    /// This cycle's events (reused).
+    found: Vec<Event>,
+    described: bool,
 }
 
 impl std::fmt::Debug for McapLog {
@@ -148,6 +168,7 @@ impl McapLog {
         add::<DriveFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
         add::<PlantFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
         add::<TelemetryFrame>(&mut writer, &mut channels).map_err(mcap_err)?;
+        let foxglove = Foxglove::add(&mut writer, info.arm.clone()).map_err(mcap_err)?;
         let period_ns = (1e9 / info.rate_hz).round() as u64;
         let mut log = McapLog {
             writer,
@@ -162,6 +183,7 @@ impl McapLog {
             chunk_since_ns: None,
             chunk_bytes: 0,
             live,
+            foxglove,
         };
         // On disk before the first frame, so a file cut short still says what it holds.
         let start = log.metadata(START_METADATA);
@@ -265,7 +287,10 @@ impl McapLog {
         let body = self.json.message(frame, codec::tick_s(k, self.period_ns));
         // A message record: its opcode and length (9 bytes), its header (22) and its data.
         self.chunk_bytes += (2 * 31 + bytes.len() + body.len()) as u64;
-        self.writer.write_to_known_channel(&header(json), body).map_err(err)
+        self.writer.write_to_known_channel(&header(json), body).map_err(err)?;
+        let written = self.foxglove.record(&mut self.writer, frame.frame(), log_time).map_err(err)?;
+        self.chunk_bytes += written;
+        Ok(())
     }
 
     /// Messages recorded per stream (encoder, torque, drive, plant, telemetry).
@@ -307,6 +332,77 @@ impl McapLog {
     }
 }
 
+impl Foxglove {
+    /// Adds the Foxglove topics' channels.
+    fn add(writer: &mut mcap::Writer<BufWriter<File>>, arm: Arm) -> Result<Self, mcap::McapError> {
+        let meta = BTreeMap::new();
+        let states = writer.add_schema(
+            foxglove::JOINT_STATES_SCHEMA,
+            foxglove::PROTOBUF,
+            foxglove::JOINT_STATES_DESCRIPTOR,
+        )?;
+        let log = writer.add_schema(foxglove::LOG_SCHEMA, foxglove::PROTOBUF, foxglove::LOG_DESCRIPTOR)?;
+        let signals =
+            writer.add_schema(foxglove::SIGNALS_SCHEMA, "jsonschema", Arm::signals_schema().as_bytes())?;
+        let urdf = writer.add_schema(
+            foxglove::ROBOT_DESCRIPTION_SCHEMA,
+            "jsonschema",
+            Arm::robot_description_schema().as_bytes(),
+        )?;
+        Ok(Foxglove {
+            joint_states: writer.add_channel(states, foxglove::JOINT_STATES, foxglove::PROTOBUF, &meta)?,
+            desired: writer.add_channel(states, foxglove::JOINT_STATES_DESIRED, foxglove::PROTOBUF, &meta)?,
+            signals: writer.add_channel(signals, foxglove::SIGNALS, "json", &meta)?,
+            log: writer.add_channel(log, foxglove::LOG, foxglove::PROTOBUF, &meta)?,
+            robot_description: writer.add_channel(urdf, foxglove::ROBOT_DESCRIPTION, "json", &meta)?,
+            sequence: [0; 5],
+            topics: Topics::new(arm),
+            events: Events::default(),
+            found: Vec::new(),
+            described: false,
+        })
+    }
+
+    /// Writes what `frame` shows on the Foxglove topics at `log_time`; the bytes written.
+    fn record(
+        &mut self,
+        writer: &mut mcap::Writer<BufWriter<File>>,
+        frame: FrameRef<'_>,
+        log_time: u64,
+    ) -> Result<u64, mcap::McapError> {
+        let mut put = |channel_id: u16, slot: usize, data: &[u8]| {
+            let sequence = self.sequence[slot];
+            self.sequence[slot] = sequence.wrapping_add(1);
+            let header =
+                mcap::records::MessageHeader { channel_id, sequence, log_time, publish_time: log_time };
+            writer.write_to_known_channel(&header, data).map(|()| 31 + data.len() as u64)
+        };
+        let mut written = 0;
+        match frame {
+            FrameRef::Encoder(e) => self.topics.encoder(e),
+            FrameRef::Telemetry(t) => {
+                if !self.described {
+                    self.described = true;
+                    if let Some(urdf) = self.topics.arm().robot_description() {
+                        written += put(self.robot_description, 4, &urdf)?;
+                    }
+                }
+                written += put(self.joint_states, 0, self.topics.joint_states(t, log_time))?;
+                written += put(self.desired, 1, self.topics.desired(t, log_time))?;
+                written += put(self.signals, 2, self.topics.signals(t))?;
+                self.events.telemetry(t, self.topics.arm(), &mut self.found);
+            }
+            FrameRef::Drive(d) => self.events.drive(d, &mut self.found),
+            FrameRef::Plant(p) => self.events.plant(p, &mut self.found),
+            FrameRef::Torque(_) => {}
+        }
+        for event in self.found.drain(..) {
+            written += put(self.log, 3, &event.encode(log_time, "ftc"))?;
+        }
+        Ok(written)
+    }
+}
+
 /// Adds `F`'s two channels.
 fn add<F: Recorded>(
     writer: &mut mcap::Writer<BufWriter<File>>,
@@ -338,6 +434,7 @@ mod tests {
             rate_hz: 500.0,
             cycles: 3,
             start_wall_ns: 0,
+            arm: Arm::default(),
         }
     }
 

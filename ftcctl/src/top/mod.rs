@@ -10,7 +10,6 @@
 pub mod app;
 pub mod view;
 
-use crate::client::fault_text;
 use crate::metrics::{RigClients, Scrape};
 use crate::{runtime, Failure};
 use app::{Action, Answer, App, Key, KeyOutcome};
@@ -18,6 +17,7 @@ use clap::Args;
 use ftc_shared::ipc::bridge::{self as bridge_channel, request};
 use ftc_shared::ipc::channel::running_rigs;
 use ftc_shared::ipc::control::{self as control_channel, ControlRequest};
+use ftc_shared::ipc::plant::fault_text;
 use ftc_shared::ipc::plant::{self as plant_channel, PlantRequest};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use std::sync::atomic::{AtomicBool, Ordering};

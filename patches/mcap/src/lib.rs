@@ -2,27 +2,24 @@
 //! both reading:
 //!
 //! ```no_run
-//! use std::fs;
+//! use std::{fs, io::BufReader};
 //!
-//! use anyhow::{Context, Result};
-//! use camino::Utf8Path;
-//! use memmap2::Mmap;
-//!
-//! fn map_mcap<P: AsRef<Utf8Path>>(p: P) -> Result<Mmap> {
-//!     let fd = fs::File::open(p.as_ref()).context("Couldn't open MCAP file")?;
-//!     unsafe { Mmap::map(&fd) }.context("Couldn't map MCAP file")
-//! }
-//!
-//! fn read_it() -> Result<()> {
-//!     let mapped = map_mcap("in.mcap")?;
-//!
-//!     for message in mcap::MessageStream::new(&mapped)? {
+//! fn read_it() -> mcap::McapResult<()> {
+//!     // Streams one record at a time, so memory scales with the largest record (or chunk),
+//!     // not the file. Each message is linked to its channel and schema.
+//!     let file = BufReader::new(fs::File::open("in.mcap")?);
+//!     for message in mcap::io::MessageReader::new(file) {
 //!         println!("{:?}", message?);
 //!         // Or whatever else you'd like to do...
 //!     }
 //!     Ok(())
 //! }
 //! ```
+//!
+//! See [`sans_io::LinearReader`] for raw records, [`sans_io::IndexedReader`] for random access
+//! through the summary, and [`sans_io::SummaryReader`] for the summary alone. The [`read`]
+//! readers take a byte slice and suit data already in memory.
+//!
 //! or writing:
 //! ```no_run
 //! use std::{collections::BTreeMap, fs, io::BufWriter};
@@ -66,6 +63,7 @@
 //! }
 //! ```
 
+pub mod io;
 pub mod read;
 pub mod records;
 #[cfg(feature = "tokio")]
@@ -75,6 +73,8 @@ pub mod write;
 mod chunk_sink;
 mod io_utils;
 pub mod sans_io;
+#[cfg(test)]
+mod test_util;
 
 use std::{borrow::Cow, collections::BTreeMap, fmt, sync::Arc};
 
@@ -82,8 +82,6 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum McapError {
-    #[error("tried to write to output while attachment is in progress")]
-    AttachmentInProgress,
     #[error("tried to write bytes to an attachment but no attachment was in progress")]
     AttachmentNotInProgress,
     #[error("tried to write {excess} more bytes to attachment than the requested attachment length {attachment_length}")]
@@ -94,9 +92,9 @@ pub enum McapError {
     BadMagic,
     #[error("Footer record couldn't be found at the end of the file, before the magic bytes")]
     BadFooter,
-    #[error("Attachment CRC failed (expeted {saved:08X}, got {calculated:08X}")]
+    #[error("Attachment CRC failed (expected {saved:08X}, got {calculated:08X})")]
     BadAttachmentCrc { saved: u32, calculated: u32 },
-    #[error("Chunk CRC failed (expected {saved:08X}, got {calculated:08X}")]
+    #[error("Chunk CRC failed (expected {saved:08X}, got {calculated:08X})")]
     BadChunkCrc { saved: u32, calculated: u32 },
     #[error("Data section CRC failed (expected {saved:08X}, got {calculated:08X})")]
     BadDataCrc { saved: u32, calculated: u32 },
@@ -104,6 +102,8 @@ pub enum McapError {
     BadSummaryCrc { saved: u32, calculated: u32 },
     #[error("Index offset and length didn't point to the expected record type")]
     BadIndex,
+    #[error("end time cannot come before start time")]
+    EndBeforeStart,
     #[error("Attachment length ({header}) exceeds space in record ({available})")]
     BadAttachmentLength { header: u64, available: u64 },
     #[error("Chunk length ({header}) exceeds space in record ({available})")]
@@ -112,9 +112,9 @@ pub enum McapError {
     BadSchemaLength { header: u32, available: u32 },
     #[error("Private records must have an opcode >= 0x80, got {opcode:#04x}")]
     PrivateRecordOpcodeIsReserved { opcode: u8 },
-    #[error("Channel `{0}` has mulitple records that don't match.")]
+    #[error("Channel `{0}` has multiple records that don't match.")]
     ConflictingChannels(String),
-    #[error("Schema `{0}` has mulitple records that don't match.")]
+    #[error("Schema `{0}` has multiple records that don't match.")]
     ConflictingSchemas(String),
     #[error("Record parse failed")]
     Parse(#[from] binrw::Error),
@@ -126,16 +126,14 @@ pub enum McapError {
     UnexpectedEof,
     #[error("Chunk ended in the middle of a record")]
     UnexpectedEoc,
-    #[error("Record with opcode {opcode:02X} has length {len}, need at least {expected} to parse")]
-    RecordTooShort { opcode: u8, len: u64, expected: u64 },
     #[error("Message {0} referenced unknown channel {1}")]
     UnknownChannel(u32, u16),
     #[error("Channel `{0}` referenced unknown schema {1}")]
     UnknownSchema(String, u16),
-    #[error("Found record with opcode {0:02X} in a chunk")]
-    UnexpectedChunkRecord(u8),
     #[error("Unsupported compression format `{0}`")]
     UnsupportedCompression(String),
+    #[error("decompressor name must be non-empty")]
+    EmptyDecompressorName,
     #[error("Error during decompression: `{0}`")]
     DecompressionError(String),
     #[error("chunk size option exceeds usize max: `{0}`")]
@@ -162,6 +160,10 @@ pub type McapResult<T> = Result<T, McapError>;
 
 /// Magic bytes for the MCAP format
 pub const MAGIC: &[u8] = &[0x89, b'M', b'C', b'A', b'P', 0x30, b'\r', b'\n'];
+/// Crate version for the Rust MCAP library.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+/// Default Header.library identifier for the Rust MCAP library.
+pub const LIBRARY_IDENTIFIER: &str = concat!("mcap-rust/", env!("CARGO_PKG_VERSION"));
 
 /// Compression options for chunks of channels, schemas, and messages in an MCAP file
 #[derive(Debug, Copy, Clone)]
@@ -239,6 +241,7 @@ mod assertions {
     assert_impl_all!(Writer<Cursor<Vec<u8>>>: Send);
     assert_impl_all!(MessageStream: Send);
     assert_impl_all!(sans_io::LinearReader: Send);
+    assert_impl_all!(sans_io::IndexedReader: Send, Sync);
     #[cfg(feature = "tokio")]
     assert_impl_all!(tokio::linear_reader::LinearReader<Cursor<Vec<u8>>>: Send);
 }

@@ -1,12 +1,24 @@
-//! Read MCAP data from a memory-mapped file.
+//! Read MCAP data from a byte slice already in memory.
 //!
-//! MCAPs are read from a byte slice instead of a [`std::io::Read`] trait object.
-//! Consider [memory-mapping](https://docs.rs/memmap2/0.9.5/memmap2/struct.Mmap.html)
-//! the file - the OS will load (and cache!) it on-demand, without any
-//! further system calls.
+//! These readers suit data you already hold, such as a chunk, an attachment, or a small file.
+//! For files of any size use the streaming readers: [`crate::io::MessageReader`] for linked
+//! messages, [`crate::sans_io::LinearReader`] for raw records, [`crate::sans_io::IndexedReader`]
+//! for random access through the summary, and [`crate::sans_io::SummaryReader`] for the summary
+//! alone. They pull bytes on request, so memory scales with the largest record or chunk, not
+//! the file.
+//!
+//! The readers in this module, including [`Summary::stream_chunk`], use only the built-in
+//! decompressors enabled by the `zstd` and `lz4` crate features. For a custom
+//! [`Decompressor`](crate::sans_io::decompressor::Decompressor), use
+//! [`crate::sans_io::LinearReader`], [`crate::sans_io::IndexedReader`], or
+//! [`crate::io::MessageReader`], which reads bytes already in memory through a
+//! [`std::io::Cursor`].
 use std::{
     borrow::Cow,
-    collections::{hash_map::Entry, BTreeMap, HashMap},
+    collections::{
+        hash_map::{Entry, VacantEntry},
+        BTreeMap, HashMap,
+    },
     fmt,
     io::Cursor,
     sync::Arc,
@@ -26,14 +38,19 @@ use crate::{
     Attachment, Channel, McapError, McapResult, Message, Schema, MAGIC,
 };
 
-/// Nonstandard reading options, e.g.,
-/// to be more lenient when trying to recover incomplete/damaged files.
+/// Nonstandard reading options, e.g. to be more lenient with damaged files or stricter about
+/// checking them.
 ///
 /// More may be added in future releases.
 #[derive(EnumSetType, Debug)]
+#[non_exhaustive]
 pub enum Options {
-    /// Don't require the MCAP file to end with its magic bytes.
+    /// Don't require the MCAP file to end with its magic bytes. [`RawMessageStream`] and
+    /// [`MessageStream`] then end at the data end record.
     IgnoreEndMagic,
+    /// Check chunk CRCs, failing with [`McapError::BadChunkCrc`] on a mismatch. Off by default.
+    /// [`LinearReader`] yields chunks whole and ignores this.
+    ValidateChunkCrcs,
 }
 
 /// Scans a mapped MCAP file from start to end, returning each record.
@@ -61,7 +78,6 @@ impl<'a> LinearReader<'a> {
                     LinearReaderOptions::default()
                         .with_record_length_limit(buf.len())
                         .with_skip_end_magic(options.contains(Options::IgnoreEndMagic))
-                        .with_validate_chunk_crcs(true)
                         .with_emit_chunks(true),
                 ),
             },
@@ -276,10 +292,17 @@ impl<'a> ChunkFlattener<'a> {
                 reader: SansIoReader::new_with_options(
                     LinearReaderOptions::default()
                         .with_skip_end_magic(options.contains(Options::IgnoreEndMagic))
-                        .with_validate_chunk_crcs(true),
+                        .with_validate_chunk_crcs(options.contains(Options::ValidateChunkCrcs)),
                 ),
             },
         })
+    }
+}
+
+impl ChunkFlattener<'_> {
+    /// Whether the record most recently returned came from inside a chunk.
+    fn in_chunk(&self) -> bool {
+        self.inner.reader.in_chunk()
     }
 }
 
@@ -291,19 +314,73 @@ impl<'a> Iterator for ChunkFlattener<'a> {
     }
 }
 
-/// Parses schemas and channels and wires them together
+/// Links schema and channel records as they are read, with [`MessageStream`]'s checks: schema
+/// ID 0 is invalid, a redefinition must match the first, and a channel's schema must already
+/// have been seen (or be ID 0 for none).
+///
+/// Use this when driving [`crate::sans_io::LinearReader`] yourself;
+/// [`crate::sans_io::MessageReader`] wraps it for the common case.
 #[derive(Debug, Default)]
-pub(crate) struct ChannelAccumulator<'a> {
+pub struct ChannelAccumulator<'a> {
     pub(crate) schemas: HashMap<u16, Arc<Schema<'a>>>,
     pub(crate) channels: HashMap<u16, Arc<Channel<'a>>>,
 }
 
+impl ChannelAccumulator<'static> {
+    /// Starts from a [`Summary`]'s schemas and channels, so chunk records read afterwards are
+    /// checked against them.
+    pub fn from_summary(summary: &Summary) -> Self {
+        Self {
+            schemas: summary.schemas.clone(),
+            channels: summary.channels.clone(),
+        }
+    }
+}
+
 impl<'a> ChannelAccumulator<'a> {
-    pub(crate) fn add_schema(
+    /// Records a schema, rejecting ID 0 and a redefinition that differs from the first.
+    pub fn add_schema(
         &mut self,
         header: records::SchemaHeader,
         data: Cow<'a, [u8]>,
     ) -> McapResult<()> {
+        if let Some(slot) = self.new_schema_slot(&header, &data)? {
+            slot.insert(Arc::new(Schema {
+                id: header.id,
+                name: header.name,
+                encoding: header.encoding,
+                data,
+            }));
+        }
+        Ok(())
+    }
+
+    /// Like [`Self::add_schema`] for bytes borrowed from a reader's buffer: copies them only
+    /// when the schema is new, so a repeated schema record costs a comparison, not an
+    /// allocation. For bytes that are already owned, [`Self::add_schema`] moves them instead.
+    pub fn add_schema_from_slice(
+        &mut self,
+        header: records::SchemaHeader,
+        data: &[u8],
+    ) -> McapResult<()> {
+        if let Some(slot) = self.new_schema_slot(&header, data)? {
+            slot.insert(Arc::new(Schema {
+                id: header.id,
+                name: header.name,
+                encoding: header.encoding,
+                data: Cow::Owned(data.to_vec()),
+            }));
+        }
+        Ok(())
+    }
+
+    /// The slot for a schema not seen before, or `None` when an identical one is already
+    /// recorded. Rejects ID 0 and a redefinition that differs from the first.
+    fn new_schema_slot(
+        &mut self,
+        header: &records::SchemaHeader,
+        data: &[u8],
+    ) -> McapResult<Option<VacantEntry<'_, u16, Arc<Schema<'a>>>>> {
         if header.id == 0 {
             return Err(McapError::InvalidSchemaId);
         }
@@ -313,26 +390,19 @@ impl<'a> ChannelAccumulator<'a> {
                 let schema = entry.get();
                 if schema.name == header.name
                     && schema.encoding == header.encoding
-                    && schema.data == data
+                    && schema.data.as_ref() == data
                 {
-                    Ok(())
+                    Ok(None)
                 } else {
-                    Err(McapError::ConflictingSchemas(header.name))
+                    Err(McapError::ConflictingSchemas(header.name.clone()))
                 }
             }
-            Entry::Vacant(entry) => {
-                entry.insert(Arc::new(Schema {
-                    id: header.id,
-                    name: header.name.clone(),
-                    encoding: header.encoding,
-                    data,
-                }));
-                Ok(())
-            }
+            Entry::Vacant(entry) => Ok(Some(entry)),
         }
     }
 
-    pub(crate) fn add_channel(&mut self, chan: records::Channel) -> McapResult<()> {
+    /// Records a channel, linking it to its schema and rejecting a differing redefinition.
+    pub fn add_channel(&mut self, chan: records::Channel) -> McapResult<()> {
         // The schema ID can be 0 for "no schema",
         // Or must reference some previously-read schema.
         let schema = if chan.schema_id == 0 {
@@ -372,13 +442,14 @@ impl<'a> ChannelAccumulator<'a> {
         }
     }
 
-    pub(crate) fn get(&self, chan_id: u16) -> Option<Arc<Channel<'a>>> {
+    /// Gets a channel seen so far by ID.
+    pub fn get(&self, chan_id: u16) -> Option<Arc<Channel<'a>>> {
         self.channels.get(&chan_id).cloned()
     }
 }
 
-/// Reads all messages from the MCAP file---in the order they were written---and
-/// perform needed validation (CRCs, etc.) as we go.
+/// Reads all messages from the MCAP file, in the order they were written, linking each to its
+/// channel and schema. Chunk CRCs are checked only with [`Options::ValidateChunkCrcs`].
 ///
 /// Unlike [`MessageStream`], this iterator returns the raw [`MessageHeader`](records::MessageHeader)
 /// and message data instead of constructing a [`Message`].
@@ -386,11 +457,15 @@ impl<'a> ChannelAccumulator<'a> {
 /// message's [`Channel`], but just want to be able to discriminate them _by_ their channel
 /// (e.g., build some map of `Channel -> Vec<Message>`).
 ///
-/// This stops at the end of the data section and does not read the summary.
+/// Like the other MCAP libraries' streaming readers, this reads to the end of the file without
+/// re-checking the summary, so a truncated file or a bad end magic is reported after the last
+/// message. With [`Options::IgnoreEndMagic`] it ends at the data end record.
 pub struct RawMessageStream<'a> {
     records: ChunkFlattener<'a>,
     done: bool,
     channeler: ChannelAccumulator<'static>,
+    ignore_end_magic: bool,
+    past_data_end: bool,
 }
 
 impl<'a> RawMessageStream<'a> {
@@ -405,6 +480,8 @@ impl<'a> RawMessageStream<'a> {
             records,
             done: false,
             channeler: ChannelAccumulator::default(),
+            ignore_end_magic: options.contains(Options::IgnoreEndMagic),
+            past_data_end: false,
         })
     }
 
@@ -435,6 +512,11 @@ impl<'a> Iterator for RawMessageStream<'a> {
                 None => break None,
             };
 
+            // Summary records are parsed but not re-checked.
+            if self.past_data_end {
+                continue;
+            }
+
             match record {
                 // Insert schemas into self so we know when subsequent channels reference them.
                 Record::Schema { header, data } => {
@@ -454,6 +536,16 @@ impl<'a> Iterator for RawMessageStream<'a> {
                 Record::Message { header, data } => {
                     break Some(Ok(RawMessage { header, data }));
                 }
+
+                // The summary repeats schemas and channels, so read on to the end magic without
+                // re-checking it, or stop here if the magic is not to be checked. A chunk may not
+                // hold a data end record, so one inside a chunk is skipped like any stray record.
+                Record::DataEnd(_) if !self.records.in_chunk() => {
+                    if self.ignore_end_magic {
+                        break None;
+                    }
+                    self.past_data_end = true;
+                }
                 _skip => {}
             };
         };
@@ -468,7 +560,13 @@ impl<'a> Iterator for RawMessageStream<'a> {
 /// Like [`RawMessageStream`], but constructs a [`Message`]
 /// (complete with its [`Channel`]) from the raw header and data.
 ///
-/// This stops at the end of the data section and does not read the summary.
+/// Like the other MCAP libraries' streaming readers, this reads to the end of the file without
+/// re-checking the summary, so a truncated file or a bad end magic is reported after the last
+/// message. With [`Options::IgnoreEndMagic`] it ends at the data end record.
+///
+/// Only the built-in lz4 and zstd decompressors are supported. For a custom
+/// [`Decompressor`](crate::sans_io::decompressor::Decompressor), use
+/// [`io::MessageReader`](crate::io::MessageReader) over a [`std::io::Cursor`] instead.
 ///
 /// Because tying the lifetime of each message to the underlying MCAP memory map
 /// makes it very difficult to send between threads or use in async land,
@@ -535,7 +633,7 @@ const FOOTER_RECORD_LEN: usize = 1 // opcode
 /// then index into the rest of the file with
 /// [`Summary::stream_chunk`], [`attachment`], [`metadata`], etc.
 pub fn footer(mcap: &[u8]) -> McapResult<records::Footer> {
-    // an MCAP must be at least large enough to accomodate a header magic, a footer record and a
+    // an MCAP must be at least large enough to accommodate a header magic, a footer record and a
     // footer magic.
     if mcap.len() < (MAGIC.len() + FOOTER_RECORD_LEN + MAGIC.len()) {
         return Err(McapError::UnexpectedEof);
@@ -621,7 +719,9 @@ impl Summary {
         }
 
         // Get the chunk (as a header and its data) out of the file at the given offset.
-        let chunk_record_buf = &mcap[(index.chunk_start_offset as usize) + 9..end];
+        let chunk_record_buf = &mcap[(index.chunk_start_offset as usize)
+            + 9 // opcode + record length
+            ..end];
         let chunk = parse_record(op::CHUNK, chunk_record_buf);
 
         let (h, d) = match chunk {
@@ -671,7 +771,7 @@ impl Summary {
         Ok(messages)
     }
 
-    /// Read the mesage indexes for the given indexed chunk.
+    /// Read the message indexes for the given indexed chunk.
     ///
     /// Channels and their schemas are pulled from this summary.
     /// The offsets in each [`MessageIndexEntry`](records::MessageIndexEntry)
@@ -692,8 +792,12 @@ impl Summary {
             let offset = *offset as usize;
 
             // Message indexes are at least 15 bytes:
-            // 1 byte opcode, 8 byte length, 2 byte channel ID, 4 byte array len
-            if mcap.len() < offset + 15 {
+            const MIN_MESSAGE_INDEX_BYTES: usize = 1  // opcode
+                                                 + 8  // record length
+                                                 + 2  // channel ID
+                                                 + 4; // records array length
+
+            if mcap.len() < offset + MIN_MESSAGE_INDEX_BYTES {
                 return Err(McapError::BadIndex);
             }
 
@@ -748,7 +852,9 @@ impl Summary {
         }
         let chunk = parse_record(
             op::CHUNK,
-            &mcap[(index.chunk_start_offset + 9) as usize..end],
+            &mcap[(index.chunk_start_offset) as usize
+                  + 9// opcode + record length
+                ..end],
         );
         let (h, d) = match chunk {
             Ok(records::Record::Chunk { header, data }) => (header, data),
@@ -776,7 +882,8 @@ impl Summary {
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
                     if (uncompressed_offset as u64) < message.offset {
-                        uncompressed_offset += 9 + data.len();
+                        uncompressed_offset += 9 // opcode + record length
+                            + data.len();
                     } else {
                         if uncompressed_offset as u64 != message.offset {
                             return Err(McapError::BadIndex);
@@ -862,4 +969,70 @@ pub fn metadata(mcap: &[u8], index: &records::MetadataIndex) -> McapResult<recor
     }
 
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sans_io::message_reader::test_support::two_channel_mcap;
+
+    #[test]
+    fn accumulator_seeded_from_summary_checks_chunk_definitions_against_it() {
+        let mcap = two_channel_mcap(true);
+        let summary = Summary::read(&mcap).expect("read").expect("summary");
+        let summary_channel = summary.channels.get(&1).expect("channel 1 in summary");
+
+        let mut accumulator = ChannelAccumulator::from_summary(&summary);
+        assert_eq!(
+            accumulator.get(1).as_deref(),
+            Some(summary_channel.as_ref())
+        );
+
+        // A chunk's repeat of a summary channel is accepted when it matches...
+        let matching = records::Channel {
+            id: summary_channel.id,
+            schema_id: summary_channel.schema.as_ref().map(|s| s.id).unwrap_or(0),
+            topic: summary_channel.topic.clone(),
+            message_encoding: summary_channel.message_encoding.clone(),
+            metadata: summary_channel.metadata.clone(),
+        };
+        accumulator
+            .add_channel(matching.clone())
+            .expect("a matching redefinition is accepted");
+
+        // ...and rejected when it conflicts.
+        let conflicting = records::Channel {
+            topic: "/renamed".to_string(),
+            ..matching
+        };
+        assert!(matches!(
+            accumulator.add_channel(conflicting),
+            Err(McapError::ConflictingChannels(topic)) if topic == "/renamed"
+        ));
+    }
+
+    #[test]
+    fn add_schema_from_slice_keeps_the_first_copy_on_repeat() {
+        let header = || records::SchemaHeader {
+            id: 1,
+            name: "Example".to_string(),
+            encoding: "json".to_string(),
+        };
+        let mut accumulator = ChannelAccumulator::default();
+
+        accumulator
+            .add_schema_from_slice(header(), b"x")
+            .expect("first definition is recorded");
+        let first = accumulator.schemas.get(&1).cloned().expect("schema 1");
+        assert_eq!(first.data.as_ref(), b"x");
+
+        // A matching repeat keeps the original rather than copying the bytes again.
+        accumulator
+            .add_schema_from_slice(header(), b"x")
+            .expect("a matching redefinition is accepted");
+        assert!(Arc::ptr_eq(
+            &first,
+            accumulator.schemas.get(&1).expect("schema 1")
+        ));
+    }
 }

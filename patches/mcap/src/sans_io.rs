@@ -2,10 +2,14 @@
 pub mod decompressor;
 pub mod indexed_reader;
 pub mod linear_reader;
+pub mod message_reader;
 pub mod summary_reader;
 
-pub use indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
+pub use indexed_reader::{
+    IndexedReadEvent, IndexedReader, IndexedReaderOptions, LogTimeBounds, LowerBound, UpperBound,
+};
 pub use linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+pub use message_reader::{MessageReadEvent, MessageReader};
 pub use summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
 #[cfg(feature = "lz4")]
@@ -22,3 +26,6 @@ pub(crate) fn check_len(len: u64, limit: Option<usize>) -> Option<usize> {
         _ => Some(len_as_usize),
     }
 }
+
+#[cfg(test)]
+mod custom_decompressor_tests;

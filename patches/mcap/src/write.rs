@@ -13,7 +13,26 @@ use binrw::prelude::*;
 use byteorder::{WriteBytesExt, LE};
 use enumset::{EnumSet, EnumSetType};
 #[cfg(feature = "zstd")]
+use zraw::Operation as _;
+#[cfg(feature = "zstd")]
 use zstd::stream::{raw as zraw, zio};
+
+// A zstd compression context kept alive across chunks so a new chunk can reuse its worker
+// thread pool via `Operation::reinit()` instead of spawning `compression_threads` new OS
+// threads every time a chunk starts. `()` when the zstd feature is off, so the reuse
+// plumbing below compiles (and does nothing) regardless of feature flags.
+#[cfg(feature = "zstd")]
+type ReusableZstdEncoder = Option<zraw::Encoder<'static>>;
+#[cfg(not(feature = "zstd"))]
+type ReusableZstdEncoder = ();
+
+// Bundles the zstd-only inputs to `ChunkWriter::new` into one parameter, instead of two
+// separate `#[cfg(feature = "zstd")]` arguments, to stay under clippy's too_many_arguments.
+#[cfg(feature = "zstd")]
+struct ZstdChunkState {
+    compression_threads: u32,
+    reused_encoder: ReusableZstdEncoder,
+}
 
 use crate::{
     chunk_sink::{ChunkMode, ChunkSink},
@@ -31,6 +50,8 @@ enum WriteMode<W: Write + Seek> {
     Raw(CountingCrcWriter<W>),
     Chunk(ChunkWriter<W>),
     Attachment(AttachmentWriter<CountingCrcWriter<W>>),
+    /// A write to the underlying stream failed. The stream is kept so that
+    /// [`Writer::into_inner`] can still hand it back.
     Failed(W),
 }
 
@@ -146,8 +167,8 @@ impl Default for WriteOptions {
             #[cfg(not(feature = "zstd"))]
             compression: None,
             profile: String::new(),
-            library: String::from("mcap-rs-") + env!("CARGO_PKG_VERSION"),
-            chunk_size: Some(1024 * 768),
+            library: crate::LIBRARY_IDENTIFIER.to_string(),
+            chunk_size: Some(Self::DEFAULT_CHUNK_SIZE),
             use_chunks: true,
             disable_seeking: false,
             emit_statistics: true,
@@ -171,6 +192,9 @@ impl Default for WriteOptions {
 }
 
 impl WriteOptions {
+    /// Default target uncompressed chunk size used by [`WriteOptions`].
+    pub const DEFAULT_CHUNK_SIZE: u64 = 1024 * 1024;
+
     pub fn new() -> Self {
         Self::default()
     }
@@ -427,6 +451,7 @@ pub struct Writer<W: Write + Seek> {
     /// Message start and end time, or None if there are no messages yet.
     message_bounds: Option<(u64, u64)>,
     channel_message_counts: BTreeMap<u16, u64>,
+    reusable_zstd_encoder: ReusableZstdEncoder,
 }
 
 impl<W: Write + Seek> Writer<W> {
@@ -483,6 +508,7 @@ impl<W: Write + Seek> Writer<W> {
             metadata_indexes: Default::default(),
             message_bounds: None,
             channel_message_counts: BTreeMap::new(),
+            reusable_zstd_encoder: Default::default(),
         })
     }
 
@@ -512,16 +538,83 @@ impl<W: Write + Seek> Writer<W> {
         }
         let id = self.next_schema_id;
         self.next_schema_id += 1;
-        self.canonical_schemas
-            .insert_no_overwrite(content.into_owned(), id)
-            .expect("neither schema ID or content should be present in canonical_schemas");
-        assert!(self.all_schema_ids.insert(id, id).is_none());
         self.write_schema(Schema {
             id,
             name: name.into(),
             encoding: encoding.into(),
             data: Cow::Owned(data.into()),
         })?;
+        self.canonical_schemas
+            .insert_no_overwrite(content.into_owned(), id)
+            .expect("neither schema ID or content should be present in canonical_schemas");
+        assert!(self.all_schema_ids.insert(id, id).is_none());
+        Ok(id)
+    }
+
+    /// Adds a schema with an explicit ID.
+    ///
+    /// Unlike [`Self::add_schema`], this method does not coalesce away schema records with
+    /// duplicate content. This is useful when preserving distinct schema IDs from an input file
+    /// is required, even if multiple schemas share identical name/encoding/data.
+    ///
+    /// Adding an explicit ID does not advance the internal allocator used by
+    /// [`Self::add_schema`]. Automatically allocated IDs continue to use the first available
+    /// schema ID.
+    ///
+    /// If a schema with the same ID is already known:
+    /// - returns `Ok(id)` if its content matches
+    /// - returns [`McapError::ConflictingSchemas`] if its content differs
+    ///
+    /// Schema ID 0 is not valid and returns [`McapError::InvalidSchemaId`].
+    ///
+    /// When mixing this API with [`Self::add_schema`], whichever ID is canonical for a given
+    /// schema content tuple is returned by `add_schema`. So if a schema content is first
+    /// registered via `add_schema_with_id(9000, ...)`, a later `add_schema(...)` with the same
+    /// content returns `9000`.
+    pub fn add_schema_with_id(
+        &mut self,
+        id: u16,
+        name: &str,
+        encoding: &str,
+        data: &[u8],
+    ) -> McapResult<u16> {
+        if id == 0 {
+            return Err(McapError::InvalidSchemaId);
+        }
+
+        let content = SchemaContent {
+            name: Cow::Borrowed(name),
+            encoding: Cow::Borrowed(encoding),
+            data: Cow::Borrowed(data),
+        };
+
+        if let Some(existing_canonical_id) = self.all_schema_ids.get(&id).copied() {
+            let Some(current_canonical_id) = self.canonical_schemas.get_by_left(&content).copied()
+            else {
+                return Err(McapError::ConflictingSchemas(name.into()));
+            };
+            if existing_canonical_id != current_canonical_id {
+                return Err(McapError::ConflictingSchemas(name.into()));
+            }
+            return Ok(id);
+        }
+
+        self.write_schema(Schema {
+            id,
+            name: name.into(),
+            encoding: encoding.into(),
+            data: Cow::Owned(data.into()),
+        })?;
+
+        if let Some(canonical_id) = self.canonical_schemas.get_by_left(&content).copied() {
+            self.all_schema_ids.insert(id, canonical_id);
+        } else {
+            self.canonical_schemas
+                .insert_no_overwrite(content.into_owned(), id)
+                .expect("neither content nor new ID should be present in canonical_schemas");
+            self.all_schema_ids.insert(id, id);
+        }
+
         Ok(id)
     }
 
@@ -581,10 +674,69 @@ impl<W: Write + Seek> Writer<W> {
         }
         let id = self.next_channel_id;
         self.next_channel_id += 1;
+        self.write_channel(records::Channel {
+            id,
+            schema_id,
+            topic: topic.into(),
+            message_encoding: message_encoding.into(),
+            metadata: metadata.clone(),
+        })?;
         self.canonical_channels
             .insert_no_overwrite(content.into_owned(), id)
             .expect("neither content nor new ID should be present in canonical_channels");
         assert!(self.all_channel_ids.insert(id, id).is_none());
+        Ok(id)
+    }
+
+    /// Adds a channel with an explicit ID.
+    ///
+    /// Unlike [`Self::add_channel`], this method does not coalesce away channel records with
+    /// duplicate content. This is useful when preserving distinct channel IDs from an input file
+    /// is required, even if multiple channels share identical topic/schema/encoding/metadata.
+    ///
+    /// Adding an explicit ID does not advance the internal allocator used by
+    /// [`Self::add_channel`]. Automatically allocated IDs continue to use the first available
+    /// channel ID.
+    ///
+    /// If a channel with the same ID is already known:
+    /// - returns `Ok(id)` if its content matches
+    /// - returns [`McapError::ConflictingChannels`] if its content differs
+    ///
+    /// Channel ID 0 is accepted.
+    ///
+    /// When mixing this API with [`Self::add_channel`], whichever ID is canonical for a given
+    /// channel content tuple is returned by `add_channel`. So if a channel content is first
+    /// registered via `add_channel_with_id(9000, ...)`, a later `add_channel(...)` with the same
+    /// content returns `9000`.
+    pub fn add_channel_with_id(
+        &mut self,
+        id: u16,
+        schema_id: u16,
+        topic: &str,
+        message_encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> McapResult<u16> {
+        if schema_id != 0 && !self.all_schema_ids.contains_key(&schema_id) {
+            return Err(McapError::UnknownSchema(topic.into(), schema_id));
+        }
+
+        let content = ChannelContent {
+            topic: Cow::Borrowed(topic),
+            schema_id,
+            message_encoding: Cow::Borrowed(message_encoding),
+            metadata: Cow::Borrowed(metadata),
+        };
+
+        if let Some(existing_canonical_id) = self.all_channel_ids.get(&id).copied() {
+            let Some(current_canonical_id) = self.canonical_channels.get_by_left(&content).copied()
+            else {
+                return Err(McapError::ConflictingChannels(topic.into()));
+            };
+            if existing_canonical_id != current_canonical_id {
+                return Err(McapError::ConflictingChannels(topic.into()));
+            }
+            return Ok(id);
+        }
 
         self.write_channel(records::Channel {
             id,
@@ -593,6 +745,16 @@ impl<W: Write + Seek> Writer<W> {
             message_encoding: message_encoding.into(),
             metadata: metadata.clone(),
         })?;
+
+        if let Some(canonical_id) = self.canonical_channels.get_by_left(&content).copied() {
+            self.all_channel_ids.insert(id, canonical_id);
+        } else {
+            self.canonical_channels
+                .insert_no_overwrite(content.into_owned(), id)
+                .expect("neither content nor new ID should be present in canonical_channels");
+            self.all_channel_ids.insert(id, id);
+        }
+
         Ok(id)
     }
 
@@ -817,23 +979,27 @@ impl<W: Write + Seek> Writer<W> {
         header: AttachmentHeader,
     ) -> McapResult<()> {
         self.finish_chunk()?;
-        if let Some(WriteMode::Failed(_)) = &self.writer {
-            return Err(McapError::AttemptedWriteAfterFailure);
-        }
-        let WriteMode::Raw(w) = self.writer.take().expect(Self::WRITER_IS_NONE) else {
+        let Some(WriteMode::Raw(w)) = self.writer.take() else {
             unreachable!(
-                "since finish_chunk was called, write mode is guaranteed to be raw at this point"
+                "since finish_chunk succeeded, write mode is guaranteed to be raw at this point"
             );
         };
 
-        self.writer = Some(WriteMode::Attachment(AttachmentWriter::new(
+        match AttachmentWriter::new(
             w,
             attachment_length,
             header,
             self.options.calculate_attachment_crcs,
-        )?));
-
-        Ok(())
+        ) {
+            Ok(attachment) => {
+                self.writer = Some(WriteMode::Attachment(attachment));
+                Ok(())
+            }
+            Err((w, err)) => {
+                self.writer = Some(WriteMode::Failed(w.finalize().0));
+                Err(err)
+            }
+        }
     }
 
     /// Write bytes to the current attachment.
@@ -857,25 +1023,36 @@ impl<W: Write + Seek> Writer<W> {
     ///
     /// Before calling this method call [`Self::start_attachment`] and write bytes to the
     /// attachment using [`Self::put_attachment_bytes`].
+    ///
+    /// Returns [`McapError::AttachmentIncomplete`] if fewer than `attachment_length` bytes have
+    /// been written. The attachment stays open, so you can write the remaining bytes and call
+    /// this again.
     pub fn finish_attachment(&mut self) -> McapResult<()> {
-        let Some(WriteMode::Attachment(..)) = &mut self.writer else {
+        let Some(WriteMode::Attachment(writer)) = &self.writer else {
             return Err(McapError::AttachmentNotInProgress);
         };
 
+        // Check before taking the attachment writer, so a short attachment can still be completed.
+        writer.check_complete()?;
+
         let Some(WriteMode::Attachment(writer)) = self.writer.take() else {
-            panic!("WriteMode is guaranteed to be attachment by this point");
+            unreachable!("WriteMode is guaranteed to be attachment by this point");
         };
 
-        let (writer, attachment_index) = writer.finish()?;
-        self.attachment_count += 1;
-
-        if self.options.emit_attachment_indexes {
-            self.attachment_indexes.push(attachment_index);
+        match writer.finish() {
+            Ok((writer, attachment_index)) => {
+                self.attachment_count += 1;
+                if self.options.emit_attachment_indexes {
+                    self.attachment_indexes.push(attachment_index);
+                }
+                self.writer = Some(WriteMode::Raw(writer));
+                Ok(())
+            }
+            Err((w, err)) => {
+                self.writer = Some(WriteMode::Failed(w.finalize().0));
+                Err(err)
+            }
         }
-
-        self.writer = Some(WriteMode::Raw(writer));
-
-        Ok(())
     }
 
     /// Write an attachment to the MCAP file. This finishes any current chunk before writing the
@@ -938,8 +1115,6 @@ impl<W: Write + Seek> Writer<W> {
         Ok(())
     }
 
-    const WRITER_IS_NONE: &'static str = "unreachable: self.writer should never be None";
-
     fn assert_not_finished(&self) {
         assert!(
             self.finished_summary.is_none(),
@@ -963,13 +1138,30 @@ impl<W: Write + Seek> Writer<W> {
             "Trying to write to a chunk when chunking is disabled"
         );
 
+        // This runs for every message. Leave the writer in place when a chunk is already open:
+        // a take() and put-back moves the whole ChunkWriter, and the compiler does not always
+        // remove that move.
+        if !matches!(self.writer, Some(WriteMode::Chunk(_))) {
+            self.open_chunk()?;
+        }
+
+        let Some(WriteMode::Chunk(c)) = &mut self.writer else {
+            unreachable!("open_chunk() leaves a chunk writer in place")
+        };
+
+        Ok(c)
+    }
+
+    /// Starts a new chunk. Only called when no chunk is open.
+    fn open_chunk(&mut self) -> McapResult<()> {
         // Rust forbids moving values out of a &mut reference. We made self.writer an Option so we
         // can work around this by using take() to temporarily replace it with None while we
-        // construct the ChunkWriter.
-        self.writer = Some(match self.writer.take().expect(Self::WRITER_IS_NONE) {
-            WriteMode::Raw(w) => {
+        // construct the ChunkWriter. Every path below must put something back, or into_inner()
+        // panics and every other call reports AttemptedWriteAfterFailure.
+        let mode = match self.writer.take() {
+            Some(WriteMode::Raw(w)) => {
                 // It's chunkin time.
-                WriteMode::Chunk(ChunkWriter::new(
+                match ChunkWriter::new(
                     w,
                     self.options.compression,
                     std::mem::take(&mut self.chunk_mode),
@@ -978,20 +1170,27 @@ impl<W: Write + Seek> Writer<W> {
                     #[cfg(any(feature = "zstd", feature = "lz4"))]
                     self.options.compression_level,
                     #[cfg(feature = "zstd")]
-                    self.options.compression_threads,
-                )?)
+                    ZstdChunkState {
+                        compression_threads: self.options.compression_threads,
+                        reused_encoder: std::mem::take(&mut self.reusable_zstd_encoder),
+                    },
+                ) {
+                    Ok(chunk) => WriteMode::Chunk(chunk),
+                    Err((w, err)) => {
+                        self.writer = Some(WriteMode::Failed(w));
+                        return Err(err);
+                    }
+                }
             }
-            chunk => chunk,
-        });
-        if let Some(WriteMode::Failed(_)) = &self.writer {
-            return Err(McapError::AttemptedWriteAfterFailure);
-        }
-
-        let Some(WriteMode::Chunk(c)) = &mut self.writer else {
-            unreachable!("we're not in an attachment and write mode was set to chunk above")
+            Some(WriteMode::Failed(w)) => {
+                self.writer = Some(WriteMode::Failed(w));
+                return Err(McapError::AttemptedWriteAfterFailure);
+            }
+            Some(mode) => mode,
+            None => return Err(McapError::AttemptedWriteAfterFailure),
         };
-
-        Ok(c)
+        self.writer = Some(mode);
+        Ok(())
     }
 
     /// Finish the current chunk, if we have one.
@@ -1003,12 +1202,13 @@ impl<W: Write + Seek> Writer<W> {
             return Err(McapError::AttachmentNotInProgress);
         }
 
-        // See start_chunk() for why we use take() here.
-        match self.writer.take().expect(Self::WRITER_IS_NONE) {
-            WriteMode::Chunk(c) => match c.finish() {
-                Ok((w, mode, index)) => {
+        // See open_chunk() for why we use take() here.
+        match self.writer.take() {
+            Some(WriteMode::Chunk(c)) => match c.finish() {
+                Ok((w, mode, index, reused_encoder)) => {
                     self.chunk_indexes.push(index);
                     self.chunk_mode = mode;
+                    self.reusable_zstd_encoder = reused_encoder;
                     self.writer = Some(WriteMode::Raw(w))
                 }
                 Err((w, err)) => {
@@ -1016,11 +1216,13 @@ impl<W: Write + Seek> Writer<W> {
                     return Err(err);
                 }
             },
-            WriteMode::Failed(w) => {
+            Some(WriteMode::Failed(w)) => {
                 self.writer = Some(WriteMode::Failed(w));
                 return Err(McapError::AttemptedWriteAfterFailure);
             }
-            mode => self.writer = Some(mode),
+            Some(mode) => self.writer = Some(mode),
+            // Should be unreachable, but this runs from Drop, so it must never panic.
+            None => return Err(McapError::AttemptedWriteAfterFailure),
         };
 
         let Some(WriteMode::Raw(w)) = &mut self.writer else {
@@ -1042,6 +1244,14 @@ impl<W: Write + Seek> Writer<W> {
         }
         // Finish any chunk we were working on and update stats, indexes, etc.
         self.finish_chunk()?;
+        // finish_chunk() just handed back the last chunk's zstd encoder (and its worker
+        // thread pool, if any) into reusable_zstd_encoder for the next chunk to reinit.
+        // There is no next chunk -- finish() means we're done, so nothing can legally
+        // call start_chunk() again -- so drop it now instead of keeping the context (and
+        // compression_threads worker OS threads, which default to the physical CPU
+        // count) alive for as long as the caller happens to hold onto this now-finished
+        // Writer before dropping it.
+        self.reusable_zstd_encoder = Default::default();
 
         let summary = self.take_summary();
         self.finished_summary = Some(summary.clone());
@@ -1060,7 +1270,13 @@ impl<W: Write + Seek> Writer<W> {
             writer,
             &Record::DataEnd(records::DataEnd { data_section_crc }),
         )?;
-        write_summary_and_footer_magic(writer, &summary, &self.options)?;
+        write_summary_and_footer_magic(
+            writer,
+            &summary,
+            &self.all_schema_ids,
+            &self.all_channel_ids,
+            &self.options,
+        )?;
         Ok(summary)
     }
 
@@ -1135,11 +1351,12 @@ impl<W: Write + Seek> Writer<W> {
             self.finished_summary = Some(self.take_summary());
         }
         // Peel away all the layers of the writer to get the underlying stream.
-        match self.writer.take().expect(Self::WRITER_IS_NONE) {
-            WriteMode::Raw(w) => w.finalize().0,
-            WriteMode::Attachment(w) => w.writer.finalize().0.finalize().0,
-            WriteMode::Chunk(w) => w.compressor.finalize().0.into_inner().finalize().0.inner,
-            WriteMode::Failed(w) => w,
+        match self.writer.take() {
+            Some(WriteMode::Raw(w)) => w.finalize().0,
+            Some(WriteMode::Attachment(w)) => w.writer.finalize().0.finalize().0,
+            Some(WriteMode::Chunk(w)) => w.compressor.finalize().0.into_inner().finalize().0.inner,
+            Some(WriteMode::Failed(w)) => w,
+            None => unreachable!("self.writer is put back after every write, failed or not"),
         }
     }
 }
@@ -1154,35 +1371,10 @@ impl<W: Write + Seek> Drop for Writer<W> {
 fn write_summary_and_footer_magic<W: Write + Seek>(
     writer: &mut W,
     summary: &Summary,
+    schema_ids: &BTreeMap<u16, u16>,
+    channel_ids: &BTreeMap<u16, u16>,
     options: &WriteOptions,
 ) -> McapResult<()> {
-    let all_channels: Vec<_> = summary
-        .channels
-        .iter()
-        .map(|(&id, channel)| {
-            let schema_id = channel.schema.as_ref().map(|schema| schema.id).unwrap_or(0);
-            records::Channel {
-                id,
-                schema_id,
-                topic: channel.topic.clone(),
-                message_encoding: channel.message_encoding.clone(),
-                metadata: channel.metadata.clone(),
-            }
-        })
-        .collect();
-    let all_schemas: Vec<_> = summary
-        .schemas
-        .iter()
-        .map(|(&id, schema)| Record::Schema {
-            header: records::SchemaHeader {
-                id,
-                name: schema.name.clone(),
-                encoding: schema.encoding.clone(),
-            },
-            data: schema.data.clone(),
-        })
-        .collect();
-
     let summary_start = writer.stream_position()?;
     let summary_offset_start;
     // Let's get a CRC of the summary section.
@@ -1198,10 +1390,24 @@ fn write_summary_and_footer_magic<W: Write + Seek>(
     }
 
     // Write all schemas.
-    if options.repeat_schemas && !all_schemas.is_empty() {
+    if options.repeat_schemas && !schema_ids.is_empty() {
         let schemas_start: u64 = summary_start;
-        for schema in all_schemas.iter() {
-            write_record(&mut ccw, schema)?;
+        for &id in schema_ids.keys() {
+            let schema = summary
+                .schemas
+                .get(&id)
+                .expect("all schema IDs must be present in the summary");
+            write_record(
+                &mut ccw,
+                &Record::Schema {
+                    header: records::SchemaHeader {
+                        id,
+                        name: schema.name.clone(),
+                        encoding: schema.encoding.clone(),
+                    },
+                    data: schema.data.clone(),
+                },
+            )?;
         }
         summary_end = posit(&mut ccw)?;
         offsets.push(records::SummaryOffset {
@@ -1212,10 +1418,24 @@ fn write_summary_and_footer_magic<W: Write + Seek>(
     }
 
     // Write all channels.
-    if options.repeat_channels && !all_channels.is_empty() {
+    if options.repeat_channels && !channel_ids.is_empty() {
         let channels_start = summary_end;
-        for channel in all_channels {
-            write_record(&mut ccw, &Record::Channel(channel))?;
+        for &id in channel_ids.keys() {
+            let channel = summary
+                .channels
+                .get(&id)
+                .expect("all channel IDs must be present in the summary");
+            let schema_id = channel.schema.as_ref().map(|schema| schema.id).unwrap_or(0);
+            write_record(
+                &mut ccw,
+                &Record::Channel(records::Channel {
+                    id,
+                    schema_id,
+                    topic: channel.topic.clone(),
+                    message_encoding: channel.message_encoding.clone(),
+                    metadata: channel.metadata.clone(),
+                }),
+            )?;
         }
         summary_end = posit(&mut ccw)?;
         offsets.push(records::SummaryOffset {
@@ -1303,7 +1523,13 @@ fn write_summary_and_footer_magic<W: Write + Seek>(
     };
 
     // The CRC in the footer _includes_ part of the footer.
-    op_and_len(&mut ccw, op::FOOTER, 20)?;
+    op_and_len(
+        &mut ccw,
+        op::FOOTER,
+        8   // summary start
+            + 8   // summary offset start
+            + 4, // summary CRC
+    )?;
     ccw.write_u64::<LE>(summary_start)?;
     ccw.write_u64::<LE>(summary_offset_start)?;
     let (writer, summary_hasher) = ccw.finalize();
@@ -1347,16 +1573,20 @@ fn finish_lz4<W: Write>(w: io::BufWriter<lz4::Encoder<W>>) -> (W, std::io::Resul
 }
 
 impl<W: Write> Compressor<W> {
-    fn finish(self) -> (W, std::io::Result<()>) {
+    fn finish(self) -> (W, std::io::Result<()>, ReusableZstdEncoder) {
         match self {
-            Compressor::Null(w) => (w, Ok(())),
+            Compressor::Null(w) => (w, Ok(()), Default::default()),
             #[cfg(feature = "zstd")]
             Compressor::Zstd(mut w) => {
                 let result = w.finish();
-                (w.into_inner().0, result)
+                let (writer, enc) = w.into_inner();
+                (writer, result, Some(enc))
             }
             #[cfg(feature = "lz4")]
-            Compressor::Lz4(w) => finish_lz4(w),
+            Compressor::Lz4(w) => {
+                let (w, result) = finish_lz4(w);
+                (w, result, Default::default())
+            }
         }
     }
 
@@ -1393,6 +1623,16 @@ impl<W: Write> Write for Compressor<W> {
     }
 }
 
+type ChunkFinishResult<W> = Result<
+    (
+        CountingCrcWriter<W>,
+        ChunkMode,
+        records::ChunkIndex,
+        ReusableZstdEncoder,
+    ),
+    (W, McapError),
+>;
+
 struct ChunkWriter<W: Write> {
     chunk_offset: u64,
     header_start: u64,
@@ -1411,6 +1651,8 @@ struct ChunkWriter<W: Write> {
 }
 
 impl<W: Write + Seek> ChunkWriter<W> {
+    /// Starts a chunk by writing a placeholder chunk header to the stream. On failure the stream
+    /// is handed back with the error.
     fn new(
         mut writer: CountingCrcWriter<W>,
         compression: Option<Compression>,
@@ -1418,18 +1660,16 @@ impl<W: Write + Seek> ChunkWriter<W> {
         emit_message_indexes: bool,
         calculate_chunk_crcs: bool,
         #[cfg(any(feature = "zstd", feature = "lz4"))] compression_level: u32,
-        #[cfg(feature = "zstd")] compression_threads: u32,
-    ) -> McapResult<Self> {
+        #[cfg(feature = "zstd")] zstd_state: ZstdChunkState,
+    ) -> Result<Self, (W, McapError)> {
         // Relative to start of original stream.
-        let chunk_offset = writer.stream_position()?;
+        let chunk_offset = match writer.stream_position() {
+            Ok(offset) => offset,
+            Err(err) => return Err((writer.finalize().0, err.into())),
+        };
 
         let (writer, pre_chunk_crc) = writer.finalize();
         let mut sink = ChunkSink::new(writer, mode);
-
-        // Relative to start of chunk sink stream.
-        let header_start = sink.stream_position()?;
-
-        op_and_len(&mut sink, op::CHUNK, !0)?;
 
         let compression_name = match compression {
             #[cfg(feature = "zstd")]
@@ -1441,38 +1681,34 @@ impl<W: Write + Seek> ChunkWriter<W> {
             None => "",
         };
 
-        // Write a dummy header that we'll overwrite with the actual values later.
-        // We just need its size (which only varies based on compression name).
-        let header = records::ChunkHeader {
-            message_start_time: 0,
-            message_end_time: 0,
-            uncompressed_size: !0,
-            uncompressed_crc: !0,
-            compression: String::from(compression_name),
-            compressed_size: !0,
-        };
-        sink.write_le(&header)?;
-        let data_start = sink.stream_position()?;
+        let (header_start, data_start) =
+            match Self::write_placeholder_header(&mut sink, compression_name) {
+                Ok(offsets) => offsets,
+                Err(err) => return Err((sink.inner, err)),
+            };
         let sink = CountingCrcWriter::new(sink, calculate_chunk_crcs);
 
         let compressor = match compression {
             #[cfg(feature = "zstd")]
             Some(Compression::Zstd) => {
-                #[allow(unused_mut)]
-                let mut enc = zraw::Encoder::with_dictionary(compression_level as i32, &[])?;
-                // Enable multithreaded encoding on non-WASM targets.
-                #[cfg(not(target_arch = "wasm32"))]
-                enc.set_parameter(zraw::CParameter::NbWorkers(compression_threads))?;
-
+                let enc = match Self::zstd_encoder(zstd_state, compression_level) {
+                    Ok(enc) => enc,
+                    Err(err) => return Err((sink.finalize().0.inner, err)),
+                };
                 Compressor::Zstd(zio::Writer::new(sink, enc))
             }
             #[cfg(feature = "lz4")]
-            Some(Compression::Lz4) => Compressor::Lz4(io::BufWriter::with_capacity(
-                LZ4_INPUT_BUFFER,
+            Some(Compression::Lz4) => {
+                // The lz4 encoder writes its frame header, in a single write, during build(),
+                // and drops the sink if that write fails. Have the sink hold the frame header in
+                // memory so the write cannot fail; the sink writes it through ahead of the next
+                // write, by which point we own the encoder.
+                let mut sink = sink;
+                sink.get_mut().hold_frame_header();
                 // Note: lz4-1.10.0 supports multithreaded compression
                 // (github.com/lz4/lz4/pull/1336), but this is not yet
                 // available through the lz4 / lz4-sys crates.
-                lz4::EncoderBuilder::new()
+                let encoder = lz4::EncoderBuilder::new()
                     .level(compression_level)
                     // Disable the block checksum for wider compatibility with MCAP tooling that
                     // includes a fault block checksum calculation. Since the MCAP spec includes a
@@ -1481,8 +1717,15 @@ impl<W: Write + Seek> ChunkWriter<W> {
                     // ftc: nor the frame's content checksum (XXH32 over every byte): the chunk's
                     // uncompressed CRC covers the same bytes.
                     .checksum(lz4::ContentChecksum::NoChecksum)
-                    .build(sink)?,
-            )),
+                    .build(sink)
+                    // With the frame header held, only liblz4 setup can fail here, and in
+                    // practice only its context allocation, which is out-of-memory territory.
+                    // If a future lz4 release wrote its frame header in more than one write,
+                    // an I/O error could reach this point and panic instead of being returned;
+                    // io_error_on_the_lz4_frame_header_does_not_lose_the_stream guards that.
+                    .expect("lz4 encoder setup failed");
+                Compressor::Lz4(io::BufWriter::with_capacity(LZ4_INPUT_BUFFER, encoder))
+            }
             #[cfg(not(any(feature = "zstd", feature = "lz4")))]
             Some(_) => unreachable!("`Compression` is an empty enum that cannot be instantiated"),
             None => Compressor::Null(sink),
@@ -1499,6 +1742,56 @@ impl<W: Write + Seek> ChunkWriter<W> {
             pre_chunk_crc,
             emit_message_indexes,
         })
+    }
+
+    /// Writes the chunk opcode, a placeholder length, and a placeholder header for
+    /// [`Self::finish`] to overwrite. Returns the header and data offsets within the sink.
+    fn write_placeholder_header(
+        sink: &mut ChunkSink<W>,
+        compression_name: &str,
+    ) -> McapResult<(u64, u64)> {
+        let header_start = sink.stream_position()?;
+        op_and_len(sink, op::CHUNK, !0)?;
+        let header = records::ChunkHeader {
+            message_start_time: 0,
+            message_end_time: 0,
+            uncompressed_size: !0,
+            uncompressed_crc: !0,
+            compression: String::from(compression_name),
+            compressed_size: !0,
+        };
+        sink.write_le(&header)?;
+        let data_start = sink.stream_position()?;
+        Ok((header_start, data_start))
+    }
+
+    #[cfg(feature = "zstd")]
+    fn zstd_encoder(
+        zstd_state: ZstdChunkState,
+        compression_level: u32,
+    ) -> McapResult<zraw::Encoder<'static>> {
+        let ZstdChunkState {
+            compression_threads,
+            reused_encoder,
+        } = zstd_state;
+        match reused_encoder {
+            // Reuse the existing compression context -- and its worker thread pool, if
+            // any -- for the new chunk instead of spawning `compression_threads` new OS
+            // threads. `SessionOnly` resets frame state while leaving parameters
+            // (including `NbWorkers`) untouched.
+            Some(mut enc) => {
+                enc.reinit()?;
+                Ok(enc)
+            }
+            None => {
+                #[allow(unused_mut)]
+                let mut enc = zraw::Encoder::with_dictionary(compression_level as i32, &[])?;
+                // Enable multithreaded encoding on non-WASM targets.
+                #[cfg(not(target_arch = "wasm32"))]
+                enc.set_parameter(zraw::CParameter::NbWorkers(compression_threads))?;
+                Ok(enc)
+            }
+        }
     }
 
     fn write_record(&mut self, record: &Record) -> McapResult<()> {
@@ -1532,9 +1825,7 @@ impl<W: Write + Seek> ChunkWriter<W> {
         Ok(())
     }
 
-    fn finish(
-        self,
-    ) -> Result<(CountingCrcWriter<W>, ChunkMode, records::ChunkIndex), (W, McapError)> {
+    fn finish(self) -> ChunkFinishResult<W> {
         // Get the number of uncompressed bytes written and the CRC.
         fn unwrap_writer<W>(writer: CountingCrcWriter<ChunkSink<W>>) -> W {
             writer.finalize().0.inner
@@ -1544,7 +1835,7 @@ impl<W: Write + Seek> ChunkWriter<W> {
         let (stream, uncompressed_crc) = self.compressor.finalize();
 
         // Finalize the compression stream - it maintains an internal buffer.
-        let (writer, result) = stream.finish();
+        let (writer, result, reused_encoder) = stream.finish();
 
         if let Err(err) = result {
             return Err((unwrap_writer(writer), err.into()));
@@ -1556,7 +1847,7 @@ impl<W: Write + Seek> ChunkWriter<W> {
             Err(err) => return Err((sink.inner, err.into())),
         };
         // let compressed_size =  data_end - self.data_start;
-        let record_size = (data_end - self.header_start) - 9; // 1 byte op, 8 byte len
+        let record_size = (data_end - self.header_start) - 9; // opcode + record length
 
         // Now that we know the size of the chunk data and the CRC of the uncompressed data, we
         // rewind the stream and overwrite the dummy chunk header with the true header.
@@ -1661,7 +1952,7 @@ impl<W: Write + Seek> ChunkWriter<W> {
             uncompressed_size: header.uncompressed_size,
         };
 
-        Ok((writer, mode, index))
+        Ok((writer, mode, index, reused_encoder))
     }
 }
 
@@ -1675,34 +1966,44 @@ struct AttachmentWriter<W> {
 
 impl<W: Write + Seek> AttachmentWriter<W> {
     /// Create a new [`AttachmentWriter`] and write the attachment header to the output.
+    ///
+    /// On failure the stream is handed back with the error.
     fn new(
         mut writer: W,
         attachment_length: u64,
         header: AttachmentHeader,
         calculate_crc: bool,
-    ) -> McapResult<Self> {
-        let record_offset = writer.stream_position()?;
+    ) -> Result<Self, (W, McapError)> {
+        let record_offset = match writer.stream_position() {
+            Ok(offset) => offset,
+            Err(err) => return Err((writer, err.into())),
+        };
 
         // We have to write to a temporary buffer here as the CountingCrcWriter doesn't support
         // seeking.
         let mut header_buf = vec![];
-        Cursor::new(&mut header_buf).write_le(&header)?;
+        if let Err(err) = Cursor::new(&mut header_buf).write_le(&header) {
+            return Err((writer, err.into()));
+        }
 
-        op_and_len(
-            &mut writer,
-            op::ATTACHMENT,
-            header_buf.len() as u64
-                // attachment_length
-                + size_of::<u64>() as u64
-                // attachment
-                + attachment_length
-                // crc
-                + size_of::<u32>() as u64,
-        )?;
+        let record_length = header_buf.len() as u64
+            // attachment_length
+            + size_of::<u64>() as u64
+            // attachment
+            + attachment_length
+            // crc
+            + size_of::<u32>() as u64;
+        if let Err(err) = op_and_len(&mut writer, op::ATTACHMENT, record_length) {
+            return Err((writer, err.into()));
+        }
 
         let mut writer = CountingCrcWriter::new(writer, calculate_crc);
-        writer.write_all(&header_buf)?;
-        writer.write_u64::<LE>(attachment_length)?;
+        if let Err(err) = writer.write_all(&header_buf) {
+            return Err((writer.finalize().0, err.into()));
+        }
+        if let Err(err) = writer.write_u64::<LE>(attachment_length) {
+            return Err((writer.finalize().0, err.into()));
+        }
 
         let attachment_offset = writer.position();
 
@@ -1736,22 +2037,38 @@ impl<W: Write + Seek> AttachmentWriter<W> {
         Ok(())
     }
 
-    /// Finish the attachment and write the CRC to the output, returning the [`AttachmentIndex`]
-    /// for the written attachment.
-    fn finish(self) -> McapResult<(W, AttachmentIndex)> {
+    /// Returns an error unless exactly `attachment_length` bytes have been written.
+    fn check_complete(&self) -> McapResult<()> {
         let expected = self.attachment_length;
         let current = self.writer.position() - self.attachment_offset;
 
         if expected != current {
             return Err(McapError::AttachmentIncomplete { expected, current });
         }
+        Ok(())
+    }
+
+    /// Finish the attachment and write the CRC to the output, returning the [`AttachmentIndex`]
+    /// for the written attachment.
+    ///
+    /// On failure the stream is handed back with the error.
+    fn finish(self) -> Result<(W, AttachmentIndex), (W, McapError)> {
+        // Defensive; the caller checks this first so a short attachment stays recoverable.
+        if let Err(err) = self.check_complete() {
+            return Err((self.writer.finalize().0, err));
+        }
 
         let (mut writer, hasher) = self.writer.finalize();
         let crc = hasher.map(|hasher| hasher.finalize()).unwrap_or(0);
-        writer.write_u32::<LE>(crc)?;
+        if let Err(err) = writer.write_u32::<LE>(crc) {
+            return Err((writer, err.into()));
+        }
 
         let offset = self.record_offset;
-        let length = writer.stream_position()? - offset;
+        let length = match writer.stream_position() {
+            Ok(end) => end - offset,
+            Err(err) => return Err((writer, err.into())),
+        };
 
         Ok((
             writer,
@@ -1774,8 +2091,13 @@ mod tests {
     use std::sync::Arc;
 
     use crate::read::LinearReader;
+    use crate::test_util::FullDisk;
 
     use super::*;
+
+    #[cfg(feature = "zstd")]
+    const DEFAULT_LIBRARY_LENGTH: u64 = crate::LIBRARY_IDENTIFIER.len() as u64;
+
     #[test]
     fn writes_all_channel_ids() {
         let file = std::io::Cursor::new(Vec::new());
@@ -1926,6 +2248,43 @@ mod tests {
     }
 
     #[test]
+    fn summary_schemas_and_channels_are_sorted_by_id() {
+        let file = Cursor::new(Vec::new());
+        let mut writer = WriteOptions::new()
+            .use_chunks(false)
+            .create(file)
+            .expect("failed to construct writer");
+
+        for id in [8, 3, 13, 1, 5, 2, 11, 6, 4, 12, 7, 10, 9] {
+            writer
+                .add_schema_with_id(id, &format!("schema {id}"), "jsonschema", &[])
+                .expect("failed to add schema");
+            writer
+                .add_channel_with_id(id, id, &format!("topic {id}"), "json", &BTreeMap::new())
+                .expect("failed to add channel");
+        }
+
+        writer.finish().expect("failed to finish writer");
+        let data = writer.into_inner().into_inner();
+        let mut in_summary = false;
+        let mut schema_ids = Vec::new();
+        let mut channel_ids = Vec::new();
+
+        for record in LinearReader::new(&data).expect("failed to construct reader") {
+            match record.expect("failed to read record") {
+                Record::DataEnd(_) => in_summary = true,
+                Record::Schema { header, .. } if in_summary => schema_ids.push(header.id),
+                Record::Channel(channel) if in_summary => channel_ids.push(channel.id),
+                _ => {}
+            }
+        }
+
+        let expected_ids: Vec<_> = (1..=13).collect();
+        assert_eq!(schema_ids, expected_ids);
+        assert_eq!(channel_ids, expected_ids);
+    }
+
+    #[test]
     #[should_panic(expected = "Trying to write a record on a finished MCAP")]
     fn panics_if_write_called_after_finish() {
         let file = std::io::Cursor::new(Vec::new());
@@ -1951,6 +2310,7 @@ mod tests {
             .expect("could not write message");
     }
 
+    #[cfg(feature = "zstd")]
     #[test]
     fn writes_message_and_checks_stream_length() {
         let file = std::io::Cursor::new(Vec::new());
@@ -1980,7 +2340,7 @@ mod tests {
             .into_inner()
             .stream_position()
             .expect("failed to get stream position");
-        assert_eq!(output_len, 487);
+        assert_eq!(output_len, 473 + DEFAULT_LIBRARY_LENGTH);
     }
 
     #[test]
@@ -2108,6 +2468,425 @@ mod tests {
             .expect("summary should be present");
         assert_eq!(summary.channels.len(), 2);
         assert_eq!(summary.schemas.len(), 2);
+    }
+
+    #[test]
+    fn add_schema_with_id_preserves_duplicate_content_schemas() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        let schema_one = writer
+            .add_schema_with_id(10, "schema", "jsonschema", br#"{}"#)
+            .expect("failed to add first schema");
+        let schema_two = writer
+            .add_schema_with_id(20, "schema", "jsonschema", br#"{}"#)
+            .expect("failed to add second schema");
+
+        assert_eq!(schema_one, 10);
+        assert_eq!(schema_two, 20);
+        assert_ne!(schema_one, schema_two);
+
+        writer.finish().expect("failed to finish");
+        let mcap = writer.into_inner().into_inner();
+        let summary = crate::Summary::read(&mcap)
+            .expect("failed to read summary")
+            .expect("summary should be present");
+        assert_eq!(summary.schemas.len(), 2);
+    }
+
+    #[test]
+    fn add_schema_with_id_rejects_conflicting_existing_id() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        writer
+            .add_schema_with_id(7, "schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let err = writer
+            .add_schema_with_id(7, "schema", "jsonschema", br#"{"type":"object"}"#)
+            .expect_err("conflicting schema id should fail");
+        assert_matches!(err, McapError::ConflictingSchemas(_));
+    }
+
+    #[test]
+    fn add_schema_with_id_is_idempotent_for_same_id_and_content() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        let first = writer
+            .add_schema_with_id(7, "schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+        let second = writer
+            .add_schema_with_id(7, "schema", "jsonschema", br#"{}"#)
+            .expect("failed to re-add identical schema");
+        assert_eq!(first, second);
+
+        writer.finish().expect("failed to finish");
+        let mcap = writer.into_inner().into_inner();
+        let summary = crate::Summary::read(&mcap)
+            .expect("failed to read summary")
+            .expect("summary should be present");
+        assert_eq!(summary.schemas.len(), 1);
+    }
+
+    #[test]
+    fn add_schema_with_id_rejects_zero_schema_id() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        let err = writer
+            .add_schema_with_id(0, "schema", "jsonschema", br#"{}"#)
+            .expect_err("schema id 0 should fail");
+        assert_matches!(err, McapError::InvalidSchemaId);
+    }
+
+    #[test]
+    fn add_schema_with_id_sets_canonical_id_for_add_schema() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        let explicit = writer
+            .add_schema_with_id(9000, "schema", "jsonschema", br#"{}"#)
+            .expect("failed to add explicit schema");
+        let auto = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add automatic schema");
+
+        assert_eq!(explicit, 9000);
+        assert_eq!(auto, 9000);
+    }
+
+    #[test]
+    fn add_schema_with_id_does_not_advance_allocator() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        let explicit_id = writer
+            .add_schema_with_id(9000, "explicit", "jsonschema", br#"{}"#)
+            .expect("failed to add explicit schema");
+        assert_eq!(explicit_id, 9000);
+
+        let first_auto = writer
+            .add_schema("auto1", "jsonschema", br#"{}"#)
+            .expect("failed to add first automatic schema");
+        let second_auto = writer
+            .add_schema("auto2", "jsonschema", br#"{}"#)
+            .expect("failed to add second automatic schema");
+
+        assert_eq!(first_auto, 1);
+        assert_eq!(second_auto, 2);
+    }
+
+    #[test]
+    fn add_schema_with_id_keeps_allocator_at_lowest_free_id_with_interleaving() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        let auto_1 = writer
+            .add_schema("auto1", "jsonschema", br#"{}"#)
+            .expect("failed to add first auto schema");
+        let auto_2 = writer
+            .add_schema("auto2", "jsonschema", br#"{}"#)
+            .expect("failed to add second auto schema");
+        let explicit_9000 = writer
+            .add_schema_with_id(9000, "explicit9000", "jsonschema", br#"{}"#)
+            .expect("failed to add explicit 9000 schema");
+        let auto_3 = writer
+            .add_schema("auto3", "jsonschema", br#"{}"#)
+            .expect("failed to add third auto schema");
+        let explicit_5 = writer
+            .add_schema_with_id(5, "explicit5", "jsonschema", br#"{}"#)
+            .expect("failed to add explicit 5 schema");
+        let auto_4 = writer
+            .add_schema("auto4", "jsonschema", br#"{}"#)
+            .expect("failed to add fourth auto schema");
+        let auto_6 = writer
+            .add_schema("auto6", "jsonschema", br#"{}"#)
+            .expect("failed to add fifth auto schema");
+
+        assert_eq!(auto_1, 1);
+        assert_eq!(auto_2, 2);
+        assert_eq!(explicit_9000, 9000);
+        assert_eq!(auto_3, 3);
+        assert_eq!(explicit_5, 5);
+        assert_eq!(auto_4, 4);
+        assert_eq!(auto_6, 6);
+    }
+
+    #[test]
+    fn add_schema_with_id_max_keeps_allocator_progress() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+
+        writer
+            .add_schema_with_id(u16::MAX, "max", "jsonschema", br#"{}"#)
+            .expect("failed to add max-id schema");
+        let auto_id = writer
+            .add_schema("auto", "jsonschema", br#"{}"#)
+            .expect("failed to add automatic schema after max-id schema");
+        assert_eq!(auto_id, 1);
+    }
+
+    #[test]
+    fn add_channel_with_id_preserves_duplicate_content_channels() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let channel_one = writer
+            .add_channel_with_id(10, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add channel one");
+        let channel_two = writer
+            .add_channel_with_id(20, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add channel two");
+
+        assert_eq!(channel_one, 10);
+        assert_eq!(channel_two, 20);
+        assert_ne!(channel_one, channel_two);
+
+        writer
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id: channel_one,
+                    sequence: 0,
+                    log_time: 1,
+                    publish_time: 1,
+                },
+                &[1],
+            )
+            .expect("failed to write first message");
+        writer
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id: channel_two,
+                    sequence: 0,
+                    log_time: 2,
+                    publish_time: 2,
+                },
+                &[2],
+            )
+            .expect("failed to write second message");
+
+        writer.finish().expect("failed to finish");
+        let mcap = writer.into_inner().into_inner();
+        let summary = crate::Summary::read(&mcap)
+            .expect("failed to read summary")
+            .expect("summary should be present");
+        assert_eq!(summary.channels.len(), 2);
+    }
+
+    #[test]
+    fn add_channel_with_id_rejects_conflicting_existing_id() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        writer
+            .add_channel_with_id(7, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add channel");
+
+        let err = writer
+            .add_channel_with_id(7, schema_id, "/other", "json", &BTreeMap::new())
+            .expect_err("conflicting channel id should fail");
+        assert_matches!(err, McapError::ConflictingChannels(_));
+    }
+
+    #[test]
+    fn add_channel_with_id_is_idempotent_for_same_id_and_content() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let first = writer
+            .add_channel_with_id(7, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add channel");
+        let second = writer
+            .add_channel_with_id(7, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to re-add identical channel");
+        assert_eq!(first, second);
+
+        writer.finish().expect("failed to finish");
+        let mcap = writer.into_inner().into_inner();
+        let summary = crate::Summary::read(&mcap)
+            .expect("failed to read summary")
+            .expect("summary should be present");
+        assert_eq!(summary.channels.len(), 1);
+    }
+
+    #[test]
+    fn add_channel_with_id_allows_zero_channel_id() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let explicit = writer
+            .add_channel_with_id(0, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add explicit channel 0");
+        assert_eq!(explicit, 0);
+
+        let first_auto = writer
+            .add_channel(schema_id, "/auto", "json", &BTreeMap::new())
+            .expect("failed to add automatic channel");
+        assert_eq!(first_auto, 1);
+    }
+
+    #[test]
+    fn add_channel_with_id_sets_canonical_id_for_add_channel() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let explicit = writer
+            .add_channel_with_id(9000, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add explicit channel");
+        let auto = writer
+            .add_channel(schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add automatic channel");
+
+        assert_eq!(explicit, 9000);
+        assert_eq!(auto, 9000);
+    }
+
+    #[test]
+    fn add_channel_with_id_does_not_advance_allocator() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let explicit_id = writer
+            .add_channel_with_id(9000, schema_id, "/explicit", "json", &BTreeMap::new())
+            .expect("failed to add explicit channel");
+        assert_eq!(explicit_id, 9000);
+
+        let first_auto = writer
+            .add_channel(schema_id, "/auto1", "json", &BTreeMap::new())
+            .expect("failed to add first automatic channel");
+        let second_auto = writer
+            .add_channel(schema_id, "/auto2", "json", &BTreeMap::new())
+            .expect("failed to add second automatic channel");
+
+        assert_eq!(first_auto, 1);
+        assert_eq!(second_auto, 2);
+    }
+
+    #[test]
+    fn add_channel_with_id_keeps_allocator_at_lowest_free_id_with_interleaving() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let auto_1 = writer
+            .add_channel(schema_id, "/auto1", "json", &BTreeMap::new())
+            .expect("failed to add first auto channel");
+        let auto_2 = writer
+            .add_channel(schema_id, "/auto2", "json", &BTreeMap::new())
+            .expect("failed to add second auto channel");
+        let explicit_9000 = writer
+            .add_channel_with_id(9000, schema_id, "/explicit9000", "json", &BTreeMap::new())
+            .expect("failed to add explicit 9000 channel");
+        let auto_3 = writer
+            .add_channel(schema_id, "/auto3", "json", &BTreeMap::new())
+            .expect("failed to add third auto channel");
+        let explicit_5 = writer
+            .add_channel_with_id(5, schema_id, "/explicit5", "json", &BTreeMap::new())
+            .expect("failed to add explicit 5 channel");
+        let auto_4 = writer
+            .add_channel(schema_id, "/auto4", "json", &BTreeMap::new())
+            .expect("failed to add fourth auto channel");
+        let auto_6 = writer
+            .add_channel(schema_id, "/auto6", "json", &BTreeMap::new())
+            .expect("failed to add fifth auto channel");
+
+        assert_eq!(auto_1, 1);
+        assert_eq!(auto_2, 2);
+        assert_eq!(explicit_9000, 9000);
+        assert_eq!(auto_3, 3);
+        assert_eq!(explicit_5, 5);
+        assert_eq!(auto_4, 4);
+        assert_eq!(auto_6, 6);
+    }
+
+    #[test]
+    fn add_channel_with_id_max_keeps_allocator_progress() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        writer
+            .add_channel_with_id(u16::MAX, schema_id, "/max", "json", &BTreeMap::new())
+            .expect("failed to add max-id channel");
+        let auto_id = writer
+            .add_channel(schema_id, "/auto", "json", &BTreeMap::new())
+            .expect("failed to add automatic channel after max-id channel");
+        assert_eq!(auto_id, 1);
+    }
+
+    #[test]
+    fn add_channel_with_id_is_idempotent_for_matching_existing_id() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        let first = writer
+            .add_channel_with_id(7, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add channel");
+        let second = writer
+            .add_channel_with_id(7, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("re-adding same id/content should be ok");
+
+        assert_eq!(first, 7);
+        assert_eq!(second, 7);
+
+        writer.finish().expect("failed to finish");
+        let mcap = writer.into_inner().into_inner();
+        let summary = crate::Summary::read(&mcap)
+            .expect("failed to read summary")
+            .expect("summary should be present");
+        assert_eq!(summary.channels.len(), 1);
+    }
+
+    #[test]
+    fn add_channel_with_id_keeps_auto_allocator_at_lowest_free_id() {
+        let file = std::io::Cursor::new(Vec::new());
+        let mut writer = Writer::new(file).expect("failed to construct writer");
+        let schema_id = writer
+            .add_schema("schema", "jsonschema", br#"{}"#)
+            .expect("failed to add schema");
+
+        writer
+            .add_channel_with_id(9000, schema_id, "/topic", "json", &BTreeMap::new())
+            .expect("failed to add explicit channel");
+        let auto_id = writer
+            .add_channel(schema_id, "/auto", "json", &BTreeMap::new())
+            .expect("failed to add auto channel");
+        assert_eq!(auto_id, 1);
+
+        writer
+            .add_channel_with_id(u16::MAX, schema_id, "/max", "json", &BTreeMap::new())
+            .expect("failed to add explicit max id");
+        let next_auto_id = writer
+            .add_channel(schema_id, "/next-auto", "json", &BTreeMap::new())
+            .expect("failed to add next auto channel");
+        assert_eq!(next_auto_id, 2);
     }
 
     #[test]
@@ -2239,6 +3018,143 @@ mod tests {
         );
     }
 
+    #[cfg(feature = "zstd")]
+    #[test]
+    fn test_reused_zstd_encoder_across_chunks_roundtrips_correctly() {
+        // A small chunk_size forces many small chunks from few messages, so this test
+        // exercises the *reused*-encoder path (chunk 2 onward reinits a held-over
+        // Encoder via Operation::reinit()) and not just the fresh-encoder path a single
+        // chunk would only ever take. compression_threads(2) also exercises NbWorkers
+        // staying set across the reinit, on targets where it's honored at all.
+        //
+        // Note on what this does and doesn't prove: this is a correctness test, not a
+        // reuse-detection test. It would still pass unchanged if the encoder hand-back
+        // were removed entirely, or if ChunkWriter::new() went back to always
+        // constructing a fresh encoder -- multi-chunk output is correct either way. I
+        // confirmed this directly by temporarily deleting the reinit() call and rerunning:
+        // still green, because libzstd already resets a CCtx for a fresh frame after a
+        // clean ZSTD_e_end completion, independent of an explicit ZSTD_reset_session_only
+        // call. What this test does verify, and would catch a regression in, is multi-chunk
+        // correctness under the new implementation: `mem::take` on `reusable_zstd_encoder`,
+        // `ChunkWriter::finish()`'s encoder hand-back, and the byte layout staying correct
+        // under a multithreaded zstd context. That reuse is actually *happening* is a
+        // separate claim, backed by the before/after clone3 thread-spawn count in the PR
+        // description, not by this test.
+        let mut file = vec![];
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .chunk_size(Some(64))
+            .compression_threads(2)
+            .create(Cursor::new(&mut file))
+            .expect("failed to construct writer");
+
+        let channel = Arc::new(crate::Channel {
+            id: 0,
+            topic: "chat".into(),
+            message_encoding: "json".into(),
+            metadata: BTreeMap::new(),
+            schema: None,
+        });
+
+        const NUM_MESSAGES: u32 = 60;
+        for i in 0..NUM_MESSAGES {
+            let payload = format!("{{\"seq\":{i}}}").into_bytes();
+            writer
+                .write(&crate::Message {
+                    channel: channel.clone(),
+                    sequence: i,
+                    log_time: i as u64,
+                    publish_time: i as u64,
+                    data: Cow::Owned(payload),
+                })
+                .expect("failed to write message");
+        }
+
+        writer.finish().expect("failed to finish");
+        let buf = writer.into_inner().into_inner();
+
+        let summary = crate::Summary::read(buf)
+            .expect("failed to parse summary")
+            .expect("expected a summary");
+
+        // If this ever drops to 1, the rest of the test only proves the fresh-encoder
+        // path works and says nothing about reuse across chunk boundaries.
+        assert!(
+            summary.chunk_indexes.len() >= 3,
+            "expected at least 3 chunks to exercise the reused encoder, got {}",
+            summary.chunk_indexes.len()
+        );
+
+        let messages: Vec<_> = crate::MessageStream::new(buf)
+            .expect("failed to construct message stream")
+            .collect::<McapResult<Vec<_>>>()
+            .expect("failed to read back messages");
+
+        assert_eq!(messages.len(), NUM_MESSAGES as usize);
+        for (i, msg) in messages.iter().enumerate() {
+            let expected = format!("{{\"seq\":{i}}}").into_bytes();
+            assert_eq!(msg.sequence, i as u32, "message {i} has wrong sequence");
+            assert_eq!(
+                &msg.data[..],
+                &expected[..],
+                "message {i} payload corrupted -- reused zstd encoder leaked frame state \
+                 across a chunk boundary"
+            );
+        }
+    }
+
+    #[cfg(feature = "zstd")]
+    #[test]
+    fn test_finish_releases_the_reused_zstd_encoder() {
+        // finish_chunk() hands the just-finished chunk's zstd encoder (and its worker
+        // thread pool, if compression_threads > 1) into reusable_zstd_encoder so the
+        // *next* chunk can reinit it instead of building a fresh one. write() immediately
+        // takes it back out again -- via open_chunk()'s mem::take() -- the moment a new
+        // chunk opens, in the same call, so the field is only observably populated in the
+        // gap between a chunk closing and (if any) the next one opening. finish() calls
+        // finish_chunk() too, but by definition no next chunk can ever start after
+        // finish() -- so retaining the encoder past this point would just keep its thread
+        // pool and buffers alive for as long as the caller holds onto the now-finished
+        // Writer, for no reason. Calls the private finish_chunk() directly (this test is
+        // in write.rs's own module) instead of write()ing past chunk_size, so the "some
+        // chunk did leave an encoder behind" check isn't racing write()'s own immediate
+        // re-take on the next message.
+        let mut file = vec![];
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(2)
+            .create(Cursor::new(&mut file))
+            .expect("failed to construct writer");
+
+        let channel = Arc::new(crate::Channel {
+            id: 0,
+            topic: "chat".into(),
+            message_encoding: "json".into(),
+            metadata: BTreeMap::new(),
+            schema: None,
+        });
+        writer
+            .write(&crate::Message {
+                channel,
+                sequence: 0,
+                log_time: 0,
+                publish_time: 0,
+                data: Cow::Owned(b"hello".to_vec()),
+            })
+            .expect("failed to write message");
+
+        writer.finish_chunk().expect("failed to finish chunk");
+        assert!(
+            writer.reusable_zstd_encoder.is_some(),
+            "expected the just-closed chunk to leave a reusable encoder behind"
+        );
+
+        writer.finish().expect("failed to finish");
+
+        let msg = "finish() left the last chunk's zstd encoder (and its worker thread pool) retained on a Writer that can never start another chunk";
+        assert!(writer.reusable_zstd_encoder.is_none(), "{}", msg);
+    }
+
     #[test]
     fn test_write_failure_does_not_cause_panic() {
         #[derive(Default)]
@@ -2284,5 +3200,107 @@ mod tests {
             writer.write(&message),
             Err(McapError::AttemptedWriteAfterFailure)
         );
+    }
+
+    /// How many bytes a new writer plus `f` write; a budget of that size fails the next write.
+    fn bytes_written_by(f: impl FnOnce(&mut Writer<Cursor<Vec<u8>>>)) -> u64 {
+        let mut writer = Writer::new(Cursor::new(Vec::new())).unwrap();
+        f(&mut writer);
+        writer.into_inner().get_ref().len() as u64
+    }
+
+    fn attachment_header() -> AttachmentHeader {
+        AttachmentHeader {
+            log_time: 0,
+            create_time: 0,
+            name: "notes.txt".into(),
+            media_type: "text/plain".into(),
+        }
+    }
+
+    /// After a failed write, later calls must report the failure rather than panic.
+    fn assert_failed(writer: &mut Writer<FullDisk>) {
+        assert_matches!(
+            writer.add_channel(0, "/after", "json", &BTreeMap::new()),
+            Err(McapError::AttemptedWriteAfterFailure)
+        );
+        assert_matches!(writer.finish(), Err(McapError::AttemptedWriteAfterFailure));
+    }
+
+    #[test]
+    fn io_error_starting_a_chunk_does_not_panic() {
+        // Chunking is on by default, so adding a channel opens the first chunk.
+        let budget = bytes_written_by(|_| {});
+        let mut writer = Writer::new(FullDisk::new(budget)).unwrap();
+        assert_matches!(
+            writer.add_channel(0, "/chat", "json", &BTreeMap::new()),
+            Err(McapError::Io(_))
+        );
+        assert_failed(&mut writer);
+        assert_eq!(writer.into_inner().inner.get_ref().len() as u64, budget);
+    }
+
+    #[test]
+    fn io_error_starting_an_attachment_does_not_panic() {
+        let budget = bytes_written_by(|_| {});
+        let mut writer = Writer::new(FullDisk::new(budget)).unwrap();
+        assert_matches!(
+            writer.start_attachment(4, attachment_header()),
+            Err(McapError::Io(_))
+        );
+        assert_failed(&mut writer);
+        // Drop calls finish(); a panic there aborts the process during an unwind.
+        drop(writer);
+    }
+
+    #[test]
+    fn io_error_finishing_an_attachment_does_not_panic() {
+        let budget = bytes_written_by(|w| {
+            w.start_attachment(4, attachment_header()).unwrap();
+            w.put_attachment_bytes(b"1234").unwrap();
+        });
+        let mut writer = Writer::new(FullDisk::new(budget)).unwrap();
+        writer.start_attachment(4, attachment_header()).unwrap();
+        writer.put_attachment_bytes(b"1234").unwrap();
+        // No room left for the CRC.
+        assert_matches!(writer.finish_attachment(), Err(McapError::Io(_)));
+        assert_failed(&mut writer);
+        writer.into_inner();
+    }
+
+    #[cfg(feature = "lz4")]
+    #[test]
+    fn io_error_on_the_lz4_frame_header_does_not_lose_the_stream() {
+        // The budget fits the placeholder chunk header (opcode, length, and the header with an
+        // "lz4" name) but not the lz4 frame header that the chunk sink holds back.
+        let budget = bytes_written_by(|_| {}) + 9 + 8 + 8 + 8 + 4 + (4 + 3) + 8;
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Lz4))
+            .create(FullDisk::new(budget))
+            .unwrap();
+        writer
+            .add_channel(0, "/chat", "json", &BTreeMap::new())
+            .unwrap();
+        assert_matches!(writer.finish(), Err(McapError::Io(_)));
+        assert_failed(&mut writer);
+        assert_eq!(writer.into_inner().inner.get_ref().len() as u64, budget);
+    }
+
+    #[test]
+    fn incomplete_attachment_can_be_completed() {
+        let mut writer = Writer::new(Cursor::new(Vec::new())).unwrap();
+        writer.start_attachment(4, attachment_header()).unwrap();
+        writer.put_attachment_bytes(b"12").unwrap();
+        assert_matches!(
+            writer.finish_attachment(),
+            Err(McapError::AttachmentIncomplete {
+                expected: 4,
+                current: 2
+            })
+        );
+        writer.put_attachment_bytes(b"34").unwrap();
+        writer.finish_attachment().unwrap();
+        let summary = writer.finish().unwrap();
+        assert_eq!(summary.attachment_indexes[0].data_size, 4);
     }
 }

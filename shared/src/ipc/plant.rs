@@ -149,6 +149,33 @@ pub fn call(rig: &str, request: PlantRequest, timeout: Duration) -> Result<Plant
     channel::call(rig, "plant", request, timeout)
 }
 
+/// A command-line signal: a number is a constant; otherwise terms in the config's vocabulary.
+fn signal_toml(key: &str, value: &str) -> String {
+    let v = value.trim();
+    if v.parse::<f64>().is_ok() {
+        format!("{key} = [{{ kind = \"constant\", value = {v} }}]\n")
+    } else if v.starts_with('[') {
+        format!("{key} = {v}\n")
+    } else {
+        format!("{key} = [{v}]\n")
+    }
+}
+
+/// A fault's ρ and f as the plant's request text, refused when it does not fit the request.
+pub fn fault_text(rho: Option<&str>, f_nm: Option<&str>) -> Result<String, String> {
+    let mut text = String::new();
+    if let Some(r) = rho {
+        text.push_str(&signal_toml("rho", r));
+    }
+    if let Some(f) = f_nm {
+        text.push_str(&signal_toml("f_nm", f));
+    }
+    if text.len() > TEXT_BYTES {
+        return Err(format!("the fault is {} bytes as TOML; at most {}", text.len(), TEXT_BYTES));
+    }
+    Ok(text)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,10 +2,13 @@ use binrw::BinRead;
 
 use crate::{
     records::{op, ChunkIndex, MessageHeader},
-    sans_io::check_len,
+    sans_io::{
+        check_len,
+        decompressor::{Decompressor, Decompressors},
+    },
     McapError, McapResult,
 };
-use std::{cmp::Reverse, collections::BTreeSet};
+use std::{cmp::Reverse, collections::BTreeSet, sync::Mutex};
 
 #[derive(Clone, Copy)]
 struct MessageIndex {
@@ -106,6 +109,9 @@ pub struct IndexedReader {
     order: ReadOrder,
     // Criteria for what messages from the MCAP should be yielded
     filter: Filter,
+    // Reused across chunks. Starts with the built-in decoders. `Mutex` makes `IndexedReader`
+    // `Sync` (`Box<dyn Decompressor>` is only `Send`); see `unpoisoned`.
+    decompressors: Mutex<Decompressors>,
     /// If Some(limit), the reader will return an error on any non-chunk record with length > `limit`.
     /// If used in conjunction with `prevalidate_chunk_crcs`, the reader will return an error on any
     /// chunk record where the compressed OR decompressed length are > `limit`.
@@ -132,10 +138,20 @@ impl IndexedReader {
         Self::new_with_options(summary, IndexedReaderOptions::default())
     }
 
+    /// Create a reader over `summary` with the given options.
+    ///
+    /// The log-time bounds resolve to a half-open range `[start, end)`. Returns
+    /// [`McapError::EndBeforeStart`] if `start > end`; `start == end` is a valid empty range.
     pub fn new_with_options(
         summary: &crate::Summary,
         options: IndexedReaderOptions,
     ) -> McapResult<Self> {
+        // Taken before the include_topics partial move below.
+        let bounds = options.log_time_bounds();
+        // A crossed range is an error; an empty range is not.
+        if bounds.is_crossed() {
+            return Err(McapError::EndBeforeStart);
+        }
         let channel_ids = if let Some(include_topics) = options.include_topics {
             let mut set = BTreeSet::new();
             for (id, channel) in summary.channels.iter() {
@@ -153,15 +169,11 @@ impl IndexedReader {
             .chunk_indexes
             .iter()
             .filter(|chunk_index| {
-                if let Some(start) = options.start {
-                    if chunk_index.message_end_time < start {
-                        return false;
-                    }
-                }
-                if let Some(end) = options.end {
-                    if chunk_index.message_start_time >= end {
-                        return false;
-                    }
+                if !bounds.overlaps_log_times(
+                    chunk_index.message_start_time,
+                    chunk_index.message_end_time,
+                ) {
+                    return false;
                 }
                 if channel_ids.is_empty() {
                     return true;
@@ -228,12 +240,33 @@ impl IndexedReader {
             cur_chunk_index: 0,
             order: options.order,
             filter: Filter {
-                start: options.start,
-                end: options.end,
+                bounds,
                 channel_ids,
             },
+            decompressors: Mutex::new(Decompressors::builtin()),
             record_length_limit: options.record_length_limit,
         })
+    }
+
+    /// Registers a decompressor for chunks whose `compression` field equals
+    /// [`Decompressor::name`].
+    ///
+    /// Call this before reading the chunks it should decode. The built-in `"zstd"` and `"lz4"`
+    /// decoders are registered by default when their features are enabled. Registering under an
+    /// existing name replaces that decompressor; a chunk with no registration for its compression
+    /// string returns [`McapError::UnsupportedCompression`].
+    ///
+    /// Each chunk is decoded in full inside
+    /// [`insert_chunk_record_data`](Self::insert_chunk_record_data), so
+    /// [`Decompressor::next_read_size`] is not used and a `decompress` call that makes no
+    /// progress is an error.
+    ///
+    /// Returns [`McapError::EmptyDecompressorName`] when `name()` is empty.
+    pub fn add_decompressor(
+        &mut self,
+        decompressor: impl Decompressor + 'static,
+    ) -> McapResult<()> {
+        unpoisoned(&mut self.decompressors).register(decompressor)
     }
 
     /// Returns the next event from the reader. Call this repeatedly and act on the resulting
@@ -326,35 +359,28 @@ impl IndexedReader {
         let uncompressed_size = chunk_index.uncompressed_size as usize;
         let slot_idx = find_or_make_chunk_slot(&mut self.chunk_slots, offset);
 
+        let decompressors = unpoisoned(&mut self.decompressors);
         let slot = &mut self.chunk_slots[slot_idx];
-        match chunk_index.compression.as_str() {
-            "" => {
-                slot.buf.resize(uncompressed_size, 0);
-                slot.buf[..].copy_from_slice(compressed_data);
+        let compression = chunk_index.compression.as_str();
+        if compression.is_empty() {
+            if compressed_data.len() != uncompressed_size {
+                return Err(McapError::DecompressionError(format!(
+                    "uncompressed chunk size mismatch: expected {uncompressed_size}, got {}",
+                    compressed_data.len()
+                )));
             }
-            #[cfg(feature = "zstd")]
-            "zstd" => {
-                // decompress zstd into current slot
-                slot.buf.clear();
-                slot.buf.reserve(uncompressed_size);
-                let n =
-                    zstd::zstd_safe::decompress(&mut slot.buf, compressed_data).map_err(|err| {
-                        McapError::DecompressionError(zstd::zstd_safe::get_error_name(err).into())
-                    })?;
-                if n != uncompressed_size {
-                    return Err(McapError::DecompressionError(format!(
-                        "zstd decompression error: expected {uncompressed_size}, got {n}"
-                    )));
-                }
-            }
-            #[cfg(feature = "lz4")]
-            "lz4" => {
-                slot.buf.resize(uncompressed_size, 0);
-                use std::io::Read;
-                let mut decoder = lz4::Decoder::new(std::io::Cursor::new(compressed_data))?;
-                decoder.read_exact(&mut slot.buf[..])?;
-            }
-            other => return Err(McapError::UnsupportedCompression(other.into())),
+            // The length is already known to equal uncompressed_size, so copy the data in
+            // directly rather than resize()-ing (which zero-fills the buffer first) and then
+            // overwriting every byte.
+            slot.buf.clear();
+            slot.buf.extend_from_slice(compressed_data);
+        } else {
+            decompressors.decompress_chunk(
+                compression,
+                compressed_data,
+                &mut slot.buf,
+                uncompressed_size,
+            )?;
         }
         // index the current chunk slot
         // before starting, check if all existing message indexes have been exhausted and clear them
@@ -410,12 +436,89 @@ impl IndexedReader {
 }
 
 struct Filter {
-    // inclusive log time range start
-    start: Option<u64>,
-    // exclusive log time range end
-    end: Option<u64>,
+    // log time bounds, with the deprecated fields already folded in
+    bounds: LogTimeBounds,
     // If non-empty, only channels with these IDs will be yielded
     channel_ids: BTreeSet<u16>,
+}
+
+/// A lower bound on message log times.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub enum LowerBound {
+    /// No lower bound.
+    #[default]
+    Unbounded,
+    /// Inclusive: log times at or after this time.
+    At(u64),
+    /// Exclusive: log times strictly after this time.
+    After(u64),
+}
+
+/// An upper bound on message log times.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub enum UpperBound {
+    /// No upper bound.
+    #[default]
+    Unbounded,
+    /// Inclusive: log times at or before this time.
+    At(u64),
+    /// Exclusive: log times strictly before this time.
+    Before(u64),
+}
+
+/// The log-time range of an [`IndexedReaderOptions`], with each bound kept as provided.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct LogTimeBounds {
+    /// The lower bound.
+    pub lower: LowerBound,
+    /// The upper bound.
+    pub upper: UpperBound,
+}
+
+impl LogTimeBounds {
+    fn lower_bound_includes(&self, log_time: u64) -> bool {
+        match self.lower {
+            LowerBound::Unbounded => true,
+            LowerBound::At(start) => log_time >= start,
+            LowerBound::After(start) => log_time > start,
+        }
+    }
+
+    fn upper_bound_includes(&self, log_time: u64) -> bool {
+        match self.upper {
+            UpperBound::Unbounded => true,
+            UpperBound::At(end) => log_time <= end,
+            UpperBound::Before(end) => log_time < end,
+        }
+    }
+
+    /// Whether a message logged at `log_time` falls inside the range.
+    fn includes_log_time(&self, log_time: u64) -> bool {
+        self.lower_bound_includes(log_time) && self.upper_bound_includes(log_time)
+    }
+
+    /// Whether any log time in the closed interval `[first, last]` falls inside the range.
+    fn overlaps_log_times(&self, first: u64, last: u64) -> bool {
+        self.lower_bound_includes(last) && self.upper_bound_includes(first)
+    }
+
+    /// Whether the upper bound lies strictly below the lower bound. An empty range such as
+    /// `starting_at(5).ending_before(5)` is not crossed. The comparison is done in `u128` so
+    /// that `u64::MAX + 1` is representable: a lower bound that admits nothing sits there, and
+    /// so does an upper bound that rejects nothing.
+    fn is_crossed(&self) -> bool {
+        let first_included: u128 = match self.lower {
+            LowerBound::Unbounded => return false,
+            LowerBound::At(start) => start.into(),
+            LowerBound::After(start) => u128::from(start) + 1,
+        };
+        let first_excluded: u128 = match self.upper {
+            UpperBound::Unbounded => u128::from(u64::MAX) + 1,
+            UpperBound::Before(end) => end.into(),
+            UpperBound::At(end) => u128::from(end) + 1,
+        };
+        first_included > first_excluded
+    }
 }
 
 #[derive(Debug, Default, Clone, Copy)]
@@ -434,9 +537,25 @@ pub enum ReadOrder {
 #[derive(Default, Clone)]
 pub struct IndexedReaderOptions {
     /// If Some, only messages with a log time greater or equal to this value will be yielded.
+    ///
+    /// A lower bound in [`Self::bounds`] takes precedence over this field.
+    #[deprecated(
+        since = "0.26.0",
+        note = "use the starting_at (same inclusive behavior) or starting_after builder instead"
+    )]
     pub start: Option<u64>,
     /// If Some, only messages with a log time less than this value will be yielded.
+    ///
+    /// An upper bound in [`Self::bounds`] takes precedence over this field.
+    #[deprecated(
+        since = "0.26.0",
+        note = "use the ending_before (same exclusive behavior) or ending_at builder instead"
+    )]
     pub end: Option<u64>,
+    /// The log-time bounds, normally set through [`Self::starting_at`],
+    /// [`Self::starting_after`], [`Self::ending_at`] and [`Self::ending_before`]. A bound set
+    /// here takes precedence over the deprecated [`Self::start`]/[`Self::end`] fields.
+    pub bounds: LogTimeBounds,
     /// The order in which to yield messages. Defaults to log-time order.
     pub order: ReadOrder,
     /// If Some, only messages on channels with topics contained in this set will be yielded.
@@ -465,16 +584,84 @@ impl IndexedReaderOptions {
         self
     }
 
-    /// Configure the reader to yield only messages with log time on or after this time.
-    pub fn log_time_on_or_after(mut self, start: u64) -> Self {
-        self.start = Some(start);
+    /// Configure the reader to yield only messages with log time on or after this time
+    /// (inclusive lower bound).
+    ///
+    /// Setting a start bound replaces any previously-set start bound.
+    pub fn starting_at(mut self, start: u64) -> Self {
+        self.bounds.lower = LowerBound::At(start);
         self
     }
 
-    /// Configure the reader to yield only messages with log time before this time.
-    pub fn log_time_before(mut self, end: u64) -> Self {
-        self.end = Some(end);
+    /// Configure the reader to yield only messages with log time strictly after this time
+    /// (exclusive lower bound).
+    ///
+    /// `starting_after(u64::MAX)` matches nothing: a valid empty query on its own or with
+    /// `ending_at(u64::MAX)`, a crossed range with any other end bound. Setting a start bound
+    /// replaces any previously-set start bound.
+    pub fn starting_after(mut self, start: u64) -> Self {
+        self.bounds.lower = LowerBound::After(start);
         self
+    }
+
+    /// Configure the reader to yield only messages with log time on or before this time
+    /// (inclusive upper bound).
+    ///
+    /// `ending_at(u64::MAX)` means no upper bound. Setting an end bound replaces any
+    /// previously-set end bound.
+    pub fn ending_at(mut self, end: u64) -> Self {
+        self.bounds.upper = UpperBound::At(end);
+        self
+    }
+
+    /// Configure the reader to yield only messages with log time strictly before this time
+    /// (exclusive upper bound).
+    ///
+    /// Setting an end bound replaces any previously-set end bound.
+    pub fn ending_before(mut self, end: u64) -> Self {
+        self.bounds.upper = UpperBound::Before(end);
+        self
+    }
+
+    /// Whether a message logged at `log_time` falls inside the configured time range,
+    /// with the deprecated `start`/`end` fields folded in.
+    #[cfg(test)]
+    fn includes_log_time(&self, log_time: u64) -> bool {
+        self.log_time_bounds().includes_log_time(log_time)
+    }
+
+    /// Whether any log time in the closed interval `[first, last]` falls inside the configured
+    /// time range, with the deprecated `start`/`end` fields folded in.
+    #[cfg(test)]
+    fn overlaps_log_times(&self, first: u64, last: u64) -> bool {
+        self.log_time_bounds().overlaps_log_times(first, last)
+    }
+
+    /// [`Self::bounds`] with the deprecated `start`/`end` fields folded in. Each deprecated
+    /// field applies only when its side of `bounds` is unbounded.
+    fn log_time_bounds(&self) -> LogTimeBounds {
+        let mut bounds = self.bounds;
+        #[allow(deprecated)]
+        let (deprecated_start, deprecated_end) = (self.start, self.end);
+        if let (LowerBound::Unbounded, Some(start)) = (bounds.lower, deprecated_start) {
+            bounds.lower = LowerBound::At(start);
+        }
+        if let (UpperBound::Unbounded, Some(end)) = (bounds.upper, deprecated_end) {
+            bounds.upper = UpperBound::Before(end);
+        }
+        bounds
+    }
+
+    /// Configure the reader to yield only messages with log time on or after this time.
+    #[deprecated(since = "0.26.0", note = "use starting_at instead")]
+    pub fn log_time_on_or_after(self, start: u64) -> Self {
+        self.starting_at(start)
+    }
+
+    /// Configure the reader to yield only messages with log time before this time.
+    #[deprecated(since = "0.26.0", note = "use ending_before instead")]
+    pub fn log_time_before(self, end: u64) -> Self {
+        self.ending_before(end)
     }
 
     /// Configure the reader to return an error on any record with length > `limit`. The
@@ -484,6 +671,14 @@ impl IndexedReaderOptions {
         self.record_length_limit = Some(limit);
         self
     }
+}
+
+/// Reaches the decompressors through `&mut`, which does not lock. The mutex is never locked, so
+/// it cannot be poisoned; the fallback only keeps the type signature honest.
+fn unpoisoned(decompressors: &mut Mutex<Decompressors>) -> &mut Decompressors {
+    decompressors
+        .get_mut()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// Insert indexes into `message_indexes` for every message in this chunk that matches the filter
@@ -521,26 +716,16 @@ fn index_messages(
             return Err(McapError::UnexpectedEoc);
         }
         let record_data = &buf[..len];
-        let next_offset = offset
-          + 1 // opcode
-          + 8 // record length
-          + len;
+        let next_offset = offset + 9 // opcode + record length
+            + len;
         if opcode != op::MESSAGE {
             offset = next_offset;
             continue;
         }
         let msg = MessageHeader::read_le(&mut std::io::Cursor::new(record_data))?;
-        if let Some(end) = filter.end {
-            if msg.log_time >= end {
-                offset = next_offset;
-                continue;
-            }
-        }
-        if let Some(start) = filter.start {
-            if msg.log_time < start {
-                offset = next_offset;
-                continue;
-            }
+        if !filter.bounds.includes_log_time(msg.log_time) {
+            offset = next_offset;
+            continue;
         }
         if !filter.channel_ids.is_empty() && !filter.channel_ids.contains(&msg.channel_id) {
             offset = next_offset;
@@ -620,12 +805,7 @@ fn find_or_make_chunk_slot(chunk_slots: &mut Vec<ChunkSlot>, data_start: u64) ->
 
 #[cfg(test)]
 mod tests {
-    use std::{
-        collections::BTreeMap,
-        io::{Read, Seek},
-    };
-
-    use crate::sans_io::{SummaryReadEvent, SummaryReader};
+    use std::collections::BTreeMap;
 
     use super::*;
 
@@ -663,6 +843,34 @@ mod tests {
         }
         writer.finish().expect("failed on finish");
         writer.into_inner().into_inner()
+    }
+
+    #[test]
+    fn test_uncompressed_chunk_size_mismatch_errors() {
+        let mcap = make_mcap(None, &[&[(1, 10)]]);
+        let mut summary = crate::Summary::read(&mcap)
+            .expect("summary reading should succeed")
+            .expect("there should be a summary");
+        // For an uncompressed chunk the writer sets compressed_size == uncompressed_size.
+        // Make the declared uncompressed size disagree with the chunk data length.
+        for ci in summary.chunk_indexes.iter_mut() {
+            ci.uncompressed_size += 1;
+        }
+        let mut reader = IndexedReader::new(&summary).expect("reader construction should not fail");
+        let mut saw_request = false;
+        while let Some(event) = reader.next_event() {
+            match event.expect("indexed reader failed") {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    saw_request = true;
+                    let chunk_data = &mcap[offset as usize..][..length];
+                    let result = reader.insert_chunk_record_data(offset, chunk_data);
+                    assert!(matches!(result, Err(McapError::DecompressionError(_))));
+                    break;
+                }
+                IndexedReadEvent::Message { .. } => {}
+            }
+        }
+        assert!(saw_request, "expected a chunk read request");
     }
 
     fn read_mcap(options: IndexedReaderOptions, mcap: &[u8]) -> Vec<(u16, u64)> {
@@ -802,20 +1010,237 @@ mod tests {
     fn test_time_range_filter() {
         let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]]);
         let messages = read_mcap_noseek(
-            IndexedReaderOptions::new()
-                .log_time_on_or_after(3)
-                .log_time_before(6),
+            IndexedReaderOptions::new().starting_at(3).ending_before(6),
             &mcap,
         );
         assert_eq!(&messages, &[(0, 3), (0, 4), (0, 5)])
     }
     #[test]
-    fn test_compression() {
-        for compression in [
-            None,
-            Some(crate::Compression::Lz4),
-            Some(crate::Compression::Zstd),
+    fn test_explicit_time_range_bounds() {
+        let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]]);
+        // Inclusive end includes the boundary message.
+        let messages = read_mcap_noseek(
+            IndexedReaderOptions::new().starting_at(3).ending_at(5),
+            &mcap,
+        );
+        assert_eq!(&messages, &[(0, 3), (0, 4), (0, 5)]);
+        // Exclusive start excludes the boundary message.
+        let messages = read_mcap_noseek(
+            IndexedReaderOptions::new().starting_after(3).ending_at(5),
+            &mcap,
+        );
+        assert_eq!(&messages, &[(0, 4), (0, 5)]);
+        // Equal inclusive bounds select the single matching log time.
+        let messages = read_mcap_noseek(
+            IndexedReaderOptions::new().starting_at(3).ending_at(3),
+            &mcap,
+        );
+        assert_eq!(&messages, &[(0, 3)]);
+        // The membership predicates evaluate the bounds exactly as provided.
+        let options = IndexedReaderOptions::new().starting_after(3).ending_at(5);
+        assert!(!options.includes_log_time(3));
+        assert!(options.includes_log_time(4));
+        assert!(options.includes_log_time(5));
+        assert!(!options.includes_log_time(6));
+        // A chunk overlaps the range if any log time in its closed span does.
+        assert!(!options.overlaps_log_times(1, 3));
+        assert!(options.overlaps_log_times(1, 4));
+        assert!(options.overlaps_log_times(5, 9));
+        assert!(!options.overlaps_log_times(6, 9));
+        // ending_at(u64::MAX) means no upper bound.
+        let messages = read_mcap_noseek(IndexedReaderOptions::new().ending_at(u64::MAX), &mcap);
+        assert_eq!(&messages, &[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]);
+    }
+    #[test]
+    fn test_max_timestamp_bound() {
+        // A message logged at u64::MAX is included by default and by ending_at(u64::MAX).
+        let mcap = make_mcap(None, &[&[(0, 3), (0, u64::MAX)]]);
+        let messages = read_mcap_noseek(IndexedReaderOptions::new(), &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, u64::MAX)]);
+        let messages = read_mcap_noseek(IndexedReaderOptions::new().ending_at(u64::MAX), &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, u64::MAX)]);
+        // starting_after(u64::MAX) matches nothing and is not an error.
+        let options = IndexedReaderOptions::new().starting_after(u64::MAX);
+        assert!(!options.includes_log_time(u64::MAX));
+        assert!(!options.overlaps_log_times(0, u64::MAX));
+        let messages = read_mcap_noseek(options, &mcap);
+        assert!(messages.is_empty());
+        // With an end bound that also reaches u64::MAX it is still an empty query.
+        let options = IndexedReaderOptions::new()
+            .starting_after(u64::MAX)
+            .ending_at(u64::MAX);
+        let messages = read_mcap_noseek(options, &mcap);
+        assert!(messages.is_empty());
+        // An end bound that stops short of u64::MAX makes the range crossed, as it does for
+        // an inclusive lower bound at u64::MAX.
+        let summary = crate::Summary::read(&mcap).unwrap().unwrap();
+        for options in [
+            IndexedReaderOptions::new()
+                .starting_after(u64::MAX)
+                .ending_at(5),
+            IndexedReaderOptions::new()
+                .starting_after(u64::MAX)
+                .ending_before(5),
+            IndexedReaderOptions::new()
+                .starting_at(u64::MAX)
+                .ending_at(5),
         ] {
+            let result = IndexedReader::new_with_options(&summary, options);
+            assert!(matches!(result, Err(McapError::EndBeforeStart)));
+        }
+        // A later lower bound replaces the empty range.
+        let options = IndexedReaderOptions::new()
+            .starting_after(u64::MAX)
+            .starting_at(3);
+        assert!(options.includes_log_time(3));
+        let messages = read_mcap_noseek(options, &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, u64::MAX)]);
+        // starting_after below the maximum keeps its normal exclusive behavior.
+        let messages = read_mcap_noseek(IndexedReaderOptions::new().starting_after(3), &mcap);
+        assert_eq!(&messages, &[(0, u64::MAX)]);
+    }
+    #[test]
+    fn test_time_range_bounds_with_duplicate_log_times() {
+        // The three messages at log time 3 span three chunks.
+        let mcap = make_mcap(None, &[&[(0, 2), (0, 3)], &[(0, 3)], &[(0, 3), (0, 4)]]);
+        for order in [
+            ReadOrder::File,
+            ReadOrder::LogTime,
+            ReadOrder::ReverseLogTime,
+        ] {
+            let read = |options: IndexedReaderOptions| read_mcap(options.with_order(order), &mcap);
+            // Equal inclusive bounds keep every message at that log time, across chunks.
+            assert_eq!(
+                &read(IndexedReaderOptions::new().starting_at(3).ending_at(3)),
+                &[(0, 3), (0, 3), (0, 3)]
+            );
+            // The exclusive spellings drop every one of them.
+            assert_eq!(
+                &read(IndexedReaderOptions::new().starting_after(3)),
+                &[(0, 4)]
+            );
+            assert_eq!(
+                &read(IndexedReaderOptions::new().ending_before(3)),
+                &[(0, 2)]
+            );
+        }
+    }
+    #[test]
+    fn test_crossed_time_range_errors() {
+        let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3)]]);
+        let summary = crate::Summary::read(&mcap).unwrap().unwrap();
+        // A strictly crossed range is a caller error.
+        let result = IndexedReader::new_with_options(
+            &summary,
+            IndexedReaderOptions::new().starting_at(10).ending_before(5),
+        );
+        assert!(matches!(result, Err(McapError::EndBeforeStart)));
+        // The deprecated fields resolve through the same check.
+        #[allow(deprecated)]
+        let options = {
+            let mut options = IndexedReaderOptions::new();
+            options.start = Some(10);
+            options.end = Some(5);
+            options
+        };
+        let result = IndexedReader::new_with_options(&summary, options);
+        assert!(matches!(result, Err(McapError::EndBeforeStart)));
+        // An empty range is not an error, whichever spelling produces it.
+        let messages = read_mcap_noseek(
+            IndexedReaderOptions::new().starting_at(5).ending_before(5),
+            &mcap,
+        );
+        assert!(messages.is_empty());
+        let messages = read_mcap_noseek(
+            IndexedReaderOptions::new().starting_at(5).ending_at(4),
+            &mcap,
+        );
+        assert!(messages.is_empty());
+        let result = IndexedReader::new_with_options(
+            &summary,
+            IndexedReaderOptions::new().starting_at(6).ending_at(4),
+        );
+        assert!(matches!(result, Err(McapError::EndBeforeStart)));
+    }
+    #[test]
+    #[allow(deprecated)]
+    fn test_deprecated_time_range_names_unchanged() {
+        // The deprecated builder methods must keep their exact historical behavior.
+        let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]]);
+        let messages = read_mcap_noseek(
+            IndexedReaderOptions::new()
+                .log_time_on_or_after(3)
+                .log_time_before(5),
+            &mcap,
+        );
+        assert_eq!(&messages, &[(0, 3), (0, 4)])
+    }
+    #[test]
+    #[allow(deprecated)]
+    fn test_deprecated_time_range_fields_unchanged() {
+        // The deprecated start/end fields must keep their exact historical behavior.
+        let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]]);
+        let mut options = IndexedReaderOptions::new();
+        options.start = Some(3);
+        options.end = Some(5);
+        assert!(!options.includes_log_time(2));
+        assert!(options.includes_log_time(3));
+        assert!(options.includes_log_time(4));
+        assert!(!options.includes_log_time(5));
+        let messages = read_mcap_noseek(options, &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, 4)]);
+    }
+    #[test]
+    fn test_struct_literal_bounds() {
+        // The bounds can be set directly, as when building the options with a struct literal.
+        let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]]);
+        let options = IndexedReaderOptions {
+            bounds: LogTimeBounds {
+                lower: LowerBound::After(2),
+                upper: UpperBound::At(4),
+            },
+            ..Default::default()
+        };
+        assert_eq!(
+            options.bounds,
+            IndexedReaderOptions::new()
+                .starting_after(2)
+                .ending_at(4)
+                .bounds
+        );
+        let messages = read_mcap_noseek(options, &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, 4)]);
+    }
+    #[test]
+    #[allow(deprecated)]
+    fn test_builder_bounds_take_precedence_over_deprecated_fields() {
+        let mcap = make_mcap(None, &[&[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6)]]);
+        // A builder-set bound wins over the deprecated field on its side.
+        let mut options = IndexedReaderOptions::new();
+        options.start = Some(1);
+        options.end = Some(6);
+        let options = options.starting_at(3).ending_before(5);
+        let messages = read_mcap_noseek(options, &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, 4)]);
+        // ending_at(u64::MAX) also wins over the deprecated end field.
+        let mcap = make_mcap(None, &[&[(0, 3), (0, u64::MAX)]]);
+        let mut options = IndexedReaderOptions::new();
+        options.end = Some(4);
+        let options = options.ending_at(u64::MAX);
+        assert!(options.includes_log_time(u64::MAX));
+        let messages = read_mcap_noseek(options, &mcap);
+        assert_eq!(&messages, &[(0, 3), (0, u64::MAX)]);
+    }
+    #[test]
+    fn test_compression() {
+        let compressions = [
+            None,
+            #[cfg(feature = "lz4")]
+            Some(crate::Compression::Lz4),
+            #[cfg(feature = "zstd")]
+            Some(crate::Compression::Zstd),
+        ];
+        for compression in compressions {
             let mcap = make_mcap(compression, &[&[(0, 1), (0, 2)], &[(0, 3), (0, 4)]]);
             let messages = read_mcap_noseek(IndexedReaderOptions::new(), &mcap);
             assert_eq!(
@@ -848,8 +1273,12 @@ mod tests {
         assert!(matches!(result, Err(McapError::ChunkTooLarge(_))));
     }
 
+    #[cfg(feature = "zstd")]
     #[test]
     fn test_against_fixtures() {
+        use crate::sans_io::{SummaryReadEvent, SummaryReader};
+        use std::io::{Read, Seek};
+
         let path = "tests/data/compressed.mcap";
         let count = 826;
         let block_sizes = [None, Some(16 * 1024), Some(1024), Some(128)];

@@ -1,20 +1,14 @@
 //! Contains a [sans-io](https://sans-io.readthedocs.io/) MCAP reader struct, [`LinearReader`].
 //! This can be used to read MCAP data from any source of bytes.
-use std::collections::HashMap;
-
-use super::decompressor::Decompressor;
+use super::decompressor::{
+    check_decompress_result, no_progress_error, Decompressor, Decompressors,
+};
 use crate::{
     records::{op, ChunkHeader},
     sans_io::check_len,
     McapError, McapResult, MAGIC,
 };
 use binrw::BinReaderExt;
-
-#[cfg(feature = "lz4")]
-use super::lz4;
-
-#[cfg(feature = "zstd")]
-use super::zstd;
 
 #[derive(Clone)]
 enum CurrentlyReading {
@@ -40,7 +34,8 @@ enum CurrentlyReading {
 use CurrentlyReading::*;
 
 struct ChunkState {
-    // The decompressor to use for loading records for this chunk. None if not compressed.
+    // The decompressor to use for loading records for this chunk, taken out of
+    // `LinearReader::decompressors` for the duration of the chunk. None if not compressed.
     decompressor: Option<Box<dyn Decompressor>>,
     // For uncompressed chunks, records are sliced directly out of `file_data`.  Therefore we can't
     // use `decompressed_content.hasher` to calculate a CRC, so we maintain a separate hasher for
@@ -202,7 +197,8 @@ pub struct LinearReaderOptions {
     pub validate_summary_section_crc: bool,
     /// If Some(limit), the reader will return an error on any non-chunk record with length > `limit`.
     /// If used in conjunction with `prevalidate_chunk_crcs`, the reader will return an error on any
-    /// chunk record where the compressed OR decompressed length are > `limit`.
+    /// chunk record where the compressed OR decompressed length are > `limit`. It also caps how
+    /// much compressed chunk data is buffered for a decompressor.
     pub record_length_limit: Option<usize>,
 }
 
@@ -305,15 +301,15 @@ pub struct LinearReader {
     // The core state of the LinearReader state machine. Describes the part of the MCAP
     // file currently being read.
     currently_reading: CurrentlyReading,
-    // Auxilliary state specific to reading records out of chunks. This is stored outside of
+    // Auxiliary state specific to reading records out of chunks. This is stored outside of
     // CurrentlyReading to avoid needing to clone() it on every iteration.
     chunk_state: Option<ChunkState>,
     // MCAP data loaded from the file
     file_data: RwBuf,
     // data decompressed from compressed chunks
     decompressed_content: RwBuf,
-    // decompressor that can be re-used between chunks.
-    decompressors: HashMap<String, Box<dyn Decompressor>>,
+    // Reused across chunks. Starts with the built-in decoders.
+    decompressors: Decompressors,
     // Stores the number of bytes written into this reader since the last `next_event()` call.
     options: LinearReaderOptions,
     at_eof: bool,
@@ -343,7 +339,7 @@ impl LinearReader {
             ),
             options,
             chunk_state: None,
-            decompressors: Default::default(),
+            decompressors: Decompressors::builtin(),
             at_eof: false,
         }
     }
@@ -358,7 +354,7 @@ impl LinearReader {
         );
         result.currently_reading = ChunkRecord;
         result.chunk_state = Some(ChunkState {
-            decompressor: get_decompressor(&mut HashMap::new(), &header.compression)?,
+            decompressor: get_decompressor(&mut result.decompressors, &header.compression)?,
             crc: header.uncompressed_crc,
             uncompressed_data_hasher: Some(crc32fast::Hasher::new()),
             uncompressed_len: header.uncompressed_size,
@@ -367,6 +363,41 @@ impl LinearReader {
             padding_after_compressed_data: 0,
         });
         Ok(result)
+    }
+
+    /// Registers a decompressor for chunks whose `compression` field equals
+    /// [`Decompressor::name`].
+    ///
+    /// Call this before reading the chunks it should decode. The built-in `"zstd"` and `"lz4"`
+    /// decoders are registered by default when their features are enabled. Registering under an
+    /// existing name replaces that decompressor from the next chunk on; a chunk with no
+    /// registration for its compression string returns [`McapError::UnsupportedCompression`].
+    ///
+    /// Before each `decompress` call, this reader buffers [`Decompressor::next_read_size`] bytes,
+    /// or up to 64 KiB when that returns 0. A small hint produces small reads. After a call that
+    /// makes no progress, it buffers at least twice as much input, or the hint if that is larger.
+    /// If that call still makes no progress, it returns [`McapError::ChunkTooLarge`] when the
+    /// buffer is already at [`record_length_limit`](LinearReaderOptions::record_length_limit), or
+    /// a decompression error when every remaining compressed byte is already buffered.
+    ///
+    /// Returns [`McapError::EmptyDecompressorName`] when `name()` is empty.
+    pub fn add_decompressor(
+        &mut self,
+        decompressor: impl Decompressor + 'static,
+    ) -> McapResult<()> {
+        self.decompressors.register(decompressor)
+    }
+
+    /// Whether a decompressor is registered under `name`, counting one that is decoding the
+    /// current chunk.
+    #[cfg(test)]
+    pub(crate) fn has_decompressor(&self, name: &str) -> bool {
+        self.decompressors.contains(name)
+            || self
+                .chunk_state
+                .as_ref()
+                .and_then(|state| state.decompressor.as_ref())
+                .is_some_and(|decompressor| decompressor.name() == name)
     }
 
     /// Get a mutable slice to write new MCAP data into. Call [`Self::notify_read`] afterwards with
@@ -387,6 +418,11 @@ impl LinearReader {
             panic!("notify_read called with n > last inserted length");
         }
         self.file_data.mark_written(written);
+    }
+
+    /// Whether the record most recently yielded came from inside a chunk.
+    pub(crate) fn in_chunk(&self) -> bool {
+        self.chunk_state.is_some()
     }
 
     /// Yields the next event the caller should take to progress through the file.
@@ -437,6 +473,7 @@ impl LinearReader {
                     &mut self.decompressed_content,
                     &mut $chunk_state.compressed_remaining,
                     &mut $chunk_state.uncompressed_remaining,
+                    self.options.record_length_limit,
                 ) {
                     Ok(None) => &self.decompressed_content.unread()[..$n],
                     Ok(Some(n)) => return Some(Ok(LinearReadEvent::ReadRequest(n))),
@@ -560,20 +597,34 @@ impl LinearReader {
                 CurrentlyReading::ChunkHeader { len } => {
                     // Load the chunk header from the file. The chunk header is of variable length,
                     // depending on the length of the compression string field, so we load
-                    // enough bytes to read that length, then load more if neccessary.
-                    const MIN_CHUNK_HEADER_SIZE: usize = 8 + 8 + 8 + 4 + 4 + 8;
+                    // enough bytes to read that length, then load more if necessary.
+                    const MIN_CHUNK_HEADER_SIZE: usize = 8  // start time
+                                                       + 8  // end time
+                                                       + 8  // uncompressed size
+                                                       + 4  // uncompressed CRC
+                                                       + 4  // compression string length
+                                                       + 8; // compressed size
+
                     let min_header_buf = load!(MIN_CHUNK_HEADER_SIZE);
                     let compression_len =
                         u32::from_le_bytes(min_header_buf[28..32].try_into().unwrap());
-                    let header_len = MIN_CHUNK_HEADER_SIZE + compression_len as usize;
+                    // compression_len is untrusted. Reject an overlong header before loading it.
+                    let header_len =
+                        (MIN_CHUNK_HEADER_SIZE as u64).saturating_add(u64::from(compression_len));
+                    if header_len > len {
+                        return Some(Err(McapError::BadChunkLength {
+                            header: header_len,
+                            available: len,
+                        }));
+                    }
+                    let header_len =
+                        check!(check_len(header_len, self.options.record_length_limit)
+                            .ok_or(McapError::ChunkTooLarge(header_len)));
                     let header_buf = consume!(header_len);
                     let header: ChunkHeader = check!(std::io::Cursor::new(header_buf).read_le());
-                    // Re-use or construct a compressor
-                    let decompressor = check!(get_decompressor(
-                        &mut self.decompressors,
-                        &header.compression
-                    ));
 
+                    // Length checks run before the decompressor is taken out of the map. An error
+                    // here must leave the decoder in place for a later chunk.
                     let chunk_data_len = check!(len
                         .checked_sub(header_len as u64)
                         .ok_or(McapError::UnexpectedEoc));
@@ -585,6 +636,11 @@ impl LinearReader {
                         self.options.record_length_limit
                     )
                     .ok_or(McapError::ChunkTooLarge(len)));
+
+                    let decompressor = check!(get_decompressor(
+                        &mut self.decompressors,
+                        &header.compression
+                    ));
 
                     let state = ChunkState {
                         decompressor,
@@ -729,32 +785,53 @@ impl LinearReader {
                 }
                 PaddingAfterChunk => {
                     // discard any padding bytes after the chunk records and validate CRCs if
-                    // neccessary
-                    let state = self
+                    // necessary. Check the CRC before reset: a failed reset must not hide a bad
+                    // chunk CRC. Move back to file records before returning either error so a
+                    // later next_event does not consume this padding again.
+                    let padding = self
+                        .chunk_state
+                        .as_ref()
+                        .expect("chunk state should be set")
+                        .padding_after_compressed_data;
+                    let _ = consume!(padding);
+                    let crc_error = {
+                        let state = self
+                            .chunk_state
+                            .as_mut()
+                            .expect("chunk state should be set");
+                        // for_chunk always installs a decompressed-content hasher, including for
+                        // uncompressed chunks. Those records are read from file_data, so only
+                        // uncompressed_data_hasher has hashed them.
+                        let hasher = if state.decompressor.is_some() {
+                            self.decompressed_content.hasher_mut().take()
+                        } else {
+                            state.uncompressed_data_hasher.take()
+                        };
+                        let saved = state.crc;
+                        hasher
+                            .map(|hasher| hasher.finalize())
+                            .and_then(|calculated| {
+                                (saved != 0 && saved != calculated)
+                                    .then_some(McapError::BadChunkCrc { saved, calculated })
+                            })
+                    };
+                    let decompressor = self
                         .chunk_state
                         .as_mut()
-                        .expect("chunk state should be set");
-                    let _ = consume!(state.padding_after_compressed_data);
-                    if let Some(mut decompressor) = state.decompressor.take() {
-                        check!(decompressor.reset());
-                        self.decompressors
-                            .insert(decompressor.name().into(), decompressor);
-                        if let Some(hasher) = self.decompressed_content.hasher_mut().take() {
-                            let calculated = hasher.finalize();
-                            let saved = state.crc;
-                            if saved != 0 && saved != calculated {
-                                return Some(Err(McapError::BadChunkCrc { saved, calculated }));
-                            }
-                        }
-                    } else if let Some(hasher) = state.uncompressed_data_hasher.take() {
-                        let calculated = hasher.finalize();
-                        let saved = state.crc;
-                        if saved != 0 && saved != calculated {
-                            return Some(Err(McapError::BadChunkCrc { saved, calculated }));
-                        }
-                    }
+                        .expect("chunk state should be set")
+                        .decompressor
+                        .take();
                     self.chunk_state = None;
                     self.currently_reading = FileRecord;
+                    let reset_result = match decompressor {
+                        Some(decompressor) => self.decompressors.restore(decompressor),
+                        None => Ok(()),
+                    };
+                    match (crc_error, reset_result) {
+                        (Some(err), _) => return Some(Err(err)),
+                        (None, Err(err)) => return Some(Err(err)),
+                        (None, Ok(())) => {}
+                    }
                 }
                 EndMagic => {
                     if self.options.skip_end_magic {
@@ -803,26 +880,32 @@ fn clamp_to_usize(len: u64) -> usize {
     len.try_into().unwrap_or(usize::MAX)
 }
 
+/// Takes the decompressor for `name` out of `decompressors` for the duration of a chunk.
+///
+/// Returns `None` for an empty name, which means the chunk is uncompressed.
 fn get_decompressor(
-    decompressors: &mut HashMap<String, Box<dyn Decompressor>>,
+    decompressors: &mut Decompressors,
     name: &str,
 ) -> McapResult<Option<Box<dyn Decompressor>>> {
-    if let Some(decompressor) = decompressors.remove(name) {
-        return Ok(Some(decompressor));
+    if name.is_empty() {
+        return Ok(None);
     }
-    match name {
-        #[cfg(feature = "zstd")]
-        "zstd" => Ok(Some(Box::new(zstd::ZstdDecoder::new()))),
-        #[cfg(feature = "lz4")]
-        "lz4" => Ok(Some(Box::new(lz4::Lz4Decoder::new()?))),
-        "" => Ok(None),
-        _ => Err(McapError::UnsupportedCompression(name.into())),
-    }
+    decompressors
+        .take(name)
+        .map(Some)
+        .ok_or_else(|| McapError::UnsupportedCompression(name.into()))
 }
 
-// decompresses up to `n` bytes from `from` into `to`. Repeatedly calls `decompress` until
+/// Compressed bytes to request when a decompressor's `next_read_size()` is 0.
+const DEFAULT_COMPRESSED_READ_SIZE: usize = 64 * 1024;
+
+// decompresses up to `n` bytes from `src_buf` into `dest_buf`. Repeatedly calls `decompress` until
 // either the input is exhausted or enough data has been written. Returns None if all required
 // data has been decompressed, or Some(need) if more bytes need to be read from the input.
+//
+// Compressed input is buffered up to the smaller of the chunk's remaining compressed size and
+// `record_length_limit`, so a corrupt chunk size cannot make a large `next_read_size()` allocate
+// more than the limit.
 fn decompress_inner(
     decompressor: &mut Box<dyn Decompressor>,
     n: usize,
@@ -830,15 +913,21 @@ fn decompress_inner(
     dest_buf: &mut RwBuf,
     compressed_remaining: &mut u64,
     uncompressed_remaining: &mut u64,
+    record_length_limit: Option<usize>,
 ) -> McapResult<Option<usize>> {
     let additional = n.saturating_sub(dest_buf.len());
     if additional == 0 {
         return Ok(None);
     }
     dest_buf.reserve_exact(additional);
+    let max_buffered = record_length_limit.unwrap_or(usize::MAX);
     loop {
-        let need = decompressor.next_read_size();
+        let remaining = clamp_to_usize(*compressed_remaining);
         let have = src_buf.len();
+        let need = decompressor
+            .next_read_size()
+            .min(remaining)
+            .min(max_buffered);
         if need > have {
             return Ok(Some(need - have));
         }
@@ -849,9 +938,45 @@ fn decompress_inner(
         if *uncompressed_remaining == 0 {
             return Err(McapError::UnexpectedEoc);
         }
-        let src_len = have.min(clamp_to_usize(*compressed_remaining));
+        // A hint of 0 means "any amount". Do not call decompress with an empty buffer while the
+        // chunk still has compressed bytes, or a frame boundary (where the built-in lz4 and zstd
+        // decoders hint 0) looks like a stall. Checked after the output is known to have room, so
+        // a full output buffer does not trigger an extra read.
+        if have == 0 && remaining > 0 {
+            return Ok(Some(
+                DEFAULT_COMPRESSED_READ_SIZE
+                    .min(remaining)
+                    .min(max_buffered)
+                    .max(1),
+            ));
+        }
+        let src_len = have.min(remaining);
         let src = &src_buf.unread()[..src_len];
-        let res = decompressor.decompress(src, dst)?;
+        let dst_len = dst.len();
+        let res = check_decompress_result(decompressor.decompress(src, dst)?, src_len, dst_len)?;
+        if res.consumed == 0 && res.wrote == 0 {
+            // No progress asks for more input. Count it as a stall only once every remaining
+            // compressed byte was already passed in. Without a larger hint, double the buffered
+            // input so a decoder waiting for a whole frame does not get one byte per call.
+            if src_len < remaining {
+                if have >= max_buffered {
+                    return Err(McapError::ChunkTooLarge(*compressed_remaining));
+                }
+                let want = decompressor
+                    .next_read_size()
+                    .max(have.saturating_mul(2))
+                    .min(remaining)
+                    .min(max_buffered);
+                return Ok(Some(want - have));
+            }
+            return Err(no_progress_error());
+        }
+        if res.wrote as u64 > *uncompressed_remaining {
+            return Err(McapError::DecompressionError(format!(
+                "decompressor wrote {} bytes with only {} uncompressed bytes remaining",
+                res.wrote, *uncompressed_remaining
+            )));
+        }
         src_buf.mark_read(res.consumed);
         dest_buf.mark_written(res.wrote);
         *compressed_remaining -= res.consumed as u64;
@@ -864,8 +989,11 @@ mod tests {
 
     use super::*;
     use crate::{parse_record, Compression};
+    use assert_matches::assert_matches;
     use std::collections::BTreeMap;
     use std::io::Read;
+
+    const DEFAULT_LIBRARY_LENGTH: u64 = crate::LIBRARY_IDENTIFIER.len() as u64;
 
     fn basic_chunked_file(compression: Option<Compression>) -> McapResult<Vec<u8>> {
         let mut buf = std::io::Cursor::new(Vec::new());
@@ -1006,13 +1134,13 @@ mod tests {
                     parse_record(opcode, data).expect("parse should not fail");
                 }
                 Err(err) => {
-                    assert!(matches!(
-                        err,
-                        McapError::RecordTooLarge {
-                            opcode: op::HEADER,
-                            len: 22
+                    match err {
+                        McapError::RecordTooLarge { opcode, len } => {
+                            assert_eq!(opcode, op::HEADER);
+                            assert_eq!(len, 8 + DEFAULT_LIBRARY_LENGTH);
                         }
-                    ));
+                        _ => panic!("expected RecordTooLarge, got {err:?}"),
+                    }
                     return;
                 }
             }
@@ -1021,6 +1149,88 @@ mod tests {
             assert!(iter_count < 10000);
         }
         panic!("should have errored")
+    }
+
+    /// MAGIC + empty Header + a Chunk whose compression-string length disagrees with the
+    /// chunk record length. `insert()` used to allocate the declared string length.
+    fn file_with_chunk_compression_len(compression_len: u32, record_len: u64) -> Vec<u8> {
+        let mut buf = Vec::new();
+        buf.extend_from_slice(MAGIC);
+        // Header: empty profile and library strings.
+        buf.push(op::HEADER);
+        buf.extend_from_slice(&8u64.to_le_bytes());
+        buf.extend_from_slice(&0u32.to_le_bytes());
+        buf.extend_from_slice(&0u32.to_le_bytes());
+        buf.push(op::CHUNK);
+        buf.extend_from_slice(&record_len.to_le_bytes());
+        buf.extend_from_slice(&0u64.to_le_bytes()); // message_start_time
+        buf.extend_from_slice(&0u64.to_le_bytes()); // message_end_time
+        buf.extend_from_slice(&0u64.to_le_bytes()); // uncompressed_size
+        buf.extend_from_slice(&0u32.to_le_bytes()); // uncompressed_crc
+        buf.extend_from_slice(&compression_len.to_le_bytes());
+        buf.extend_from_slice(&0u64.to_le_bytes()); // compressed_size if compression_len == 0
+        buf
+    }
+
+    fn drive_linear_reader(
+        bytes: &[u8],
+        options: LinearReaderOptions,
+    ) -> (Option<McapError>, usize) {
+        let mut reader = LinearReader::new_with_options(options);
+        let mut cursor = std::io::Cursor::new(bytes);
+        let mut max_insert = 0usize;
+        let mut iter_count = 0;
+        while let Some(event) = reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(n)) => {
+                    assert!(
+                        n <= bytes.len().max(64),
+                        "insert requested {n} bytes for a {}-byte file",
+                        bytes.len()
+                    );
+                    max_insert = max_insert.max(n);
+                    let written = cursor
+                        .read(reader.insert(n))
+                        .expect("insert should not fail");
+                    reader.notify_read(written);
+                }
+                Ok(LinearReadEvent::Record { .. }) => {}
+                Err(err) => return (Some(err), max_insert),
+            }
+            iter_count += 1;
+            assert!(iter_count < 10000);
+        }
+        (None, max_insert)
+    }
+
+    #[test]
+    fn test_chunk_compression_len_exceeds_record() {
+        // Record body is the 40-byte minimum header; compression_len claims ~1.69 GiB.
+        const HUGE: u32 = 1_687_060_480;
+        let bytes = file_with_chunk_compression_len(HUGE, 40);
+        let (err, max_insert) = drive_linear_reader(&bytes, LinearReaderOptions::default());
+        assert!(max_insert <= 1024);
+        assert_matches!(
+            err,
+            Some(McapError::BadChunkLength {
+                header,
+                available: 40
+            }) if header == 40 + HUGE as u64
+        );
+    }
+
+    #[test]
+    fn test_chunk_compression_len_exceeds_record_length_limit() {
+        const HUGE: u32 = 1_687_060_480;
+        // Length field agrees with the huge compression string, so BadChunkLength does not
+        // fire; the record-length limit must still refuse to allocate it.
+        let bytes = file_with_chunk_compression_len(HUGE, 40 + HUGE as u64);
+        let (err, max_insert) = drive_linear_reader(
+            &bytes,
+            LinearReaderOptions::default().with_record_length_limit(1024),
+        );
+        assert!(max_insert <= 1024);
+        assert_matches!(err, Some(McapError::ChunkTooLarge(n)) if n == 40 + HUGE as u64);
     }
 
     fn test_chunked(
@@ -1069,7 +1279,6 @@ mod tests {
         );
         Ok(())
     }
-    use assert_matches::assert_matches;
     use paste::paste;
 
     macro_rules! test_chunked_parametrized {
@@ -1089,10 +1298,18 @@ mod tests {
     test_chunked_parametrized! {
         none_none, None, LinearReaderOptions::default(),
         none_after, None, LinearReaderOptions::default().with_validate_chunk_crcs(true),
-        none_before, None, LinearReaderOptions::default().with_prevalidate_chunk_crcs(true),
+        none_before, None, LinearReaderOptions::default().with_prevalidate_chunk_crcs(true)
+    }
+
+    #[cfg(feature = "zstd")]
+    test_chunked_parametrized! {
         zstd_none, Some(Compression::Zstd), LinearReaderOptions::default(),
         zstd_after, Some(Compression::Zstd), LinearReaderOptions::default().with_validate_chunk_crcs(true),
-        zstd_before, Some(Compression::Zstd), LinearReaderOptions::default().with_prevalidate_chunk_crcs(true),
+        zstd_before, Some(Compression::Zstd), LinearReaderOptions::default().with_prevalidate_chunk_crcs(true)
+    }
+
+    #[cfg(feature = "lz4")]
+    test_chunked_parametrized! {
         lz4_none, Some(Compression::Lz4), LinearReaderOptions::default(),
         lz4_after, Some(Compression::Lz4), LinearReaderOptions::default().with_validate_chunk_crcs(true),
         lz4_before, Some(Compression::Lz4), LinearReaderOptions::default().with_prevalidate_chunk_crcs(true)
@@ -1208,7 +1425,7 @@ mod tests {
         let mut buf = Vec::new();
         {
             let mut cursor = std::io::Cursor::new(buf);
-            let data = Vec::from_iter(std::iter::repeat_n(0x20u8, 1024 * 1024 * 4));
+            let data = Vec::from_iter(std::iter::repeat(0x20u8).take(1024 * 1024 * 4));
             let mut writer = crate::WriteOptions::new()
                 .compression(None)
                 .chunk_size(None)
@@ -1267,6 +1484,7 @@ mod tests {
         Ok(())
     }
 
+    #[cfg(feature = "zstd")]
     #[test]
     fn test_decompression_does_not_fail() {
         let mut f = std::fs::File::open("tests/data/zstd_chunk_with_padding.mcap")

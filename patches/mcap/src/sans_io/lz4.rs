@@ -1,3 +1,4 @@
+//! The built-in lz4 chunk decompressor.
 use crate::sans_io::decompressor::{DecompressResult, Decompressor};
 use crate::McapResult;
 use std::ptr;
@@ -7,27 +8,45 @@ use lz4::liblz4::{
     LZ4F_freeDecompressionContext, LZ4F_resetDecompressionContext, LZ4F_VERSION,
 };
 
-/// A Decompressor wrapper for LZ4 streaming decompression.
+/// The smallest possible lz4 frame, used as the read hint before the first call and after each
+/// reset.
+const MIN_FRAME_SIZE: usize = 13;
+
+/// The built-in [`Decompressor`] for `"lz4"` chunks.
+///
+/// Readers register one of these by default when the `lz4` feature is enabled. Constructing it
+/// allocates nothing; the lz4 frame decoding context is created on the first
+/// [`decompress`](Decompressor::decompress) call.
 #[derive(Debug)]
 pub struct Lz4Decoder {
-    c: LZ4FDecompressionContext,
+    // Null until the first decompress call.
+    context: LZ4FDecompressionContext,
     next_read_size: usize,
 }
 
 impl Lz4Decoder {
-    pub fn new() -> McapResult<Lz4Decoder> {
-        let mut context = LZ4FDecompressionContext(ptr::null_mut());
-        check_error(unsafe { LZ4F_createDecompressionContext(&mut context, LZ4F_VERSION) })?;
-        Ok(Lz4Decoder {
-            c: context,
-            next_read_size: 13, // min frame size
-        })
+    pub fn new() -> Self {
+        Lz4Decoder {
+            context: LZ4FDecompressionContext(ptr::null_mut()),
+            next_read_size: MIN_FRAME_SIZE,
+        }
+    }
+
+    fn context(&mut self) -> McapResult<LZ4FDecompressionContext> {
+        if self.context.0.is_null() {
+            let mut context = LZ4FDecompressionContext(ptr::null_mut());
+            check_error(unsafe { LZ4F_createDecompressionContext(&mut context, LZ4F_VERSION) })?;
+            self.context = context;
+        }
+        Ok(self.context)
     }
 }
 
 impl Drop for Lz4Decoder {
     fn drop(&mut self) {
-        unsafe { LZ4F_freeDecompressionContext(self.c) };
+        if !self.context.0.is_null() {
+            unsafe { LZ4F_freeDecompressionContext(self.context) };
+        }
     }
 }
 
@@ -37,11 +56,12 @@ impl Decompressor for Lz4Decoder {
     }
 
     fn decompress(&mut self, src: &[u8], dst: &mut [u8]) -> McapResult<DecompressResult> {
+        let context = self.context()?;
         let mut dst_size = dst.len();
         let mut src_size = src.len();
         let need = check_error(unsafe {
             LZ4F_decompress(
-                self.c,
+                context,
                 dst.as_mut_ptr(),
                 &mut dst_size,
                 src.as_ptr(),
@@ -57,7 +77,10 @@ impl Decompressor for Lz4Decoder {
     }
 
     fn reset(&mut self) -> McapResult<()> {
-        unsafe { LZ4F_resetDecompressionContext(self.c) };
+        self.next_read_size = MIN_FRAME_SIZE;
+        if !self.context.0.is_null() {
+            unsafe { LZ4F_resetDecompressionContext(self.context) };
+        }
         Ok(())
     }
 
