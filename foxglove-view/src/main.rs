@@ -77,7 +77,10 @@ fn run(args: &Args, counts: &Arc<Counts>) -> Result<(), ViewError> {
         .map(|p| RigConfig::load(p).map_err(|e| ViewError::Config(e.to_string())))
         .transpose()?;
     let stop = StopFlag::install().map_err(|e| ViewError::Signals(e.to_string()))?;
-    let mode = pump::wait_for_rig(&args.rig, Duration::from_secs_f64(args.wait_s.max(0.0)), &stop)?;
+    let Some(mode) = pump::wait_for_rig(&args.rig, Duration::from_secs_f64(args.wait_s.max(0.0)), &stop)?
+    else {
+        return Ok(());
+    };
     let arm = arm(&args.rig, cfg.as_ref());
     if arm.urdf.is_none() {
         eprintln!(
@@ -85,7 +88,7 @@ fn run(args: &Args, counts: &Arc<Counts>) -> Result<(), ViewError> {
         );
     }
     let ctx = foxglove::Context::new();
-    let channels = pump::Channels::new(&ctx, &arm)?;
+    let channels = pump::Channels::new(&ctx)?;
     let services = services::all(&args.rig, args.allow_control, counts.clone());
     let control = services::control_text(args.allow_control);
     let server = foxglove::WebSocketServer::new()

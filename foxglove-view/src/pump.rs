@@ -31,7 +31,7 @@ pub struct Channels {
 }
 
 impl Channels {
-    pub fn new(ctx: &Arc<Context>, _arm: &Arm) -> Result<Self, ViewError> {
+    pub fn new(ctx: &Arc<Context>) -> Result<Self, ViewError> {
         let states =
             || Schema::new(topics::JOINT_STATES_SCHEMA, topics::PROTOBUF, topics::JOINT_STATES_DESCRIPTOR);
         let json = |name: &str, schema: String| Schema::new(name, "jsonschema", schema.into_bytes());
@@ -71,15 +71,18 @@ fn raw(
         .map_err(|e| ViewError::Channel { topic: topic.to_owned(), why: e.to_string() })
 }
 
-/// Waits until rig `rig` runs on this host (its streams exist); its mode.
-pub fn wait_for_rig(rig: &str, wait: Duration, stop: &StopFlag) -> Result<Mode, ViewError> {
+/// Waits until rig `rig` runs on this host (its streams exist); its mode, or `None` on Ctrl-C.
+pub fn wait_for_rig(rig: &str, wait: Duration, stop: &StopFlag) -> Result<Option<Mode>, ViewError> {
     let start = Instant::now();
     let mut said = false;
     loop {
         if let Some(mode) = rig_mode(rig)? {
-            return Ok(mode);
+            return Ok(Some(mode));
         }
-        if start.elapsed() >= wait || stop.is_set() {
+        if stop.is_set() {
+            return Ok(None);
+        }
+        if start.elapsed() >= wait {
             return Err(ViewError::NoRig { rig: rig.to_owned(), waited_s: wait.as_secs_f64() });
         }
         if !said {

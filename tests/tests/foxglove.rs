@@ -13,6 +13,10 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
+/// The services a view with `--allow-control` offers, sorted.
+const SERVICES: [&str; 6] =
+    ["/ftc/fault/clear", "/ftc/fault/inject", "/ftc/resume", "/ftc/status", "/ftc/stop", "/ftc/switch"];
+
 /// A free TCP port on loopback (bound, then let go).
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
@@ -71,6 +75,10 @@ fn a_foxglove_client_watches_and_drives_a_real_time_rig_and_a_read_only_view_ref
     let read_only = view(rig, p2, &[], &dir);
 
     let v = client(p1, rig, "control");
+    let mut offered: Vec<&str> =
+        v["services"].as_array().unwrap().iter().map(|s| s.as_str().unwrap()).collect();
+    offered.sort_unstable();
+    assert_eq!(offered, SERVICES);
     let ch = &v["channels"];
     for (topic, schema, encoding) in [
         ("/joint_states", "foxglove.JointStates", "protobuf"),
@@ -201,5 +209,54 @@ fn a_frozen_view_never_holds_a_lockstep_rig_and_run_mcap_plays_in_foxglove() {
         assert_eq!(m["equal"], true, "JointStates q ≠ trace.csv q: {}", m["first_mismatch"]);
         let log = m["log"].to_string();
         assert!(log.contains("actuator fault on joint 2"), "the paper's fault is an event: {log}");
+    }
+}
+
+/// The shipped layout names only topics ftc serves, `/signals` fields its schema has, and
+/// services a view offers: it cannot drift from the code.
+#[test]
+fn the_layout_names_only_what_ftc_serves() {
+    use controller_svc::recording::foxglove::{self as fx, Arm};
+    let text = std::fs::read_to_string(config("monitoring/foxglove-layout.json")).unwrap();
+    let layout: Value = serde_json::from_str(&text).unwrap();
+    let schema: Value = serde_json::from_str(&Arm::signals_schema()).unwrap();
+    let topics = [fx::JOINT_STATES, fx::JOINT_STATES_DESIRED, fx::SIGNALS, fx::LOG, fx::ROBOT_DESCRIPTION];
+    let (mut paths, mut names, mut services) = (0, 0, 0);
+    let mut walk = vec![&layout["configById"]];
+    while let Some(v) = walk.pop() {
+        match v {
+            Value::Object(m) => {
+                for (key, x) in m {
+                    match (key.as_str(), x.as_str()) {
+                        ("value", Some(path)) => {
+                            let (topic, field) = path.split_once('.').unwrap();
+                            assert_eq!(topic, fx::SIGNALS, "{path}");
+                            let field = field.split('[').next().unwrap();
+                            assert!(schema["properties"][field].is_object(), "/signals has no {field}");
+                            paths += 1;
+                        }
+                        ("topic" | "jointStateTopic" | "topicToRender", Some(t)) => {
+                            assert!(topics.contains(&t), "{t} is not a topic ftc serves");
+                            names += 1;
+                        }
+                        ("serviceName", Some(s)) => {
+                            assert!(SERVICES.contains(&s), "{s} is not a service the view offers");
+                            services += 1;
+                        }
+                        _ => walk.push(x),
+                    }
+                }
+            }
+            Value::Array(a) => walk.extend(a),
+            _ => {}
+        }
+    }
+    assert!(
+        paths >= 10 && names >= 5 && services >= 2,
+        "{paths} plot paths, {names} topics, {services} services"
+    );
+    let panels: Vec<&String> = layout["configById"].as_object().unwrap().keys().collect();
+    for kind in ["3D!", "Plot!", "RosOut!", "CallService!"] {
+        assert!(panels.iter().any(|p| p.starts_with(kind)), "no {kind} panel in {panels:?}");
     }
 }
