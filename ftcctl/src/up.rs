@@ -301,11 +301,20 @@ impl<'a> Rig<'a> {
         if !self.realtime {
             return Ok(());
         }
-        let cycles = u64::from(self.cfg.file().drive.watchdog_cycles) + 25;
+        // A quarter second beyond the watchdog: a stall of this VM (5–60 ms seen) or a recorder
+        // behind by a batch must not end the recording before the brake (25 cycles, 50 ms, were
+        // too few once in CI).
+        let cycles = u64::from(self.cfg.file().drive.watchdog_cycles) + 125;
         let until = Instant::now() + Duration::from_secs_f64(cycles as f64 * self.cfg.period_s());
         while Instant::now() < until {
             if recorder.poll().map_err(runtime)? == 0 {
                 std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        // What came in the last moments, too (bounded: the plant goes on publishing).
+        for _ in 0..16 {
+            if recorder.poll().map_err(runtime)? == 0 {
+                break;
             }
         }
         Ok(())

@@ -28,7 +28,8 @@ def main(path: str) -> None:
         }
         first = {}
         for schema, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.message_encoding == "json" and channel.topic not in first:
+            # The streams' JSON channels (the Foxglove topics have their own reader, foxglove_mcap.py).
+            if channel.message_encoding == "json" and "ftc_stream" in channel.metadata and channel.topic not in first:
                 # The JSON schema says what the message holds; check the message has its keys.
                 wanted = set(json.loads(schema.data)["required"])
                 decoded = json.loads(message.data)

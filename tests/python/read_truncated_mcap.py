@@ -32,6 +32,8 @@ def main(path: str) -> None:
                         layouts[r.id] = json.loads(r.data)
                     elif isinstance(r, Channel):
                         topics[r.id], encodings[r.id] = r.topic, r.message_encoding
+                        if "ftc_stream" not in r.metadata:  # a Foxglove topic: no cycle field
+                            encodings[r.id] = "foxglove"
                         if r.schema_id in layouts:
                             k = next(f for f in layouts[r.schema_id]["fields"] if f["name"] == "k")
                             cycle_at[r.id] = k["offset"]

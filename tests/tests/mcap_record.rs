@@ -133,6 +133,8 @@ fn comparable(rec: &Recording) -> Vec<(String, u64, u32, Vec<u8>)> {
                 "/drive/raw" => stampless::<DriveFrame>(&data, |f| f.t_sent_ns = 0),
                 "/plant/raw" => stampless::<PlantFrame>(&data, |f| f.t_sent_ns = 0),
                 "/telemetry/raw" => stampless::<TelemetryFrame>(&data, |f| f.compute_ns = 0),
+                // Protobuf, stamped with the log time alone (k·T in lockstep).
+                "/joint_states" | "/joint_states/desired" | "/log" => data,
                 _ => {
                     let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
                     for key in ["t_latch_ns", "t_sent_ns", "compute_us"] {

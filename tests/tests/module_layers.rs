@@ -160,7 +160,8 @@ fn controller_svc_imports_only_downwards() {
 
 #[test]
 fn no_crate_has_a_module_cycle() {
-    for krate in ["shared", "controller-svc", "ftcctl", "hw-bridge", "plant-sim", "gateway", "foxglove-view"] {
+    for krate in ["shared", "controller-svc", "ftcctl", "hw-bridge", "plant-sim", "gateway", "foxglove-view"]
+    {
         let g = graph(&ftc_tests::root().join(krate).join("src"));
         assert!(!g.is_empty(), "{krate} has modules");
         if let Some(c) = cycle(&g) {
