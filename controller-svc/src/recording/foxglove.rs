@@ -4,7 +4,7 @@
 //! - [`JOINT_STATES`]: the measured `q` (with `q̇` and the commanded τ) as `foxglove.JointStates`,
 //!   which the 3D panel's URDF layer reads in radians; [`JOINT_STATES_DESIRED`]: `q_d`, a ghost of
 //!   where the arm should be;
-//! - [`SIGNALS`]: per joint e, τ commanded and applied, φ̂ and the ESO's thresholds, the active
+//! - [`SIGNALS`]: per joint e, τ commanded, φ̂ and the ESO's thresholds, the active
 //!   law and blend (JSON, for plots);
 //! - [`LOG`]: the run's events as `foxglove.Log` ([`Events`]): switches, ESO fault flags,
 //!   actuator faults, late and missed deadlines, stalls, safe stops and resumes;
@@ -145,7 +145,7 @@ impl Arm {
             "properties": {
                 "cycle": {"type": "integer"}, "t": {"type": "number"},
                 "law": {"type": "string"}, "blend": {"type": "number"},
-                "e": joints, "tau": joints, "tau_applied": joints, "phi_hat": joints,
+                "e": joints, "tau": joints, "phi_hat": joints,
                 "phi_upper": joints, "phi_lower": joints,
                 "eso_fault": {"type": "array", "items": {"type": "boolean"}},
                 "supervisor": {"type": "integer"},
@@ -227,10 +227,9 @@ impl Topics {
         &self.buf
     }
 
-    /// The [`SIGNALS`] message of cycle `t.k` (τ applied: the read-back that came with its
-    /// encoder frame, i.e. applied during cycle k−1; null when that frame was not seen).
+    /// The [`SIGNALS`] message of cycle `t.k`, from its telemetry frame alone (so it is the same
+    /// whichever frame a reader takes first; τ applied is on `/encoder` in a recording).
     pub fn signals(&mut self, t: &TelemetryFrame) -> &[u8] {
-        let applied = if self.applied.0 == t.k { self.applied.1 } else { [f64::NAN; JOINTS] };
         let law = law_name(t.controller_id);
         let s = Signals {
             cycle: t.k,
@@ -239,7 +238,6 @@ impl Topics {
             blend: t.blend,
             e: t.e,
             tau: t.tau_nm,
-            tau_applied: applied,
             phi_hat: t.phi_hat,
             phi_upper: self.arm.phi_upper,
             phi_lower: self.arm.phi_lower,
@@ -261,7 +259,6 @@ struct Signals {
     blend: f64,
     e: [f64; JOINTS],
     tau: [f64; JOINTS],
-    tau_applied: [f64; JOINTS],
     phi_hat: [f64; JOINTS],
     phi_upper: [f64; JOINTS],
     phi_lower: [f64; JOINTS],
