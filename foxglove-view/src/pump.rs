@@ -7,7 +7,7 @@ use crate::error::ViewError;
 use controller_svc::recording::foxglove::{self as topics, Arm, Event, Events, Topics};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
 use ftc_shared::config::Mode;
-use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame};
+use ftc_shared::ipc::frames::{DriveFrame, PlantFrame, TelemetryFrame};
 use ftc_shared::ipc::stream::{rig_mode, Inlet, RigNode, Stream};
 use ftc_shared::platform::stop::StopFlag;
 use std::sync::Arc;
@@ -96,7 +96,6 @@ pub fn wait_for_rig(rig: &str, wait: Duration, stop: &StopFlag) -> Result<Option
 /// The rig's streams, read as a guest, onto the channels.
 pub struct Pump {
     _node: RigNode,
-    encoder: Inlet<EncoderFrame>,
     drive: Inlet<DriveFrame>,
     plant: Inlet<PlantFrame>,
     telemetry: Inlet<TelemetryFrame>,
@@ -118,7 +117,6 @@ impl Pump {
     ) -> Result<Self, ViewError> {
         let node = RigNode::new(rig, &format!("foxglove-{}", std::process::id()), mode)?;
         Ok(Pump {
-            encoder: node.guest(Stream::Encoder)?,
             drive: node.guest(Stream::Drive)?,
             plant: node.guest(Stream::Plant)?,
             telemetry: node.guest(Stream::Telemetry)?,
@@ -155,10 +153,6 @@ impl Pump {
     /// Everything that came, published; how many frames.
     fn pump(&mut self) -> Result<usize, ViewError> {
         let mut got = 0;
-        while let Some(f) = self.encoder.try_recv()? {
-            self.topics.encoder(&f);
-            got += 1;
-        }
         while let Some(p) = self.plant.try_recv()? {
             self.events.plant(&p, &mut self.found);
             got += 1;

@@ -5,6 +5,7 @@
 //! change the rig only with `--allow-control`.
 
 use crate::counts::Counts;
+use controller_svc::recording::codec::law_name;
 use foxglove::websocket::service::{Request, Service, ServiceSchema};
 use foxglove::Schema;
 use ftc_shared::ipc::bridge::{self, request};
@@ -170,11 +171,6 @@ fn answer_json(ok: bool, code: u32, message: &str, more: serde_json::Value) -> S
         o.extend(m);
     }
     v.to_string()
-}
-
-fn law_name(id: u32) -> &'static str {
-    use ftc_shared::config::control::LawName;
-    u8::try_from(id).ok().and_then(LawName::from_id).map_or("unknown", LawName::as_str)
 }
 
 fn control_answer(r: &ControlResponse) -> Result<String, Refused> {

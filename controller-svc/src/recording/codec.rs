@@ -381,7 +381,8 @@ pub fn json_schema<F: Recorded>() -> String {
     .to_string()
 }
 
-pub(super) fn law_name(id: u32) -> &'static str {
+/// A law's name from its wire code; `unknown` for any other number.
+pub fn law_name(id: u32) -> &'static str {
     u8::try_from(id).ok().and_then(LawName::from_id).map(LawName::as_str).unwrap_or("unknown")
 }
 

@@ -16,7 +16,7 @@
 //! tokio. `ftc-foxglove`'s tests check both against the SDK, bit for bit.
 
 use super::codec::law_name;
-use ftc_shared::ipc::frames::{status, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, NO_SWITCH};
+use ftc_shared::ipc::frames::{status, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH};
 use ftc_shared::JOINTS;
 use prost::Message;
 use std::fmt::Write;
@@ -171,8 +171,6 @@ pub struct Topics {
     arm: Arm,
     states: JointStates,
     buf: Vec<u8>,
-    /// τ applied during the cycle before the latest encoder frame (the DAC read-back), by cycle.
-    applied: (u64, [f64; JOINTS]),
 }
 
 impl Topics {
@@ -182,21 +180,11 @@ impl Topics {
             .iter()
             .map(|name| JointState { name: name.clone(), ..JointState::default() })
             .collect();
-        Topics {
-            arm,
-            states: JointStates { timestamp: None, joints },
-            buf: Vec::new(),
-            applied: (0, [f64::NAN; JOINTS]),
-        }
+        Topics { arm, states: JointStates { timestamp: None, joints }, buf: Vec::new() }
     }
 
     pub fn arm(&self) -> &Arm {
         &self.arm
-    }
-
-    /// Notes the encoder frame's read-back of the torque applied in the cycle before.
-    pub fn encoder(&mut self, f: &EncoderFrame) {
-        self.applied = (f.k, f.applied_nm);
     }
 
     /// The measured joint states of cycle `t.k` at `time_ns`: `q`, `q̇`, the commanded τ.

@@ -379,7 +379,6 @@ impl Foxglove {
         };
         let mut written = 0;
         match frame {
-            FrameRef::Encoder(e) => self.topics.encoder(e),
             FrameRef::Telemetry(t) => {
                 if !self.described {
                     self.described = true;
@@ -394,7 +393,7 @@ impl Foxglove {
             }
             FrameRef::Drive(d) => self.events.drive(d, &mut self.found),
             FrameRef::Plant(p) => self.events.plant(p, &mut self.found),
-            FrameRef::Torque(_) => {}
+            FrameRef::Encoder(_) | FrameRef::Torque(_) => {}
         }
         for event in self.found.drain(..) {
             written += put(self.log, 3, &event.encode(log_time, "ftc"))?;
