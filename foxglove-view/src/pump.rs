@@ -25,6 +25,7 @@ pub struct Channels {
     joint_states: Arc<RawChannel>,
     desired: Arc<RawChannel>,
     signals: Arc<RawChannel>,
+    applied: Arc<RawChannel>,
     log: Arc<RawChannel>,
     robot_description: Arc<RawChannel>,
     view: Arc<RawChannel>,
@@ -40,6 +41,7 @@ impl Channels {
             joint_states: raw(ctx, topics::JOINT_STATES, topics::PROTOBUF, states())?,
             desired: raw(ctx, topics::JOINT_STATES_DESIRED, topics::PROTOBUF, states())?,
             signals: raw(ctx, topics::SIGNALS, "json", json(topics::SIGNALS_SCHEMA, Arm::signals_schema()))?,
+            applied: raw(ctx, topics::APPLIED, "json", json(topics::APPLIED_SCHEMA, Arm::applied_schema()))?,
             log: raw(
                 ctx,
                 topics::LOG,
@@ -158,6 +160,9 @@ impl Pump {
             got += 1;
         }
         while let Some(d) = self.drive.try_recv()? {
+            if let Some(applied) = self.topics.applied(&d) {
+                self.channels.applied.log_with_meta(applied, at(wall_ns()));
+            }
             self.events.drive(&d, &mut self.found);
             got += 1;
         }

@@ -36,9 +36,9 @@ impl Registers<'_> {
     ) -> Result<DriveWrite<JOINTS>, BridgeError> {
         let (tau, brake) = command.dac_and_brake();
         let dac = self.dac.write(&tau);
-        let frame = drive_frame(tick, self.period_s, &dac, brake, flags);
+        let frame = drive_frame(tick, self.period_s, &dac, (brake, command.stop_cause()), flags);
         self.drive_out.send(frame)?;
-        Ok(DriveWrite { dac, status: frame.status })
+        Ok(DriveWrite { dac, status: frame.status, stop_cause: frame.stop_cause })
     }
 }
 
@@ -76,7 +76,7 @@ impl<'a> LockstepFpga<'a> {
             clamped: 0,
             status: 0,
             dac_codes: [0; JOINTS],
-            _reserved: [0],
+            stop_cause: 0,
         };
         drive_out.send(start)?;
         let mut stale_frames = 0;

@@ -287,7 +287,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
         let command = match action {
             Action::Apply(tau) => DriveCommand::Torque(VecN::from(tau)),
             Action::Hold => DriveCommand::Torque(VecN::from(self.applied_prev)),
-            Action::SafeStop { .. } => DriveCommand::Brake,
+            Action::SafeStop { .. } => DriveCommand::Brake(self.monitor.stop_cause()),
         };
         let armed = self.monitor.is_armed();
         let mut extra = self.stalls.flags(tick.k, armed);
@@ -507,7 +507,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     /// brake), then the controller hears that the run ended.
     fn end(&mut self, k: u64) -> Result<(), BridgeError> {
         let tick = DriveTick { k, t_tick_ns: self.timing.tick_ns(k) };
-        self.drive.write(tick, DriveCommand::Brake, status::SAFE_STOP | status::END)?;
+        self.drive.write(tick, DriveCommand::Brake(None), status::SAFE_STOP | status::END)?;
         self.ports.encoder_out.send(EncoderFrame {
             k,
             t_latch_ns: monotonic_ns(),

@@ -110,6 +110,9 @@ async function control() {
   out.joint_names = js.length ? js[0].m.joints.map((j) => j.name) : [];
   out.positions_finite = js.every((x) => x.m.joints.every((j) => Number.isFinite(j.position)));
   out.agree = agree;
+  const applied = received.get("/applied") ?? [];
+  out.applied = applied.length;
+  out.applied_finite = applied.every((x) => x.m.tau.length === 3 && x.m.tau.every(Number.isFinite));
   // A switch made with ftcctl, seen on /log.
   const before = law();
   const target = before === "s-tsmc1" ? "s-tsmc2" : "s-tsmc1";
@@ -168,7 +171,7 @@ function finish(error) {
 client.on("open", async () => {
   try {
     await sleep(500); // the advertisements
-    for (const t of ["/joint_states", "/joint_states/desired", "/signals", "/log", "/ftc/view"]) subscribe(t);
+    for (const t of ["/joint_states", "/joint_states/desired", "/signals", "/applied", "/log", "/ftc/view"]) subscribe(t);
     await (mode === "control" ? control() : readonly());
     await sleep(1200); // one more /ftc/view
     finish();

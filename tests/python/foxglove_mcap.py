@@ -2,7 +2,8 @@
 with Google's protobuf runtime, by the FileDescriptorSet each channel's schema carries (as
 Foxglove does). Prints one JSON object: the channels (topic -> schema name, encodings), the
 /joint_states messages, whether their positions equal trace.csv's q_1..q_N bit for bit, cycle by
-cycle in order, and the /log messages.
+cycle in order, whether /applied's τ equals trace.csv's tau_applied_1..N likewise, and the /log
+messages.
 
     python foxglove_mcap.py RUN_DIR
 """
@@ -29,7 +30,7 @@ def bits(x):
 
 
 def main(run):
-    channels, classes, states, logs = {}, {}, [], []
+    channels, classes, states, logs, applied = {}, {}, [], [], []
     with open(run / "run.mcap", "rb") as f:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages():
@@ -38,6 +39,8 @@ def main(run):
                 "schema_encoding": schema.encoding if schema else None,
                 "message_encoding": channel.message_encoding,
             }
+            if channel.topic == "/applied":
+                applied.append(json.loads(message.data)["tau"])
             if channel.message_encoding != "protobuf":
                 continue
             cls = classes.get(schema.id) or classes.setdefault(schema.id, message_class(schema))
@@ -55,6 +58,14 @@ def main(run):
         if [bits(x) for x in q] != [bits(x) for x in t]:
             mismatch = {"cycle": k, "mcap": q, "trace": t}
             break
+    taus = sorted(k for k in rows[0] if k.startswith("tau_applied_")) if rows else []
+    trace_tau = [[float(r[k]) for k in taus] for r in rows]
+    applied_mismatch = next(
+        ({"cycle": k, "mcap": a, "trace": t}
+         for k, (a, t) in enumerate(zip(applied, trace_tau))
+         if [bits(x) for x in a] != [bits(x) for x in t]),
+        None,
+    )
     print(json.dumps({
         "channels": channels,
         "joint_states": len(states),
@@ -63,6 +74,8 @@ def main(run):
         "in_order": all(a[0] <= b[0] for a, b in zip(states, states[1:])),
         "equal": mismatch is None and len(states) == len(trace_q),
         "first_mismatch": mismatch,
+        "applied_equal": applied_mismatch is None and len(applied) == len(trace_tau) > 0,
+        "applied_mismatch": applied_mismatch,
         "log": logs,
     }))
 

@@ -203,15 +203,17 @@ pub fn rig_cycle(rig: &str) -> Option<u64> {
 
 /// Waits until `rig`'s bridge has run cycle `k` (a state of the rig, not a time), for a test
 /// that needs the rig to have gone on for some cycles; its status then. `None` when the bridge
-/// stops answering (the run ended); fails when it answers for a minute without getting there.
+/// stops answering after it answered (the run ended); fails when a minute passes without getting
+/// there (a rig that never comes up among them).
 pub fn wait_for_cycle(rig: &str, k: u64) -> Option<serde_json::Value> {
     let start = std::time::Instant::now();
-    let mut silent = 0;
+    // Silence is the run's end only once the rig has answered: before, it is still starting.
+    let (mut silent, mut answered) = (0, false);
     loop {
         match rig_status(rig) {
             Some(s) if s["cycle"].as_u64().is_some_and(|c| c >= k) => return Some(s),
-            Some(_) => silent = 0,
-            None if silent >= 20 => return None,
+            Some(_) => (silent, answered) = (0, true),
+            None if answered && silent >= 20 => return None,
             None => silent += 1,
         }
         assert!(start.elapsed().as_secs() < 60, "rig {rig} never reached cycle {k}");

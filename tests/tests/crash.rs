@@ -15,6 +15,7 @@
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{plant_flags, DriveFrame, PlantFrame};
 use ftc_shared::ipc::stream::{RigNode, Stream};
+use ftc_shared::monitor::deadline::StopCause;
 use ftc_tests::service::start;
 use ftc_tests::{bin, scratch};
 use iceoryx2::node::NodeView;
@@ -91,6 +92,9 @@ fn each_crash_gets_its_defined_reaction_and_the_rig_comes_back_once() {
         if f.k > since {
             seen += 1;
             assert!(f.brake != 0 && f.applied_nm == [0.0; 3], "cycle {}: {f:?}", f.k);
+            // The drive frame says why (what the recording's and the Foxglove view's log show).
+            assert_eq!(f.stop_cause, StopCause::Missed { first }.wire(), "cycle {}", f.k);
+            assert_eq!(StopCause::wire_text(f.stop_cause).unwrap(), "controller answers missing");
         }
     }
     // A new controller on the dead one's stale shared memory: auto recovery brings the rig back.

@@ -85,6 +85,7 @@ fn a_foxglove_client_watches_and_drives_a_real_time_rig_and_a_read_only_view_ref
         ("/joint_states/desired", "foxglove.JointStates", "protobuf"),
         ("/log", "foxglove.Log", "protobuf"),
         ("/signals", "ftc.Signals", "json"),
+        ("/applied", "ftc.Applied", "json"),
         ("/robot_description", "std_msgs/String", "json"),
     ] {
         assert_eq!(ch[topic]["schemaName"], schema, "{topic}: {ch:#}");
@@ -96,6 +97,9 @@ fn a_foxglove_client_watches_and_drives_a_real_time_rig_and_a_read_only_view_ref
     assert!(span >= 2.0 && n / span >= 100.0, "{n} messages over {span} s");
     assert_eq!(v["joint_names"], serde_json::json!(joint_names(&cfg)));
     assert_eq!(v["positions_finite"], true);
+    // τ applied, from the drive's frames, as many as the joint states give or take a refresh.
+    let applied = v["applied"].as_f64().unwrap();
+    assert!(applied >= 0.9 * n && v["applied_finite"] == true, "{applied} /applied against {n} joint states");
     // Each `ftcctl status` q lies within the view's messages of the same moment.
     let agree = v["agree"].as_array().unwrap();
     assert!(agree.len() >= 2 && agree.iter().all(|a| a["inside"] == true), "{agree:#?}");
@@ -202,6 +206,8 @@ fn a_frozen_view_never_holds_a_lockstep_rig_and_run_mcap_plays_in_foxglove() {
         assert_eq!(ch["/joint_states/desired"]["schema"], "foxglove.JointStates");
         assert_eq!(ch["/log"]["schema"], "foxglove.Log");
         assert_eq!(ch["/signals"]["schema"], "ftc.Signals");
+        assert_eq!(ch["/applied"]["schema"], "ftc.Applied");
+        assert_eq!(m["applied_equal"], true, "/applied τ ≠ trace.csv τ applied: {}", m["applied_mismatch"]);
         assert_eq!(ch["/robot_description"]["schema"], "std_msgs/String");
         assert_eq!(m["names"], serde_json::json!(joint_names(&cfg)));
         assert_eq!(m["joint_states"], 30_000, "one message a cycle");
@@ -212,15 +218,20 @@ fn a_frozen_view_never_holds_a_lockstep_rig_and_run_mcap_plays_in_foxglove() {
     }
 }
 
-/// The shipped layout names only topics ftc serves, `/signals` fields its schema has, and
+/// The shipped layout names only topics ftc serves, `/signals` and `/applied` fields their schemas
+/// have, and
 /// services a view offers: it cannot drift from the code.
 #[test]
 fn the_layout_names_only_what_ftc_serves() {
     use controller_svc::recording::foxglove::{self as fx, Arm};
     let text = std::fs::read_to_string(config("monitoring/foxglove-layout.json")).unwrap();
     let layout: Value = serde_json::from_str(&text).unwrap();
-    let schema: Value = serde_json::from_str(&Arm::signals_schema()).unwrap();
-    let topics = [fx::JOINT_STATES, fx::JOINT_STATES_DESIRED, fx::SIGNALS, fx::LOG, fx::ROBOT_DESCRIPTION];
+    let schemas: std::collections::BTreeMap<&str, Value> = [
+        (fx::SIGNALS, serde_json::from_str(&Arm::signals_schema()).unwrap()),
+        (fx::APPLIED, serde_json::from_str(&Arm::applied_schema()).unwrap()),
+    ]
+    .into();
+    let topics = fx::TOPICS;
     let (mut paths, mut names, mut services) = (0, 0, 0);
     let mut walk = vec![&layout["configById"]];
     while let Some(v) = walk.pop() {
@@ -230,9 +241,10 @@ fn the_layout_names_only_what_ftc_serves() {
                     match (key.as_str(), x.as_str()) {
                         ("value", Some(path)) => {
                             let (topic, field) = path.split_once('.').unwrap();
-                            assert_eq!(topic, fx::SIGNALS, "{path}");
+                            let schema =
+                                schemas.get(topic).unwrap_or_else(|| panic!("{path}: no plot topic"));
                             let field = field.split('[').next().unwrap();
-                            assert!(schema["properties"][field].is_object(), "/signals has no {field}");
+                            assert!(schema["properties"][field].is_object(), "{topic} has no {field}");
                             paths += 1;
                         }
                         ("topic" | "jointStateTopic" | "topicToRender", Some(t)) => {

@@ -329,8 +329,8 @@ fn mcaps_own_python_library_reads_the_recording() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     // Each stream's two channels, the plant's extra start frame and the sim's tick 0 (+2); the
-    // Foxglove topics: three a cycle, the URDF once and the paper's fault as one /log event.
-    assert_eq!(v["message_count"], (CYCLES * 10 + 2 + CYCLES * 3 + 1 + 1) as u64);
+    // Foxglove topics: four a cycle, the URDF once and the paper's fault as one /log event.
+    assert_eq!(v["message_count"], (CYCLES * 10 + 2 + CYCLES * 4 + 1 + 1) as u64);
     assert_eq!(v["compression"], serde_json::json!(["lz4"]));
     assert!(v["chunks"].as_u64().unwrap() > 1, "chunked as it goes");
     let ch = &v["channels"];

@@ -28,7 +28,7 @@ pub const LAYOUT_ENCODING: &str = "ftc.repr_c.layout";
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Field {
     pub name: &'static str,
-    /// `u64`, `u32`, `i32`, `i16`, `u8` or `f64`.
+    /// `u64`, `u32`, `i32`, `i16`, `u16`, `u8` or `f64`.
     pub ty: &'static str,
     pub count: usize,
     pub offset: usize,
@@ -40,7 +40,7 @@ impl Field {
         let one = match self.ty {
             "u64" | "f64" => 8,
             "u32" | "i32" => 4,
-            "i16" => 2,
+            "i16" | "u16" => 2,
             _ => 1,
         };
         one * self.count
@@ -449,7 +449,7 @@ impl Recorded for DriveFrame {
         clamped: "u32" * 1,
         status: "u32" * 1,
         dac_codes: "i16" * JOINTS,
-        _reserved: "i16" * 1,
+        stop_cause: "u16" * 1,
     });
     fn cycle(&self) -> u64 {
         self.k
@@ -464,6 +464,7 @@ impl Recorded for DriveFrame {
         out.int("clamped_joints", u64::from(self.clamped));
         out.int("brake", u64::from(self.brake));
         out.int("status", u64::from(self.status));
+        out.int("stop_cause", u64::from(self.stop_cause));
         out.int("t_tick_ns", self.t_tick_ns);
         out.int("t_sent_ns", self.t_sent_ns);
     }

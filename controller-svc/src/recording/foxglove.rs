@@ -5,7 +5,10 @@
 //!   which the 3D panel's URDF layer reads in radians; [`JOINT_STATES_DESIRED`]: `q_d`, a ghost of
 //!   where the arm should be;
 //! - [`SIGNALS`]: per joint e, τ commanded, φ̂ and the ESO's thresholds, the active
-//!   law and blend (JSON, for plots);
+//!   law and blend (JSON, for plots), from the controller's telemetry;
+//! - [`APPLIED`]: per joint the τ the drive applied (after DAC, clamp, hold or safe stop), which
+//!   joints were clamped, the brake (JSON), from the drive's frames: a topic of its own, so each
+//!   topic is in cycle order whatever order a reader takes the two streams in;
 //! - [`LOG`]: the run's events as `foxglove.Log` ([`Events`]): switches, ESO fault flags,
 //!   actuator faults, late and missed deadlines, stalls, safe stops and resumes;
 //! - [`ROBOT_DESCRIPTION`]: the URDF, once (`{"data": …}`, the shape of ROS's `std_msgs/String`).
@@ -16,7 +19,8 @@
 //! tokio. `ftc-foxglove`'s tests check both against the SDK, bit for bit.
 
 use super::codec::law_name;
-use ftc_shared::ipc::frames::{status, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH};
+use ftc_shared::ipc::frames::{drive_kind, status, DriveFrame, PlantFrame, TelemetryFrame, NO_SWITCH};
+use ftc_shared::monitor::deadline::StopCause;
 use ftc_shared::JOINTS;
 use prost::Message;
 use std::fmt::Write;
@@ -24,13 +28,17 @@ use std::fmt::Write;
 pub const JOINT_STATES: &str = "/joint_states";
 pub const JOINT_STATES_DESIRED: &str = "/joint_states/desired";
 pub const SIGNALS: &str = "/signals";
+pub const APPLIED: &str = "/applied";
 pub const LOG: &str = "/log";
 pub const ROBOT_DESCRIPTION: &str = "/robot_description";
+/// Every topic above, as `run.mcap` has them.
+pub const TOPICS: [&str; 6] = [JOINT_STATES, JOINT_STATES_DESIRED, SIGNALS, APPLIED, LOG, ROBOT_DESCRIPTION];
 
 /// Schema names and encodings, as Foxglove knows them.
 pub const JOINT_STATES_SCHEMA: &str = "foxglove.JointStates";
 pub const LOG_SCHEMA: &str = "foxglove.Log";
 pub const SIGNALS_SCHEMA: &str = "ftc.Signals";
+pub const APPLIED_SCHEMA: &str = "ftc.Applied";
 pub const ROBOT_DESCRIPTION_SCHEMA: &str = "std_msgs/String";
 pub const PROTOBUF: &str = "protobuf";
 
@@ -154,6 +162,21 @@ impl Arm {
         .to_string()
     }
 
+    /// The JSON schema of the [`APPLIED`] messages.
+    pub fn applied_schema() -> String {
+        serde_json::json!({
+            "type": "object",
+            "title": APPLIED_SCHEMA,
+            "properties": {
+                "cycle": {"type": "integer"},
+                "tau": {"type": "array", "items": {"type": ["number", "null"]}},
+                "clamped": {"type": "array", "items": {"type": "boolean"}},
+                "brake": {"type": "boolean"},
+            },
+        })
+        .to_string()
+    }
+
     /// The [`ROBOT_DESCRIPTION`] message: `{"data": URDF}`.
     pub fn robot_description(&self) -> Option<Vec<u8>> {
         self.urdf.as_ref().map(|u| serde_json::json!({ "data": u }).to_string().into_bytes())
@@ -216,7 +239,7 @@ impl Topics {
     }
 
     /// The [`SIGNALS`] message of cycle `t.k`, from its telemetry frame alone (so it is the same
-    /// whichever frame a reader takes first; τ applied is on `/encoder` in a recording).
+    /// whichever frame a reader takes first; τ applied is on [`APPLIED`]).
     pub fn signals(&mut self, t: &TelemetryFrame) -> &[u8] {
         let law = law_name(t.controller_id);
         let s = Signals {
@@ -237,6 +260,31 @@ impl Topics {
         let _ = serde_json::to_writer(&mut self.buf, &s);
         &self.buf
     }
+
+    /// The [`APPLIED`] message of drive frame `d` (cycle `d.k`); `None` for the frame that
+    /// starts the plant's clock, which applies nothing.
+    pub fn applied(&mut self, d: &DriveFrame) -> Option<&[u8]> {
+        if d.kind != drive_kind::APPLY {
+            return None;
+        }
+        let a = Applied {
+            cycle: d.k,
+            tau: d.applied_nm,
+            clamped: std::array::from_fn(|i| d.clamped & (1 << i) != 0),
+            brake: d.brake != 0,
+        };
+        self.buf.clear();
+        let _ = serde_json::to_writer(&mut self.buf, &a);
+        Some(&self.buf)
+    }
+}
+
+#[derive(serde::Serialize)]
+struct Applied {
+    cycle: u64,
+    tau: [f64; JOINTS],
+    clamped: [bool; JOINTS],
+    brake: bool,
 }
 
 #[derive(serde::Serialize)]
@@ -336,7 +384,11 @@ impl Events {
         }
         let stopped = d.status & status::SAFE_STOP != 0;
         if stopped && !self.safe_stop {
-            out.push(Event { k, level: Level::Error, text: format!("safe stop at cycle {k}") });
+            let text = match StopCause::wire_text(d.stop_cause) {
+                Some(cause) => format!("safe stop at cycle {k}: {cause}"),
+                None => format!("safe stop at cycle {k}"),
+            };
+            out.push(Event { k, level: Level::Error, text });
         } else if !stopped && self.safe_stop {
             out.push(Event { k, level: Level::Info, text: format!("resumed from safe stop at cycle {k}") });
         }
@@ -419,5 +471,34 @@ mod tests {
         ev.telemetry(&t, &arm, &mut out);
         assert!(out[0].text.starts_with("switch baseline → "), "{}", out[0].text);
         assert!(out[1].text.starts_with("ESO fault flag on joint 2"), "{}", out[1].text);
+    }
+
+    #[test]
+    fn a_safe_stop_says_its_cause() {
+        let (mut ev, mut out) = (Events::default(), Vec::new());
+        let mut d = DriveFrame::zeroed();
+        (d.k, d.status) = (42, status::SAFE_STOP);
+        d.stop_cause = StopCause::FollowingError { joint: 2 }.wire();
+        ev.drive(&d, &mut out);
+        assert_eq!(out[0].text, "safe stop at cycle 42: following error beyond the limit on joint 2");
+        assert_eq!(
+            StopCause::wire_text(StopCause::Missed { first: 7 }.wire()).unwrap(),
+            "controller answers missing"
+        );
+        assert_eq!(StopCause::wire_text(0), None);
+    }
+
+    #[test]
+    fn applied_is_the_drives_torque_and_not_the_start_frame() {
+        let mut topics = Topics::new(Arm::default());
+        let mut d = DriveFrame::zeroed();
+        d.kind = drive_kind::START;
+        assert!(topics.applied(&d).is_none());
+        (d.kind, d.k, d.applied_nm, d.clamped, d.brake) = (drive_kind::APPLY, 9, [1.5, -0.25, 0.0], 0b100, 0);
+        let v: serde_json::Value = serde_json::from_slice(topics.applied(&d).unwrap()).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"cycle": 9, "tau": [1.5, -0.25, 0.0], "clamped": [false, false, true], "brake": false})
+        );
     }
 }

@@ -112,10 +112,7 @@ pub fn known_topics() -> Vec<String> {
     [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry]
         .iter()
         .flat_map(|s| [format!("/{}", s.as_str()), format!("/{}/raw", s.as_str())])
-        .chain(
-            [fx::JOINT_STATES, fx::JOINT_STATES_DESIRED, fx::SIGNALS, fx::LOG, fx::ROBOT_DESCRIPTION]
-                .map(String::from),
-        )
+        .chain(fx::TOPICS.map(String::from))
         .collect()
 }
 

@@ -111,8 +111,9 @@ struct Foxglove {
     signals: u16,
     log: u16,
     robot_description: u16,
-    /// Sequence numbers of the five channels, in that order.
-    sequence: [u32; 5],
+    applied: u16,
+    /// Sequence numbers of the six channels, in that order.
+    sequence: [u32; 6],
     topics: Topics,
     events: Events,
     /// This cycle's events (reused).
@@ -349,13 +350,16 @@ impl Foxglove {
             "jsonschema",
             Arm::robot_description_schema().as_bytes(),
         )?;
+        let applied =
+            writer.add_schema(foxglove::APPLIED_SCHEMA, "jsonschema", Arm::applied_schema().as_bytes())?;
         Ok(Foxglove {
             joint_states: writer.add_channel(states, foxglove::JOINT_STATES, foxglove::PROTOBUF, &meta)?,
             desired: writer.add_channel(states, foxglove::JOINT_STATES_DESIRED, foxglove::PROTOBUF, &meta)?,
             signals: writer.add_channel(signals, foxglove::SIGNALS, "json", &meta)?,
             log: writer.add_channel(log, foxglove::LOG, foxglove::PROTOBUF, &meta)?,
             robot_description: writer.add_channel(urdf, foxglove::ROBOT_DESCRIPTION, "json", &meta)?,
-            sequence: [0; 5],
+            applied: writer.add_channel(applied, foxglove::APPLIED, "json", &meta)?,
+            sequence: [0; 6],
             topics: Topics::new(arm),
             events: Events::default(),
             found: Vec::new(),
@@ -391,7 +395,12 @@ impl Foxglove {
                 written += put(self.signals, 2, self.topics.signals(t))?;
                 self.events.telemetry(t, self.topics.arm(), &mut self.found);
             }
-            FrameRef::Drive(d) => self.events.drive(d, &mut self.found),
+            FrameRef::Drive(d) => {
+                if let Some(applied) = self.topics.applied(d) {
+                    written += put(self.applied, 5, applied)?;
+                }
+                self.events.drive(d, &mut self.found);
+            }
             FrameRef::Plant(p) => self.events.plant(p, &mut self.found),
             FrameRef::Encoder(_) | FrameRef::Torque(_) => {}
         }

@@ -78,6 +78,6 @@ impl<const N: usize> Drive<N> for InProcessDrive<N> {
         self.last = Written { phi_true, q: self.plant.state().q };
         self.plant.step_period(&self.drive_prev, &drive, self.apply_delay_s, self.period_s).map_err(fail)?;
         self.drive_prev = drive;
-        Ok(DriveWrite { dac, status: write_status(&dac, brake, flags) })
+        Ok(DriveWrite { dac, status: write_status(&dac, brake, flags), stop_cause: command.stop_cause() })
     }
 }

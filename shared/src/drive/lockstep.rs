@@ -85,7 +85,7 @@ where
         let command = match action {
             Action::Apply(tau) => DriveCommand::Torque(VecN::from(tau)),
             Action::Hold => DriveCommand::Torque(VecN::from(self.applied_prev)),
-            Action::SafeStop { .. } => DriveCommand::Brake,
+            Action::SafeStop { .. } => DriveCommand::Brake(self.monitor.stop_cause()),
         };
         let write = self.drive.write(tick, command, 0)?;
         self.applied_prev = write.dac.applied_nm.into();

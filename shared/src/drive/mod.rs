@@ -13,6 +13,7 @@ pub mod lockstep;
 use crate::emulation::drive::DacOutput;
 use crate::ipc::frames::{drive_kind, status, DriveFrame};
 use crate::model::dynamics::VecN;
+use crate::monitor::deadline::StopCause;
 use crate::platform::clock::monotonic_ns;
 use crate::JOINTS;
 
@@ -45,8 +46,9 @@ pub struct Latched<const N: usize> {
 pub enum DriveCommand<const N: usize> {
     /// This torque, through the DAC (quantised and clamped there).
     Torque(VecN<N>),
-    /// Zero torque and the holding brake: the safe state.
-    Brake,
+    /// Zero torque and the holding brake: the safe state, with why (`None`: the drive is not
+    /// armed yet, or the run ended).
+    Brake(Option<StopCause>),
 }
 
 impl<const N: usize> DriveCommand<N> {
@@ -54,7 +56,15 @@ impl<const N: usize> DriveCommand<N> {
     pub fn dac_and_brake(self) -> (VecN<N>, bool) {
         match self {
             DriveCommand::Torque(tau) => (tau, false),
-            DriveCommand::Brake => (VecN::zeros(), true),
+            DriveCommand::Brake(_) => (VecN::zeros(), true),
+        }
+    }
+
+    /// The stop's cause as `DriveFrame::stop_cause` carries it (0: none).
+    pub fn stop_cause(self) -> u16 {
+        match self {
+            DriveCommand::Brake(Some(cause)) => cause.wire(),
+            _ => 0,
         }
     }
 }
@@ -65,6 +75,8 @@ pub struct DriveWrite<const N: usize> {
     pub dac: DacOutput<N>,
     /// The drive's status register for the cycle (`ipc::frames::status` bits).
     pub status: u32,
+    /// Why the drive brakes (`DriveCommand::stop_cause`).
+    pub stop_cause: u16,
 }
 
 /// A drive: encoder latches and DAC writes, one of each per cycle, in that order.
@@ -103,13 +115,13 @@ pub fn clamped_mask<const N: usize>(dac: &DacOutput<N>) -> u32 {
 }
 
 /// Cycle k's drive frame, stamped now: the DAC's output, the status bits, the tick (0 in
-/// lockstep). The bridge sends it to the plant; the in-process drive of `ftcctl sim` makes the
-/// same frame for its recording.
+/// lockstep), why it brakes (`stop_cause`). The bridge sends it to the plant; the in-process
+/// drive of `ftcctl sim` makes the same frame for its recording.
 pub fn drive_frame(
     tick: DriveTick,
     period_s: f64,
     dac: &DacOutput<JOINTS>,
-    brake: bool,
+    (brake, stop_cause): (bool, u16),
     flags: u32,
 ) -> DriveFrame {
     DriveFrame {
@@ -123,6 +135,6 @@ pub fn drive_frame(
         clamped: clamped_mask(dac),
         status: write_status(dac, brake, flags),
         dac_codes: dac.codes,
-        _reserved: [0],
+        stop_cause,
     }
 }

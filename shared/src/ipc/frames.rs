@@ -114,7 +114,9 @@ pub struct DriveFrame {
     /// `status` bits of the drive for this cycle.
     pub status: u32,
     pub dac_codes: [i16; JOINTS],
-    pub _reserved: [i16; 1],
+    /// Why the drive is in safe stop, as `StopCause::wire` (0: not stopped, or no cause yet;
+    /// recordings made before it was carried have 0).
+    pub stop_cause: u16,
 }
 
 /// Plant → bridge (and telemetry readers): the true state at t_k = k·T exactly (`t_s`), published

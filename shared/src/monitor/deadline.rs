@@ -132,6 +132,37 @@ impl StopCause {
     pub fn code(&self) -> &'static str {
         Self::CODES[self.index()]
     }
+
+    /// The cause as `DriveFrame::stop_cause` carries it: its index + 1 in the low byte, the joint
+    /// (1-based) in the high byte; 0 is no cause.
+    pub fn wire(&self) -> u16 {
+        let joint = match self {
+            StopCause::FollowingError { joint }
+            | StopCause::JointLimit { joint }
+            | StopCause::VelocityLimit { joint } => (*joint).min(255) as u16,
+            _ => 0,
+        };
+        (self.index() as u16 + 1) | (joint << 8)
+    }
+
+    /// The sentence of a [`StopCause::wire`] code (without the cycle a missed stop began at, which
+    /// the code does not carry); `None` for 0 or a code no cause has.
+    pub fn wire_text(code: u16) -> Option<String> {
+        let joint = usize::from(code >> 8);
+        let cause = match code & 0xff {
+            1 => return Some("controller answers missing".to_owned()),
+            2 => StopCause::NonFiniteTorque,
+            3 => StopCause::PlantFault,
+            4 => StopCause::FollowingError { joint },
+            5 => StopCause::JointLimit { joint },
+            6 => StopCause::VelocityLimit { joint },
+            7 => StopCause::Operator,
+            8 => StopCause::PlantLost,
+            9 => StopCause::Planned,
+            _ => return None,
+        };
+        Some(cause.to_string())
+    }
 }
 
 impl std::fmt::Display for StopCause {
@@ -238,6 +269,15 @@ impl DeadlineMonitor {
 
     pub fn state(&self) -> MonitorState {
         self.state
+    }
+
+    /// Why the drive is in safe stop (`None` when it is not, or before the controller's first
+    /// answer).
+    pub fn stop_cause(&self) -> Option<StopCause> {
+        match self.state {
+            MonitorState::SafeStop { cause, .. } => Some(cause),
+            _ => None,
+        }
     }
 
     fn tripped_at(&self, k: u64) -> bool {
