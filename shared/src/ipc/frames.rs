@@ -99,7 +99,7 @@ pub mod drive_kind {
 /// runs on the rig's clock from it, so its time at tick k is k·T.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
-#[type_name("ftc::DriveFrame/v2")]
+#[type_name("ftc::DriveFrame/v3")]
 pub struct DriveFrame {
     pub k: u64,
     pub t_sent_ns: u64,
@@ -114,8 +114,8 @@ pub struct DriveFrame {
     /// `status` bits of the drive for this cycle.
     pub status: u32,
     pub dac_codes: [i16; JOINTS],
-    /// Why the drive is in safe stop, as `StopCause::wire` (0: not stopped, or no cause yet;
-    /// recordings made before it was carried have 0).
+    /// Why the drive is in safe stop, as `StopCause::wire` (0: not stopped, or no cause yet).
+    /// v3: v2 had a reserved field here.
     pub stop_cause: u16,
 }
 
