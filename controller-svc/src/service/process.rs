@@ -102,7 +102,9 @@ struct Service<'a> {
     run_delay: RunDelay,
     /// The bridge ended the run.
     ended: bool,
-    /// When the last encoder frame came, and whether the lost bridge has been reported.
+    /// When the last encoder frame came (CLOCK_MONOTONIC, for the frame clock; and for the lost
+    /// bridge), and whether the lost bridge has been reported.
+    arrived_ns: u64,
     last_frame: std::time::Instant,
     lost_reported: bool,
     tally: Tally,
@@ -138,6 +140,7 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         // A frame seen half the deadline after its latch leaves the answer half its time.
         lateness: Lateness::new((cfg.file().deadline.fraction * cfg.period_s() * 0.5e9) as u64),
         ended: false,
+        arrived_ns: 0,
         last_frame: std::time::Instant::now(),
         lost_reported: false,
         tally: Tally::default(),
@@ -189,7 +192,7 @@ impl Service<'_> {
         if f.status & status::WARMUP != 0 {
             return self.warm_up(&f);
         }
-        self.frame_clock.observe(f.k, f.t_latch_ns);
+        self.frame_clock.observe(f.k, self.arrived_ns);
         self.cycle(&f)
     }
 
@@ -208,6 +211,7 @@ impl Service<'_> {
                 f
             }
         };
+        self.arrived_ns = monotonic_ns();
         self.last_frame = std::time::Instant::now();
         if self.lost_reported {
             self.lost_reported = false;
