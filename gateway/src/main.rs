@@ -73,10 +73,12 @@ struct Args {
     /// CPUs for the whole gateway (zenoh's threads too), e.g. `1` or `0,1`; default: any.
     #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
     cpus: Vec<usize>,
-    /// zenoh's low-latency transport (no batching, a frame written by the thread that puts it;
-    /// zenoh's QoS priorities are then off). Give it to both gateways of a rig.
+    /// zenoh's batched transport with its QoS priorities instead of the default low-latency one
+    /// (no batching, a frame written by the thread that puts it, no priorities), which measured
+    /// fewer misses in every interleaved round (docs/two-hosts.md). Both gateways of a rig must
+    /// use the same transport.
     #[arg(long)]
-    lowlatency: bool,
+    batched: bool,
     /// A diagnostic: stamp each cycle-path frame as this gateway takes and passes it, and write
     /// the stamps to DIR when it stops (`tests/bench/link_hops.py` makes the per-hop table).
     #[arg(long, value_name = "DIR")]
@@ -193,7 +195,7 @@ fn zenoh_config(args: &Args) -> Result<zenoh::Config, GatewayError> {
     set("mode", "\"peer\"".into())?;
     set("scouting/multicast/enabled", "false".into())?;
     set("scouting/gossip/enabled", "false".into())?;
-    if args.lowlatency {
+    if !args.batched {
         set("transport/unicast/lowlatency", "true".into())?;
         set("transport/unicast/qos/enabled", "false".into())?;
     }
