@@ -43,12 +43,19 @@ import json,sys; d=json.load(open('$1/deadline.json'))
 print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (d['miss_ratio'], d['latency_us']['p50'], d['latency_us']['p99'], d['floor_miss_ratio'], d['floor_wake_jitter_us']['p99'], d['safe_stops']))"
 }
 # The bare network's floor, before the rig's runs: a UDP ping-pong of a torque frame's size
-# (64 bytes) at 500 Hz between the two namespaces, blocking and polling.
+# (64 bytes) at 500 Hz between the two namespaces, blocking and polling; then zenoh's.
 floor=""
 for mode in blocking polling; do
   on $B python3 $ROOT/tests/bench/udp_floor.py echo 7500 $mode & echo_pid=$!; sleep 0.5
   floor="$floor$(on $A python3 $ROOT/tests/bench/udp_floor.py ping 10.250.0.2 7500 $mode 500 2000 64)"$'\n'
   wait $echo_pid 2>/dev/null || true
+done
+# zenoh's own ping-pong, with the gateway's settings (its transport as GW_ARGS chooses it).
+zt=lowlatency; case " ${GW_ARGS:-} " in *" --batched "*) zt=batched;; esac
+for mode in blocking polling; do
+  on $B $PY $ROOT/tests/bench/zenoh_floor.py pong tcp/10.250.0.2:7449 $mode $zt & pong_pid=$!; sleep 1
+  floor="$floor$(on $A $PY $ROOT/tests/bench/zenoh_floor.py ping tcp/10.250.0.2:7449 $mode $zt 500 2000 64)"$'\n'
+  wait $pong_pid 2>/dev/null || true
 done
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
@@ -68,13 +75,14 @@ for rate in ${RATES:-500 1000 2000}; do
   echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
 done
 
-echo; echo "The bare network between the hosts (UDP, 64 bytes at 500 Hz, 2000 round trips):"; echo
+echo; echo "The bare network between the hosts, and zenoh over it (64 bytes at 500 Hz, 2000 round trips):"; echo
 echo "| network floor | round trip p50 µs | p90 µs | p99 µs |"; echo "|---|---|---|---|"
 printf '%s' "$floor" | python3 -c "
 import json, sys
 for line in sys.stdin:
     if line.strip():
-        d = json.loads(line); print('| UDP ping-pong, %s | %.0f | %.0f | %.0f |' % (d['mode'], d['p50_us'], d['p90_us'], d['p99_us']))"
+        d = json.loads(line); what = 'zenoh ping-pong (%s transport)' % d['transport'] if 'transport' in d else 'UDP ping-pong'
+        print('| %s, %s | %.0f | %.0f | %.0f |' % (what, d['mode'], d['p50_us'], d['p90_us'], d['p99_us']))"
 
 # Where each remote cycle's time went: the gateways' stamps joined with the run's recording.
 for rate in ${RATES:-500 1000 2000}; do

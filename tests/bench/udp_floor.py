@@ -28,26 +28,38 @@ def echo(port, mode):
         s.sendto(data, peer)
 
 
-def ping(addr, port, mode, rate, count, size):
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.setblocking(mode == "blocking")
-    payload, period, rtt = b"\0" * size, 1.0 / rate, []
+def round_trips(exchange, mode, rate, count):
+    """`count` timed calls of `exchange()` (one send and its answer) paced at `rate`, after 50
+    untimed ones: blocking sleeps to 200 µs before each send, polling spins. The round trips'
+    percentiles in µs."""
+    period, rtt = 1.0 / rate, []
     t_next = time.monotonic() + 0.2
     for i in range(count + 50):
-        # Paced at the rate: blocking sleeps to 200 µs before the send, polling spins.
         while (now := time.monotonic()) < t_next:
             if mode == "blocking":
                 time.sleep(max(0.0, t_next - now - 0.0002))
         t = time.perf_counter()
-        s.sendto(payload, (addr, port))
-        recv(s)
+        exchange()
         if i >= 50:
             rtt.append((time.perf_counter() - t) * 1e6)
         t_next += period
-    s.sendto(b"end", (addr, port))
     rtt.sort()
     p = lambda q: rtt[min(len(rtt) - 1, int(len(rtt) * q))]
-    print(json.dumps({"mode": mode, "p50_us": p(0.5), "p90_us": p(0.9), "p99_us": p(0.99), "n": len(rtt)}))
+    return {"p50_us": p(0.5), "p90_us": p(0.9), "p99_us": p(0.99), "n": len(rtt)}
+
+
+def ping(addr, port, mode, rate, count, size):
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setblocking(mode == "blocking")
+    payload = b"\0" * size
+
+    def exchange():
+        s.sendto(payload, (addr, port))
+        recv(s)
+
+    figures = round_trips(exchange, mode, rate, count)
+    s.sendto(b"end", (addr, port))
+    print(json.dumps({"mode": mode, **figures}))
 
 
 if __name__ == "__main__":

@@ -102,8 +102,8 @@ struct Service<'a> {
     run_delay: RunDelay,
     /// The bridge ended the run.
     ended: bool,
-    /// When the last encoder frame came (CLOCK_MONOTONIC, for the frame clock; and for the lost
-    /// bridge), and whether the lost bridge has been reported.
+    /// When the last encoder frame came: on CLOCK_MONOTONIC for the frame clock, as an `Instant`
+    /// for the lost bridge; and whether the lost bridge has been reported.
     arrived_ns: u64,
     last_frame: std::time::Instant,
     lost_reported: bool,
