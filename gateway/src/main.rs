@@ -74,9 +74,9 @@ struct Args {
     #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
     cpus: Vec<usize>,
     /// zenoh's batched transport with its QoS priorities instead of the default low-latency one
-    /// (no batching, a frame written by the thread that puts it, no priorities), which measured
-    /// fewer misses in every interleaved round (docs/two-hosts.md). Both gateways of a rig must
-    /// use the same transport.
+    /// (no batching, a frame written by the thread that puts it, no priorities), which halved the
+    /// link's one-way trip and missed fewer deadlines in ten of eleven interleaved pairs
+    /// (docs/two-hosts.md). Both gateways of a rig must use the same transport.
     #[arg(long)]
     batched: bool,
     /// A diagnostic: stamp each cycle-path frame as this gateway takes and passes it, and write

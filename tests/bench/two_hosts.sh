@@ -54,8 +54,9 @@ done
 zt=lowlatency; case " ${GW_ARGS:-} " in *" --batched "*) zt=batched;; esac
 for mode in blocking polling; do
   on $B $PY $ROOT/tests/bench/zenoh_floor.py pong tcp/10.250.0.2:7449 $mode $zt & pong_pid=$!; sleep 1
-  floor="$floor$(on $A $PY $ROOT/tests/bench/zenoh_floor.py ping tcp/10.250.0.2:7449 $mode $zt 500 2000 64)"$'\n'
-  wait $pong_pid 2>/dev/null || true
+  # A failed floor row must not stop the rig's table (the interface: the first table, whatever fails).
+  floor="$floor$(on $A $PY $ROOT/tests/bench/zenoh_floor.py ping tcp/10.250.0.2:7449 $mode $zt 500 2000 64 || true)"$'\n'
+  kill $pong_pid 2>/dev/null || true; wait $pong_pid 2>/dev/null || true
 done
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
