@@ -105,10 +105,10 @@ def draw_arm(ax, joints, topics, t):
 def plot(ax, topics, lines, title, window=None):
     """`lines`: (topic, field, joint, label, style); a line with no number (NaN, null) is left out."""
     for topic, field, i, label, style in lines:
-        xs = [m[0] for m in topics[topic] if window is None or window[0] <= m[0] <= window[1]]
-        ys = [m[1][field][i] for m in topics[topic] if window is None or window[0] <= m[0] <= window[1]]
+        shown = [m for m in topics[topic] if window is None or window[0] <= m[0] <= window[1]]
+        ys = [m[1][field][i] for m in shown]
         if any(y is not None for y in ys):
-            ax.plot(xs, [np.nan if y is None else y for y in ys], label=label, **style)
+            ax.plot([m[0] for m in shown], [np.nan if y is None else y for y in ys], label=label, **style)
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=6, ncol=3, loc="upper right")
     ax.tick_params(labelsize=7)

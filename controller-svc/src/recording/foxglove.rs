@@ -146,7 +146,7 @@ impl Arm {
 
     /// The JSON schema of the [`SIGNALS`] messages.
     pub fn signals_schema() -> String {
-        let joints = serde_json::json!({"type": "array", "items": {"type": ["number", "null"]}});
+        let (joints, flags) = (joint_numbers(), joint_flags());
         serde_json::json!({
             "type": "object",
             "title": SIGNALS_SCHEMA,
@@ -155,7 +155,7 @@ impl Arm {
                 "law": {"type": "string"}, "blend": {"type": "number"},
                 "e": joints, "tau": joints, "phi_hat": joints,
                 "phi_upper": joints, "phi_lower": joints,
-                "eso_fault": {"type": "array", "items": {"type": "boolean"}},
+                "eso_fault": flags,
                 "supervisor": {"type": "integer"},
             },
         })
@@ -169,8 +169,8 @@ impl Arm {
             "title": APPLIED_SCHEMA,
             "properties": {
                 "cycle": {"type": "integer"},
-                "tau": {"type": "array", "items": {"type": ["number", "null"]}},
-                "clamped": {"type": "array", "items": {"type": "boolean"}},
+                "tau": joint_numbers(),
+                "clamped": joint_flags(),
                 "brake": {"type": "boolean"},
             },
         })
@@ -186,6 +186,16 @@ impl Arm {
     pub fn robot_description_schema() -> &'static str {
         r#"{"type":"object","title":"std_msgs/String","properties":{"data":{"type":"string"}}}"#
     }
+}
+
+/// A JSON schema's per-joint numbers (NaN is written as null).
+fn joint_numbers() -> serde_json::Value {
+    serde_json::json!({"type": "array", "items": {"type": ["number", "null"]}})
+}
+
+/// A JSON schema's per-joint flags.
+fn joint_flags() -> serde_json::Value {
+    serde_json::json!({"type": "array", "items": {"type": "boolean"}})
 }
 
 /// Writes the per-cycle messages into reused buffers: no allocation once warm.

@@ -108,11 +108,10 @@ impl std::fmt::Debug for Recording {
 /// The topics ftc writes: `/<stream>` (JSON) and `/<stream>/raw`, and the Foxglove topics
 /// ([`super::foxglove`]).
 pub fn known_topics() -> Vec<String> {
-    use super::foxglove as fx;
     [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry]
         .iter()
         .flat_map(|s| [format!("/{}", s.as_str()), format!("/{}/raw", s.as_str())])
-        .chain(fx::TOPICS.map(String::from))
+        .chain(super::foxglove::TOPICS.map(String::from))
         .collect()
 }
 

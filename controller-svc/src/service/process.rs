@@ -102,10 +102,9 @@ struct Service<'a> {
     run_delay: RunDelay,
     /// The bridge ended the run.
     ended: bool,
-    /// When the last encoder frame came: on CLOCK_MONOTONIC for the frame clock, as an `Instant`
-    /// for the lost bridge; and whether the lost bridge has been reported.
+    /// When the last encoder frame came (CLOCK_MONOTONIC: the frame clock's phase, the lost
+    /// bridge), and whether the lost bridge has been reported.
     arrived_ns: u64,
-    last_frame: std::time::Instant,
     lost_reported: bool,
     tally: Tally,
 }
@@ -141,7 +140,6 @@ pub fn serve(cfg: &RigConfig, options: &ServiceOptions) -> Result<(), Controller
         lateness: Lateness::new((cfg.file().deadline.fraction * cfg.period_s() * 0.5e9) as u64),
         ended: false,
         arrived_ns: 0,
-        last_frame: std::time::Instant::now(),
         lost_reported: false,
         tally: Tally::default(),
     };
@@ -212,7 +210,6 @@ impl Service<'_> {
             }
         };
         self.arrived_ns = monotonic_ns();
-        self.last_frame = std::time::Instant::now();
         if self.lost_reported {
             self.lost_reported = false;
             tracing::info!(k = f.k, "the bridge is back");
@@ -240,7 +237,8 @@ impl Service<'_> {
 
     /// No frame came: the control thread's commands, and a bridge gone for [`BRIDGE_LOST`].
     fn no_frame(&mut self) {
-        let lost = self.tally.cycles > 0 && !self.ended && self.last_frame.elapsed() > BRIDGE_LOST;
+        let silent_ns = monotonic_ns().saturating_sub(self.arrived_ns);
+        let lost = self.tally.cycles > 0 && !self.ended && silent_ns > BRIDGE_LOST.as_nanos() as u64;
         if lost && !self.lost_reported {
             self.lost_reported = true;
             self.tally.bridge_lost += 1;
