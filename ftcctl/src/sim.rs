@@ -59,8 +59,16 @@ fn run_one(
             return Err(runtime(format!("{law}: {e}")));
         }
     };
-    let rep = run_folder::write_run(dir, cfg, law, "lockstep-in-process", &rows, rows.len() as u64, None)
-        .map_err(runtime)?;
+    let rep = run_folder::write_run(
+        dir,
+        cfg,
+        law,
+        "lockstep-in-process",
+        &rows,
+        rows.len() as u64,
+        Default::default(),
+    )
+    .map_err(runtime)?;
     if let Some(log) = log {
         log.finish(&recording::folder_attachments(dir, cfg)).map_err(runtime)?;
     }

@@ -10,6 +10,7 @@ use crate::{default_out, law, load, runtime, summary_line, usage, with_law, Fail
 use clap::Args;
 use controller_svc::control::hot_swap::ScriptedSwitch;
 use controller_svc::recording::{self, Live, McapLog, RunInfo};
+use controller_svc::run::report::Measured;
 use controller_svc::run::run_folder::{self, LawFigures};
 use controller_svc::service::telemetry::Recorder;
 use ftc_shared::config::control::ControlChoice;
@@ -347,6 +348,7 @@ impl<'a> Rig<'a> {
     /// Writes the run folder from the recorded frames and says what happened.
     fn finish(&self, recorder: Recorder, mut ended: Supervision) -> Result<(), Failure> {
         let (cfg, law, out, cycles) = (&self.cfg, self.law, &self.out, self.cfg.cycles());
+        let link = recorder.link();
         let (rows, gaps, mcap) = recorder.finish();
         let mode_name = if self.realtime { "realtime" } else { "lockstep" };
         let deadline = if self.realtime { read_deadline(&self.deadline_path) } else { None };
@@ -358,7 +360,8 @@ impl<'a> Rig<'a> {
         };
         if let Some((code, message)) = failed {
             let done = rows.len() as u64;
-            let written = run_folder::write_run(out, cfg, law, mode_name, &rows, done, deadline)
+            let measured = Measured { deadline, link };
+            let written = run_folder::write_run(out, cfg, law, mode_name, &rows, done, measured)
                 .map_err(|e| e.to_string())
                 .and_then(|_| finish_mcap(out, cfg, mcap).map_err(|f| f.message));
             let written = match written {
@@ -377,8 +380,8 @@ impl<'a> Rig<'a> {
                 self.deadline_path.display()
             )));
         }
-        let rep =
-            run_folder::write_run(out, cfg, law, mode_name, &rows, cycles, deadline).map_err(runtime)?;
+        let rep = run_folder::write_run(out, cfg, law, mode_name, &rows, cycles, Measured { deadline, link })
+            .map_err(runtime)?;
         let services = merge_parts(out, rep.deadline.as_ref(), ended.cpu);
         finish_mcap(out, cfg, mcap)?;
         print_summary(&rep, rows.len(), gaps, &ended);
@@ -437,6 +440,9 @@ fn print_summary(rep: &controller_svc::run::report::Report, rows: usize, gaps: u
     }
     if let Some(d) = &rep.deadline {
         print!("{}", controller_svc::run::report::deadline_markdown(d));
+    }
+    if let Some(l) = &rep.link {
+        print!("{}", controller_svc::run::report::link_markdown(l, rep.deadline.as_ref()));
     }
     println!(
         "{rows} cycles through three processes in {:.2} s ({:.0} cycles/s); telemetry gaps: {gaps}",

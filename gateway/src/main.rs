@@ -9,8 +9,8 @@
 
 mod channels;
 mod error;
+mod hops;
 mod keys;
-mod stamps;
 mod status;
 mod streams;
 
@@ -79,10 +79,6 @@ struct Args {
     /// (docs/two-hosts.md). Both gateways of a rig must use the same transport.
     #[arg(long)]
     batched: bool,
-    /// A diagnostic: stamp each cycle-path frame as this gateway takes and passes it, and write
-    /// the stamps to DIR when it stops (`tests/bench/link_hops.py` makes the per-hop table).
-    #[arg(long, value_name = "DIR")]
-    stamps: Option<PathBuf>,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
     wait_s: f64,
@@ -293,6 +289,7 @@ fn stream_threads(
     let rig = args.rig.as_str();
     let mut threads = Vec::new();
     let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
+    let ring = Arc::new(hops::HandoverRing::default());
     for (index, stream) in streams.into_iter().enumerate() {
         let carry = Carry {
             session: session.clone(),
@@ -302,7 +299,7 @@ fn stream_threads(
             stop: stop.clone(),
             index,
             cycle_path: plan.cycle_path(stream),
-            stamps: args.stamps.clone().filter(|_| plan.cycle_path(stream)),
+            ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

@@ -11,18 +11,18 @@
 //! ones. A frame from the link of the wrong size is refused and counted.
 
 use crate::error::CarryError;
+use crate::hops::{self, HandoverRing, Stamped};
 use crate::keys;
-use crate::stamps::Stamps;
 use crate::status::{add, worth_logging, Counts};
 use ftc_shared::config::Mode;
-use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, LinkFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::{Outlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
+use ftc_shared::monitor::link::Handovers;
 use ftc_shared::platform::clock::monotonic_ns;
 use ftc_shared::platform::stop::StopFlag;
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
-use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use zenoh::qos::{CongestionControl, Priority};
@@ -41,14 +41,14 @@ pub struct Carry {
     pub stop: StopFlag,
     /// The index of the stream in `status::STREAMS`.
     pub index: usize,
-    /// The stream is on the cycle path across the link.
+    /// The stream is on the cycle path across the link: its frames carry their hand-overs.
     pub cycle_path: bool,
-    /// `--stamps DIR`: this stream's frames are stamped (`stamps`).
-    pub stamps: Option<PathBuf>,
+    /// The controller's host: the encoder's hand-overs, kept for its cycle's torque.
+    pub ring: Option<Arc<HandoverRing>>,
 }
 
-/// A stream's frame: its cycle, for the stamps.
-pub trait Frame: Debug + Copy + ZeroCopySend + bytemuck::Pod {
+/// A stream's frame: its cycle, and what it says of its hand-overs.
+pub trait Frame: Debug + Copy + ZeroCopySend + bytemuck::Pod + Stamped {
     fn k(&self) -> u64;
 }
 
@@ -56,6 +56,9 @@ macro_rules! frames {
     ($($t:ty),*) => { $(impl Frame for $t { fn k(&self) -> u64 { self.k } })* };
 }
 frames!(EncoderFrame, TorqueFrame, DriveFrame, PlantFrame, TelemetryFrame);
+impl Stamped for DriveFrame {}
+impl Stamped for PlantFrame {}
+impl Stamped for TelemetryFrame {}
 
 impl Carry {
     fn congestion(&self) -> CongestionControl {
@@ -100,17 +103,18 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
         ),
         _ => None,
     };
-    let mut stamps = carry.stamps.as_deref().map(Stamps::new);
     while !carry.stop.is_set() {
         let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO)? else {
             continue;
         };
-        let taken = monotonic_ns();
-        let put = publisher.put(bytemuck::bytes_of(&frame).to_vec()).wait();
-        if let Some(stamps) = &mut stamps {
-            stamps.record(frame.k(), taken, monotonic_ns());
-        }
-        if let Err(e) = put {
+        let handovers = carry.cycle_path.then(|| {
+            let read = monotonic_ns();
+            let mut h = carry.ring.as_ref().map_or_else(Handovers::default, |r| r.get(frame.k()));
+            frame.stamp(&mut h);
+            hops::exported(stream, &mut h, read, monotonic_ns());
+            h
+        });
+        if let Err(e) = publisher.put(hops::to_wire(&frame, handovers.as_ref())).wait() {
             tracing::warn!("{key}: {e}");
             continue;
         }
@@ -127,25 +131,37 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
             }
         }
     }
-    if let Some(stamps) = &stamps {
-        stamps.write(&format!("out-{}", stream.as_str()));
-    }
     Ok(())
 }
 
 /// Publishes here what the link carries of `stream` until `stop`. Refused when the stream
 /// already has a publisher on this host (its process runs here, or another gateway). Each frame is
 /// published from zenoh's own callback: a thread of ours between the two would cost every frame a
-/// wake-up (~50 µs here), twice a cycle for a remote controller.
+/// wake-up (~50 µs here), twice a cycle for a remote controller. The rig's host publishes each
+/// remote cycle's hand-overs as it publishes its torque (`LinkFrame`, for the recorder).
 pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> {
     let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)?;
     let outlet = node
         .outlet::<T>(stream)
         .map_err(|source| CarryError::ProducedHere { stream: stream.as_str(), source })?;
+    let link = if carry.cycle_path && stream == Stream::Torque {
+        Some(
+            node.outlet::<LinkFrame>(Stream::Link)
+                .map_err(|source| CarryError::ProducedHere { stream: Stream::Link.as_str(), source })?,
+        )
+    } else {
+        None
+    };
     let key = keys::stream(&carry.rig, stream);
-    let stamps = carry.stamps.as_deref().map(Stamps::new);
-    let end = Arc::new(Mutex::new(ImportEnd { outlet, _node: node, stamps }));
-    let end_at_stop = Arc::clone(&end);
+    let end = Mutex::new(ImportEnd {
+        outlet,
+        link,
+        _node: node,
+        stream,
+        cycle_path: carry.cycle_path,
+        ring: carry.ring.clone(),
+        unlinked: 0,
+    });
     let failed: Arc<Mutex<Option<IpcError>>> = Arc::default();
     let (counts, index, failure, name) =
         (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
@@ -155,30 +171,24 @@ pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
         .callback(move |sample| {
             let taken = monotonic_ns();
             let bytes = sample.payload().to_bytes();
-            if bytes.len() != std::mem::size_of::<T>() {
-                let n = add(&counts.malformed_frames);
-                if worth_logging(n) {
-                    tracing::warn!(
-                        "{name}: refused a {}-byte frame ({} bytes expected; {n} malformed frames so far)",
-                        bytes.len(),
-                        std::mem::size_of::<T>()
-                    );
-                }
-                return;
-            }
-            let frame: T = bytemuck::pod_read_unaligned(&bytes);
             let Ok(mut end) = end.lock() else { return };
-            let sent = end.outlet.send(frame);
-            if let Some(stamps) = &mut end.stamps {
-                stamps.record(frame.k(), taken, monotonic_ns());
-            }
-            match sent {
-                Ok(()) => {
+            match end.publish(&bytes, taken) {
+                Some(Ok(())) => {
                     add(&counts.frames_in[index]);
                 }
-                Err(e) => {
+                Some(Err(e)) => {
                     if let Ok(mut f) = failure.lock() {
                         f.get_or_insert(e);
+                    }
+                }
+                None => {
+                    let n = add(&counts.malformed_frames);
+                    if worth_logging(n) {
+                        tracing::warn!(
+                            "{name}: refused a {}-byte frame ({} bytes expected; {n} malformed frames so far)",
+                            bytes.len(),
+                            hops::wire_size::<T>(end.cycle_path)
+                        );
                     }
                 }
             }
@@ -192,23 +202,51 @@ pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
         std::thread::sleep(TURN);
     }
     drop(subscriber);
-    if let Some(stamps) = end_at_stop.lock().ok().as_ref().and_then(|end| end.stamps.as_ref()) {
-        stamps.write(&format!("in-{}", stream.as_str()));
-    }
     Ok(())
 }
 
-/// The iceoryx2 end of an import: its node and its publisher, used only under the import's
+/// The iceoryx2 end of an import: its node and its publishers, used only under the import's
 /// mutex, from zenoh's callback threads.
 struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
     outlet: Outlet<T>,
+    /// The rig's host, torque: each cycle's hand-overs.
+    link: Option<Outlet<LinkFrame>>,
     _node: RigNode,
-    stamps: Option<Stamps>,
+    stream: Stream,
+    cycle_path: bool,
+    ring: Option<Arc<HandoverRing>>,
+    /// Hand-overs that could not be published.
+    unlinked: u64,
+}
+
+impl<T: Frame> ImportEnd<T> {
+    /// Publishes a frame from the link, taken at `taken`; `None` for bytes of the wrong size.
+    fn publish(&mut self, bytes: &[u8], taken: u64) -> Option<Result<(), IpcError>> {
+        let (frame, mut h) = hops::from_wire::<T>(bytes, self.cycle_path)?;
+        if !self.cycle_path {
+            return Some(self.outlet.send(frame));
+        }
+        hops::imported(self.stream, &mut h, taken, monotonic_ns());
+        if let Some(ring) = &self.ring {
+            ring.put(frame.k(), &h);
+        }
+        let sent = self.outlet.send(frame);
+        if let Some(link) = self.link.as_ref().filter(|_| sent.is_ok()) {
+            frame.stamp(&mut h);
+            if let Err(e) = link.send(LinkFrame { k: frame.k(), handovers: h }) {
+                self.unlinked += 1;
+                let n = self.unlinked;
+                if worth_logging(n) {
+                    tracing::warn!("a remote cycle's hand-overs were not published ({n} so far): {e}");
+                }
+            }
+        }
+        Some(sent)
+    }
 }
 
 // SAFETY: iceoryx2's `ipc` ports are not `Send` because their handles share single-threaded
 // reference counts with the node and service they came from. An `ImportEnd` owns its node and
 // every handle made from it, nothing outside refers to them, and the mutex around it lets one
-// thread at a time touch any of them (zenoh's callback, and the import's thread reading the
-// stamps at stop; whichever drops the last `Arc` drops them all together).
+// thread at a time touch any of them (zenoh's callbacks; the subscriber drops it with itself).
 unsafe impl<T: Debug + Copy + ZeroCopySend + 'static> Send for ImportEnd<T> {}

@@ -4,7 +4,9 @@
 # the machine's floor, a remote request's round trip and the telemetry a remote client gets.
 # Needs root (two network namespaces joined by a veth pair, as tests/src/hosts.rs makes them) and
 # a release build (cargo build --release --workspace). Prints Markdown tables: the rig's, the
-# network's floor, each rate's remote cycle hop by hop, the remote requests'.
+# network's floor, what the link adds against it, the tracking remote against local and against
+# the remote run's lockstep twin, each rate's remote cycle hop by hop (report.json → link), the
+# remote requests'.
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
 #   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1)
@@ -64,16 +66,18 @@ for rate in ${RATES:-500 1000 2000}; do
   c=$(cfg $rate realtime)
   on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"
-  on $A $BIN/ftcctl up --remote-controller --config $c --rig r$rate --out $W/remote-$rate --quiet > $W/remote-$rate.log 2>&1 &
+  on $A $BIN/ftcctl up --remote-controller --twin --config $c --rig r$rate --out $W/remote-$rate --quiet > $W/remote-$rate.log 2>&1 &
   up=$!
-  mkdir -p $W/stamps-$rate
-  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${GW_PRIO:-75} --stamps $W/stamps-$rate ${GW_ARGS:-} > /dev/null 2> $W/gwa-$rate.log &
-  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} --stamps $W/stamps-$rate ${GW_ARGS:-} > /dev/null 2> $W/gwb-$rate.log &
+  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwa-$rate.log &
+  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwb-$rate.log &
   sleep 1
   on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$rate.log &
   wait $up
   for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
   echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
+  # The twin's comparison moves aside; the remote run is then compared with the local one.
+  for f in md json; do mv $W/remote-$rate/compare.$f $W/remote-$rate/compare-twin.$f 2>/dev/null || true; done
+  $BIN/ftcctl compare $W/local-$rate $W/remote-$rate --json > /dev/null 2>> $W/compare.log || true
 done
 
 echo; echo "The bare network between the hosts, and zenoh over it (64 bytes at 500 Hz, 2000 round trips):"; echo
@@ -85,10 +89,47 @@ for line in sys.stdin:
         d = json.loads(line); what = 'zenoh ping-pong (%s transport)' % d['transport'] if 'transport' in d else 'UDP ping-pong'
         print('| %s, %s | %.0f | %.0f | %.0f |' % (what, d['mode'], d['p50_us'], d['p90_us'], d['p99_us']))"
 
-# Where each remote cycle's time went: the gateways' stamps joined with the run's recording.
+# What the link adds (remote p50 − local p50 of the same rate) against the polling UDP round
+# trip, and the tracking: remote against local, and against the remote run's lockstep twins.
+printf '%s' "$floor" > $W/floor.jsonl
+python3 - $W ${RATES:-500 1000 2000} <<'PY'
+import json, os, sys
+w, rates = sys.argv[1], sys.argv[2:]
+udp = [json.loads(l) for l in open(f"{w}/floor.jsonl") if l.strip() and "transport" not in l]
+poll = next((d["p50_us"] for d in udp if d["mode"] == "polling"), float("nan"))
+def load(path):
+    try: return json.load(open(path))
+    except (OSError, ValueError): return None
+def ratio(c, phase):
+    p = next((p for p in (c or {}).get("phases", []) if p["name"] == phase), None)
+    r = p and p["worst_joint"]["median_abs_e_rad"]["ratio"]
+    return "–" if r is None else "×%.2f" % r
+print("\nWhat the link adds, against the bare network measured above (UDP polling round trip p50 %.0f µs):\n" % poll)
+print("| rate, the link's cost | local p50 µs | remote p50 µs | remote − local µs | ÷ UDP polling round trip | remote p99 µs | remote ÷ local miss ratio |")
+print("|---|---|---|---|---|---|---|")
+for r in rates:
+    l, m = load(f"{w}/local-{r}/deadline.json"), load(f"{w}/remote-{r}/deadline.json")
+    if not l or not m: continue
+    add = m["latency_us"]["p50"] - l["latency_us"]["p50"]
+    miss = m["miss_ratio"] / l["miss_ratio"] if l["miss_ratio"] else float("inf")
+    print("| %s Hz | %.0f | %.0f | %.0f | %.1f | %.0f | %.1f |" % (r, l["latency_us"]["p50"], m["latency_us"]["p50"], add, add / poll, m["latency_us"]["p99"], miss))
+print("\nTracking, worst joint's median |e| (ftcctl compare, over the cycles no flag touched):\n")
+print("| rate, tracking | remote ÷ local, before the fault | after | remote ÷ its lockstep twin at the measured delay (µs), before | remote ÷ zero-delay twin, before |")
+print("|---|---|---|---|---|")
+for r in rates:
+    d = f"{w}/remote-{r}"
+    c, rep = load(f"{d}/compare.json"), load(f"{d}/report.json") or {}
+    t = rep.get("twin", {})
+    if not c: continue
+    print("| %s Hz | %s | %s | %s (%s) | %s |" % (r, ratio(c, "before_fault"), ratio(c, "after_fault"),
+          ratio(t.get("comparison"), "before_fault"), t.get("apply_delay_us", "–"), ratio(t.get("zero_delay", {}).get("comparison"), "before_fault")))
+PY
+
+# Where each remote cycle's time went: the run's report (report.json → link), from the hand-over
+# times each frame carries across the link.
 for rate in ${RATES:-500 1000 2000}; do
-  echo; echo "Remote cycle at $rate Hz, hop by hop:"; echo
-  $PY tests/bench/link_hops.py $W/stamps-$rate $W/remote-$rate || true
+  echo; echo "Remote cycle at $rate Hz, hop by hop:"
+  sed -n '/^| hop | host/,/^The hops/p' $W/remote-$rate/report.md || true
 done
 
 # A request's round trip and the telemetry a remote client reads, on a lockstep rig (as fast as it goes).

@@ -4,7 +4,8 @@
 //! A's gateway allows control; its telemetry reaches a Python zenoh client without gaps; a dying
 //! or stalled gateway leaves the rig running; a controller on B runs the rig in lockstep
 //! bit-identical to `ftcctl sim`, and in real time rides out a cut link by a safe stop and its
-//! recovery; with mutual TLS a client without the certificate is refused.
+//! recovery, reports its cycle hop by hop and runs its lockstep twin; with mutual TLS a client
+//! without the certificate is refused.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_tests::hosts::{Host, TwoHosts};
@@ -186,15 +187,15 @@ fn remote_config(dir: &Path, mode: &str, duration_s: f64, edits: &[(&str, &str)]
     realtime_config(dir, &[&[("duration_s = 20.0", run.as_str())][..], edits].concat())
 }
 
-/// `ftcctl up --remote-controller` on A with the gateways and controller-svc on B; the run's
-/// output. The controller starts a second after the gateways, as an operator's would: `up` has
+/// `ftcctl up --remote-controller UP_ARGS` on A with the gateways and controller-svc on B; the
+/// run's output. The controller starts a second after the gateways, as an operator's would: `up` has
 /// asked for it through them by then, and the far gateway's "nobody answers here" is no answer.
 /// A failure in `during` ends the run and says what `up` printed.
 fn remote_controller_run(
     hosts: &TwoHosts,
     rig: &str,
     cfg: &Path,
-    out: &Path,
+    (out, up_args): (&Path, &[&str]),
     during: impl FnOnce(),
 ) -> Output {
     let dir = out.parent().unwrap();
@@ -203,6 +204,7 @@ fn remote_controller_run(
         .command(bin("ftcctl"))
         .args(["up", "--remote-controller", "--config", cfg.to_str().unwrap(), "--rig", rig])
         .args(["--out", out.to_str().unwrap(), "--quiet"])
+        .args(up_args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -234,7 +236,7 @@ fn a_controller_on_host_b_runs_the_rig_in_lockstep_bit_identical_to_sim() {
     let (rig, dir) = ("test-net-remote-ls", scratch("network-remote-ls"));
     let cfg = remote_config(&dir, "lockstep", 4.0, &[]);
     let (up_dir, sim_dir) = (dir.join("up"), dir.join("sim"));
-    let up = remote_controller_run(&hosts, rig, &cfg, &up_dir, || {});
+    let up = remote_controller_run(&hosts, rig, &cfg, (&up_dir, &[]), || {});
     assert!(up.status.success(), "up --remote-controller: {}", text(&up));
     assert!(text(&up).contains("telemetry gaps: 0"), "{}", text(&up));
     let sim = Command::new(bin("ftcctl"))
@@ -262,7 +264,7 @@ fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
         let edits = [("rate_hz = 500.0", "rate_hz = 400.0"), ("fraction = 0.5", "fraction = 0.9")];
         let cfg = remote_config(&dir, "realtime", 10.0, &edits);
         let out = dir.join("up");
-        let up = remote_controller_run(&hosts, rig, &cfg, &out, || {
+        let up = remote_controller_run(&hosts, rig, &cfg, (&out, &[]), || {
             wait_for_cycle(&hosts.a, rig, 1200);
             hosts.a.set_link(false);
             std::thread::sleep(Duration::from_millis(200));
@@ -278,6 +280,47 @@ fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
             .unwrap_or_else(|| panic!("no safe stop for the cut link: {deadline}"));
         assert!(cut["recovered_at"].as_u64().is_some(), "the rig did not recover: {cut}");
         assert!(cut["cause"].as_str().unwrap().contains("controller answers missing"), "{cut}");
+    });
+}
+
+/// Where a remote cycle's time goes: `report.json` → `link` has each hop, and their means add up
+/// to the bridge's own encoder → torque latency (measured apart, at the bridge) within 10 %: no
+/// hop is missing or counted twice, and none mixes the two hosts' clocks. `--twin` runs the
+/// lockstep twin at the remote loop's measured median delay. 400 Hz and 90 % of the period, as
+/// for the cut: the link's timing is measured by tests/bench/two_hosts.sh, not asserted here.
+#[test]
+fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay() {
+    let Some(hosts) = two_hosts() else { return };
+    ftc_tests::twice_on_a_stall("remote controller hops", || {
+        let _slot = ftc_tests::realtime_slot();
+        let (rig, dir) = ("test-net-remote-hops", scratch("network-remote-hops"));
+        let edits = [("rate_hz = 500.0", "rate_hz = 400.0"), ("fraction = 0.5", "fraction = 0.9")];
+        let cfg = remote_config(&dir, "realtime", 6.0, &edits);
+        let out = dir.join("up");
+        let up = remote_controller_run(&hosts, rig, &cfg, (&out, &["--twin"]), || {});
+        assert!(up.status.success(), "up --remote-controller --twin: {}", text(&up));
+        let report: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        let link = &report["link"];
+        let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
+        let keys: Vec<&str> = hops.iter().map(|h| h["key"].as_str().unwrap()).collect();
+        assert_eq!(keys.len(), 10, "{keys:?}");
+        assert!(keys.contains(&"link_round_trip") && keys.contains(&"controller_wake"), "{keys:?}");
+        let on_time = report["deadline"]["on_time"].as_u64().unwrap();
+        let booked = link["cycles"].as_u64().unwrap();
+        assert!(booked * 10 >= on_time * 9, "{booked} cycles booked of {on_time} answered on time");
+        let sum: f64 = hops.iter().map(|h| h["us"]["mean"].as_f64().unwrap()).sum();
+        let latency = report["deadline"]["latency_us"]["mean"].as_f64().unwrap();
+        assert!(latency > 0.0, "{}", report["deadline"]["latency_us"]);
+        assert!(
+            (sum - latency).abs() <= 0.1 * latency,
+            "the hops add up to {sum:.1} µs, the bridge measured {latency:.1} µs: {link}"
+        );
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(md.contains("## The remote cycle hop by hop"), "{md}");
+        let median = report["deadline"]["apply_delay_us"]["p50"].as_f64().unwrap();
+        assert_eq!(report["twin"]["apply_delay_us"].as_f64(), Some(median.round()), "{}", report["twin"]);
+        assert!(out.join("compare.json").exists() && out.join("twin/trace.csv").exists());
     });
 }
 

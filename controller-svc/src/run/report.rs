@@ -5,6 +5,7 @@ use crate::control::hot_swap::Transfer;
 use crate::control::supervisor::Reason;
 use crate::recording::trace::{CycleFlags, TraceRow};
 use ftc_shared::config::control::{ControlChoice, Guard, LawName, VelocitySource};
+use ftc_shared::monitor::link::LinkReport;
 use ftc_shared::monitor::stats::{DeadlineReport, Percentiles};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -213,6 +214,17 @@ pub struct Report {
     /// The bridge's deadline report (realtime runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deadline: Option<DeadlineReport>,
+    /// A controller on another host: its cycle hop by hop (`monitor::link`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkReport>,
+}
+
+/// What the rig measured of a run beside its trace: the bridge's deadlines (real time) and a
+/// remote controller's hops.
+#[derive(Clone, Debug, Default)]
+pub struct Measured {
+    pub deadline: Option<DeadlineReport>,
+    pub link: Option<LinkReport>,
 }
 
 fn phase<const N: usize>(name: &str, rows: &[&TraceRow<N>], t_start: f64, t_end: f64) -> Phase {
@@ -307,6 +319,9 @@ pub fn markdown(r: &Report) -> String {
     supervisor_markdown(&mut s, &r.supervisor);
     if let Some(d) = &r.deadline {
         s.push_str(&deadline_markdown(d));
+    }
+    if let Some(l) = &r.link {
+        s.push_str(&link_markdown(l, r.deadline.as_ref()));
     }
     let _ = writeln!(s, "\n## Plots\n");
     for (f, what) in [
@@ -455,6 +470,32 @@ fn row(s: &mut String, name: &str, p: &Percentiles) {
 }
 
 /// The deadline table, for people (also printed by `ftcctl up`).
+/// A remote controller's cycle hop by hop, beside the bridge's own latency.
+pub fn link_markdown(l: &LinkReport, deadline: Option<&DeadlineReport>) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "\n## The remote cycle hop by hop ({} cycles answered on time)\n", l.cycles);
+    let _ = writeln!(s, "Each hop on one host's clock (A: the rig's, B: the controller's); across the link only the round trip.\n");
+    let _ = writeln!(s, "| hop | host | p50 µs | p90 µs | p99 µs | mean µs |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let line = |s: &mut String, what: &str, host: &str, p: &Percentiles| {
+        let _ =
+            writeln!(s, "| {what} | {host} | {:.0} | {:.0} | {:.0} | {:.1} |", p.p50, p.p90, p.p99, p.mean);
+    };
+    for h in &l.hops {
+        line(&mut s, h.what, h.host, &h.us);
+    }
+    line(&mut s, "total: latched → the bridge's drive frame out", "A", &l.total_us);
+    if let Some(d) = deadline {
+        line(&mut s, "the bridge's encoder → torque latency", "A", &d.latency_us);
+    }
+    let _ = writeln!(s, "\nThe hops' means add up to {:.1} µs.", l.hop_means_sum_us);
+    if l.unbooked_cycles > 0 {
+        let _ =
+            writeln!(s, "{} cycles had a stamp missing or out of order and are left out.", l.unbooked_cycles);
+    }
+    s
+}
+
 pub fn deadline_markdown(d: &DeadlineReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "\n## Deadlines ({} Hz, deadline {:.0} µs)\n", d.rate_hz, d.deadline_us);

@@ -3,10 +3,9 @@
 
 use crate::recording::trace::{self, TraceRow};
 use crate::run::plot;
-use crate::run::report::{self, Report};
+use crate::run::report::{self, Measured, Report};
 use ftc_shared::config::control::ControlChoice;
 use ftc_shared::config::{ConfigError, RigConfig};
-use ftc_shared::monitor::stats::DeadlineReport;
 use serde::Serialize;
 use std::path::Path;
 
@@ -58,6 +57,7 @@ pub fn report<const N: usize>(
         switches: report::switches(rows, cfg.file().rig.rate_hz, params.blend_cycles),
         supervisor: report::SupervisorSummary::of(rows),
         deadline: None,
+        link: None,
     })
 }
 
@@ -69,16 +69,16 @@ pub fn write_run<const N: usize>(
     mode: &'static str,
     rows: &[TraceRow<N>],
     expected_cycles: u64,
-    deadline: Option<DeadlineReport>,
+    measured: Measured,
 ) -> Result<Report, RunFolderError> {
     write_config(dir, cfg, law)?;
     let trace_path = dir.join("trace.csv");
     trace::write_csv(&trace_path, rows).map_err(io(&trace_path))?;
     let mut rep = report(cfg, law, mode, rows, expected_cycles)?;
-    if let Some(d) = &deadline {
+    if let Some(d) = &measured.deadline {
         plot::latency_histogram(&dir.join("latency_histogram.png"), d)?;
     }
-    rep.deadline = deadline;
+    (rep.deadline, rep.link) = (measured.deadline, measured.link);
     let json = serde_json::to_string_pretty(&rep)
         .map_err(|e| RunFolderError::Io { path: "report.json".into(), reason: e.to_string() })?;
     write(&dir.join("report.json"), &json)?;

@@ -16,12 +16,13 @@ use crate::recording::{McapLog, RecordError};
 use ftc_shared::config::control::LawName;
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{
-    plant_flags, status, telemetry_flags, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame,
-    NO_SWITCH,
+    plant_flags, status, telemetry_flags, DriveFrame, EncoderFrame, LinkFrame, PlantFrame, TelemetryFrame,
+    TorqueFrame, NO_SWITCH,
 };
 use ftc_shared::ipc::stream::{Inlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
 use ftc_shared::model::dynamics::VecN;
+use ftc_shared::monitor::link::{LinkBook, LinkReport};
 use ftc_shared::JOINTS;
 use std::collections::BTreeMap;
 
@@ -195,6 +196,9 @@ pub struct Recorder {
     telemetry_in: Inlet<TelemetryFrame>,
     drive_in: Inlet<DriveFrame>,
     plant_in: Inlet<PlantFrame>,
+    /// A controller on another host: each cycle's hand-overs, from the rig host's gateway.
+    link_in: Inlet<LinkFrame>,
+    link: LinkBook,
     cycles: u64,
     mode: Mode,
     newest_plant: Option<PlantFrame>,
@@ -228,6 +232,8 @@ impl Recorder {
             telemetry_in: node.tap(Stream::Telemetry)?,
             drive_in: node.tap(Stream::Drive)?,
             plant_in: node.tap(Stream::Plant)?,
+            link_in: node.tap(Stream::Link)?,
+            link: LinkBook::default(),
             cycles,
             mode,
             newest_plant: None,
@@ -333,6 +339,10 @@ impl Recorder {
                 self.plant_skipped(&f);
             }
         }
+        while let Some(f) = self.link_in.try_recv()? {
+            self.link.handovers(f.k, f.handovers);
+            n += 1;
+        }
         while let Some(f) = self.drive_in.try_recv()? {
             n += 1;
             // The lockstep START frame carries no cycle of its own.
@@ -342,12 +352,18 @@ impl Recorder {
             if f.kind != ftc_shared::ipc::frames::drive_kind::APPLY {
                 continue;
             }
+            self.link.drive(f.k, f.t_sent_ns, f.status & (status::HOLD | status::UNANSWERED) == 0);
             self.update(f.k, |p| p.drive = Some(f));
             if self.mode == Mode::Realtime {
                 self.drive_followed(f.k, f.status);
             }
         }
         Ok(n)
+    }
+
+    /// A remote controller's cycle hop by hop (`report.json` → `link`); `None` for a local one.
+    pub fn link(&self) -> Option<LinkReport> {
+        self.link.report()
     }
 
     /// Cycles with every part recorded.

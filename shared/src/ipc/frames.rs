@@ -224,6 +224,16 @@ pub struct TelemetryFrame {
     pub switch_reason: u32,
 }
 
+/// Gateway A → recorder, cycle k of a controller on another host: when each hand-over of the
+/// cycle happened, on each host's clock (`monitor::link`).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+#[type_name("ftc::LinkFrame/v1")]
+pub struct LinkFrame {
+    pub k: u64,
+    pub handovers: crate::monitor::link::Handovers,
+}
+
 /// `TelemetryFrame::flags`.
 pub mod telemetry_flags {
     /// The controller stood by (the drive was in safe stop).

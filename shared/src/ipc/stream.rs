@@ -41,6 +41,8 @@ pub enum Stream {
     Drive,
     Plant,
     Telemetry,
+    /// A remote cycle's hand-over times (`LinkFrame`), from the rig host's gateway.
+    Link,
     /// Any other stream, with the control streams' QoS (benchmarks, tools).
     Named(&'static str),
 }
@@ -53,6 +55,7 @@ impl Stream {
             Stream::Drive => "drive",
             Stream::Plant => "plant",
             Stream::Telemetry => "telemetry",
+            Stream::Link => "link",
             Stream::Named(name) => name,
         }
     }

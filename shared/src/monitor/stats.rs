@@ -14,6 +14,9 @@ pub struct Percentiles {
     pub p99_9: f64,
     pub p99_99: f64,
     pub max: f64,
+    /// The mean (means add up where percentiles do not: `monitor::link`'s hops).
+    #[serde(default)]
+    pub mean: f64,
 }
 
 /// A histogram of durations in ns, 1 ns to 100 s at 3 significant digits.
@@ -85,6 +88,7 @@ impl Durations {
             p99_9: q(0.999),
             p99_99: q(0.9999),
             max: self.0.max() as f64 / 1e3,
+            mean: self.0.mean() / 1e3,
         }
     }
 
