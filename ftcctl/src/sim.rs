@@ -59,16 +59,7 @@ fn run_one(
             return Err(runtime(format!("{law}: {e}")));
         }
     };
-    let rep = run_folder::write_run(
-        dir,
-        cfg,
-        law,
-        "lockstep-in-process",
-        &rows,
-        rows.len() as u64,
-        Default::default(),
-    )
-    .map_err(runtime)?;
+    let rep = run_folder::write_simulated(dir, cfg, law, &rows).map_err(runtime)?;
     if let Some(log) = log {
         log.finish(&recording::folder_attachments(dir, cfg)).map_err(runtime)?;
     }

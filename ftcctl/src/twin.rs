@@ -66,16 +66,7 @@ fn twin(
     let rows =
         simulate(&twin, law, script, &mut |_, _| {}, None).map_err(|e| runtime(format!("twin: {e}")))?;
     let dir = out.join(name);
-    run_folder::write_run(
-        &dir,
-        &twin,
-        law,
-        "lockstep-in-process",
-        &rows,
-        rows.len() as u64,
-        Default::default(),
-    )
-    .map_err(runtime)?;
+    run_folder::write_simulated(&dir, &twin, law, &rows).map_err(runtime)?;
     compare::compare(&dir, out).map_err(runtime)
 }
 

@@ -250,6 +250,14 @@ fn a_controller_on_host_b_runs_the_rig_in_lockstep_bit_identical_to_sim() {
     assert_eq!(a, b, "the remote-controller trace differs from ftcctl sim's");
 }
 
+/// A real-time remote-controller config at 400 Hz with 90 % of the period to answer, in a scratch
+/// folder `name`; and the run's folder.
+fn remote_400_hz(name: &str, duration_s: f64) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = scratch(name);
+    let edits = [("rate_hz = 500.0", "rate_hz = 400.0"), ("fraction = 0.5", "fraction = 0.9")];
+    (remote_config(&dir, "realtime", duration_s, &edits), dir.join("up"))
+}
+
 /// The cut is under test, not the link's timing (tests/bench/two_hosts.sh measures that): at
 /// 400 Hz (the ESO's gains want at least ~335 Hz) with 90 % of the period to answer, a remote
 /// answer has 2.25 ms, so the rig's 25 good cycles to recover come whatever the link's jitter.
@@ -260,10 +268,7 @@ fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
     let Some(hosts) = two_hosts() else { return };
     ftc_tests::twice_on_a_stall("remote controller link cut", || {
         let _slot = ftc_tests::realtime_slot();
-        let (rig, dir) = ("test-net-remote-rt", scratch("network-remote-rt"));
-        let edits = [("rate_hz = 500.0", "rate_hz = 400.0"), ("fraction = 0.5", "fraction = 0.9")];
-        let cfg = remote_config(&dir, "realtime", 10.0, &edits);
-        let out = dir.join("up");
+        let (rig, (cfg, out)) = ("test-net-remote-rt", remote_400_hz("network-remote-rt", 10.0));
         let up = remote_controller_run(&hosts, rig, &cfg, (&out, &[]), || {
             wait_for_cycle(&hosts.a, rig, 1200);
             hosts.a.set_link(false);
@@ -293,10 +298,7 @@ fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay()
     let Some(hosts) = two_hosts() else { return };
     ftc_tests::twice_on_a_stall("remote controller hops", || {
         let _slot = ftc_tests::realtime_slot();
-        let (rig, dir) = ("test-net-remote-hops", scratch("network-remote-hops"));
-        let edits = [("rate_hz = 500.0", "rate_hz = 400.0"), ("fraction = 0.5", "fraction = 0.9")];
-        let cfg = remote_config(&dir, "realtime", 6.0, &edits);
-        let out = dir.join("up");
+        let (rig, (cfg, out)) = ("test-net-remote-hops", remote_400_hz("network-remote-hops", 6.0));
         let up = remote_controller_run(&hosts, rig, &cfg, (&out, &["--twin"]), || {});
         assert!(up.status.success(), "up --remote-controller --twin: {}", text(&up));
         let report: Value =

@@ -89,6 +89,16 @@ pub fn write_run<const N: usize>(
     Ok(rep)
 }
 
+/// Writes a lockstep run simulated in process (`ftcctl sim`, a twin): no rig measured it.
+pub fn write_simulated<const N: usize>(
+    dir: &Path,
+    cfg: &RigConfig,
+    law: ControlChoice,
+    rows: &[TraceRow<N>],
+) -> Result<Report, RunFolderError> {
+    write_run(dir, cfg, law, "lockstep-in-process", rows, rows.len() as u64, Measured::default())
+}
+
 /// Creates `dir` and writes the resolved config (with `law` active) and a copy of the URDF into
 /// it; returns the config's path. The run can be repeated from its folder.
 pub fn write_config(
