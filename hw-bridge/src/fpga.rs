@@ -69,6 +69,7 @@ impl<'a> LockstepFpga<'a> {
             k: 0,
             t_sent_ns: monotonic_ns(),
             t_tick_ns: 0,
+            t_answer_ns: 0,
             period_s,
             applied_nm: [0.0; JOINTS],
             kind: drive_kind::START,

@@ -192,7 +192,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     /// Step 2: the drive's latch at t_k; a stale one is a stall, a fault or a lost plant a trip.
     fn latch(&mut self, tick: &Tick) -> Result<Latched<JOINTS>, BridgeError> {
         let t = self.timing;
-        let latched = self.drive.latch(DriveTick { k: tick.k, t_tick_ns: tick.target_ns })?;
+        let latched = self.drive.latch(DriveTick::at(tick.k, tick.target_ns))?;
         if !latched.fresh || latched.stalled {
             // The plant did not run in time: its state is a tick or more old (or it caught up).
             self.stalls.record(tick.k, latched.age_ns.max(t.period_ns), 0, t.period_ns, t.settle_cycles);
@@ -276,12 +276,13 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
         self.monitor.on_deadline(tick.k, arrival)
     }
 
-    /// Step 6: the monitor's decision to the drive.
+    /// Step 6: the monitor's decision to the drive; `answered`: when cycle k's answer was taken,
+    /// if it came in time.
     fn apply(
         &mut self,
         tick: &Tick,
         action: Action,
-        answered: bool,
+        answered: Option<u64>,
         prev_late: bool,
     ) -> Result<DriveWrite<JOINTS>, BridgeError> {
         let command = match action {
@@ -294,13 +295,15 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
         if action == Action::Hold {
             extra |= status::HOLD;
         }
-        if !answered && armed {
+        if answered.is_none() && armed {
             extra |= status::UNANSWERED;
         }
         if prev_late {
             extra |= status::PREV_LATE;
         }
-        self.drive.write(DriveTick { k: tick.k, t_tick_ns: tick.target_ns }, command, extra)
+        let drive_tick =
+            DriveTick { k: tick.k, t_tick_ns: tick.target_ns, t_answer_ns: answered.unwrap_or(0) };
+        self.drive.write(drive_tick, command, extra)
     }
 
     /// Step 7, after the drive frame is out: operator requests (they act from the next tick), the
@@ -479,7 +482,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
         self.publish(tick, &latched)?;
         let (answer, t_answer_ns) = self.await_torque(tick)?;
         let action = self.decide(tick, answer.as_ref());
-        let written = self.apply(tick, action, answer.is_some(), prev_late)?;
+        let written = self.apply(tick, action, answer.is_some().then_some(t_answer_ns), prev_late)?;
         self.book(tick, (answer.as_ref(), t_answer_ns), action, &written, requests);
         Ok(())
     }
@@ -506,7 +509,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     /// The run is over or a signal came: the drives go to the safe state first (zero torque,
     /// brake), then the controller hears that the run ended.
     fn end(&mut self, k: u64) -> Result<(), BridgeError> {
-        let tick = DriveTick { k, t_tick_ns: self.timing.tick_ns(k) };
+        let tick = DriveTick::at(k, self.timing.tick_ns(k));
         self.drive.write(tick, DriveCommand::Brake(None), status::SAFE_STOP | status::END)?;
         self.ports.encoder_out.send(EncoderFrame {
             k,

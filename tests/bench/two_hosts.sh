@@ -72,7 +72,8 @@ for rate in ${RATES:-500 1000 2000}; do
   on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwb-$rate.log &
   sleep 1
   on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$rate.log &
-  wait $up
+  # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
+  wait $up || echo "ftcctl up exited $?" >> $W/remote-$rate.log
   for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
   echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
   # The twin's comparison moves aside; the remote run is then compared with the local one.

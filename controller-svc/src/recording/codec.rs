@@ -442,6 +442,7 @@ impl Recorded for DriveFrame {
         k: "u64" * 1,
         t_sent_ns: "u64" * 1,
         t_tick_ns: "u64" * 1,
+        t_answer_ns: "u64" * 1,
         period_s: "f64" * 1,
         applied_nm: "f64" * JOINTS,
         kind: "u32" * 1,

@@ -484,7 +484,7 @@ pub fn link_markdown(l: &LinkReport, deadline: Option<&DeadlineReport>) -> Strin
     for h in &l.hops {
         line(&mut s, h.what, h.host, &h.us);
     }
-    line(&mut s, "total: latched → the bridge's drive frame out", "A", &l.total_us);
+    line(&mut s, "total: latched → the bridge took the answer", "A", &l.total_us);
     if let Some(d) = deadline {
         line(&mut s, "the bridge's encoder → torque latency", "A", &d.latency_us);
     }

@@ -352,7 +352,7 @@ impl Recorder {
             if f.kind != ftc_shared::ipc::frames::drive_kind::APPLY {
                 continue;
             }
-            self.link.drive(f.k, f.t_sent_ns, f.status & (status::HOLD | status::UNANSWERED) == 0);
+            self.link.drive(f.k, f.t_answer_ns);
             self.update(f.k, |p| p.drive = Some(f));
             if self.mode == Mode::Realtime {
                 self.drive_followed(f.k, f.status);

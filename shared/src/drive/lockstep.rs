@@ -68,8 +68,7 @@ where
 
     /// Cycle k: latch, the controller's torque, the monitor's decision, the drive.
     pub fn step(&mut self, k: u64) -> Result<LockstepStep<C::Answer>, C::Error> {
-        let tick = DriveTick { k, t_tick_ns: 0 };
-        let latched = self.drive.latch(tick)?;
+        let latched = self.drive.latch(DriveTick::at(k, 0))?;
         if latched.fault {
             self.monitor.trip(k, StopCause::PlantFault);
         }
@@ -81,6 +80,7 @@ where
             status: self.status_prev,
         };
         let (tau, answer) = self.control.torque(&frame)?;
+        let tick = DriveTick { k, t_tick_ns: 0, t_answer_ns: monotonic_ns() };
         let action = self.monitor.on_deadline(k, Arrival::OnTime(tau));
         let command = match action {
             Action::Apply(tau) => DriveCommand::Torque(VecN::from(tau)),
@@ -95,7 +95,7 @@ where
 
     /// After the last cycle, k: the controller hears the run ended, with the counts at k.
     pub fn finish(&mut self, k: u64) -> Result<(), C::Error> {
-        let latched = self.drive.latch(DriveTick { k, t_tick_ns: 0 })?;
+        let latched = self.drive.latch(DriveTick::at(k, 0))?;
         let frame = EncoderFrame {
             k,
             t_latch_ns: monotonic_ns(),

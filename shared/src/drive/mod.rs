@@ -18,11 +18,19 @@ use crate::platform::clock::monotonic_ns;
 use crate::JOINTS;
 
 /// The tick of cycle k: when its encoders are latched (CLOCK_MONOTONIC ns; 0 in lockstep, which
-/// has no wall clock).
+/// has no wall clock); for a write, when the bridge took cycle k's answer (0: none came in time).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DriveTick {
     pub k: u64,
     pub t_tick_ns: u64,
+    pub t_answer_ns: u64,
+}
+
+impl DriveTick {
+    /// Cycle `k`'s tick, before any answer.
+    pub fn at(k: u64, t_tick_ns: u64) -> Self {
+        DriveTick { k, t_tick_ns, t_answer_ns: 0 }
+    }
 }
 
 /// The encoder counters latched at a tick, and what the drive knows about them.
@@ -128,6 +136,7 @@ pub fn drive_frame(
         k: tick.k,
         t_sent_ns: monotonic_ns(),
         t_tick_ns: tick.t_tick_ns,
+        t_answer_ns: tick.t_answer_ns,
         period_s,
         applied_nm: dac.applied_nm.into(),
         kind: drive_kind::APPLY,

@@ -99,11 +99,14 @@ pub mod drive_kind {
 /// runs on the rig's clock from it, so its time at tick k is k·T.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
-#[type_name("ftc::DriveFrame/v3")]
+#[type_name("ftc::DriveFrame/v4")]
 pub struct DriveFrame {
     pub k: u64,
     pub t_sent_ns: u64,
     pub t_tick_ns: u64,
+    /// When the bridge took the controller's answer of cycle k (0: none came in time); the
+    /// encoder → torque latency ends there. v4: new.
+    pub t_answer_ns: u64,
     pub period_s: f64,
     pub applied_nm: [f64; JOINTS],
     pub kind: u32,

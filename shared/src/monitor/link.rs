@@ -1,13 +1,14 @@
 //! Where a remote cycle's time goes (a controller on another host, `ftcctl up
 //! --remote-controller`). Each cycle-path frame crosses the link with its [`Handovers`]: the
 //! gateways and the controller stamp the time of each hand-over, each with its own host's clock.
-//! The rig host's gateway publishes them per cycle (`LinkFrame`); the recorder adds the bridge's
-//! drive-frame time and books the hops ([`LinkBook`]) into `report.json`'s `link` part.
+//! The rig host's gateway publishes them per cycle (`LinkFrame`); the recorder adds the time the
+//! bridge took the answer (its drive frame says it) and books the hops ([`LinkBook`]) into
+//! `report.json`'s `link` part.
 //!
 //! Within a host a hop is a difference of one clock. Across the link only the round trip is:
 //! host A's time from handing the encoder frame to zenoh until the torque came back, less host
 //! B's residence. Every hop is stamped before its hand-over, so the hops of a cycle add up to its
-//! total, latch → drive frame out, exactly.
+//! total, latch → the bridge took the answer: the bridge's own encoder → torque latency.
 
 use super::stats::{Durations, Percentiles};
 use iceoryx2::prelude::ZeroCopySend;
@@ -50,7 +51,7 @@ const fn hop(key: &'static str, host: &'static str, what: &'static str) -> Hop {
     Hop { key, host, what }
 }
 
-/// The hops of a remote cycle, in order; they add up to latch → drive frame out.
+/// The hops of a remote cycle, in order; they add up to latch → the bridge took the answer.
 pub const HOPS: [Hop; 10] = [
     hop("latch_to_gateway", "A", "bridge latched → gateway A read the encoder frame"),
     hop("gateway_a_encoder", "A", "gateway A read → handed to zenoh"),
@@ -61,13 +62,13 @@ pub const HOPS: [Hop; 10] = [
     hop("controller_to_gateway", "B", "torque sent → gateway B read it"),
     hop("gateway_b_torque", "B", "gateway B read → handed to zenoh"),
     hop("gateway_a_torque", "A", "gateway A's callback → handed to iceoryx2"),
-    hop("bridge_take", "A", "published → the bridge's drive frame out"),
+    hop("bridge_take", "A", "published → the bridge took it"),
 ];
 
 impl Handovers {
-    /// The hops of this cycle (ns) whose drive frame went out at `drive_sent_ns`; `None` when a
+    /// The hops of this cycle (ns) whose answer the bridge took at `taken_ns`; `None` when a
     /// stamp is missing or out of order (the cycle is not booked).
-    pub fn hops(&self, drive_sent_ns: u64) -> Option<[u64; HOPS.len()]> {
+    pub fn hops(&self, taken_ns: u64) -> Option<[u64; HOPS.len()]> {
         let h = self;
         let stamps = [
             h.a_latch_ns,
@@ -81,7 +82,7 @@ impl Handovers {
             h.b_torque_to_link_ns,
             h.a_torque_in_ns,
             h.a_torque_published_ns,
-            drive_sent_ns,
+            taken_ns,
         ];
         if stamps.contains(&0) {
             return None;
@@ -98,7 +99,7 @@ impl Handovers {
             h.b_torque_read_ns.checked_sub(h.b_torque_sent_ns)?,
             h.b_torque_to_link_ns.checked_sub(h.b_torque_read_ns)?,
             h.a_torque_published_ns.checked_sub(h.a_torque_in_ns)?,
-            drive_sent_ns.checked_sub(h.a_torque_published_ns)?,
+            taken_ns.checked_sub(h.a_torque_published_ns)?,
         ])
     }
 }
@@ -106,11 +107,11 @@ impl Handovers {
 /// A cycle's drive frame stays this many cycles for its hand-overs, and they for it.
 const WAIT_CYCLES: u64 = 1000;
 
-/// A cycle's hand-overs, and its drive frame's send time and whether it applied the answer.
-type Halves = (Option<Handovers>, Option<(u64, bool)>);
+/// A cycle's hand-overs, and when the bridge took its answer (0: none came in time).
+type Halves = (Option<Handovers>, Option<u64>);
 
 /// The hops of the cycles booked so far: a recorder gives it each cycle's hand-overs and drive
-/// frame, in either order; a cycle is booked once both are in.
+/// frame, in either order; a cycle answered in time is booked once both are in.
 #[derive(Debug, Clone, Default)]
 pub struct LinkBook {
     hops: [Durations; HOPS.len()],
@@ -127,21 +128,21 @@ impl LinkBook {
         self.join(k, |p| p.0 = Some(h));
     }
 
-    /// Cycle `k`'s drive frame went out at `sent_ns`; `answered`: it applied cycle k's answer (on
-    /// time). Kept only once hand-overs have come (a local controller has none).
-    pub fn drive(&mut self, k: u64, sent_ns: u64, answered: bool) {
+    /// Cycle `k`'s drive frame: the bridge took the answer at `answer_ns` (0: none came in time).
+    /// Kept only once hand-overs have come (a local controller has none).
+    pub fn drive(&mut self, k: u64, answer_ns: u64) {
         if self.total.count() + self.unbooked > 0 || !self.pending.is_empty() {
-            self.join(k, |p| p.1 = Some((sent_ns, answered)));
+            self.join(k, |p| p.1 = Some(answer_ns));
         }
     }
 
     fn join(&mut self, k: u64, put: impl FnOnce(&mut Halves)) {
         let part = self.pending.entry(k).or_default();
         put(part);
-        if let (Some(h), Some((sent_ns, answered))) = *part {
+        if let (Some(h), Some(answer_ns)) = *part {
             self.pending.remove(&k);
-            if answered {
-                self.book(&h, sent_ns);
+            if answer_ns != 0 {
+                self.book(&h, answer_ns);
             }
         }
         while self.pending.first_key_value().is_some_and(|(first, _)| first + WAIT_CYCLES < k) {
@@ -149,16 +150,16 @@ impl LinkBook {
         }
     }
 
-    /// Books a cycle answered on time whose drive frame went out at `drive_sent_ns`.
-    pub fn book(&mut self, h: &Handovers, drive_sent_ns: u64) {
-        let Some(hops) = h.hops(drive_sent_ns) else {
+    /// Books a cycle whose answer the bridge took at `taken_ns`.
+    pub fn book(&mut self, h: &Handovers, taken_ns: u64) {
+        let Some(hops) = h.hops(taken_ns) else {
             self.unbooked += 1;
             return;
         };
         for (d, ns) in self.hops.iter_mut().zip(hops) {
             d.record(ns);
         }
-        self.total.record(drive_sent_ns - h.a_latch_ns);
+        self.total.record(taken_ns - h.a_latch_ns);
     }
 
     /// The `link` part of `report.json`; `None` when no cycle was booked (a local controller).
@@ -196,8 +197,7 @@ pub struct LinkReport {
     pub cycles: u64,
     pub unbooked_cycles: u64,
     pub hops: Vec<HopFigures>,
-    /// Latch → the bridge's drive frame out (the bridge's encoder → torque latency and the few µs
-    /// of its decision).
+    /// Latch → the bridge took the answer: the bridge's encoder → torque latency, of these cycles.
     pub total_us: Percentiles,
     /// Equals `total_us.mean` within the histograms' precision: the hops cover the cycle.
     pub hop_means_sum_us: f64,
@@ -255,14 +255,14 @@ mod tests {
     #[test]
     fn hand_overs_and_drive_frames_join_in_either_order_and_only_answered_cycles_count() {
         let mut book = LinkBook::default();
-        book.drive(1, 301_000, true);
+        book.drive(1, 301_000);
         assert!(book.pending.is_empty(), "no hand-overs yet: a local controller");
         book.handovers(2, cycle(1_000));
-        book.drive(2, 301_000, true);
-        book.drive(3, 2_301_000, true);
+        book.drive(2, 301_000);
+        book.drive(3, 2_301_000);
         book.handovers(3, cycle(2_001_000));
         book.handovers(4, cycle(4_001_000));
-        book.drive(4, 4_200_000, false);
+        book.drive(4, 0);
         let r = book.report().unwrap();
         assert_eq!((r.cycles, r.unbooked_cycles), (2, 0), "cycle 4 held: not answered on time");
         assert!(book.pending.is_empty());
