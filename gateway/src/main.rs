@@ -7,6 +7,7 @@
 //! `iox2` work there unchanged. With `--remote-controller` the controller runs on the other host:
 //! its torque, telemetry and control channel come across the link instead.
 
+mod answer;
 mod channels;
 mod error;
 mod hops;
@@ -79,6 +80,11 @@ struct Args {
     /// (docs/two-hosts.md). Both gateways of a rig must use the same transport.
     #[arg(long)]
     batched: bool,
+    /// The controller's host in real time: carry the torque in a thread of its own, woken by the
+    /// stream's event, instead of polling for each answer in the encoder's import (the default,
+    /// which saves each cycle that wake-up; docs/two-hosts.md). For comparison.
+    #[arg(long)]
+    torque_thread: bool,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
     wait_s: f64,
@@ -290,7 +296,14 @@ fn stream_threads(
     let mut threads = Vec::new();
     let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
     let ring = Arc::new(hops::HandoverRing::default());
+    let answer = plan.side == Side::Remote
+        && plan.remote_controller
+        && plan.mode == Mode::Realtime
+        && !args.torque_thread;
     for (index, stream) in streams.into_iter().enumerate() {
+        if answer && stream == Stream::Torque {
+            continue;
+        }
         let carry = Carry {
             session: session.clone(),
             rig: rig.to_owned(),
@@ -300,6 +313,7 @@ fn stream_threads(
             index,
             cycle_path: plan.cycle_path(stream),
             ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
+            answer: answer && stream == Stream::Encoder,
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

@@ -10,6 +10,7 @@
 //! stalls only the gateway); in real time a congested link drops frames rather than queue old
 //! ones. A frame from the link of the wrong size is refused and counted.
 
+use crate::answer::Answerer;
 use crate::error::CarryError;
 use crate::hops::{self, HandoverRing, Stamped};
 use crate::keys;
@@ -45,6 +46,9 @@ pub struct Carry {
     pub cycle_path: bool,
     /// The controller's host: the encoder's hand-overs, kept for its cycle's torque.
     pub ring: Option<Arc<HandoverRing>>,
+    /// The controller's host in real time, encoder: each frame's import waits for its answer and
+    /// puts it on the link (`answer`); no thread of its own carries the torque.
+    pub answer: bool,
 }
 
 /// A stream's frame: its cycle, and what it says of its hand-overs.
@@ -152,10 +156,21 @@ pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
     } else {
         None
     };
+    let answerer = match (&carry.ring, carry.answer) {
+        (Some(ring), true) => Some(Answerer::new(
+            &node,
+            &carry.session,
+            &carry.rig,
+            Arc::clone(ring),
+            Arc::clone(&carry.counts),
+        )?),
+        _ => None,
+    };
     let key = keys::stream(&carry.rig, stream);
     let end = Mutex::new(ImportEnd {
         outlet,
         link,
+        answerer,
         _node: node,
         stream,
         cycle_path: carry.cycle_path,
@@ -211,6 +226,8 @@ struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
     outlet: Outlet<T>,
     /// The rig's host, torque: each cycle's hand-overs.
     link: Option<Outlet<LinkFrame>>,
+    /// The controller's host in real time, encoder: the torque's way back.
+    answerer: Option<Answerer>,
     _node: RigNode,
     stream: Stream,
     cycle_path: bool,
@@ -230,7 +247,14 @@ impl<T: Frame> ImportEnd<T> {
         if let Some(ring) = &self.ring {
             ring.put(frame.k(), &h);
         }
+        if let Some(Err(e)) = self.answerer.as_mut().map(|a| a.before(frame.k(), h.a_latch_ns)) {
+            return Some(Err(e));
+        }
         let sent = self.outlet.send(frame);
+        if let Some(Err(e)) = self.answerer.as_mut().filter(|_| sent.is_ok()).map(|a| a.after(frame.k(), &h))
+        {
+            return Some(Err(e));
+        }
         if let Some(link) = self.link.as_ref().filter(|_| sent.is_ok()) {
             frame.stamp(&mut h);
             if let Err(e) = link.send(LinkFrame { k: frame.k(), handovers: h }) {
