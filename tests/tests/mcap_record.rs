@@ -130,7 +130,7 @@ fn comparable(rec: &Recording) -> Vec<(String, u64, u32, Vec<u8>)> {
                 "/torque/raw" => stampless::<TorqueFrame>(&data, |f| {
                     (f.t_latch_ns, f.t_sent_ns, f.compute_ns) = (0, 0, 0);
                 }),
-                "/drive/raw" => stampless::<DriveFrame>(&data, |f| f.t_sent_ns = 0),
+                "/drive/raw" => stampless::<DriveFrame>(&data, |f| (f.t_sent_ns, f.t_answer_ns) = (0, 0)),
                 "/plant/raw" => stampless::<PlantFrame>(&data, |f| f.t_sent_ns = 0),
                 "/telemetry/raw" => stampless::<TelemetryFrame>(&data, |f| f.compute_ns = 0),
                 // Protobuf, stamped with the log time alone (k·T in lockstep).

@@ -137,7 +137,13 @@ pub fn simulate(
             };
             let brake = step.write.status & status::BRAKE != 0;
             let stop = (brake, step.write.stop_cause);
-            let drive = drive_frame(DriveTick::at(k, 0), cfg.period_s(), dac, stop, 0);
+            let drive = drive_frame(
+                DriveTick { k, t_tick_ns: 0, t_answer_ns: torque.t_sent_ns },
+                cfg.period_s(),
+                dac,
+                stop,
+                0,
+            );
             let plant =
                 PlantFrame::of_plant(k + 1, cycle.drive.plant(), &written.phi_true, false, delay_ns, 0);
             log.record(&step.frame, 0)?;
