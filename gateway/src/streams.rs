@@ -4,7 +4,9 @@
 //! with the rig's QoS, so its readers cannot tell it from a local one. A stream on the cycle path
 //! across the link (the encoder to a remote controller, its torque back) is read as a cycle
 //! reader is, woken by the stream's event, and sent express at zenoh's real-time priority (the
-//! priority counts on the `--batched` transport only; the default low-latency one has none).
+//! priority counts on the `--batched` transport only; the default low-latency one has none), with
+//! the cycle's hand-over times behind each frame (`hops`). On the controller's host in real time
+//! the encoder's import takes the torque itself (`answer`): no thread waits for it.
 //!
 //! In lockstep every frame is carried (zenoh's reliable channel, blocking when congested, which
 //! stalls only the gateway); in real time a congested link drops frames rather than queue old
