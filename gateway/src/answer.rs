@@ -11,6 +11,7 @@ use crate::error::CarryError;
 use crate::hops::{self, HandoverRing, Stamped};
 use crate::keys;
 use crate::status::{add, Counts};
+use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::TorqueFrame;
 use ftc_shared::ipc::stream::{Inlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
@@ -19,7 +20,6 @@ use ftc_shared::platform::clock::monotonic_ns;
 use std::sync::Arc;
 use std::time::Duration;
 use zenoh::pubsub::Publisher;
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::{Session, Wait};
 
 /// The index of the torque stream in `status::STREAMS`.
@@ -72,13 +72,7 @@ impl Answerer {
     ) -> Result<Self, CarryError> {
         let inlet = node.inlet::<TorqueFrame>(Stream::Torque)?;
         let key = keys::stream(rig, Stream::Torque);
-        let publisher = session
-            .declare_publisher(key.clone())
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::RealTime)
-            .express(true)
-            .wait()
-            .map_err(|e| CarryError::zenoh(&key, e))?;
+        let publisher = crate::streams::publisher(session, &key, Mode::Realtime, true)?;
         Ok(Answerer { inlet, publisher, ring, counts, latches: Latches::default() })
     }
 

@@ -28,6 +28,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+use zenoh::pubsub::Publisher;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::{Session, Wait};
 
@@ -68,11 +69,32 @@ impl Stamped for TelemetryFrame {}
 
 impl Carry {
     fn congestion(&self) -> CongestionControl {
-        match self.mode {
-            Mode::Lockstep => CongestionControl::Block,
-            Mode::Realtime => CongestionControl::Drop,
-        }
+        congestion(self.mode)
     }
+}
+
+fn congestion(mode: Mode) -> CongestionControl {
+    match mode {
+        Mode::Lockstep => CongestionControl::Block,
+        Mode::Realtime => CongestionControl::Drop,
+    }
+}
+
+/// The zenoh publisher of a stream's frames: on the cycle path express, at real-time priority.
+pub fn publisher(
+    session: &Session,
+    key: &str,
+    mode: Mode,
+    cycle_path: bool,
+) -> Result<Publisher<'static>, CarryError> {
+    let priority = if cycle_path { Priority::RealTime } else { Priority::Data };
+    session
+        .declare_publisher(key.to_owned())
+        .congestion_control(congestion(mode))
+        .priority(priority)
+        .express(cycle_path)
+        .wait()
+        .map_err(|e| CarryError::zenoh(key, e))
 }
 
 /// Carries `stream` until `stop`: out to the link when it is produced on this host, else in.
@@ -89,15 +111,7 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
     let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)?;
     let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }?;
     let key = keys::stream(&carry.rig, stream);
-    let priority = if carry.cycle_path { Priority::RealTime } else { Priority::Data };
-    let publisher = carry
-        .session
-        .declare_publisher(key.clone())
-        .congestion_control(carry.congestion())
-        .priority(priority)
-        .express(carry.cycle_path)
-        .wait()
-        .map_err(|e| CarryError::zenoh(&key, e))?;
+    let publisher = publisher(&carry.session, &key, carry.mode, carry.cycle_path)?;
     let json = match stream {
         Stream::Telemetry => Some(
             carry
