@@ -72,7 +72,7 @@ impl Answerer {
     ) -> Result<Self, CarryError> {
         let inlet = node.inlet::<TorqueFrame>(Stream::Torque)?;
         let key = keys::stream(rig, Stream::Torque);
-        let publisher = crate::streams::publisher(session, &key, Mode::Realtime, true)?;
+        let publisher = crate::publish::publisher(session, &key, Mode::Realtime, true)?;
         Ok(Answerer { inlet, publisher, ring, counts, latches: Latches::default() })
     }
 

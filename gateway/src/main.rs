@@ -12,6 +12,7 @@ mod channels;
 mod error;
 mod hops;
 mod keys;
+mod publish;
 mod status;
 mod streams;
 
@@ -85,6 +86,16 @@ struct Args {
     /// which saves each cycle that wake-up; docs/two-hosts.md). For comparison.
     #[arg(long)]
     torque_thread: bool,
+    /// The thread that reads a cycle-path stream for the link (the rig's host: the encoder) runs
+    /// at this SCHED_FIFO priority, on `--cycle-cpus`: e.g. the seat a local controller has
+    /// (config/: 80 on CPU 1, beside the bridge, which yields to it while it polls for the
+    /// torque), so that the bridge's event wakes it on a busy CPU, not an idle one. 0: the
+    /// gateway's own priority and CPUs.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
+    cycle_fifo_priority: u8,
+    /// The CPUs of that thread, e.g. `1`; default: the gateway's.
+    #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
+    cycle_cpus: Vec<usize>,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
     wait_s: f64,
@@ -230,6 +241,17 @@ fn apply_plan(priority: u8, cpus: &[usize]) {
     }
 }
 
+/// The cycle-path reader's own real-time settings, if `--cycle-fifo-priority` or `--cycle-cpus`
+/// asks for them.
+fn cycle_seat(args: &Args) -> Option<RealtimeSettings> {
+    (args.cycle_fifo_priority > 0 || !args.cycle_cpus.is_empty()).then(|| RealtimeSettings {
+        fifo_priority: args.cycle_fifo_priority.max(args.fifo_priority),
+        cpus: args.cycle_cpus.clone(),
+        lock_memory: false,
+        require: false,
+    })
+}
+
 /// Which stream and channel lives on which host: from the rig itself, or from its gateway.
 fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<Plan, GatewayError> {
     Ok(match side {
@@ -314,6 +336,7 @@ fn stream_threads(
             cycle_path: plan.cycle_path(stream),
             ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
             answer: answer && stream == Stream::Encoder,
+            seat: cycle_seat(args),
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

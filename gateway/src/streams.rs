@@ -16,6 +16,7 @@ use crate::answer::Answerer;
 use crate::error::CarryError;
 use crate::hops::{self, HandoverRing, Stamped};
 use crate::keys;
+use crate::publish;
 use crate::status::{add, worth_logging, Counts};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, LinkFrame, PlantFrame, TelemetryFrame, TorqueFrame};
@@ -23,13 +24,12 @@ use ftc_shared::ipc::stream::{Outlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
 use ftc_shared::monitor::link::Handovers;
 use ftc_shared::platform::clock::monotonic_ns;
+use ftc_shared::platform::realtime::{self, RealtimeSettings};
 use ftc_shared::platform::stop::StopFlag;
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use zenoh::pubsub::Publisher;
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::{Session, Wait};
 
 /// How often a carrying thread looks at the stop flag.
@@ -52,6 +52,8 @@ pub struct Carry {
     /// The controller's host in real time, encoder: each frame's import waits for its answer and
     /// puts it on the link (`answer`); no thread of its own carries the torque.
     pub answer: bool,
+    /// The real-time settings of a cycle-path reader's thread, when not the gateway's own.
+    pub seat: Option<RealtimeSettings>,
 }
 
 /// A stream's frame: its cycle, and what it says of its hand-overs.
@@ -67,36 +69,6 @@ impl Stamped for DriveFrame {}
 impl Stamped for PlantFrame {}
 impl Stamped for TelemetryFrame {}
 
-impl Carry {
-    fn congestion(&self) -> CongestionControl {
-        congestion(self.mode)
-    }
-}
-
-fn congestion(mode: Mode) -> CongestionControl {
-    match mode {
-        Mode::Lockstep => CongestionControl::Block,
-        Mode::Realtime => CongestionControl::Drop,
-    }
-}
-
-/// The zenoh publisher of a stream's frames: on the cycle path express, at real-time priority.
-pub fn publisher(
-    session: &Session,
-    key: &str,
-    mode: Mode,
-    cycle_path: bool,
-) -> Result<Publisher<'static>, CarryError> {
-    let priority = if cycle_path { Priority::RealTime } else { Priority::Data };
-    session
-        .declare_publisher(key.to_owned())
-        .congestion_control(congestion(mode))
-        .priority(priority)
-        .express(cycle_path)
-        .wait()
-        .map_err(|e| CarryError::zenoh(key, e))
-}
-
 /// Carries `stream` until `stop`: out to the link when it is produced on this host, else in.
 pub fn carry<T: Frame>(carry: Carry, stream: Stream, out: bool) -> Result<(), CarryError> {
     if out {
@@ -111,18 +83,24 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
     let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)?;
     let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }?;
     let key = keys::stream(&carry.rig, stream);
-    let publisher = publisher(&carry.session, &key, carry.mode, carry.cycle_path)?;
+    let publisher = publish::publisher(&carry.session, &key, carry.mode, carry.cycle_path)?;
     let json = match stream {
         Stream::Telemetry => Some(
             carry
                 .session
                 .declare_publisher(keys::json_telemetry(&carry.rig))
-                .congestion_control(carry.congestion())
+                .congestion_control(publish::congestion(carry.mode))
                 .wait()
                 .map_err(|e| CarryError::zenoh(&key, e))?,
         ),
         _ => None,
     };
+    // Once the publisher is declared: a thread zenoh starts meanwhile must not inherit the seat.
+    if let (true, Some(seat)) = (carry.cycle_path, &carry.seat) {
+        for refused in realtime::apply(seat) {
+            tracing::warn!("{}: real-time setting {refused}; carrying on without it", stream.as_str());
+        }
+    }
     while !carry.stop.is_set() {
         let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO)? else {
             continue;
