@@ -60,6 +60,13 @@ for mode in blocking polling; do
   floor="$floor$(on $A $PY $ROOT/tests/bench/zenoh_floor.py ping tcp/10.250.0.2:7449 $mode $zt 500 2000 64 || true)"$'\n'
   kill $pong_pid 2>/dev/null || true; wait $pong_pid 2>/dev/null || true
 done
+# The same in Rust, the gateway's zenoh crate (gateway/src/bin/zenoh-floor.rs): zenoh's floor,
+# where Python's binding only bounds it from above. Its pong answers from zenoh's callback.
+for mode in blocking polling; do
+  on $B $BIN/zenoh-floor pong tcp/10.250.0.2:7449 $zt & pong_pid=$!; sleep 1
+  floor="$floor$(on $A $BIN/zenoh-floor ping tcp/10.250.0.2:7449 $mode $zt 500 2000 64 || true)"$'\n'
+  kill $pong_pid 2>/dev/null || true; wait $pong_pid 2>/dev/null || true
+done
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
 for rate in ${RATES:-500 1000 2000}; do
@@ -87,7 +94,7 @@ printf '%s' "$floor" | python3 -c "
 import json, sys
 for line in sys.stdin:
     if line.strip():
-        d = json.loads(line); what = 'zenoh ping-pong (%s transport)' % d['transport'] if 'transport' in d else 'UDP ping-pong'
+        d = json.loads(line); what = 'zenoh ping-pong (%s, %s transport)' % (d.get('implementation', 'python').capitalize(), d['transport']) if 'transport' in d else 'UDP ping-pong'
         print('| %s, %s | %.0f | %.0f | %.0f |' % (what, d['mode'], d['p50_us'], d['p90_us'], d['p99_us']))"
 
 # What the link adds (remote p50 − local p50 of the same rate) against the polling UDP round
