@@ -234,6 +234,7 @@ fn apply_plan(priority: u8, cpus: &[usize]) {
             cpus: cpus.to_vec(),
             lock_memory: false,
             require: false,
+            cpu_wake_latency_us: None,
         };
         for refused in realtime::apply(&settings) {
             tracing::warn!("real-time setting {refused}; carrying on without it");
@@ -249,6 +250,7 @@ fn cycle_seat(args: &Args) -> Option<RealtimeSettings> {
         cpus: args.cycle_cpus.clone(),
         lock_memory: false,
         require: false,
+        cpu_wake_latency_us: None,
     })
 }
 

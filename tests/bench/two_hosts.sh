@@ -9,14 +9,20 @@
 # remote requests'.
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
-#   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1, --torque-thread)
+#   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1, --torque-thread,
+#   --cycle-fifo-priority 80 --cycle-cpus 1), WAKE=kernel (the rig without the config's
+#   cpu_wake_latency_us, the floor too)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
 PY=$ROOT/target/py-readers/bin/python
+# The Python readers' venv, as the tests make it (tests/src/lib.rs: python()), if none is there yet.
+if [ ! -x $PY ]; then python3 -m venv $ROOT/target/py-readers; fi
+$PY -m pip install --quiet --disable-pip-version-check -r $ROOT/tests/python/requirements.txt
 W=$(mktemp -d /tmp/ftc-bench-XXXX); PIN=/run/ftc-bench-ns; N=$$
 A=fb${N}a; B=fb${N}b; AADDR=10.250.0.1; EP=tcp/$AADDR:7447
 cleanup() {
+  if [ -n "${hold:-}" ]; then kill $hold 2>/dev/null || true; fi
   for h in $A $B; do for p in $(ip netns pids $h 2>/dev/null); do kill -9 $p 2>/dev/null || true; done
     umount $PIN/$h.mnt 2>/dev/null || true; rm -f $PIN/$h.mnt; ip netns del $h 2>/dev/null || true; done
 }
@@ -36,7 +42,7 @@ on() { local h=$1; shift; nsenter --net=/run/netns/$h --mount=$PIN/$h.mnt -- "$@
 cfg() { # cfg RATE MODE → a config file
   sed -e 's/recovery = "manual"/recovery = "auto"/' -e "s|urdf = \"fara_at2_3dof.urdf\"|urdf = \"$ROOT/config/fara_at2_3dof.urdf\"|" \
       -e "s/duration_s = 20.0/duration_s = $SECS.0\nmode = \"$2\"/" -e "s/rate_hz = 500.0/rate_hz = $1.0/" \
-      $ROOT/config/paper-sim.toml > $W/rig-$1-$2.toml
+      -e "${WAKE_SED:-}" $ROOT/config/paper-sim.toml > $W/rig-$1-$2.toml
   echo $W/rig-$1-$2.toml
 }
 figures() { # figures RUN_DIR → "miss p50 p99 floor_miss floor_p99 stops"
@@ -47,6 +53,16 @@ print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (d['miss_ratio'], d['latency_us'
 # The bare network's floor, before the rig's runs: a UDP ping-pong of a torque frame's size
 # (64 bytes) at 500 Hz between the two namespaces, blocking and polling; then zenoh's.
 floor=""
+# The floor runs under the machine setting the rig's runs ask for: the config's idle-CPU wake-up
+# latency (/dev/cpu_dma_latency, held while the file is open), or the kernel's own with WAKE=kernel.
+WAKE_SED=""; hold=""
+if [ "${WAKE:-}" = kernel ]; then WAKE_SED="/^cpu_wake_latency_us/d"
+else
+  us=$(sed -n 's/^cpu_wake_latency_us = \([0-9]*\).*/\1/p' $ROOT/config/paper-sim.toml)
+  if [ -n "$us" ]; then
+    python3 -c "import os,struct,time; f=os.open('/dev/cpu_dma_latency', os.O_WRONLY); os.write(f, struct.pack('i', $us)); time.sleep(3600)" & hold=$!
+  fi
+fi
 for mode in blocking polling; do
   on $B python3 $ROOT/tests/bench/udp_floor.py echo 7500 $mode & echo_pid=$!; sleep 0.5
   floor="$floor$(on $A python3 $ROOT/tests/bench/udp_floor.py ping 10.250.0.2 7500 $mode 500 2000 64)"$'\n'
@@ -67,6 +83,7 @@ for mode in blocking polling; do
   floor="$floor$(on $A $BIN/zenoh-floor ping tcp/10.250.0.2:7449 $mode $zt 500 2000 64 || true)"$'\n'
   kill $pong_pid 2>/dev/null || true; wait $pong_pid 2>/dev/null || true
 done
+if [ -n "$hold" ]; then kill $hold; wait $hold 2>/dev/null || true; fi
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
 for rate in ${RATES:-500 1000 2000}; do

@@ -34,6 +34,11 @@ pub struct RealtimeSection {
     /// the tick (`ipc::stream::Inlet::recv_timeout`, `recv_until`). Applies in both modes.
     #[serde(default)]
     pub poll_us: u32,
+    /// The wake-up latency (µs) each process asks the kernel to keep idle CPUs to while it runs
+    /// (`/dev/cpu_dma_latency`, as cyclictest does): 0 makes an idle CPU poll rather than halt,
+    /// so a frame's wake-up does not pay a halted vCPU's exit. Machine-wide; absent: the kernel's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_wake_latency_us: Option<u32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bridge: Option<RealtimeOverride>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -133,6 +138,7 @@ impl RealtimeSection {
             cpus: o.cpus.unwrap_or_else(|| self.cpus.clone()),
             lock_memory: o.lock_memory.unwrap_or(self.lock_memory),
             require: o.require.unwrap_or(self.require),
+            cpu_wake_latency_us: self.cpu_wake_latency_us,
         }
     }
 }
@@ -175,5 +181,26 @@ mod tests {
         assert_eq!(s.poll(Role::Plant), Duration::from_micros(200));
         assert_eq!(s.poll(Role::Controller), Duration::from_micros(200));
         assert_eq!(RealtimeSection::default().poll(Role::Bridge), Duration::ZERO);
+    }
+
+    #[test]
+    fn the_cpus_wake_up_latency_is_every_processs_and_the_paper_configs_ask_for_polling_idle() {
+        use crate::config::Role;
+        let s = RealtimeSection {
+            cpu_wake_latency_us: Some(0),
+            plant: Some(RealtimeOverride { fifo_priority: Some(60), ..Default::default() }),
+            ..RealtimeSection::default()
+        };
+        for role in [Role::Bridge, Role::Controller, Role::Plant] {
+            assert_eq!(s.for_role(role).cpu_wake_latency_us, Some(0));
+        }
+        assert_eq!(RealtimeSection::default().for_role(Role::Plant).cpu_wake_latency_us, None);
+        for name in ["paper-sim.toml", "paper-experiment.toml"] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config").join(name);
+            let text = std::fs::read_to_string(&path).unwrap();
+            let table: toml::Table = toml::from_str(&text).unwrap();
+            let section: RealtimeSection = table["realtime"].clone().try_into().unwrap();
+            assert_eq!(section.cpu_wake_latency_us, Some(0), "{name}");
+        }
     }
 }

@@ -12,6 +12,9 @@ pub struct RealtimeSettings {
     pub cpus: Vec<usize>,
     pub lock_memory: bool,
     pub require: bool,
+    /// The idle CPUs' wake-up latency the process asks the kernel for while it runs (µs,
+    /// `/dev/cpu_dma_latency`); `None`: the kernel's own choice.
+    pub cpu_wake_latency_us: Option<u32>,
 }
 
 /// CPUs a `cpu_set_t` can name (glibc's `CPU_SETSIZE`); `CPU_SET` past it writes out of bounds.
@@ -49,6 +52,27 @@ fn set_affinity(cpus: impl Iterator<Item = usize>) -> bool {
     }
 }
 
+/// The process's request on `/dev/cpu_dma_latency`: the kernel keeps it while the file is open.
+static CPU_WAKE_LATENCY: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+
+/// Asks the kernel to keep every idle CPU able to wake within `us` (PM QoS), for the process's
+/// life. At 0 an idle CPU polls instead of halting: a halted vCPU here took 50–100 µs to wake for
+/// a frame, a polling one a few (docs/real-time.md). The first request of a process stays.
+fn hold_cpu_wake_latency(us: u32) -> Result<(), String> {
+    use std::io::Write;
+    if CPU_WAKE_LATENCY.get().is_some() {
+        return Ok(());
+    }
+    let value = i32::try_from(us).map_err(|_| format!("{us} µs is past the kernel's range"))?;
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    file.write_all(&value.to_ne_bytes()).map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    let _ = CPU_WAKE_LATENCY.set(file);
+    Ok(())
+}
+
 /// Applies the settings to the calling thread (and process, for `mlockall`); returns what the OS
 /// refused. Timer slack is always set to 1 ns: the default 50 µs makes every wake-up late. A CPU
 /// the machine lacks is a refusal of its own (the others are still used).
@@ -76,6 +100,11 @@ pub fn apply(section: &RealtimeSettings) -> Vec<Refused> {
     if some_exist && !set_affinity(section.cpus.iter().copied()) {
         refused
             .push(Refused { setting: format!("CPU affinity {:?}", section.cpus), reason: last_os_error() });
+    }
+    if let Some(us) = section.cpu_wake_latency_us {
+        if let Err(reason) = hold_cpu_wake_latency(us) {
+            refused.push(Refused { setting: format!("CPU wake-up latency {us} µs"), reason });
+        }
     }
     if section.fifo_priority > 0 {
         let param = libc::sched_param { sched_priority: i32::from(section.fifo_priority) };
@@ -179,6 +208,25 @@ mod tests {
         // A CPU the machine lacks is refused with the setting named.
         let r = apply(&RealtimeSettings { cpus: vec![1000], ..RealtimeSettings::default() });
         assert!(r.iter().any(|x| x.setting.contains("CPU affinity") && x.reason.contains("1000")), "{r:?}");
+    }
+
+    #[test]
+    fn a_wake_up_latency_is_held_by_the_kernel_or_refused_with_the_file_named() {
+        use std::io::Read;
+        let r = apply(&RealtimeSettings { cpu_wake_latency_us: Some(0), ..RealtimeSettings::default() });
+        if let Some(refusal) = r.first() {
+            // Not root: refused, naming the setting and the file.
+            assert!(
+                refusal.setting.contains("wake-up latency") && refusal.reason.contains("cpu_dma_latency")
+            );
+            assert!(CPU_WAKE_LATENCY.get().is_none());
+            return;
+        }
+        assert!(CPU_WAKE_LATENCY.get().is_some());
+        // The kernel's aggregate request, read back: 0 while this process holds it.
+        let mut value = [0u8; 4];
+        std::fs::File::open("/dev/cpu_dma_latency").unwrap().read_exact(&mut value).unwrap();
+        assert_eq!(i32::from_ne_bytes(value), 0);
     }
 
     #[test]
