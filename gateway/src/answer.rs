@@ -10,6 +10,7 @@
 use crate::error::CarryError;
 use crate::hops::{self, HandoverRing, Stamped};
 use crate::keys;
+use crate::publish;
 use crate::status::{add, Counts};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::TorqueFrame;
@@ -72,7 +73,7 @@ impl Answerer {
     ) -> Result<Self, CarryError> {
         let inlet = node.inlet::<TorqueFrame>(Stream::Torque)?;
         let key = keys::stream(rig, Stream::Torque);
-        let publisher = crate::publish::publisher(session, &key, Mode::Realtime, true)?;
+        let publisher = publish::publisher(session, &key, Mode::Realtime, true)?;
         Ok(Answerer { inlet, publisher, ring, counts, latches: Latches::default() })
     }
 

@@ -229,16 +229,10 @@ fn zenoh_config(args: &Args) -> Result<zenoh::Config, GatewayError> {
 /// makes them.
 fn apply_plan(priority: u8, cpus: &[usize]) {
     if priority > 0 || !cpus.is_empty() {
-        let settings = RealtimeSettings {
-            fifo_priority: priority,
-            cpus: cpus.to_vec(),
-            lock_memory: false,
-            require: false,
-            cpu_wake_latency_us: None,
-        };
-        for refused in realtime::apply(&settings) {
-            tracing::warn!("real-time setting {refused}; carrying on without it");
-        }
+        let settings =
+            RealtimeSettings { fifo_priority: priority, cpus: cpus.to_vec(), ..RealtimeSettings::default() };
+        // Not `require`d: refusals are warned and the gateway carries on.
+        let _ = realtime::apply_logged(&settings);
     }
 }
 
@@ -248,9 +242,7 @@ fn cycle_seat(args: &Args) -> Option<RealtimeSettings> {
     (args.cycle_fifo_priority > 0 || !args.cycle_cpus.is_empty()).then(|| RealtimeSettings {
         fifo_priority: args.cycle_fifo_priority.max(args.fifo_priority),
         cpus: args.cycle_cpus.clone(),
-        lock_memory: false,
-        require: false,
-        cpu_wake_latency_us: None,
+        ..RealtimeSettings::default()
     })
 }
 
@@ -320,6 +312,7 @@ fn stream_threads(
     let mut threads = Vec::new();
     let streams = [Stream::Encoder, Stream::Torque, Stream::Drive, Stream::Plant, Stream::Telemetry];
     let ring = Arc::new(hops::HandoverRing::default());
+    let seat = cycle_seat(args);
     let answer = plan.side == Side::Remote
         && plan.remote_controller
         && plan.mode == Mode::Realtime
@@ -338,7 +331,7 @@ fn stream_threads(
             cycle_path: plan.cycle_path(stream),
             ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
             answer: answer && stream == Stream::Encoder,
-            seat: cycle_seat(args),
+            seat: seat.clone().filter(|_| plan.cycle_path(stream)),
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

@@ -52,7 +52,7 @@ pub struct Carry {
     /// The controller's host in real time, encoder: each frame's import waits for its answer and
     /// puts it on the link (`answer`); no thread of its own carries the torque.
     pub answer: bool,
-    /// The real-time settings of a cycle-path reader's thread, when not the gateway's own.
+    /// A cycle-path stream: the real-time settings of its reader's thread, when not the gateway's.
     pub seat: Option<RealtimeSettings>,
 }
 
@@ -85,21 +85,14 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
     let key = keys::stream(&carry.rig, stream);
     let publisher = publish::publisher(&carry.session, &key, carry.mode, carry.cycle_path)?;
     let json = match stream {
-        Stream::Telemetry => Some(
-            carry
-                .session
-                .declare_publisher(keys::json_telemetry(&carry.rig))
-                .congestion_control(publish::congestion(carry.mode))
-                .wait()
-                .map_err(|e| CarryError::zenoh(&key, e))?,
-        ),
+        Stream::Telemetry => {
+            Some(publish::publisher(&carry.session, &keys::json_telemetry(&carry.rig), carry.mode, false)?)
+        }
         _ => None,
     };
     // Once the publisher is declared: a thread zenoh starts meanwhile must not inherit the seat.
-    if let (true, Some(seat)) = (carry.cycle_path, &carry.seat) {
-        for refused in realtime::apply(seat) {
-            tracing::warn!("{}: real-time setting {refused}; carrying on without it", stream.as_str());
-        }
+    if let Some(seat) = &carry.seat {
+        let _ = realtime::apply_logged(seat); // not `require`d: refusals are warned
     }
     while !carry.stop.is_set() {
         let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO)? else {
