@@ -32,6 +32,10 @@ pub enum GatewayError {
     OtherBuild { theirs: [usize; 5], ours: [usize; 5] },
     #[error("cannot start a thread: {0}")]
     Thread(#[source] std::io::Error),
+    #[error("the cycle's UDP socket at {addr}: {source}")]
+    CycleUdp { addr: std::net::SocketAddr, source: std::io::Error },
+    #[error("the rig's gateway has its cycle on UDP at {bound}, but {connect} names no host to send to")]
+    CycleUdpTarget { bound: std::net::SocketAddr, connect: String },
     #[error("{thread}: {end}")]
     ThreadEnded { thread: String, end: ThreadEnd },
 }
@@ -70,6 +74,8 @@ pub enum CarryError {
     Zenoh { key: String, why: String },
     #[error("{key}: the local publisher refused a frame: {source}")]
     Publish { key: String, source: IpcError },
+    #[error("{key}: the cycle's UDP socket failed: {source}")]
+    Udp { key: String, source: std::io::Error },
 }
 
 impl CarryError {

@@ -4,7 +4,7 @@
 //! host keeps the encoder's stamps in a [`HandoverRing`] until the torque of that cycle goes back;
 //! the rig's host publishes the whole cycle as a `LinkFrame` for the recorder.
 
-use ftc_shared::ipc::frames::{EncoderFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{status, EncoderFrame, TorqueFrame};
 use ftc_shared::ipc::stream::Stream;
 use ftc_shared::monitor::link::Handovers;
 use std::sync::atomic::{fence, AtomicU64, Ordering};
@@ -12,11 +12,18 @@ use std::sync::atomic::{fence, AtomicU64, Ordering};
 /// What a frame itself says of its cycle's hand-overs.
 pub trait Stamped {
     fn stamp(&self, _h: &mut Handovers) {}
+    /// The frame was latched on the run's clock (t_0 + k·T): not before it, not after it.
+    fn on_the_clock(&self) -> bool {
+        true
+    }
 }
 
 impl Stamped for EncoderFrame {
     fn stamp(&self, h: &mut Handovers) {
         h.a_latch_ns = self.t_latch_ns;
+    }
+    fn on_the_clock(&self) -> bool {
+        self.status & (status::WARMUP | status::END) == 0
     }
 }
 
@@ -69,6 +76,34 @@ pub fn from_wire<T: bytemuck::Pod>(bytes: &[u8], cycle_path: bool) -> Option<(T,
     let (frame, rest) = bytes.split_at(std::mem::size_of::<T>());
     let h = if cycle_path { bytemuck::pod_read_unaligned(rest) } else { Handovers::default() };
     Some((bytemuck::pod_read_unaligned(frame), h))
+}
+
+/// The rig's period, from the encoder frames' latch times (the bridge latches at t_0 + k·T).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Latches {
+    /// The first frame's (k, latch time) of this run.
+    first: Option<(u64, u64)>,
+    pub period_ns: Option<u64>,
+}
+
+impl Latches {
+    /// Frame `k` latched at `latch_ns` on the run's clock; a k below the first is a new run. Only
+    /// frames on the clock count ([`Stamped::on_the_clock`]): the bridge's warm-up frames, all
+    /// k = 0, come before its floor is measured (a thousand cycles), and counted the floor's
+    /// cycles into the period (0.5 s: a 1.3 ms period at 2 kHz after 600 frames).
+    pub fn observe(&mut self, k: u64, latch_ns: u64) {
+        match self.first {
+            Some((k0, t0)) if k > k0 => self.period_ns = Some(latch_ns.saturating_sub(t0) / (k - k0)),
+            Some((k0, _)) if k == k0 => {}
+            _ => *self = Latches { first: Some((k, latch_ns)), period_ns: None },
+        }
+    }
+
+    /// When the frame after one latched at `latch_ns` is latched, once the period is known: a
+    /// period after it (the bridge spins onto each tick; the first frame of a run may be late).
+    pub fn next_latch_ns(&self, latch_ns: u64) -> Option<u64> {
+        Some(latch_ns + self.period_ns?)
+    }
 }
 
 const SLOTS: usize = 64;
@@ -155,6 +190,24 @@ mod tests {
         assert!(from_wire::<TorqueFrame>(&bytes[..bytes.len() - 1], true).is_none());
         let plain = to_wire(&f, None);
         assert_eq!(from_wire::<TorqueFrame>(&plain, false).unwrap().1, Handovers::default());
+    }
+
+    #[test]
+    fn the_period_comes_from_the_latches_and_a_new_run_starts_over() {
+        let mut l = Latches::default();
+        l.observe(100, 7_000_000);
+        assert_eq!(l.period_ns, None, "one frame says no period");
+        l.observe(101, 9_000_030); // a late latch: the period over one frame is off by its jitter
+        assert_eq!(l.period_ns, Some(2_000_030));
+        l.observe(1100, 2_007_000_010);
+        assert_eq!(l.period_ns, Some(2_000_000), "over a thousand frames the jitter averages out");
+        assert_eq!(l.next_latch_ns(2_007_000_010), Some(2_009_000_010));
+        let warm_up = EncoderFrame { status: status::WARMUP, ..bytemuck::Zeroable::zeroed() };
+        let run = EncoderFrame { status: status::HOLD, ..warm_up };
+        assert!(!warm_up.on_the_clock() && run.on_the_clock(), "a warm-up frame is off the run's clock");
+        l.observe(3, 99);
+        assert_eq!((l.first, l.period_ns), (Some((3, 99)), None), "k went back: a new run");
+        assert_eq!(l.next_latch_ns(3), None, "no period yet");
     }
 
     #[test]

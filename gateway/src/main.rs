@@ -9,6 +9,7 @@
 
 mod answer;
 mod channels;
+mod cycle_udp;
 mod error;
 mod hops;
 mod keys;
@@ -18,6 +19,7 @@ mod streams;
 
 use channels::{Bridge, Channel, Control, Plant};
 use clap::Parser;
+use cycle_udp::CycleUdp;
 use error::{CarryError, GatewayError, ThreadEnd};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
@@ -26,6 +28,7 @@ use ftc_shared::platform::realtime::{self, RealtimeSettings};
 use ftc_shared::platform::stop::StopFlag;
 use serde::{Deserialize, Serialize};
 use status::Counts;
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -96,6 +99,19 @@ struct Args {
     /// The CPUs of that thread, e.g. `1`; default: the gateway's.
     #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
     cycle_cpus: Vec<usize>,
+    /// The rig's host, real time: carry the cycle (the encoder out, the torque back) over a UDP
+    /// socket bound here instead of zenoh's transport, whose round trip was 2-7x a bare UDP
+    /// ping-pong's (docs/two-hosts.md). For a network both hosts trust: the datagrams are neither
+    /// encrypted nor retransmitted, only marked with a token the other host learns over zenoh.
+    /// Every other stream and channel stays on zenoh; the other host follows without a flag.
+    #[arg(long, value_name = "ADDR:PORT", requires = "remote_controller")]
+    cycle_udp: Option<SocketAddr>,
+    /// The rig's host with `--cycle-udp`: the encoder's reader wakes 20 µs before each latch and
+    /// polls up to this long for the frame (yielding each turn), which took the hop from the latch
+    /// to gateway A's read from 34-56 µs p50 to 3-7 µs (docs/two-hosts.md); 0: it waits on the
+    /// stream's event, a wake-up each frame.
+    #[arg(long, default_value_t = 100, value_name = "US")]
+    cycle_poll_us: u64,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
     wait_s: f64,
@@ -130,6 +146,16 @@ struct Info {
     frame_bytes: [usize; 5],
     #[serde(default)]
     counts: Option<status::Snapshot>,
+    /// The rig's host carries the cycle over UDP (`--cycle-udp`).
+    #[serde(default)]
+    cycle_udp: Option<CycleUdpInfo>,
+}
+
+/// Where the rig's gateway takes the cycle's datagrams, and their token.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct CycleUdpInfo {
+    bound: SocketAddr,
+    token: u64,
 }
 
 const FRAME_BYTES: [usize; 5] = [
@@ -246,17 +272,59 @@ fn cycle_seat(args: &Args) -> Option<RealtimeSettings> {
     })
 }
 
-/// Which stream and channel lives on which host: from the rig itself, or from its gateway.
-fn plan(args: &Args, side: Side, session: &Session, stop: &StopFlag) -> Result<Plan, GatewayError> {
+/// Which stream and channel lives on which host: from the rig itself, or from its gateway (and
+/// then that gateway's UDP cycle path, if it has one).
+fn plan(
+    args: &Args,
+    side: Side,
+    session: &Session,
+    stop: &StopFlag,
+) -> Result<(Plan, Option<CycleUdpInfo>), GatewayError> {
     Ok(match side {
         Side::Rig => {
-            Plan { side, mode: wait_for_rig(args, stop)?, remote_controller: args.remote_controller }
+            let mode = wait_for_rig(args, stop)?;
+            (Plan { side, mode, remote_controller: args.remote_controller }, None)
         }
         Side::Remote => {
             let info = wait_for_rig_gateway(session, args, stop)?;
-            Plan { side, mode: info.mode, remote_controller: info.remote_controller }
+            (Plan { side, mode: info.mode, remote_controller: info.remote_controller }, info.cycle_udp)
         }
     })
+}
+
+/// The UDP cycle path's socket: bound on the rig's host (`--cycle-udp`, in real time only: lockstep
+/// needs every frame in order, zenoh's reliable channel), connected on the other host when the
+/// rig's gateway has one (`theirs`).
+fn cycle_udp(
+    args: &Args,
+    plan: &Plan,
+    theirs: Option<CycleUdpInfo>,
+) -> Result<Option<(CycleUdpInfo, CycleUdp)>, GatewayError> {
+    match (plan.side, args.cycle_udp, theirs) {
+        (Side::Rig, Some(addr), _) if plan.mode == Mode::Lockstep => {
+            tracing::warn!(
+                "--cycle-udp {addr}: a lockstep rig carries every frame; its cycle stays on zenoh"
+            );
+            Ok(None)
+        }
+        (Side::Rig, Some(addr), _) => {
+            let link = CycleUdp::listen(addr, cycle_udp::token(), streams::TURN)
+                .map_err(|source| GatewayError::CycleUdp { addr, source })?;
+            let bound = link.local_addr().map_err(|source| GatewayError::CycleUdp { addr, source })?;
+            tracing::info!("the cycle goes over UDP: datagrams taken at {bound}");
+            Ok(Some((CycleUdpInfo { bound, token: link.token() }, link)))
+        }
+        (Side::Remote, _, Some(info)) => {
+            let connect = args.connect.clone().unwrap_or_default();
+            let addr = cycle_udp::target(info.bound, &connect)
+                .ok_or(GatewayError::CycleUdpTarget { bound: info.bound, connect })?;
+            let link = CycleUdp::connect(addr, info.token, streams::TURN)
+                .map_err(|source| GatewayError::CycleUdp { addr, source })?;
+            tracing::info!("the cycle goes over UDP: datagrams sent to {addr}");
+            Ok(Some((info, link)))
+        }
+        _ => Ok(None),
+    }
 }
 
 fn run(args: Args) -> Result<(), GatewayError> {
@@ -265,7 +333,8 @@ fn run(args: Args) -> Result<(), GatewayError> {
     apply_plan(args.fifo_priority, &args.cpus);
     let session =
         zenoh::open(zenoh_config(&args)?).wait().map_err(|e| GatewayError::Session(e.to_string()))?;
-    let plan = plan(&args, side, &session, &stop)?;
+    let (plan, theirs) = plan(&args, side, &session, &stop)?;
+    let udp = cycle_udp(&args, &plan, theirs)?;
     let counts = Arc::new(Counts::default());
     let allow_control = args.allow_control || side == Side::Remote;
     let info = Info {
@@ -276,6 +345,7 @@ fn run(args: Args) -> Result<(), GatewayError> {
         allow_control: args.allow_control,
         frame_bytes: FRAME_BYTES,
         counts: None,
+        cycle_udp: udp.as_ref().map(|(info, _)| *info),
     };
     tracing::info!(
         "gateway for rig {} on the {} side, {:?}, remote controller {}, control from the network {}",
@@ -285,7 +355,7 @@ fn run(args: Args) -> Result<(), GatewayError> {
         plan.remote_controller,
         if args.allow_control { "allowed" } else { "refused" },
     );
-    let mut threads = stream_threads(&plan, &session, &args, &counts, &stop)?;
+    let mut threads = stream_threads(&plan, &session, (&args, udp.map(|(_, link)| link)), &counts, &stop)?;
     threads.push(channel_thread::<Control>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
     threads.push(channel_thread::<Bridge>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
     threads.push(channel_thread::<Plant>(&plan, &session, &args.rig, allow_control, &counts, &stop)?);
@@ -304,7 +374,7 @@ fn run(args: Args) -> Result<(), GatewayError> {
 fn stream_threads(
     plan: &Plan,
     session: &Session,
-    args: &Args,
+    (args, udp): (&Args, Option<CycleUdp>),
     counts: &Arc<Counts>,
     stop: &StopFlag,
 ) -> Result<Vec<Named>, GatewayError> {
@@ -332,6 +402,12 @@ fn stream_threads(
             ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
             answer: answer && stream == Stream::Encoder,
             seat: seat.clone().filter(|_| plan.cycle_path(stream)),
+            udp: udp.clone().filter(|_| plan.cycle_path(stream)),
+            poll: if stream == Stream::Encoder && plan.cycle_path(stream) && udp.is_some() {
+                Duration::from_micros(args.cycle_poll_us)
+            } else {
+                Duration::ZERO
+            },
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

@@ -20,6 +20,12 @@ pub struct Counts {
     pub answered_requests: AtomicU64,
     /// Requests carried whose channel did not answer (or was not served).
     pub unanswered_requests: AtomicU64,
+    /// A UDP cycle path (`cycle_udp`): datagrams sent, frames taken from it, datagrams refused
+    /// (no token, unknown kind, wrong size), sends that failed.
+    pub cycle_udp_out: AtomicU64,
+    pub cycle_udp_in: AtomicU64,
+    pub cycle_udp_refused: AtomicU64,
+    pub cycle_udp_failed: AtomicU64,
 }
 
 /// A snapshot of [`Counts`].
@@ -32,6 +38,14 @@ pub struct Snapshot {
     pub refused_requests: u64,
     pub answered_requests: u64,
     pub unanswered_requests: u64,
+    #[serde(default)]
+    pub cycle_udp_out: u64,
+    #[serde(default)]
+    pub cycle_udp_in: u64,
+    #[serde(default)]
+    pub cycle_udp_refused: u64,
+    #[serde(default)]
+    pub cycle_udp_failed: u64,
 }
 
 pub fn add(counter: &AtomicU64) -> u64 {
@@ -49,6 +63,10 @@ impl Counts {
             refused_requests: get(&self.refused_requests),
             answered_requests: get(&self.answered_requests),
             unanswered_requests: get(&self.unanswered_requests),
+            cycle_udp_out: get(&self.cycle_udp_out),
+            cycle_udp_in: get(&self.cycle_udp_in),
+            cycle_udp_refused: get(&self.cycle_udp_refused),
+            cycle_udp_failed: get(&self.cycle_udp_failed),
         }
     }
 }
@@ -56,8 +74,17 @@ impl Counts {
 impl Snapshot {
     /// One log line: frames each way and every refusal.
     pub fn line(&self) -> String {
+        let udp = self.cycle_udp_out + self.cycle_udp_in + self.cycle_udp_refused + self.cycle_udp_failed;
+        let udp = if udp == 0 {
+            String::new()
+        } else {
+            format!(
+                "; the cycle over UDP: datagrams out {}, frames in {}, refused {}, failed {}",
+                self.cycle_udp_out, self.cycle_udp_in, self.cycle_udp_refused, self.cycle_udp_failed
+            )
+        };
         format!(
-            "frames out {}, in {}; requests answered {}, unanswered {}, refused {}; malformed requests {}, frames {}",
+            "frames out {}, in {}; requests answered {}, unanswered {}, refused {}; malformed requests {}, frames {}{udp}",
             self.frames_out.iter().sum::<u64>(),
             self.frames_in.iter().sum::<u64>(),
             self.answered_requests,

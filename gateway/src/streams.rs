@@ -11,16 +11,21 @@
 //! In lockstep every frame is carried (zenoh's reliable channel, blocking when congested, which
 //! stalls only the gateway); in real time a congested link drops frames rather than queue old
 //! ones. A frame from the link of the wrong size is refused and counted.
+//!
+//! With a UDP cycle path (`cycle_udp`, real time only) the cycle-path frames go as datagrams first
+//! and are imported from them by a thread blocked in `recv`; zenoh still gets every frame for its
+//! other subscribers.
 
 use crate::answer::Answerer;
+use crate::cycle_udp::{CycleUdp, Kind, Received, Receiver};
 use crate::error::CarryError;
-use crate::hops::{self, HandoverRing, Stamped};
+use crate::hops::{self, HandoverRing, Latches, Stamped};
 use crate::keys;
-use crate::publish;
+use crate::publish::{self, Outbound};
 use crate::status::{add, worth_logging, Counts};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, LinkFrame, PlantFrame, TelemetryFrame, TorqueFrame};
-use ftc_shared::ipc::stream::{Outlet, RigNode, Stream};
+use ftc_shared::ipc::stream::{Inlet, Outlet, RigNode, Stream};
 use ftc_shared::ipc::IpcError;
 use ftc_shared::monitor::link::Handovers;
 use ftc_shared::platform::clock::monotonic_ns;
@@ -33,7 +38,7 @@ use std::time::Duration;
 use zenoh::{Session, Wait};
 
 /// How often a carrying thread looks at the stop flag.
-const TURN: Duration = Duration::from_millis(100);
+pub const TURN: Duration = Duration::from_millis(100);
 
 /// What one carrying thread needs.
 #[derive(Debug, Clone)]
@@ -54,6 +59,47 @@ pub struct Carry {
     pub answer: bool,
     /// A cycle-path stream: the real-time settings of its reader's thread, when not the gateway's.
     pub seat: Option<RealtimeSettings>,
+    /// A cycle-path stream in real time with `--cycle-udp`: its socket.
+    pub udp: Option<CycleUdp>,
+    /// The rig's host, the encoder's reader (`--cycle-poll-us`): how long it polls for each frame
+    /// from shortly before its latch; zero: it waits on the stream's event.
+    pub poll: Duration,
+}
+
+/// How long before a frame's latch a polling reader wakes: the bridge publishes a few µs after.
+const POLL_LEAD_NS: u64 = 20_000;
+
+/// The next frame of `inlet`. Once the next latch is known (`due_ns`) and `poll` is not zero, the
+/// reader sleeps until shortly before it and polls from there (yielding each turn, as the
+/// controller does); a frame that did not come by then is waited for on the stream's event.
+fn next_frame<T: Frame>(
+    inlet: &Inlet<T>,
+    due_ns: Option<u64>,
+    poll: Duration,
+) -> Result<Option<T>, IpcError> {
+    if let Some(due) = due_ns.filter(|_| !poll.is_zero()) {
+        if let Some(frame) = inlet.try_recv()? {
+            return Ok(Some(frame)); // late already: no sleep
+        }
+        let wake = due.saturating_sub(POLL_LEAD_NS);
+        if wake > monotonic_ns() {
+            realtime::sleep_until(wake, 0);
+        }
+        let window = poll + Duration::from_nanos(POLL_LEAD_NS);
+        if let Some(frame) = inlet.recv_until(due + poll.as_nanos() as u64, window, poll)? {
+            return Ok(Some(frame));
+        }
+    }
+    inlet.recv_timeout(TURN, Duration::ZERO)
+}
+
+/// The datagram kind of a cycle-path stream.
+fn kind(stream: Stream) -> Kind {
+    if stream == Stream::Torque {
+        Kind::Torque
+    } else {
+        Kind::Encoder
+    }
 }
 
 /// A stream's frame: its cycle, and what it says of its hand-overs.
@@ -83,7 +129,9 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
     let node = RigNode::new(&carry.rig, &format!("gateway-out-{}", stream.as_str()), carry.mode)?;
     let inlet = if carry.cycle_path { node.inlet::<T>(stream) } else { node.guest::<T>(stream) }?;
     let key = keys::stream(&carry.rig, stream);
-    let publisher = publish::publisher(&carry.session, &key, carry.mode, carry.cycle_path)?;
+    let udp = carry.udp.as_ref().map(|link| (link, kind(stream)));
+    let counts = Arc::clone(&carry.counts);
+    let mut out = Outbound::new(&carry.session, &key, (carry.mode, carry.cycle_path), udp, counts)?;
     let json = match stream {
         Stream::Telemetry => {
             Some(publish::publisher(&carry.session, &keys::json_telemetry(&carry.rig), carry.mode, false)?)
@@ -94,19 +142,23 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
     if let Some(seat) = &carry.seat {
         let _ = realtime::apply_logged(seat); // not `require`d: refusals are warned
     }
+    let (mut latches, mut due_ns) = (Latches::default(), None);
     while !carry.stop.is_set() {
-        let Some(frame) = inlet.recv_timeout(TURN, Duration::ZERO)? else {
+        let Some(frame) = next_frame(&inlet, due_ns, carry.poll)? else {
             continue;
         };
         let handovers = carry.cycle_path.then(|| {
             let read = monotonic_ns();
             let mut h = carry.ring.as_ref().map_or_else(Handovers::default, |r| r.get(frame.k()));
             frame.stamp(&mut h);
+            if frame.on_the_clock() {
+                latches.observe(frame.k(), h.a_latch_ns);
+                due_ns = latches.next_latch_ns(h.a_latch_ns);
+            }
             hops::exported(stream, &mut h, read, monotonic_ns());
             h
         });
-        if let Err(e) = publisher.put(hops::to_wire(&frame, handovers.as_ref())).wait() {
-            tracing::warn!("{key}: {e}");
+        if !out.put(&frame, handovers.as_ref()) {
             continue;
         }
         add(&carry.counts.frames_out[carry.index]);
@@ -129,41 +181,20 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
 /// already has a publisher on this host (its process runs here, or another gateway). Each frame is
 /// published from zenoh's own callback: a thread of ours between the two would cost every frame a
 /// wake-up (~50 µs here), twice a cycle for a remote controller. The rig's host publishes each
-/// remote cycle's hand-overs as it publishes its torque (`LinkFrame`, for the recorder).
+/// remote cycle's hand-overs as it publishes its torque (`LinkFrame`, for the recorder). A UDP
+/// cycle path's frames are published by this thread, blocked in `recv` between them.
 pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> {
-    let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)?;
-    let outlet = node
-        .outlet::<T>(stream)
-        .map_err(|source| CarryError::ProducedHere { stream: stream.as_str(), source })?;
-    let link = if carry.cycle_path && stream == Stream::Torque {
-        Some(
-            node.outlet::<LinkFrame>(Stream::Link)
-                .map_err(|source| CarryError::ProducedHere { stream: Stream::Link.as_str(), source })?,
-        )
-    } else {
-        None
-    };
-    let answerer = match (&carry.ring, carry.answer) {
-        (Some(ring), true) => Some(Answerer::new(
-            &node,
-            &carry.session,
-            &carry.rig,
-            Arc::clone(ring),
-            Arc::clone(&carry.counts),
-        )?),
-        _ => None,
-    };
+    let end = ImportEnd::<T>::new(&carry, stream)?;
     let key = keys::stream(&carry.rig, stream);
-    let end = Mutex::new(ImportEnd {
-        outlet,
-        link,
-        answerer,
-        _node: node,
-        stream,
-        cycle_path: carry.cycle_path,
-        ring: carry.ring.clone(),
-        unlinked: 0,
-    });
+    match carry.udp.as_ref() {
+        Some(link) => import_datagrams(end, link.receiver(), &carry, key),
+        None => import_zenoh(end, &carry, key),
+    }
+}
+
+/// The frames of `end`'s stream from zenoh's callback, until `stop` or a publisher fails.
+fn import_zenoh<T: Frame>(end: ImportEnd<T>, carry: &Carry, key: String) -> Result<(), CarryError> {
+    let end = Mutex::new(end);
     let failed: Arc<Mutex<Option<IpcError>>> = Arc::default();
     let (counts, index, failure, name) =
         (Arc::clone(&carry.counts), carry.index, Arc::clone(&failed), key.clone());
@@ -183,16 +214,7 @@ pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
                         f.get_or_insert(e);
                     }
                 }
-                None => {
-                    let n = add(&counts.malformed_frames);
-                    if worth_logging(n) {
-                        tracing::warn!(
-                            "{name}: refused a {}-byte frame ({} bytes expected; {n} malformed frames so far)",
-                            bytes.len(),
-                            hops::wire_size::<T>(end.cycle_path)
-                        );
-                    }
-                }
+                None => end.refuse(&name, &counts, bytes.len()),
             }
         })
         .wait()
@@ -204,6 +226,49 @@ pub fn import<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
         std::thread::sleep(TURN);
     }
     drop(subscriber);
+    Ok(())
+}
+
+/// How often the controller's host says where it is on a UDP cycle path.
+const HELLO_EVERY_NS: u64 = 200_000_000;
+
+/// The frames of `end`'s stream from the UDP cycle path, until `stop` or a publisher fails. The
+/// controller's host says hello meanwhile, so the rig's host knows where to send the encoder.
+fn import_datagrams<T: Frame>(
+    mut end: ImportEnd<T>,
+    mut from_link: Receiver,
+    carry: &Carry,
+    key: String,
+) -> Result<(), CarryError> {
+    let mut hello = carry.udp.as_ref().filter(|_| end.stream == Stream::Encoder).map(CycleUdp::sender);
+    let (mut said_hello, counts) = (0u64, &carry.counts);
+    while !carry.stop.is_set() {
+        if let Some(sender) = hello.as_mut().filter(|_| monotonic_ns() >= said_hello + HELLO_EVERY_NS) {
+            said_hello = monotonic_ns();
+            let _ = sender.send(Kind::Hello, &[], None); // a lost hello: the next one
+        }
+        let got = from_link.recv().map_err(|source| CarryError::Udp { key: key.clone(), source })?;
+        let taken = monotonic_ns();
+        match got {
+            Received::Frame(k, bytes) if k == kind(end.stream) => match end.publish(bytes, taken) {
+                Some(Ok(())) => {
+                    add(&counts.frames_in[carry.index]);
+                    add(&counts.cycle_udp_in);
+                }
+                Some(Err(source)) => return Err(CarryError::Publish { key, source }),
+                None => end.refuse(&key, counts, bytes.len()),
+            },
+            Received::Frame(..) | Received::Refused(_) => {
+                let n = add(&counts.cycle_udp_refused);
+                if worth_logging(n) {
+                    tracing::warn!(
+                        "{key}: refused a datagram on the cycle's UDP socket ({n} so far): {got:?}"
+                    );
+                }
+            }
+            Received::Hello | Received::Nothing => {}
+        }
+    }
     Ok(())
 }
 
@@ -224,6 +289,53 @@ struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
 }
 
 impl<T: Frame> ImportEnd<T> {
+    /// The publishers of `stream` (and of the cycle's hand-overs, and the torque's way back).
+    fn new(carry: &Carry, stream: Stream) -> Result<Self, CarryError> {
+        let node = RigNode::new(&carry.rig, &format!("gateway-in-{}", stream.as_str()), carry.mode)?;
+        let outlet = node
+            .outlet::<T>(stream)
+            .map_err(|source| CarryError::ProducedHere { stream: stream.as_str(), source })?;
+        let link = if carry.cycle_path && stream == Stream::Torque {
+            Some(
+                node.outlet::<LinkFrame>(Stream::Link)
+                    .map_err(|source| CarryError::ProducedHere { stream: Stream::Link.as_str(), source })?,
+            )
+        } else {
+            None
+        };
+        let answerer = match (&carry.ring, carry.answer) {
+            (Some(ring), true) => Some(Answerer::new(
+                &node,
+                &carry.session,
+                &carry.rig,
+                (Arc::clone(ring), carry.udp.as_ref()),
+                Arc::clone(&carry.counts),
+            )?),
+            _ => None,
+        };
+        Ok(ImportEnd {
+            outlet,
+            link,
+            answerer,
+            _node: node,
+            stream,
+            cycle_path: carry.cycle_path,
+            ring: carry.ring.clone(),
+            unlinked: 0,
+        })
+    }
+
+    /// A frame of `len` bytes that is no frame of the stream: counted, and warned now and then.
+    fn refuse(&self, key: &str, counts: &Counts, len: usize) {
+        let n = add(&counts.malformed_frames);
+        if worth_logging(n) {
+            tracing::warn!(
+                "{key}: refused a {len}-byte frame ({} bytes expected; {n} malformed frames so far)",
+                hops::wire_size::<T>(self.cycle_path)
+            );
+        }
+    }
+
     /// Publishes a frame from the link, taken at `taken`; `None` for bytes of the wrong size.
     fn publish(&mut self, bytes: &[u8], taken: u64) -> Option<Result<(), IpcError>> {
         let (frame, mut h) = hops::from_wire::<T>(bytes, self.cycle_path)?;
@@ -234,7 +346,8 @@ impl<T: Frame> ImportEnd<T> {
         if let Some(ring) = &self.ring {
             ring.put(frame.k(), &h);
         }
-        if let Some(Err(e)) = self.answerer.as_mut().map(|a| a.before(frame.k(), h.a_latch_ns)) {
+        let clock = frame.on_the_clock().then_some(h.a_latch_ns);
+        if let Some(Err(e)) = self.answerer.as_mut().map(|a| a.before(frame.k(), clock)) {
             return Some(Err(e));
         }
         let sent = self.outlet.send(frame);

@@ -11,7 +11,9 @@
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
 #   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1, --torque-thread,
 #   --cycle-fifo-priority 80 --cycle-cpus 1), WAKE=kernel (the rig without the config's
-#   cpu_wake_latency_us, the floor too)
+#   cpu_wake_latency_us, the floor too), UDP=0 (no third run per rate with the cycle on the
+#   gateways' own UDP socket, --cycle-udp), UDP_ARGS (more flags for its rig-side gateway:
+#   --cycle-poll-us 100)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
@@ -19,7 +21,7 @@ PY=$ROOT/target/py-readers/bin/python
 # The Python readers' venv, as the tests make it (tests/src/lib.rs: python()), if none is there yet.
 if [ ! -x $PY ]; then python3 -m venv $ROOT/target/py-readers; fi
 $PY -m pip install --quiet --disable-pip-version-check -r $ROOT/tests/python/requirements.txt
-W=$(mktemp -d /tmp/ftc-bench-XXXX); PIN=/run/ftc-bench-ns; N=$$
+W=${KEEP_W:-$(mktemp -d /tmp/ftc-bench-XXXX)}; mkdir -p $W; PIN=/run/ftc-bench-ns; N=$$
 A=fb${N}a; B=fb${N}b; AADDR=10.250.0.1; EP=tcp/$AADDR:7447
 cleanup() {
   if [ -n "${hold:-}" ]; then kill $hold 2>/dev/null || true; fi
@@ -86,24 +88,42 @@ done
 if [ -n "$hold" ]; then kill $hold; wait $hold 2>/dev/null || true; fi
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
+# remote RATE TAG [GATEWAY A FLAGS]: a remote-controller run into $W/TAG-RATE, then compared with
+# the local one (the twin's comparison moved aside to compare-twin.*).
+remote() {
+  local rate=$1 tag=$2; shift 2; local c=$W/rig-$rate-realtime.toml
+  on $A $BIN/ftcctl up --remote-controller --twin --config $c --rig r$rate --out $W/$tag-$rate --quiet > $W/$tag-$rate.log 2>&1 &
+  local up=$!
+  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} "$@" > /dev/null 2> $W/gwa-$tag-$rate.log &
+  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwb-$tag-$rate.log &
+  sleep 1
+  on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$tag-$rate.log &
+  # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
+  wait $up || echo "ftcctl up exited $?" >> $W/$tag-$rate.log
+  for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
+  for f in md json; do mv $W/$tag-$rate/compare.$f $W/$tag-$rate/compare-twin.$f 2>/dev/null || true; done
+  $BIN/ftcctl compare $W/local-$rate $W/$tag-$rate --json > /dev/null 2>> $W/compare.log || true
+}
+# The cycle over the gateways' own UDP socket (--cycle-udp), after each rate's zenoh run; UDP=0: not.
+placements="remote"; if [ "${UDP:-1}" != 0 ]; then placements="remote udp"; fi
+udp_rows=""
 for rate in ${RATES:-500 1000 2000}; do
   c=$(cfg $rate realtime)
   on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"
-  on $A $BIN/ftcctl up --remote-controller --twin --config $c --rig r$rate --out $W/remote-$rate --quiet > $W/remote-$rate.log 2>&1 &
-  up=$!
-  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwa-$rate.log &
-  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwb-$rate.log &
-  sleep 1
-  on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$rate.log &
-  # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
-  wait $up || echo "ftcctl up exited $?" >> $W/remote-$rate.log
-  for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
+  remote $rate remote
   echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
-  # The twin's comparison moves aside; the remote run is then compared with the local one.
-  for f in md json; do mv $W/remote-$rate/compare.$f $W/remote-$rate/compare-twin.$f 2>/dev/null || true; done
-  $BIN/ftcctl compare $W/local-$rate $W/remote-$rate --json > /dev/null 2>> $W/compare.log || true
+  if [ "${UDP:-1}" != 0 ]; then
+    remote $rate udp --cycle-udp $AADDR:7450 ${UDP_ARGS:-}
+    udp_rows="$udp_rows| $rate Hz | remote, the cycle over UDP | $(figures $W/udp-$rate) |"$'\n'
+  fi
 done
+if [ -n "$udp_rows" ]; then
+  echo; echo "The same remote runs with the cycle (encoder out, torque back) on the gateways' own UDP socket (--cycle-udp), zenoh for the rest:"; echo
+  echo "| rate | placement | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
+  echo "|---|---|---|---|---|---|---|---|"
+  printf '%s' "$udp_rows"
+fi
 
 echo; echo "The bare network between the hosts, and zenoh over it (64 bytes at 500 Hz, 2000 round trips):"; echo
 echo "| network floor | round trip p50 µs | p90 µs | p99 µs |"; echo "|---|---|---|---|"
@@ -117,9 +137,10 @@ for line in sys.stdin:
 # What the link adds (remote p50 − local p50 of the same rate) against the polling UDP round
 # trip, and the tracking: remote against local, and against the remote run's lockstep twins.
 printf '%s' "$floor" > $W/floor.jsonl
-python3 - $W ${RATES:-500 1000 2000} <<'PY'
+python3 - $W "$placements" ${RATES:-500 1000 2000} <<'PY'
 import json, os, sys
-w, rates = sys.argv[1], sys.argv[2:]
+w, placements, rates = sys.argv[1], sys.argv[2].split(), sys.argv[3:]
+label = {"remote": "zenoh", "udp": "the cycle over UDP"}
 udp = [json.loads(l) for l in open(f"{w}/floor.jsonl") if l.strip() and "transport" not in l]
 poll = next((d["p50_us"] for d in udp if d["mode"] == "polling"), float("nan"))
 def load(path):
@@ -133,29 +154,31 @@ print("\nWhat the link adds, against the bare network measured above (UDP pollin
 print("| rate, the link's cost | local p50 µs | remote p50 µs | remote − local µs | ÷ UDP polling round trip | remote p99 µs | remote ÷ local miss ratio |")
 print("|---|---|---|---|---|---|---|")
 for r in rates:
-    l, m = load(f"{w}/local-{r}/deadline.json"), load(f"{w}/remote-{r}/deadline.json")
+  for pl in placements:
+    l, m = load(f"{w}/local-{r}/deadline.json"), load(f"{w}/{pl}-{r}/deadline.json")
     if not l or not m: continue
     add = m["latency_us"]["p50"] - l["latency_us"]["p50"]
     miss = m["miss_ratio"] / l["miss_ratio"] if l["miss_ratio"] else float("inf")
-    print("| %s Hz | %.0f | %.0f | %.0f | %.1f | %.0f | %.1f |" % (r, l["latency_us"]["p50"], m["latency_us"]["p50"], add, add / poll, m["latency_us"]["p99"], miss))
+    print("| %s Hz, %s | %.0f | %.0f | %.0f | %.1f | %.0f | %.1f |" % (r, label[pl], l["latency_us"]["p50"], m["latency_us"]["p50"], add, add / poll, m["latency_us"]["p99"], miss))
 print("\nTracking, worst joint's median |e| (ftcctl compare, over the cycles no flag touched):\n")
 print("| rate, tracking | remote ÷ local, before the fault | after | remote ÷ its lockstep twin at the measured delay (µs), before | remote ÷ zero-delay twin, before |")
 print("|---|---|---|---|---|")
 for r in rates:
-    d = f"{w}/remote-{r}"
+  for pl in placements:
+    d = f"{w}/{pl}-{r}"
     c, rep = load(f"{d}/compare.json"), load(f"{d}/report.json") or {}
     t = rep.get("twin", {})
     if not c: continue
-    print("| %s Hz | %s | %s | %s (%s) | %s |" % (r, ratio(c, "before_fault"), ratio(c, "after_fault"),
+    print("| %s Hz, %s | %s | %s | %s (%s) | %s |" % (r, label[pl], ratio(c, "before_fault"), ratio(c, "after_fault"),
           ratio(t.get("comparison"), "before_fault"), t.get("apply_delay_us", "–"), ratio(t.get("zero_delay", {}).get("comparison"), "before_fault")))
 PY
 
 # Where each remote cycle's time went: the run's report (report.json → link), from the hand-over
 # times each frame carries across the link.
-for rate in ${RATES:-500 1000 2000}; do
-  echo; echo "Remote cycle at $rate Hz, hop by hop:"
-  sed -n '/^| hop | host/,/^The hops/p' $W/remote-$rate/report.md || true
-done
+for rate in ${RATES:-500 1000 2000}; do for pl in $placements; do
+  echo; echo "Remote cycle at $rate Hz, hop by hop ($pl: ${pl/remote/zenoh}):"
+  sed -n '/^| hop | host/,/^The hops/p' $W/$pl-$rate/report.md || true
+done; done
 
 # A request's round trip and the telemetry a remote client reads, on a lockstep rig (as fast as it goes).
 c=$(cfg 500 lockstep); sed -i "s/duration_s = $SECS.0/duration_s = 3600.0/" $c

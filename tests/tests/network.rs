@@ -198,6 +198,18 @@ fn remote_controller_run(
     (out, up_args): (&Path, &[&str]),
     during: impl FnOnce(),
 ) -> Output {
+    remote_controller_run_with(hosts, rig, cfg, (out, up_args, &[]), during).0
+}
+
+/// As `remote_controller_run`, with more flags for the rig host's gateway; also both gateways'
+/// logs, once they were stopped (their last line counts what they carried).
+fn remote_controller_run_with(
+    hosts: &TwoHosts,
+    rig: &str,
+    cfg: &Path,
+    (out, up_args, gw_args): (&Path, &[&str], &[&str]),
+    during: impl FnOnce(),
+) -> (Output, [String; 2]) {
     let dir = out.parent().unwrap();
     let up = hosts
         .a
@@ -212,12 +224,12 @@ fn remote_controller_run(
     let a_end = hosts.a.endpoint(7447);
     // Above the plant's SCHED_FIFO 70: an ordinary gateway waits behind the services' polling.
     let rt = ["--fifo-priority", "75"];
-    let _gw_a = gateway(
+    let mut gw_a = gateway(
         &hosts.a,
         dir,
-        &[&["--rig", rig, "--listen", &a_end, "--remote-controller"][..], &rt].concat(),
+        &[&["--rig", rig, "--listen", &a_end, "--remote-controller"][..], &rt, gw_args].concat(),
     );
-    let _gw_b = gateway(&hosts.b, dir, &[&["--rig", rig, "--connect", &a_end][..], &rt].concat());
+    let mut gw_b = gateway(&hosts.b, dir, &[&["--rig", rig, "--connect", &a_end][..], &rt].concat());
     std::thread::sleep(Duration::from_secs(1));
     let _controller = start_on(&hosts.b, "controller-svc", cfg, rig, dir, &[]);
     if let Err(why) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(during)) {
@@ -226,7 +238,10 @@ fn remote_controller_run(
         let why = why.downcast_ref::<String>().cloned().unwrap_or_default();
         panic!("{why}; up --remote-controller said: {}", text(&up));
     }
-    up.wait_with_output().unwrap()
+    let up = up.wait_with_output().unwrap();
+    gw_a.terminate();
+    gw_b.terminate();
+    (up, [gw_a.log(), gw_b.log()])
 }
 
 #[test]
@@ -324,6 +339,62 @@ fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay()
         assert_eq!(report["twin"]["apply_delay_us"].as_f64(), Some(median.round()), "{}", report["twin"]);
         assert!(out.join("compare.json").exists() && out.join("twin/trace.csv").exists());
     });
+}
+
+/// `--cycle-udp`: the encoder goes out and the torque comes back as datagrams on a socket of the
+/// gateways' own, everything else over zenoh. The same checks as over zenoh, in one run: a 200 ms
+/// cut is a safe stop the rig recovers from, and the hops of the booked cycles add up to the
+/// bridge's latency within 10 %; the gateways' counts say the cycle crossed as datagrams.
+#[test]
+fn over_the_udp_cycle_path_a_remote_cycle_rides_out_a_cut_and_is_booked_hop_by_hop() {
+    let Some(hosts) = two_hosts() else { return };
+    ftc_tests::twice_on_a_stall("remote controller over UDP", || {
+        let _slot = ftc_tests::realtime_slot();
+        let (rig, (cfg, out)) = ("test-net-remote-udp", remote_400_hz("network-remote-udp", 10.0));
+        let bind = format!("{}:7450", hosts.a.addr);
+        let (up, [log_a, log_b]) =
+            remote_controller_run_with(&hosts, rig, &cfg, (&out, &[], &["--cycle-udp", &bind]), || {
+                wait_for_cycle(&hosts.a, rig, 1200);
+                hosts.a.set_link(false);
+                std::thread::sleep(Duration::from_millis(200));
+                hosts.a.set_link(true);
+            });
+        assert!(up.status.success(), "up --remote-controller: {}", text(&up));
+        let report: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        let events = report["deadline"]["safe_stop_events"].as_array().unwrap();
+        let cut = events
+            .iter()
+            .find(|e| e["code"] == "controller_missing" && e["cycle"].as_u64() > Some(1200))
+            .unwrap_or_else(|| panic!("no safe stop for the cut link: {}", report["deadline"]));
+        assert!(cut["recovered_at"].as_u64().is_some(), "the rig did not recover: {cut}");
+        let link = &report["link"];
+        let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
+        let sum: f64 = hops.iter().map(|h| h["us"]["mean"].as_f64().unwrap()).sum();
+        let latency = report["deadline"]["latency_us"]["mean"].as_f64().unwrap();
+        assert!((sum - latency).abs() <= 0.1 * latency, "hops {sum:.1} µs, bridge {latency:.1} µs: {link}");
+        let on_time = report["deadline"]["on_time"].as_u64().unwrap();
+        for (host, log) in [("A", &log_a), ("B", &log_b)] {
+            assert!(log.contains("the cycle goes over UDP"), "gateway {host}: {log}");
+            let (sent, taken) =
+                udp_counts(log).unwrap_or_else(|| panic!("gateway {host} counted no datagrams: {log}"));
+            assert!(
+                sent * 10 >= on_time * 9 && taken * 10 >= on_time * 9,
+                "gateway {host}: {sent} sent, {taken} taken, {on_time} cycles on time"
+            );
+        }
+        assert!(log_a.contains("the cycle's UDP peer is"), "{log_a}");
+    });
+}
+
+/// A gateway's last count of the cycle's datagrams sent and frames taken from them.
+fn udp_counts(log: &str) -> Option<(u64, u64)> {
+    let line = log.lines().rev().find(|l| l.contains("the cycle over UDP: datagrams out"))?;
+    let after = |what: &str| -> Option<u64> {
+        let rest = &line[line.find(what)? + what.len()..];
+        rest.split(|c: char| !c.is_ascii_digit()).next()?.parse().ok()
+    };
+    Some((after("datagrams out ")?, after("frames in ")?))
 }
 
 /// A CA, and a certificate and key signed by it for `name`, in `dir` (openssl).

@@ -22,19 +22,19 @@ use std::collections::BTreeMap;
 pub struct Handovers {
     /// The bridge latched the encoder (the torque frame echoes it).
     pub a_latch_ns: u64,
-    /// Gateway A read the encoder frame, then handed it to zenoh.
+    /// Gateway A read the encoder frame, then handed it to the link.
     pub a_encoder_read_ns: u64,
     pub a_encoder_to_link_ns: u64,
-    /// Gateway B's zenoh callback took it, then handed it to iceoryx2.
+    /// Gateway B took it from the link (zenoh's callback, or its UDP reader), then handed it to iceoryx2.
     pub b_encoder_in_ns: u64,
     pub b_encoder_published_ns: u64,
     /// The controller started its cycle, then sent the torque.
     pub b_compute_start_ns: u64,
     pub b_torque_sent_ns: u64,
-    /// Gateway B read the torque frame, then handed it to zenoh.
+    /// Gateway B read the torque frame, then handed it to the link.
     pub b_torque_read_ns: u64,
     pub b_torque_to_link_ns: u64,
-    /// Gateway A's zenoh callback took it, then handed it to iceoryx2 (the bridge).
+    /// Gateway A took it from the link, then handed it to iceoryx2 (the bridge).
     pub a_torque_in_ns: u64,
     pub a_torque_published_ns: u64,
 }
@@ -54,14 +54,14 @@ const fn hop(key: &'static str, host: &'static str, what: &'static str) -> Hop {
 /// The hops of a remote cycle, in order; they add up to latch → the bridge took the answer.
 pub const HOPS: [Hop; 10] = [
     hop("latch_to_gateway", "A", "bridge latched → gateway A read the encoder frame"),
-    hop("gateway_a_encoder", "A", "gateway A read → handed to zenoh"),
+    hop("gateway_a_encoder", "A", "gateway A read → handed to the link"),
     hop("link_round_trip", "A↔B", "the link, both ways (A's time out − B's residence)"),
-    hop("gateway_b_encoder", "B", "gateway B's callback → handed to iceoryx2"),
+    hop("gateway_b_encoder", "B", "gateway B took it from the link → handed to iceoryx2"),
     hop("controller_wake", "B", "published → the controller started its cycle"),
     hop("compute", "B", "the controller's cycle"),
     hop("controller_to_gateway", "B", "torque sent → gateway B read it"),
-    hop("gateway_b_torque", "B", "gateway B read → handed to zenoh"),
-    hop("gateway_a_torque", "A", "gateway A's callback → handed to iceoryx2"),
+    hop("gateway_b_torque", "B", "gateway B read → handed to the link"),
+    hop("gateway_a_torque", "A", "gateway A took it from the link → handed to iceoryx2"),
     hop("bridge_take", "A", "published → the bridge took it"),
 ];
 
