@@ -273,6 +273,25 @@ fn remote_400_hz(name: &str, duration_s: f64) -> (std::path::PathBuf, std::path:
     (remote_config(&dir, "realtime", duration_s, &edits), dir.join("up"))
 }
 
+/// Once the rig is past cycle 1200: the link down for 200 ms, then up again.
+fn cut_the_link(hosts: &TwoHosts, rig: &str) {
+    wait_for_cycle(&hosts.a, rig, 1200);
+    hosts.a.set_link(false);
+    std::thread::sleep(Duration::from_millis(200));
+    hosts.a.set_link(true);
+}
+
+/// `deadline.json` has the cut's safe stop (no controller answers), and the rig recovered from it.
+fn assert_the_cut_was_a_safe_stop_and_recovered(deadline: &Value) {
+    let events = deadline["safe_stop_events"].as_array().unwrap();
+    let cut = events
+        .iter()
+        .find(|e| e["code"] == "controller_missing" && e["cycle"].as_u64() > Some(1200))
+        .unwrap_or_else(|| panic!("no safe stop for the cut link: {deadline}"));
+    assert!(cut["recovered_at"].as_u64().is_some(), "the rig did not recover: {cut}");
+    assert!(cut["cause"].as_str().unwrap().contains("controller answers missing"), "{cut}");
+}
+
 /// The cut is under test, not the link's timing (tests/bench/two_hosts.sh measures that): at
 /// 400 Hz (the ESO's gains want at least ~335 Hz) with 90 % of the period to answer, a remote
 /// answer has 2.25 ms, so the rig's 25 good cycles to recover come whatever the link's jitter.
@@ -284,22 +303,11 @@ fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
     ftc_tests::twice_on_a_stall("remote controller link cut", || {
         let _slot = ftc_tests::realtime_slot();
         let (rig, (cfg, out)) = ("test-net-remote-rt", remote_400_hz("network-remote-rt", 10.0));
-        let up = remote_controller_run(&hosts, rig, &cfg, (&out, &[]), || {
-            wait_for_cycle(&hosts.a, rig, 1200);
-            hosts.a.set_link(false);
-            std::thread::sleep(Duration::from_millis(200));
-            hosts.a.set_link(true);
-        });
+        let up = remote_controller_run(&hosts, rig, &cfg, (&out, &[]), || cut_the_link(&hosts, rig));
         assert!(up.status.success(), "up --remote-controller: {}", text(&up));
         let deadline: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("deadline.json")).unwrap()).unwrap();
-        let events = deadline["safe_stop_events"].as_array().unwrap();
-        let cut = events
-            .iter()
-            .find(|e| e["code"] == "controller_missing" && e["cycle"].as_u64() > Some(1200))
-            .unwrap_or_else(|| panic!("no safe stop for the cut link: {deadline}"));
-        assert!(cut["recovered_at"].as_u64().is_some(), "the rig did not recover: {cut}");
-        assert!(cut["cause"].as_str().unwrap().contains("controller answers missing"), "{cut}");
+        assert_the_cut_was_a_safe_stop_and_recovered(&deadline);
     });
 }
 
@@ -352,22 +360,15 @@ fn over_the_udp_cycle_path_a_remote_cycle_rides_out_a_cut_and_is_booked_hop_by_h
         let _slot = ftc_tests::realtime_slot();
         let (rig, (cfg, out)) = ("test-net-remote-udp", remote_400_hz("network-remote-udp", 10.0));
         let bind = format!("{}:7450", hosts.a.addr);
+        let gateway_a = ["--cycle-udp", bind.as_str()];
         let (up, [log_a, log_b]) =
-            remote_controller_run_with(&hosts, rig, &cfg, (&out, &[], &["--cycle-udp", &bind]), || {
-                wait_for_cycle(&hosts.a, rig, 1200);
-                hosts.a.set_link(false);
-                std::thread::sleep(Duration::from_millis(200));
-                hosts.a.set_link(true);
+            remote_controller_run_with(&hosts, rig, &cfg, (&out, &[], &gateway_a), || {
+                cut_the_link(&hosts, rig)
             });
         assert!(up.status.success(), "up --remote-controller: {}", text(&up));
         let report: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-        let events = report["deadline"]["safe_stop_events"].as_array().unwrap();
-        let cut = events
-            .iter()
-            .find(|e| e["code"] == "controller_missing" && e["cycle"].as_u64() > Some(1200))
-            .unwrap_or_else(|| panic!("no safe stop for the cut link: {}", report["deadline"]));
-        assert!(cut["recovered_at"].as_u64().is_some(), "the rig did not recover: {cut}");
+        assert_the_cut_was_a_safe_stop_and_recovered(&report["deadline"]);
         let link = &report["link"];
         let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
         let sum: f64 = hops.iter().map(|h| h["us"]["mean"].as_f64().unwrap()).sum();
