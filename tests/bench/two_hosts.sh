@@ -13,7 +13,7 @@
 #   --cycle-fifo-priority 80 --cycle-cpus 1), WAKE=kernel (the rig without the config's
 #   cpu_wake_latency_us, the floor too), UDP=0 (no third run per rate with the cycle on the
 #   gateways' own UDP socket, --cycle-udp), UDP_ARGS (more flags for its rig-side gateway:
-#   --cycle-poll-us 100)
+#   --cycle-poll-us 0), KEEP_W=DIR (the runs' folders and logs there, not in a fresh /tmp folder)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
