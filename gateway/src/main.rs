@@ -108,7 +108,7 @@ struct Args {
     cycle_udp: Option<SocketAddr>,
     /// The rig's host with `--cycle-udp`: the encoder's reader wakes 20 µs before each latch and
     /// polls up to this long for the frame (yielding each turn), which took the hop from the latch
-    /// to gateway A's read from 34-58 µs p50 to 3-13 µs (docs/two-hosts.md); 0: it waits on the
+    /// to gateway A's read from 35-50 µs p50 to 3-13 µs (docs/two-hosts.md); 0: it waits on the
     /// stream's event, a wake-up each frame.
     #[arg(long, default_value_t = 100, value_name = "US")]
     cycle_poll_us: u64,
