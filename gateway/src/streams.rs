@@ -231,6 +231,9 @@ fn import_zenoh<T: Frame>(end: ImportEnd<T>, carry: &Carry, key: String) -> Resu
 
 /// How often the controller's host says where it is on a UDP cycle path.
 const HELLO_EVERY_NS: u64 = 200_000_000;
+/// How long a UDP cycle path may be silent before its import warns: a port the other host cannot
+/// reach (a firewall) would otherwise show only as the bridge's missing answers.
+const SILENCE_WARNED_NS: u64 = 5_000_000_000;
 
 /// The frames of `end`'s stream from the UDP cycle path, until `stop` or a publisher fails. The
 /// controller's host says hello meanwhile, so the rig's host knows where to send the encoder.
@@ -242,6 +245,7 @@ fn import_datagrams<T: Frame>(
 ) -> Result<(), CarryError> {
     let mut hello = carry.udp.as_ref().filter(|_| end.stream == Stream::Encoder).map(CycleUdp::sender);
     let (mut said_hello, counts) = (0u64, &carry.counts);
+    let mut heard = (monotonic_ns(), false); // the last datagram with the token; silence warned
     while !carry.stop.is_set() {
         if let Some(sender) = hello.as_mut().filter(|_| monotonic_ns() >= said_hello + HELLO_EVERY_NS) {
             said_hello = monotonic_ns();
@@ -249,6 +253,19 @@ fn import_datagrams<T: Frame>(
         }
         let got = from_link.recv().map_err(|source| CarryError::Udp { key: key.clone(), source })?;
         let taken = monotonic_ns();
+        if matches!(got, Received::Frame(..) | Received::Hello) {
+            if heard.1 {
+                tracing::info!("{key}: the other host's gateway is heard on the cycle's UDP socket again");
+            }
+            heard = (taken, false);
+        } else if !heard.1 && taken.saturating_sub(heard.0) >= SILENCE_WARNED_NS {
+            heard.1 = true;
+            tracing::warn!(
+                "{key}: nothing from the other host's gateway on the cycle's UDP socket for {} s \
+                 (is this socket's port reachable from there?): the cycle cannot close",
+                SILENCE_WARNED_NS / 1_000_000_000
+            );
+        }
         match got {
             Received::Frame(k, bytes) if k == kind(end.stream) => match end.publish(bytes, taken) {
                 Some(Ok(())) => {
