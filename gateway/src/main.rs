@@ -391,6 +391,7 @@ fn stream_threads(
         if answer && stream == Stream::Torque {
             continue;
         }
+        let cycle_udp = udp.clone().filter(|_| plan.cycle_path(stream));
         let carry = Carry {
             session: session.clone(),
             rig: rig.to_owned(),
@@ -402,12 +403,12 @@ fn stream_threads(
             ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
             answer: answer && stream == Stream::Encoder,
             seat: seat.clone().filter(|_| plan.cycle_path(stream)),
-            udp: udp.clone().filter(|_| plan.cycle_path(stream)),
-            poll: if stream == Stream::Encoder && plan.cycle_path(stream) && udp.is_some() {
+            poll: if stream == Stream::Encoder && cycle_udp.is_some() {
                 Duration::from_micros(args.cycle_poll_us)
             } else {
                 Duration::ZERO
             },
+            udp: cycle_udp,
         };
         let out = plan.produced_here(stream);
         let name = format!("{} {}", if out { "out" } else { "in" }, stream.as_str());

@@ -324,8 +324,7 @@ fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay()
         let (rig, (cfg, out)) = ("test-net-remote-hops", remote_400_hz("network-remote-hops", 6.0));
         let up = remote_controller_run(&hosts, rig, &cfg, (&out, &["--twin"]), || {});
         assert!(up.status.success(), "up --remote-controller --twin: {}", text(&up));
-        let report: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        let report = report_json(&out);
         let link = &report["link"];
         let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
         let keys: Vec<&str> = hops.iter().map(|h| h["key"].as_str().unwrap()).collect();
@@ -334,13 +333,7 @@ fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay()
         let on_time = report["deadline"]["on_time"].as_u64().unwrap();
         let booked = link["cycles"].as_u64().unwrap();
         assert!(booked * 10 >= on_time * 9, "{booked} cycles booked of {on_time} answered on time");
-        let sum: f64 = hops.iter().map(|h| h["us"]["mean"].as_f64().unwrap()).sum();
-        let latency = report["deadline"]["latency_us"]["mean"].as_f64().unwrap();
-        assert!(latency > 0.0, "{}", report["deadline"]["latency_us"]);
-        assert!(
-            (sum - latency).abs() <= 0.1 * latency,
-            "the hops add up to {sum:.1} µs, the bridge measured {latency:.1} µs: {link}"
-        );
+        assert_the_hops_add_up_to_the_latency(&report);
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(md.contains("## The remote cycle hop by hop"), "{md}");
         let median = report["deadline"]["apply_delay_us"]["p50"].as_f64().unwrap();
@@ -366,14 +359,9 @@ fn over_the_udp_cycle_path_a_remote_cycle_rides_out_a_cut_and_is_booked_hop_by_h
                 cut_the_link(&hosts, rig)
             });
         assert!(up.status.success(), "up --remote-controller: {}", text(&up));
-        let report: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        let report = report_json(&out);
         assert_the_cut_was_a_safe_stop_and_recovered(&report["deadline"]);
-        let link = &report["link"];
-        let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
-        let sum: f64 = hops.iter().map(|h| h["us"]["mean"].as_f64().unwrap()).sum();
-        let latency = report["deadline"]["latency_us"]["mean"].as_f64().unwrap();
-        assert!((sum - latency).abs() <= 0.1 * latency, "hops {sum:.1} µs, bridge {latency:.1} µs: {link}");
+        assert_the_hops_add_up_to_the_latency(&report);
         let on_time = report["deadline"]["on_time"].as_u64().unwrap();
         for (host, log) in [("A", &log_a), ("B", &log_b)] {
             assert!(log.contains("the cycle goes over UDP"), "gateway {host}: {log}");
@@ -386,6 +374,25 @@ fn over_the_udp_cycle_path_a_remote_cycle_rides_out_a_cut_and_is_booked_hop_by_h
         }
         assert!(log_a.contains("the cycle's UDP peer is"), "{log_a}");
     });
+}
+
+/// A run's `report.json`.
+fn report_json(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+}
+
+/// The means of the `link` part's hops add up to the bridge's own encoder → torque latency within
+/// 10 %: no hop is missing or counted twice, and none mixes the two hosts' clocks.
+fn assert_the_hops_add_up_to_the_latency(report: &Value) {
+    let link = &report["link"];
+    let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
+    let sum: f64 = hops.iter().map(|h| h["us"]["mean"].as_f64().unwrap()).sum();
+    let latency = report["deadline"]["latency_us"]["mean"].as_f64().unwrap();
+    assert!(latency > 0.0, "{}", report["deadline"]["latency_us"]);
+    assert!(
+        (sum - latency).abs() <= 0.1 * latency,
+        "the hops add up to {sum:.1} µs, the bridge measured {latency:.1} µs: {link}"
+    );
 }
 
 /// A gateway's last count of the cycle's datagrams sent and frames taken from them.
