@@ -21,7 +21,7 @@ use ftc_shared::config::control::LawName;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::drive::{Drive, DriveCommand, DriveTick, DriveWrite, Latched};
 use ftc_shared::emulation::drive::Encoder;
-use ftc_shared::ipc::frames::{status, EncoderFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{status, torque_flags, EncoderFrame, TorqueFrame};
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::model::robot::Chain;
 use ftc_shared::model::trajectory::{Rejoin, Trajectory};
@@ -54,34 +54,51 @@ fn floor(cycles: u32, period_ns: u64, deadline_ns: u64, spin_ns: u64) -> (Durati
 }
 
 /// Round trips through the controller before the clock starts, so the first timed cycles do not
-/// pay for iceoryx2's lazy mapping of shared memory or cold caches.
+/// pay for iceoryx2's lazy mapping of shared memory or cold caches. A round trip with no answer
+/// for [`WARM_UP_RESEND`] sends its frame again: a remote cycle over UDP (`ftcctl gateway
+/// --cycle-udp`) may lose a datagram, and one lost frame must not end the run. The controller
+/// answers each copy; the copies' answers are warm-up answers, never applied (`await_torque`).
 fn warm_up(ports: &Ports, stop: &StopFlag) -> Result<(), BridgeError> {
     let Ports { encoder_out, torque_in, poll, .. } = ports;
     const ROUND_TRIPS: u64 = 50;
+    let mut resent = 0u64;
     for i in 0..ROUND_TRIPS {
-        let frame = EncoderFrame {
+        let frame = || EncoderFrame {
             k: 0,
             t_latch_ns: monotonic_ns(),
             applied_nm: [0.0; JOINTS],
             counts: [0; JOINTS],
             status: status::WARMUP,
         };
-        encoder_out.send(frame)?;
+        encoder_out.send(frame())?;
         let start = std::time::Instant::now();
         loop {
             if stop.is_set() {
                 return Err(BridgeError::Stopped { cycle: 0 });
             }
-            if torque_in.recv_timeout(Duration::from_millis(100), *poll)?.is_some() {
-                break;
-            }
-            if start.elapsed() > Duration::from_secs(10) {
-                return Err(BridgeError::PeerTimeout { peer: "controller-svc", cycle: i, waited_s: 10 });
+            match torque_in.recv_timeout(WARM_UP_RESEND, *poll)? {
+                Some(f) if f.flags & torque_flags::WARMUP != 0 => break,
+                Some(_) => continue, // an answer of an earlier run's cycle
+                None if start.elapsed() > Duration::from_secs(10) => {
+                    return Err(BridgeError::PeerTimeout { peer: "controller-svc", cycle: i, waited_s: 10 });
+                }
+                None => {
+                    resent += 1;
+                    encoder_out.send(frame())?;
+                }
             }
         }
     }
+    if resent > 0 {
+        tracing::warn!(
+            "warm-up: {resent} round trips had no answer within {WARM_UP_RESEND:?} and were sent again"
+        );
+    }
     Ok(())
 }
+
+/// How long a warm-up round trip waits for its answer before it sends its frame again.
+const WARM_UP_RESEND: Duration = Duration::from_millis(100);
 
 /// The loop's timing, fixed before the clock starts.
 #[derive(Clone, Copy, Debug)]
@@ -181,6 +198,9 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     fn old_answers(&mut self, tick: &Tick) -> Result<bool, BridgeError> {
         let mut prev_late = false;
         while let Some(f) = self.ports.torque_in.try_recv()? {
+            if f.flags & torque_flags::WARMUP != 0 {
+                continue; // a warm-up copy's answer (`warm_up`): no cycle's
+            }
             if self.monitor.on_old_frame(f.k, tick.k) == OldFrame::Late {
                 self.books.late_answer(law_of(&f).unwrap_or(self.law_prev));
                 prev_late = true;
@@ -256,13 +276,13 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     }
 
     /// Step 4: `TorqueFrame{k}` until t_k + deadline, polled for (`[realtime.bridge] poll_us`)
-    /// and then looked for every 10 µs; older frames are stale. Returns the answer and when the
+    /// and then looked for every 10 µs; older frames, and warm-up answers, are stale. Returns the answer and when the
     /// wait ended (the encoder → torque latency ends there).
     fn await_torque(&mut self, tick: &Tick) -> Result<(Option<TorqueFrame>, u64), BridgeError> {
         let deadline = tick.target_ns + self.timing.deadline_ns;
         let (torque_in, poll) = (&self.ports.torque_in, self.ports.poll);
         while let Some(f) = torque_in.recv_until(deadline, poll, Duration::from_micros(10))? {
-            if f.k == tick.k {
+            if f.k == tick.k && f.flags & torque_flags::WARMUP == 0 {
                 return Ok((Some(f), monotonic_ns()));
             }
             self.monitor.on_stale_frame();
