@@ -21,7 +21,7 @@ use ftc_shared::config::control::LawName;
 use ftc_shared::config::{RecoveryMode, RigConfig};
 use ftc_shared::drive::{Drive, DriveCommand, DriveTick, DriveWrite, Latched};
 use ftc_shared::emulation::drive::Encoder;
-use ftc_shared::ipc::frames::{status, torque_flags, EncoderFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{status, EncoderFrame, TorqueFrame};
 use ftc_shared::model::dynamics::VecN;
 use ftc_shared::model::robot::Chain;
 use ftc_shared::model::trajectory::{Rejoin, Trajectory};
@@ -77,7 +77,7 @@ fn warm_up(ports: &Ports, stop: &StopFlag) -> Result<(), BridgeError> {
                 return Err(BridgeError::Stopped { cycle: 0 });
             }
             match torque_in.recv_timeout(WARM_UP_RESEND, *poll)? {
-                Some(f) if f.flags & torque_flags::WARMUP != 0 => break,
+                Some(f) if f.is_warm_up() => break,
                 Some(_) => continue, // an answer of an earlier run's cycle
                 None if start.elapsed() > Duration::from_secs(10) => {
                     return Err(BridgeError::PeerTimeout { peer: "controller-svc", cycle: i, waited_s: 10 });
@@ -198,7 +198,7 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     fn old_answers(&mut self, tick: &Tick) -> Result<bool, BridgeError> {
         let mut prev_late = false;
         while let Some(f) = self.ports.torque_in.try_recv()? {
-            if f.flags & torque_flags::WARMUP != 0 {
+            if f.is_warm_up() {
                 continue; // a warm-up copy's answer (`warm_up`): no cycle's
             }
             if self.monitor.on_old_frame(f.k, tick.k) == OldFrame::Late {
@@ -276,13 +276,13 @@ impl<D: Drive<JOINTS, Error = BridgeError>> Cycle<'_, D> {
     }
 
     /// Step 4: `TorqueFrame{k}` until t_k + deadline, polled for (`[realtime.bridge] poll_us`)
-    /// and then looked for every 10 µs; older frames, and warm-up answers, are stale. Returns the answer and when the
-    /// wait ended (the encoder → torque latency ends there).
+    /// and then looked for every 10 µs; older frames, and warm-up answers, are stale. Returns the
+    /// answer and when the wait ended (the encoder → torque latency ends there).
     fn await_torque(&mut self, tick: &Tick) -> Result<(Option<TorqueFrame>, u64), BridgeError> {
         let deadline = tick.target_ns + self.timing.deadline_ns;
         let (torque_in, poll) = (&self.ports.torque_in, self.ports.poll);
         while let Some(f) = torque_in.recv_until(deadline, poll, Duration::from_micros(10))? {
-            if f.k == tick.k && f.flags & torque_flags::WARMUP == 0 {
+            if f.k == tick.k && !f.is_warm_up() {
                 return Ok((Some(f), monotonic_ns()));
             }
             self.monitor.on_stale_frame();

@@ -2,8 +2,7 @@
 //! a frame may be lost on its way; a lost warm-up frame waited for in vain would end the run
 //! before its clock started (a CI run: "controller-svc did not answer cycle 15 within 10 s"). Here
 //! a controller of the test's own, on real iceoryx2 shared memory, drops the bridge's first and
-//! fifth warm-up frames: the bridge sends them again, runs its cycles, and applies none of the
-//! warm-up answers.
+//! fifth warm-up frames: the bridge sends them again and runs its cycles.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_shared::config::Mode;

@@ -8,8 +8,7 @@ use super::codec::Recorded;
 use super::{McapLog, RecordError};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{
-    drive_kind, plant_flags, status, torque_flags, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame,
-    TorqueFrame,
+    drive_kind, plant_flags, status, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame,
 };
 use ftc_shared::ipc::stream::Stream;
 use ftc_shared::platform::clock::monotonic_ns;
@@ -65,7 +64,7 @@ impl Tap {
     }
 
     pub fn torque(&mut self, f: &TorqueFrame) {
-        if f.flags & torque_flags::WARMUP == 0 {
+        if !f.is_warm_up() {
             // The first stamp sets tick 0's wall time: the latch the torque echoes is exact.
             let stamp = if self.started { f.t_sent_ns } else { f.t_latch_ns };
             self.record(f, stamp);

@@ -80,6 +80,13 @@ pub struct TorqueFrame {
     pub flags: u32,
 }
 
+impl TorqueFrame {
+    /// The answer to a warm-up encoder frame (before the run's clock): no cycle's torque.
+    pub fn is_warm_up(&self) -> bool {
+        self.flags & torque_flags::WARMUP != 0
+    }
+}
+
 /// `TorqueFrame::flags`.
 pub mod torque_flags {
     /// The answer to a `WARMUP` encoder frame (before the run; recorders leave it out).
