@@ -33,6 +33,10 @@ impl Stamped for TorqueFrame {
         h.b_compute_start_ns = self.t_sent_ns.saturating_sub(self.compute_ns);
         h.b_torque_sent_ns = self.t_sent_ns;
     }
+    /// A warm-up answer echoes a frame latched before the run's clock started (k = 0).
+    fn on_the_clock(&self) -> bool {
+        !self.is_warm_up()
+    }
 }
 
 /// An export of `stream` read its frame at `read_ns` and hands it to zenoh at `to_link_ns`.
@@ -167,6 +171,18 @@ impl HandoverRing {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_warm_up_answer_is_not_on_the_runs_clock() {
+        // Its latch is from before the run: counted into a period from the latches, it made the
+        // torque of a tried datagram poller (docs/two-hosts.md) due 3-21 ms late.
+        let warm_up = TorqueFrame {
+            flags: ftc_shared::ipc::frames::torque_flags::WARMUP,
+            ..bytemuck::Zeroable::zeroed()
+        };
+        assert!(!warm_up.on_the_clock());
+        assert!(TorqueFrame { k: 3, ..bytemuck::Zeroable::zeroed() }.on_the_clock());
+    }
 
     #[test]
     fn a_frame_crosses_the_link_with_its_handovers_and_a_wrong_size_is_refused() {

@@ -89,11 +89,11 @@ struct Args {
     /// which saves each cycle that wake-up; docs/two-hosts.md). For comparison.
     #[arg(long)]
     torque_thread: bool,
-    /// The thread that reads a cycle-path stream for the link (the rig's host: the encoder) runs
-    /// at this SCHED_FIFO priority, on `--cycle-cpus`: e.g. the seat a local controller has
-    /// (config/: 80 on CPU 1, beside the bridge, which yields to it while it polls for the
-    /// torque), so that the bridge's event wakes it on a busy CPU, not an idle one. 0: the
-    /// gateway's own priority and CPUs.
+    /// The thread that reads a cycle-path stream for the link (the rig's host: the encoder), and
+    /// with `--cycle-udp` the threads that read its datagrams, run at this SCHED_FIFO priority,
+    /// on `--cycle-cpus`: e.g. the seat a local controller has (config/: 80 on CPU 1, beside the
+    /// bridge, which yields to it while it polls for the torque), or over UDP above a gateway
+    /// whose zenoh threads sit below the plant. 0: the gateway's own priority and CPUs.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
     cycle_fifo_priority: u8,
     /// The CPUs of that thread, e.g. `1`; default: the gateway's.

@@ -243,6 +243,10 @@ fn import_datagrams<T: Frame>(
     carry: &Carry,
     key: String,
 ) -> Result<(), CarryError> {
+    // The thread is ours (zenoh's are not on this path): it may sit above zenoh's (`--cycle-fifo-priority`).
+    if let Some(seat) = &carry.seat {
+        let _ = realtime::apply_logged(seat); // not `require`d: refusals are warned
+    }
     let mut hello = carry.udp.as_ref().filter(|_| end.stream == Stream::Encoder).map(CycleUdp::sender);
     let (mut said_hello, counts) = (0u64, &carry.counts);
     let mut heard = (monotonic_ns(), false); // the last datagram with the token; silence warned

@@ -13,7 +13,8 @@
 #   --cycle-fifo-priority 80 --cycle-cpus 1), WAKE=kernel (the rig without the config's
 #   cpu_wake_latency_us, the floor too), UDP=0 (no third run per rate with the cycle on the
 #   gateways' own UDP socket, --cycle-udp), UDP_ARGS (more flags for its rig-side gateway:
-#   --cycle-poll-us 0), KEEP_W=DIR (the runs' folders and logs there, not in a fresh /tmp folder)
+#   --cycle-poll-us 0), UDP_GW_PRIO and UDP_GW_ARGS (both gateways' priority and more flags in
+#   that run only), UDP_B_ARGS (more flags for its other gateway), ZENOH=0 (no remote run over zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not in a fresh /tmp folder)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
@@ -94,8 +95,8 @@ remote() {
   local rate=$1 tag=$2; shift 2; local c=$W/rig-$rate-realtime.toml
   on $A $BIN/ftcctl up --remote-controller --twin --config $c --rig r$rate --out $W/$tag-$rate --quiet > $W/$tag-$rate.log 2>&1 &
   local up=$!
-  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} "$@" > /dev/null 2> $W/gwa-$tag-$rate.log &
-  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${GW_PRIO:-75} ${GW_ARGS:-} > /dev/null 2> $W/gwb-$tag-$rate.log &
+  on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${prio:-${GW_PRIO:-75}} ${GW_ARGS:-} ${both:-} "$@" > /dev/null 2> $W/gwa-$tag-$rate.log &
+  on $B $BIN/ftcctl gateway --rig r$rate --connect $EP --fifo-priority ${prio:-${GW_PRIO:-75}} ${GW_ARGS:-} ${both:-} ${bonly:-} > /dev/null 2> $W/gwb-$tag-$rate.log &
   sleep 1
   on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$tag-$rate.log &
   # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
@@ -105,16 +106,19 @@ remote() {
   $BIN/ftcctl compare $W/local-$rate $W/$tag-$rate --json > /dev/null 2>> $W/compare.log || true
 }
 # The cycle over the gateways' own UDP socket (--cycle-udp), after each rate's zenoh run; UDP=0: not.
-placements="remote"; if [ "${UDP:-1}" != 0 ]; then placements="remote udp"; fi
+placements=""; if [ "${ZENOH:-1}" != 0 ]; then placements="remote"; fi
+if [ "${UDP:-1}" != 0 ]; then placements="$placements udp"; fi
 udp_rows=""
 for rate in ${RATES:-500 1000 2000}; do
   c=$(cfg $rate realtime)
   on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"
-  remote $rate remote
-  echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
+  if [ "${ZENOH:-1}" != 0 ]; then
+    remote $rate remote
+    echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
+  fi
   if [ "${UDP:-1}" != 0 ]; then
-    remote $rate udp --cycle-udp $AADDR:7450 ${UDP_ARGS:-}
+    prio=${UDP_GW_PRIO:-} both=${UDP_GW_ARGS:-} bonly=${UDP_B_ARGS:-} remote $rate udp --cycle-udp $AADDR:7450 ${UDP_ARGS:-}
     udp_rows="$udp_rows| $rate Hz | remote, the cycle over UDP | $(figures $W/udp-$rate) |"$'\n'
   fi
 done
