@@ -243,7 +243,8 @@ fn import_datagrams<T: Frame>(
     carry: &Carry,
     key: String,
 ) -> Result<(), CarryError> {
-    // The thread is ours (zenoh's are not on this path): it may sit above zenoh's (`--cycle-fifo-priority`).
+    // The thread is ours, and zenoh's are not on this path: it may sit above them
+    // (`--cycle-fifo-priority`).
     if let Some(seat) = &carry.seat {
         let _ = realtime::apply_logged(seat); // not `require`d: refusals are warned
     }

@@ -14,7 +14,9 @@
 #   cpu_wake_latency_us, the floor too), UDP=0 (no third run per rate with the cycle on the
 #   gateways' own UDP socket, --cycle-udp), UDP_ARGS (more flags for its rig-side gateway:
 #   --cycle-poll-us 0), UDP_GW_PRIO and UDP_GW_ARGS (both gateways' priority and more flags in
-#   that run only), UDP_B_ARGS (more flags for its other gateway), ZENOH=0 (no remote run over zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not in a fresh /tmp folder)
+#   that run only), UDP_B_ARGS (more flags for its other gateway), ZENOH=0 (no remote run over
+#   zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not in a fresh
+#   /tmp folder)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
