@@ -6,9 +6,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 #[derive(Debug, Default)]
 pub struct Counts {
-    /// Frames sent to zenoh, by stream: encoder, torque, drive, plant, telemetry.
+    /// Frames sent to the link, by stream: encoder, torque, drive, plant, telemetry (to zenoh, or
+    /// on a UDP cycle path as a datagram).
     pub frames_out: [AtomicU64; 5],
-    /// Frames from zenoh published on this host, by stream.
+    /// Frames from the link (zenoh, or a UDP cycle path) published on this host, by stream.
     pub frames_in: [AtomicU64; 5],
     /// Frames from zenoh whose size is not the stream's frame: refused.
     pub malformed_frames: AtomicU64,
