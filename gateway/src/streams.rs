@@ -66,6 +66,16 @@ pub struct Carry {
     pub poll: Duration,
 }
 
+impl Carry {
+    /// Puts the calling thread in the cycle path's seat (`--cycle-fifo-priority`, `--cycle-cpus`),
+    /// if it has one. Not `require`d: refusals are warned and the thread carries on.
+    fn take_seat(&self) {
+        if let Some(seat) = &self.seat {
+            let _ = realtime::apply_logged(seat);
+        }
+    }
+}
+
 /// How long before a frame's latch a polling reader wakes: the bridge publishes a few µs after.
 const POLL_LEAD_NS: u64 = 20_000;
 
@@ -139,9 +149,7 @@ pub fn export<T: Frame>(carry: Carry, stream: Stream) -> Result<(), CarryError> 
         _ => None,
     };
     // Once the publisher is declared: a thread zenoh starts meanwhile must not inherit the seat.
-    if let Some(seat) = &carry.seat {
-        let _ = realtime::apply_logged(seat); // not `require`d: refusals are warned
-    }
+    carry.take_seat();
     let (mut latches, mut due_ns) = (Latches::default(), None);
     while !carry.stop.is_set() {
         let Some(frame) = next_frame(&inlet, due_ns, carry.poll)? else {
@@ -243,11 +251,8 @@ fn import_datagrams<T: Frame>(
     carry: &Carry,
     key: String,
 ) -> Result<(), CarryError> {
-    // The thread is ours, and zenoh's are not on this path: it may sit above them
-    // (`--cycle-fifo-priority`).
-    if let Some(seat) = &carry.seat {
-        let _ = realtime::apply_logged(seat); // not `require`d: refusals are warned
-    }
+    // The thread is ours, and zenoh's are not on this path: it may sit above them.
+    carry.take_seat();
     let mut hello = carry.udp.as_ref().filter(|_| end.stream == Stream::Encoder).map(CycleUdp::sender);
     let (mut said_hello, counts) = (0u64, &carry.counts);
     let mut heard = (monotonic_ns(), false); // the last datagram with the token; silence warned
