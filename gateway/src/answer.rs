@@ -12,7 +12,7 @@ use crate::error::CarryError;
 use crate::hops::{self, HandoverRing, Latches, Stamped};
 use crate::keys;
 use crate::publish::Outbound;
-use crate::status::{add, Counts};
+use crate::status::{add, Counts, TORQUE};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::TorqueFrame;
 use ftc_shared::ipc::stream::{Inlet, RigNode, Stream};
@@ -22,9 +22,6 @@ use ftc_shared::platform::clock::monotonic_ns;
 use std::sync::Arc;
 use std::time::Duration;
 use zenoh::Session;
-
-/// The index of the torque stream in `status::STREAMS`.
-const TORQUE: usize = 1;
 
 /// Before the period is known, the longest wait for an answer.
 const FIRST_WAIT_NS: u64 = 1_000_000;

@@ -149,6 +149,13 @@ impl CycleUdp {
         Ok(link)
     }
 
+    /// Every `recv` returns at once (`Received::Nothing` when nothing is there), and a send to a
+    /// full buffer fails at once: for one thread that looks at the socket between its other work
+    /// (`datagrams::answer`).
+    pub fn set_nonblocking(&self) -> io::Result<()> {
+        self.socket.set_nonblocking(true)
+    }
+
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
     }

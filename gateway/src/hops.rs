@@ -4,7 +4,7 @@
 //! host keeps the encoder's stamps in a [`HandoverRing`] until the torque of that cycle goes back;
 //! the rig's host publishes the whole cycle as a `LinkFrame` for the recorder.
 
-use ftc_shared::ipc::frames::{status, EncoderFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{status, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::Stream;
 use ftc_shared::monitor::link::Handovers;
 use std::sync::atomic::{fence, AtomicU64, Ordering};
@@ -38,6 +38,19 @@ impl Stamped for TorqueFrame {
         !self.is_warm_up()
     }
 }
+
+/// A stream's frame: its cycle, and what it says of its hand-overs.
+pub trait Frame: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + bytemuck::Pod + Stamped {
+    fn k(&self) -> u64;
+}
+
+macro_rules! frames {
+    ($($t:ty),*) => { $(impl Frame for $t { fn k(&self) -> u64 { self.k } })* };
+}
+frames!(EncoderFrame, TorqueFrame, DriveFrame, PlantFrame, TelemetryFrame);
+impl Stamped for DriveFrame {}
+impl Stamped for PlantFrame {}
+impl Stamped for TelemetryFrame {}
 
 /// An export of `stream` read its frame at `read_ns` and hands it to zenoh at `to_link_ns`.
 pub fn exported(stream: Stream, h: &mut Handovers, read_ns: u64, to_link_ns: u64) {

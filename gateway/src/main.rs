@@ -8,15 +8,19 @@
 //! its torque, telemetry and control channel come across the link instead.
 
 mod answer;
+mod carry;
 mod channels;
 mod cycle_udp;
+mod datagrams;
 mod error;
 mod hops;
+mod import_end;
 mod keys;
 mod publish;
 mod status;
 mod streams;
 
+use carry::Carry;
 use channels::{Bridge, Channel, Control, Plant};
 use clap::Parser;
 use cycle_udp::CycleUdp;
@@ -33,7 +37,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use streams::Carry;
 use zenoh::{Session, Wait};
 
 /// The rig side's default endpoint: loopback, so nothing is reachable from the network unless
@@ -112,6 +115,11 @@ struct Args {
     /// stream's event, a wake-up each frame.
     #[arg(long, default_value_t = 100, value_name = "US")]
     cycle_poll_us: u64,
+    /// The rig's host with `--cycle-udp`: one thread carries the whole cycle. The encoder's reader
+    /// polls the socket for each frame's torque after sending it (yielding each turn, up to half
+    /// a period), instead of a thread blocked in `recv`, which pays a wake-up each cycle.
+    #[arg(long, requires = "cycle_udp")]
+    cycle_one_thread: bool,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
     wait_s: f64,
@@ -387,8 +395,9 @@ fn stream_threads(
         && plan.remote_controller
         && plan.mode == Mode::Realtime
         && !args.torque_thread;
+    let one_thread = plan.side == Side::Rig && udp.is_some() && args.cycle_one_thread;
     for (index, stream) in streams.into_iter().enumerate() {
-        if answer && stream == Stream::Torque {
+        if (answer || one_thread) && stream == Stream::Torque {
             continue;
         }
         let cycle_udp = udp.clone().filter(|_| plan.cycle_path(stream));
@@ -402,6 +411,7 @@ fn stream_threads(
             cycle_path: plan.cycle_path(stream),
             ring: (plan.cycle_path(stream) && plan.side == Side::Remote).then(|| Arc::clone(&ring)),
             answer: answer && stream == Stream::Encoder,
+            take_torque: one_thread && stream == Stream::Encoder,
             seat: seat.clone().filter(|_| plan.cycle_path(stream)),
             poll: if stream == Stream::Encoder && cycle_udp.is_some() {
                 Duration::from_micros(args.cycle_poll_us)

@@ -4,6 +4,9 @@
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// The torque's index in [`Counts::frames_out`] and [`Counts::frames_in`].
+pub const TORQUE: usize = 1;
+
 #[derive(Debug, Default)]
 pub struct Counts {
     /// Frames sent to the link, by stream: encoder, torque, drive, plant, telemetry (to zenoh, or

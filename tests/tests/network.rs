@@ -352,7 +352,9 @@ fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay()
 /// `--cycle-udp`: the encoder goes out and the torque comes back as datagrams on a socket of the
 /// gateways' own, everything else over zenoh. The same checks as over zenoh, in one run: a 200 ms
 /// cut is a safe stop the rig recovers from, and the hops of the booked cycles add up to the
-/// bridge's latency within 10 %; the gateways' counts say the cycle crossed as datagrams.
+/// bridge's latency within 10 %; the gateways' counts say the cycle crossed as datagrams. The
+/// rig's gateway carries the cycle in one thread (`--cycle-one-thread`: the encoder's reader polls
+/// for its torque); the other host's import blocks in `recv`, as both do by default.
 #[test]
 fn over_the_udp_cycle_path_a_remote_cycle_rides_out_a_cut_and_is_booked_hop_by_hop() {
     let Some(hosts) = two_hosts() else { return };
@@ -360,7 +362,7 @@ fn over_the_udp_cycle_path_a_remote_cycle_rides_out_a_cut_and_is_booked_hop_by_h
         let _slot = ftc_tests::realtime_slot();
         let (rig, (cfg, out)) = ("test-net-remote-udp", remote_400_hz("network-remote-udp", 10.0));
         let bind = format!("{}:7450", hosts.a.addr);
-        let gateway_a = ["--cycle-udp", bind.as_str()];
+        let gateway_a = ["--cycle-udp", bind.as_str(), "--cycle-one-thread"];
         let (up, [log_a, log_b]) =
             remote_controller_run_with(&hosts, rig, &cfg, (&out, &[], &gateway_a), || {
                 cut_the_link(&hosts, rig)
