@@ -15,8 +15,9 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 use std::sync::Arc;
 
-/// The iceoryx2 end of an import: its node and its publishers, used only under the import's
-/// mutex, from zenoh's callback threads.
+/// The iceoryx2 end of an import: its node and its publishers. It is used by one thread at a
+/// time: under the import's mutex from zenoh's callback threads, or by the one thread of a UDP
+/// import (`datagrams`) that made it.
 pub struct ImportEnd<T: Debug + Copy + ZeroCopySend + 'static> {
     outlet: Outlet<T>,
     /// The rig's host, torque: each cycle's hand-overs.
@@ -115,6 +116,7 @@ impl<T: Frame> ImportEnd<T> {
 
 // SAFETY: iceoryx2's `ipc` ports are not `Send` because their handles share single-threaded
 // reference counts with the node and service they came from. An `ImportEnd` owns its node and
-// every handle made from it, nothing outside refers to them, and the mutex around it lets one
-// thread at a time touch any of them (zenoh's callbacks; the subscriber drops it with itself).
+// every handle made from it, and nothing outside refers to them. One thread at a time touches any
+// of them: zenoh's callbacks take the mutex around it (the subscriber drops it with itself), and
+// a UDP import keeps it in the thread that made it.
 unsafe impl<T: Debug + Copy + ZeroCopySend + 'static> Send for ImportEnd<T> {}
