@@ -4,7 +4,7 @@
 //! host keeps the encoder's stamps in a [`HandoverRing`] until the torque of that cycle goes back;
 //! the rig's host publishes the whole cycle as a `LinkFrame` for the recorder.
 
-use ftc_shared::ipc::frames::{status, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
+use ftc_shared::ipc::frames::{DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame};
 use ftc_shared::ipc::stream::Stream;
 use ftc_shared::monitor::link::Handovers;
 use std::sync::atomic::{fence, AtomicU64, Ordering};
@@ -23,7 +23,7 @@ impl Stamped for EncoderFrame {
         h.a_latch_ns = self.t_latch_ns;
     }
     fn on_the_clock(&self) -> bool {
-        self.status & (status::WARMUP | status::END) == 0
+        self.is_a_cycle()
     }
 }
 
@@ -184,6 +184,7 @@ impl HandoverRing {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use ftc_shared::ipc::frames::status;
 
     #[test]
     fn a_warm_up_answer_is_not_on_the_runs_clock() {

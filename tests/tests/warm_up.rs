@@ -28,7 +28,7 @@ fn lossy_controller(rig: &str, dropped: &[u64]) -> (u64, u64) {
         if f.status & status::END != 0 {
             break;
         }
-        let warm_up = f.status & status::WARMUP != 0;
+        let warm_up = f.is_warm_up();
         if warm_up {
             warm += 1;
             if dropped.contains(&(warm - 1)) {

@@ -8,7 +8,7 @@ use super::codec::Recorded;
 use super::{McapLog, RecordError};
 use ftc_shared::config::Mode;
 use ftc_shared::ipc::frames::{
-    drive_kind, plant_flags, status, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame,
+    drive_kind, plant_flags, DriveFrame, EncoderFrame, PlantFrame, TelemetryFrame, TorqueFrame,
 };
 use ftc_shared::ipc::stream::Stream;
 use ftc_shared::platform::clock::monotonic_ns;
@@ -58,7 +58,7 @@ impl Tap {
     }
 
     pub fn encoder(&mut self, f: &EncoderFrame) {
-        if f.status & (status::WARMUP | status::END) == 0 {
+        if f.is_a_cycle() {
             self.record(f, f.t_latch_ns);
         }
     }

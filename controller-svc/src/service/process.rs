@@ -187,7 +187,7 @@ impl Service<'_> {
             return Ok(());
         }
         self.ended = false;
-        if f.status & status::WARMUP != 0 {
+        if f.is_warm_up() {
             return self.warm_up(&f);
         }
         self.frame_clock.observe(f.k, self.arrived_ns);

@@ -80,6 +80,18 @@ pub struct TorqueFrame {
     pub flags: u32,
 }
 
+impl EncoderFrame {
+    /// A warm-up frame (`status::WARMUP`): latched before the run's clock, to be answered at once.
+    pub fn is_warm_up(&self) -> bool {
+        self.status & status::WARMUP != 0
+    }
+
+    /// A frame of the run's clock: neither a warm-up frame nor the one that says the run ended.
+    pub fn is_a_cycle(&self) -> bool {
+        self.status & (status::WARMUP | status::END) == 0
+    }
+}
+
 impl TorqueFrame {
     /// The answer to a warm-up encoder frame (before the run's clock): no cycle's torque.
     pub fn is_warm_up(&self) -> bool {
