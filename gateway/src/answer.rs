@@ -25,6 +25,18 @@ use zenoh::Session;
 
 /// Before the period is known, the longest wait for an answer.
 const FIRST_WAIT_NS: u64 = 1_000_000;
+/// After its polling stretch, how often a wait for an answer looks again.
+pub const LOOK_EVERY_NS: u64 = 20_000;
+
+/// A wait for an answer that starts at `start_ns`: until when it polls (half a period, the default
+/// deadline) and when it gives up (an eighth of a period before the next frame); before the period
+/// is known, it polls for up to a millisecond.
+pub fn wait_window(start_ns: u64, period_ns: Option<u64>) -> (u64, u64) {
+    match period_ns {
+        Some(p) => (start_ns + p / 2, start_ns + p - p / 8),
+        None => (start_ns + FIRST_WAIT_NS, start_ns + FIRST_WAIT_NS),
+    }
+}
 
 /// The torque's way back from the encoder's import callback.
 pub struct Answerer {
@@ -71,12 +83,9 @@ impl Answerer {
     /// After encoder frame `k` (its hand-overs `h`) is published: its answer, polled for.
     pub fn after(&mut self, k: u64, h: &Handovers) -> Result<(), IpcError> {
         let start = monotonic_ns();
-        let (poll_ns, end_ns) = match self.latches.period_ns {
-            Some(p) => (p / 2, start + p - p / 8),
-            None => (FIRST_WAIT_NS, start + FIRST_WAIT_NS),
-        };
-        let poll = Duration::from_nanos(poll_ns);
-        while let Some(f) = self.inlet.recv_until(end_ns, poll, Duration::from_micros(20))? {
+        let (poll_until, end_ns) = wait_window(start, self.latches.period_ns);
+        let (poll, every) = (Duration::from_nanos(poll_until - start), Duration::from_nanos(LOOK_EVERY_NS));
+        while let Some(f) = self.inlet.recv_until(end_ns, poll, every)? {
             let read = monotonic_ns();
             self.put(&f, read, (f.k == k).then_some(h));
             if f.k >= k {

@@ -5,6 +5,7 @@
 //! socket for it, as the controller's host polls its controller (`answer.rs`): a wake-up less a
 //! cycle.
 
+use crate::answer::{wait_window, LOOK_EVERY_NS};
 use crate::carry::Carry;
 use crate::cycle_udp::{CycleUdp, Kind, Received, Receiver};
 use crate::error::CarryError;
@@ -22,10 +23,6 @@ const HELLO_EVERY_NS: u64 = 200_000_000;
 /// How long a UDP cycle path may be silent before its import warns: a port the other host cannot
 /// reach (a firewall) would otherwise show only as the bridge's missing answers.
 const SILENCE_WARNED_NS: u64 = 5_000_000_000;
-/// Before the period is known, the longest wait for an answer.
-const FIRST_WAIT_NS: u64 = 1_000_000;
-/// After its polling stretch, how often `answer` looks at the socket.
-const LOOK_EVERY_NS: u64 = 20_000;
 
 /// What one look at the socket gave.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -153,11 +150,7 @@ pub fn answer(
     k: u64,
     period_ns: Option<u64>,
 ) -> Result<(), CarryError> {
-    let start = monotonic_ns();
-    let (poll_until, end) = match period_ns {
-        Some(p) => (start + p / 2, start + p - p / 8),
-        None => (start + FIRST_WAIT_NS, start + FIRST_WAIT_NS),
-    };
+    let (poll_until, end) = wait_window(monotonic_ns(), period_ns);
     loop {
         match torque.take()? {
             Taken::Frame(cycle) if cycle >= k => return Ok(()),
