@@ -152,14 +152,16 @@ pub fn answer(
 ) -> Result<(), CarryError> {
     let (poll_until, end) = wait_window(monotonic_ns(), period_ns);
     loop {
-        match torque.take()? {
-            Taken::Frame(cycle) if cycle >= k => return Ok(()),
-            Taken::Frame(_) | Taken::Other => continue,
-            Taken::Nothing => {}
+        let got = torque.take()?;
+        if matches!(got, Taken::Frame(cycle) if cycle >= k) {
+            return Ok(());
         }
         let t = monotonic_ns();
         if t >= end {
-            return Ok(());
+            return Ok(()); // also when datagrams keep coming: a flood never holds the encoder
+        }
+        if got != Taken::Nothing {
+            continue; // more may be waiting
         }
         if t < poll_until {
             std::thread::yield_now();
