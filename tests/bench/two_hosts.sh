@@ -51,9 +51,12 @@ cfg() { # cfg RATE MODE → a config file
   echo $W/rig-$1-$2.toml
 }
 figures() { # figures RUN_DIR → "miss p50 p99 floor_miss floor_p99 stops"
+  # A loop that never closed (every cycle still in start-up: no answer ever came in time) has no
+  # cycle to count a miss over; it reads as every cycle missed and no latency, not as a clean run.
   python3 -c "
-import json,sys; d=json.load(open('$1/deadline.json'))
-print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (d['miss_ratio'], d['latency_us']['p50'], d['latency_us']['p99'], d['floor_miss_ratio'], d['floor_wake_jitter_us']['p99'], d['safe_stops']))"
+import json,sys; d=json.load(open('$1/deadline.json')); closed = d['cycles'] > 0
+miss, lat = (d['miss_ratio'], d['latency_us']) if closed else (1.0, {'p50': float('nan'), 'p99': float('nan')})
+print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (miss, lat['p50'], lat['p99'], d['floor_miss_ratio'], d['floor_wake_jitter_us']['p99'], d['safe_stops']))"
 }
 # The bare network's floor, before the rig's runs: a UDP ping-pong of a torque frame's size
 # (64 bytes) at 500 Hz between the two namespaces, blocking and polling; then zenoh's.
@@ -163,6 +166,9 @@ for r in rates:
   for pl in placements:
     l, m = load(f"{w}/local-{r}/deadline.json"), load(f"{w}/{pl}-{r}/deadline.json")
     if not l or not m: continue
+    if not m["cycles"]:
+        print("| %s Hz, %s | the loop never closed: every cycle in start-up (%d) |" % (r, label[pl], m["startup_cycles"]))
+        continue
     add = m["latency_us"]["p50"] - l["latency_us"]["p50"]
     miss = m["miss_ratio"] / l["miss_ratio"] if l["miss_ratio"] else float("inf")
     print("| %s Hz, %s | %.0f | %.0f | %.0f | %.1f | %.0f | %.1f |" % (r, label[pl], l["latency_us"]["p50"], m["latency_us"]["p50"], add, add / poll, m["latency_us"]["p99"], miss))

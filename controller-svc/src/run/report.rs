@@ -517,6 +517,14 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
         d.safe_stops,
         d.floor_miss_ratio
     );
+    if d.cycles == 0 && d.startup_cycles > 0 {
+        let _ = writeln!(
+            s,
+            "\n**The loop never closed:** no torque came in time for any of the {} cycles (all in \
+             start-up), so the miss ratio and the latencies below count no cycle.",
+            d.startup_cycles
+        );
+    }
     let _ = writeln!(s, "\n| µs | p50 | p90 | p99 | p99.9 | p99.99 | max |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     row(&mut s, "encoder → torque latency", &d.latency_us);
@@ -552,4 +560,17 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
         let _ = writeln!(s, "\nReal-time settings refused by the OS: {}.", d.realtime_refused.join("; "));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_whose_loop_never_closed_says_so_instead_of_reading_as_clean() {
+        let never = DeadlineReport { startup_cycles: 5756, ..DeadlineReport::default() };
+        assert!(deadline_markdown(&never).contains("The loop never closed"));
+        let closed = DeadlineReport { cycles: 5999, startup_cycles: 1, ..DeadlineReport::default() };
+        assert!(!deadline_markdown(&closed).contains("never closed"));
+    }
 }
