@@ -166,8 +166,9 @@ for r in rates:
   for pl in placements:
     l, m = load(f"{w}/local-{r}/deadline.json"), load(f"{w}/{pl}-{r}/deadline.json")
     if not l or not m: continue
-    if not m["cycles"]:
-        print("| %s Hz, %s | the loop never closed: every cycle in start-up (%d) |" % (r, label[pl], m["startup_cycles"]))
+    if not m["cycles"] or not l["cycles"]:
+        which, run = ("remote", m) if not m["cycles"] else ("local", l)
+        print("| %s Hz, %s | the %s loop never closed: every cycle in start-up (%d) |" % (r, label[pl], which, run["startup_cycles"]))
         continue
     add = m["latency_us"]["p50"] - l["latency_us"]["p50"]
     miss = m["miss_ratio"] / l["miss_ratio"] if l["miss_ratio"] else float("inf")

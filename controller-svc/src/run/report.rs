@@ -521,7 +521,7 @@ pub fn deadline_markdown(d: &DeadlineReport) -> String {
         let _ = writeln!(
             s,
             "\n**The loop never closed:** no torque came in time for any of the {} cycles (all in \
-             start-up), so the miss ratio and the latencies below count no cycle.",
+             start-up), so the miss ratio above and the encoder → torque latency below count no cycle.",
             d.startup_cycles
         );
     }
