@@ -185,14 +185,17 @@ mod tests {
     use zenoh::Wait;
 
     /// The rig's host with `--cycle-one-thread`, through a real socket and real iceoryx2 shared
-    /// memory: the encoder's reader waits for frame k's torque past a hello, a stranger's datagram
+    /// memory: the encoder's reader waits for frame k's torque past a keep-alive, a stranger's hello
     /// and a late torque (each published or counted as it comes), and a wait with no answer ends.
     #[test]
     fn the_encoders_reader_takes_its_torque_from_the_socket_and_publishes_what_comes_first() {
         let t = Duration::from_millis(200);
-        let rig_udp = CycleUdp::listen(([127, 0, 0, 1], 0).into(), 7, t).unwrap();
-        rig_udp.set_nonblocking().unwrap();
+        let key = crate::cycle_udp::CycleKey::from_bytes([7; 32]);
+        let rig_udp = CycleUdp::listen(([127, 0, 0, 1], 0).into(), key, t).unwrap();
         let at = rig_udp.local_addr().unwrap();
+        let remote = CycleUdp::connect(at, key, t).unwrap();
+        crate::cycle_udp::test_support::shake_hands(&rig_udp, &remote);
+        rig_udp.set_nonblocking().unwrap();
         let mut config = zenoh::Config::default();
         config.insert_json5("scouting/multicast/enabled", "false").unwrap();
         config.insert_json5("listen/endpoints", "[]").unwrap();
@@ -218,14 +221,13 @@ mod tests {
         let bridge = reader.tap::<TorqueFrame>(Stream::Torque).unwrap();
         assert_eq!(torque.take().unwrap(), Taken::Nothing, "an empty socket does not wait");
 
-        let remote = CycleUdp::connect(at, 7, t).unwrap();
-        let stranger = CycleUdp::connect(at, 8, t).unwrap();
+        let stranger = CycleUdp::connect(at, crate::cycle_udp::CycleKey::from_bytes([8; 32]), t).unwrap();
         let answer_to = |k: u64| TorqueFrame { k, ..bytemuck::Zeroable::zeroed() };
         let h = Handovers::default();
         let sender = std::thread::spawn(move || {
             let mut to_rig = remote.sender();
             to_rig.send(Kind::Hello, &[], None).unwrap();
-            stranger.sender().send(Kind::Torque, bytemuck::bytes_of(&answer_to(5)), Some(&h)).unwrap();
+            stranger.sender().send(Kind::Hello, &[], None).unwrap(); // no session: its hello, refused
             to_rig.send(Kind::Torque, bytemuck::bytes_of(&answer_to(4)), Some(&h)).unwrap();
             std::thread::sleep(Duration::from_millis(2));
             to_rig.send(Kind::Torque, bytemuck::bytes_of(&answer_to(5)), Some(&h)).unwrap();

@@ -32,8 +32,10 @@ pub enum GatewayError {
     OtherBuild { theirs: [usize; 5], ours: [usize; 5] },
     #[error("cannot start a thread: {0}")]
     Thread(#[source] std::io::Error),
-    #[error("the cycle's UDP socket at {addr}: {source}")]
+    #[error("the cycle's UDP socket at {addr}: {source} (--cycle-udp ADDR:PORT binds it elsewhere, --cycle-on-zenoh keeps the cycle on zenoh)")]
     CycleUdp { addr: std::net::SocketAddr, source: std::io::Error },
+    #[error("the zenoh endpoint {listen} has no address and port to bind the cycle's UDP socket beside: give one with --cycle-udp ADDR:PORT, or keep the cycle on zenoh with --cycle-on-zenoh")]
+    CycleUdpBind { listen: String },
     #[error("the rig's gateway has its cycle on UDP at {bound}, but {connect} names no host to send to")]
     CycleUdpTarget { bound: std::net::SocketAddr, connect: String },
     #[error("{thread}: {end}")]
@@ -46,7 +48,8 @@ impl GatewayError {
         match self {
             GatewayError::ConfigFile { .. }
             | GatewayError::ConfigKey { .. }
-            | GatewayError::OtherBuild { .. } => 2,
+            | GatewayError::OtherBuild { .. }
+            | GatewayError::CycleUdpBind { .. } => 2,
             _ => 1,
         }
     }

@@ -10,6 +10,7 @@
 mod answer;
 mod carry;
 mod channels;
+mod cycle_key;
 mod cycle_udp;
 mod datagrams;
 mod error;
@@ -102,23 +103,30 @@ struct Args {
     /// The CPUs of that thread, e.g. `1`; default: the gateway's.
     #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
     cycle_cpus: Vec<usize>,
-    /// The rig's host, real time: carry the cycle (the encoder out, the torque back) over a UDP
-    /// socket bound here instead of zenoh's transport, whose round trip was 2-7x a bare UDP
-    /// ping-pong's (docs/two-hosts.md). For a network both hosts trust: the datagrams are neither
-    /// encrypted nor retransmitted, only marked with a token the other host learns over zenoh.
-    /// Every other stream and channel stays on zenoh; the other host follows without a flag.
-    #[arg(long, value_name = "ADDR:PORT", requires = "remote_controller")]
+    /// The rig's host, a remote controller in real time: where to take the cycle's datagrams.
+    /// By default the cycle (the encoder out, the torque back) goes over a UDP socket bound beside
+    /// the zenoh endpoint, at its next port (`--listen tcp/10.0.0.1:7447` → 10.0.0.1:7448), instead
+    /// of zenoh's transport, whose round trip was 2-7x a bare UDP ping-pong's (docs/two-hosts.md).
+    /// Each datagram is sealed (HMAC-SHA256, a counter against replays) with a key this gateway
+    /// draws and tells the other host over zenoh (TLS where zenoh is configured for it); they are
+    /// not encrypted nor retransmitted. Every other stream and channel stays on zenoh; the other
+    /// host follows without a flag.
+    #[arg(long, value_name = "ADDR:PORT", requires = "remote_controller", conflicts_with = "cycle_on_zenoh")]
     cycle_udp: Option<SocketAddr>,
-    /// The rig's host with `--cycle-udp`: the encoder's reader wakes 20 µs before each latch and
+    /// The rig's host with a remote controller: keep the cycle on zenoh's transport, as every
+    /// frame of a lockstep rig is (for a network that lets no UDP through, or for comparison).
+    #[arg(long, requires = "remote_controller")]
+    cycle_on_zenoh: bool,
+    /// The rig's host, the cycle over UDP: the encoder's reader wakes 20 µs before each latch and
     /// polls up to this long for the frame (yielding each turn), which took the hop from the latch
     /// to gateway A's read from 35-50 µs p50 to 3-13 µs (docs/two-hosts.md); 0: it waits on the
     /// stream's event, a wake-up each frame.
     #[arg(long, default_value_t = 100, value_name = "US")]
     cycle_poll_us: u64,
-    /// The rig's host with `--cycle-udp`: one thread carries the whole cycle. The encoder's reader
+    /// The rig's host, the cycle over UDP: one thread carries the whole cycle. The encoder's reader
     /// polls the socket for each frame's torque after sending it (yielding each turn, up to half
     /// a period), instead of a thread blocked in `recv`, which pays a wake-up each cycle.
-    #[arg(long, requires = "cycle_udp")]
+    #[arg(long, requires = "remote_controller", conflicts_with = "cycle_on_zenoh")]
     cycle_one_thread: bool,
     /// How long to wait for the rig (or for the rig host's gateway), seconds.
     #[arg(long, default_value_t = 60.0)]
@@ -154,16 +162,16 @@ struct Info {
     frame_bytes: [usize; 5],
     #[serde(default)]
     counts: Option<status::Snapshot>,
-    /// The rig's host carries the cycle over UDP (`--cycle-udp`).
+    /// The rig's host carries the cycle over UDP (`cycle_udp`).
     #[serde(default)]
     cycle_udp: Option<CycleUdpInfo>,
 }
 
-/// Where the rig's gateway takes the cycle's datagrams, and their token.
+/// Where the rig's gateway takes the cycle's datagrams, and the run's key that seals them.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 struct CycleUdpInfo {
     bound: SocketAddr,
-    token: u64,
+    key: cycle_udp::CycleKey,
 }
 
 const FRAME_BYTES: [usize; 5] = [
@@ -300,38 +308,46 @@ fn plan(
     })
 }
 
-/// The UDP cycle path's socket: bound on the rig's host (`--cycle-udp`, in real time only: lockstep
-/// needs every frame in order, zenoh's reliable channel), connected on the other host when the
-/// rig's gateway has one (`theirs`).
+/// The UDP cycle path's socket: bound on the rig's host with a remote controller in real time
+/// (lockstep needs every frame in order, zenoh's reliable channel), connected on the other host
+/// when the rig's gateway has one (`theirs`).
 fn cycle_udp(
     args: &Args,
     plan: &Plan,
     theirs: Option<CycleUdpInfo>,
 ) -> Result<Option<(CycleUdpInfo, CycleUdp)>, GatewayError> {
-    match (plan.side, args.cycle_udp, theirs) {
-        (Side::Rig, Some(addr), _) if plan.mode == Mode::Lockstep => {
-            tracing::warn!(
-                "--cycle-udp {addr}: a lockstep rig carries every frame; its cycle stays on zenoh"
-            );
+    match (plan.side, theirs) {
+        (Side::Rig, _) if !plan.remote_controller || args.cycle_on_zenoh => Ok(None),
+        (Side::Rig, _) if plan.mode == Mode::Lockstep => {
+            if let Some(addr) = args.cycle_udp {
+                tracing::warn!(
+                    "--cycle-udp {addr}: a lockstep rig carries every frame; its cycle stays on zenoh"
+                );
+            }
             Ok(None)
         }
-        (Side::Rig, Some(addr), _) => {
-            let link = CycleUdp::listen(addr, cycle_udp::token(), streams::TURN)
+        (Side::Rig, _) => {
+            let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_owned());
+            let addr = match args.cycle_udp {
+                Some(addr) => addr,
+                None => cycle_udp::default_bind(&listen).ok_or(GatewayError::CycleUdpBind { listen })?,
+            };
+            let link = CycleUdp::listen(addr, cycle_udp::CycleKey::random(), streams::TURN)
                 .map_err(|source| GatewayError::CycleUdp { addr, source })?;
             let bound = link.local_addr().map_err(|source| GatewayError::CycleUdp { addr, source })?;
-            tracing::info!("the cycle goes over UDP: datagrams taken at {bound}");
-            Ok(Some((CycleUdpInfo { bound, token: link.token() }, link)))
+            tracing::info!("the cycle goes over UDP, sealed: datagrams taken at {bound}");
+            Ok(Some((CycleUdpInfo { bound, key: link.key() }, link)))
         }
-        (Side::Remote, _, Some(info)) => {
+        (Side::Remote, Some(info)) => {
             let connect = args.connect.clone().unwrap_or_default();
             let addr = cycle_udp::target(info.bound, &connect)
                 .ok_or(GatewayError::CycleUdpTarget { bound: info.bound, connect })?;
-            let link = CycleUdp::connect(addr, info.token, streams::TURN)
+            let link = CycleUdp::connect(addr, info.key, streams::TURN)
                 .map_err(|source| GatewayError::CycleUdp { addr, source })?;
-            tracing::info!("the cycle goes over UDP: datagrams sent to {addr}");
+            tracing::info!("the cycle goes over UDP, sealed: datagrams sent to {addr}");
             Ok(Some((info, link)))
         }
-        _ => Ok(None),
+        (Side::Remote, None) => Ok(None),
     }
 }
 

@@ -155,10 +155,10 @@ mod tests {
         config.insert_json5("listen/endpoints", "[\"tcp/127.0.0.1:0\"]").unwrap();
         let session = zenoh::open(config).wait().unwrap();
         let t = Duration::from_millis(500);
-        let rig = CycleUdp::listen(([127, 0, 0, 1], 0).into(), 7, t).unwrap();
-        let remote = CycleUdp::connect(rig.local_addr().unwrap(), 7, t).unwrap();
-        remote.sender().send(Kind::Hello, &[], None).unwrap();
-        assert_eq!(rig.receiver().recv().unwrap(), Received::Hello, "the peer is learnt");
+        let key = crate::cycle_udp::CycleKey::from_bytes([7; 32]);
+        let rig = CycleUdp::listen(([127, 0, 0, 1], 0).into(), key, t).unwrap();
+        let remote = CycleUdp::connect(rig.local_addr().unwrap(), key, t).unwrap();
+        crate::cycle_udp::test_support::shake_hands(&rig, &remote);
         let key = "ftc-test/outbound/encoder";
         let counts = Arc::new(Counts::default());
         let mut out =

@@ -11,12 +11,16 @@
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
 #   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1, --torque-thread,
 #   --cycle-fifo-priority 80 --cycle-cpus 1), WAKE=kernel (the rig without the config's
-#   cpu_wake_latency_us, the floor too), UDP=0 (no third run per rate with the cycle on the
-#   gateways' own UDP socket, --cycle-udp), UDP_ARGS (more flags for its rig-side gateway:
-#   --cycle-poll-us 0), UDP_GW_PRIO and UDP_GW_ARGS (both gateways' priority and more flags in
-#   that run only), UDP_B_ARGS (more flags for its other gateway), ZENOH=0 (no remote run over
-#   zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not in a fresh
-#   /tmp folder)
+#   cpu_wake_latency_us, the floor too), UDP_ARGS (more flags for the default remote run's
+#   rig-side gateway: --cycle-poll-us 0, --cycle-one-thread), UDP_GW_PRIO and UDP_GW_ARGS (both
+#   gateways' priority and more flags in that run only), UDP_B_ARGS (more flags for its other
+#   gateway), ZENOH=0 (no third run per rate with the cycle on zenoh's transport,
+#   --cycle-on-zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not
+#   in a fresh /tmp folder)
+# The first table's "remote (zenoh)" rows are the remote controller behind the two zenoh gateways
+# on their defaults, which carry the cycle on a UDP socket of their own, each datagram sealed with
+# a key told over zenoh (docs/two-hosts.md); the same with the cycle on zenoh's transport is the
+# second table's.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD; BIN=${FTC_BIN:-$ROOT/target/release}; SECS=${1:-10}; NETEM=${2:-}
@@ -110,28 +114,27 @@ remote() {
   for f in md json; do mv $W/$tag-$rate/compare.$f $W/$tag-$rate/compare-twin.$f 2>/dev/null || true; done
   $BIN/ftcctl compare $W/local-$rate $W/$tag-$rate --json > /dev/null 2>> $W/compare.log || true
 }
-# The cycle over the gateways' own UDP socket (--cycle-udp), after each rate's zenoh run; UDP=0: not.
-placements=""; if [ "${ZENOH:-1}" != 0 ]; then placements="remote"; fi
-if [ "${UDP:-1}" != 0 ]; then placements="$placements udp"; fi
-udp_rows=""
+# Each rate: local, remote on the gateways' defaults (the cycle on their sealed UDP socket), then
+# remote with the cycle on zenoh's transport (--cycle-on-zenoh); ZENOH=0: not that one.
+placements="remote"; if [ "${ZENOH:-1}" != 0 ]; then placements="$placements zenoh"; fi
+zenoh_rows=""
 for rate in ${RATES:-500 1000 2000}; do
   c=$(cfg $rate realtime)
   on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"
+  prio=${UDP_GW_PRIO:-} both=${UDP_GW_ARGS:-} bonly=${UDP_B_ARGS:-} remote $rate remote ${UDP_ARGS:-}
+  echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
   if [ "${ZENOH:-1}" != 0 ]; then
-    remote $rate remote
-    echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
-  fi
-  if [ "${UDP:-1}" != 0 ]; then
-    prio=${UDP_GW_PRIO:-} both=${UDP_GW_ARGS:-} bonly=${UDP_B_ARGS:-} remote $rate udp --cycle-udp $AADDR:7450 ${UDP_ARGS:-}
-    udp_rows="$udp_rows| $rate Hz | remote, the cycle over UDP | $(figures $W/udp-$rate) |"$'\n'
+    remote $rate zenoh --cycle-on-zenoh
+    zenoh_rows="$zenoh_rows| $rate Hz | remote, the cycle on zenoh's transport | $(figures $W/zenoh-$rate) |"$'\n'
   fi
 done
-if [ -n "$udp_rows" ]; then
-  echo; echo "The same remote runs with the cycle (encoder out, torque back) on the gateways' own UDP socket (--cycle-udp), zenoh for the rest:"; echo
+echo; echo "remote (zenoh): the controller on host B behind the two zenoh gateways on their defaults, the cycle (encoder out, torque back) on their own UDP socket, each datagram sealed with a key told over zenoh."
+if [ -n "$zenoh_rows" ]; then
+  echo; echo "The same remote runs with the cycle on zenoh's transport too (--cycle-on-zenoh):"; echo
   echo "| rate | placement | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
   echo "|---|---|---|---|---|---|---|---|"
-  printf '%s' "$udp_rows"
+  printf '%s' "$zenoh_rows"
 fi
 
 echo; echo "The bare network between the hosts, and zenoh over it (64 bytes at 500 Hz, 2000 round trips):"; echo
@@ -149,7 +152,7 @@ printf '%s' "$floor" > $W/floor.jsonl
 python3 - $W "$placements" ${RATES:-500 1000 2000} <<'PY'
 import json, os, sys
 w, placements, rates = sys.argv[1], sys.argv[2].split(), sys.argv[3:]
-label = {"remote": "zenoh", "udp": "the cycle over UDP"}
+label = {"remote": "the gateways' default (the cycle over sealed UDP)", "zenoh": "the cycle on zenoh"}
 udp = [json.loads(l) for l in open(f"{w}/floor.jsonl") if l.strip() and "transport" not in l]
 poll = next((d["p50_us"] for d in udp if d["mode"] == "polling"), float("nan"))
 def load(path):
@@ -189,7 +192,8 @@ PY
 # Where each remote cycle's time went: the run's report (report.json → link), from the hand-over
 # times each frame carries across the link.
 for rate in ${RATES:-500 1000 2000}; do for pl in $placements; do
-  echo; echo "Remote cycle at $rate Hz, hop by hop ($pl: ${pl/remote/zenoh}):"
+  what="the gateways' default, the cycle over sealed UDP"; if [ $pl = zenoh ]; then what="the cycle on zenoh"; fi
+  echo; echo "Remote cycle at $rate Hz, hop by hop ($what):"
   sed -n '/^| hop | host/,/^The hops/p' $W/$pl-$rate/report.md || true
 done; done
 

@@ -3,9 +3,10 @@
 //! but the link joins them. From host B the rig answers `status` and `list`; it changes only when
 //! A's gateway allows control; its telemetry reaches a Python zenoh client without gaps; a dying
 //! or stalled gateway leaves the rig running; a controller on B runs the rig in lockstep
-//! bit-identical to `ftcctl sim`, and in real time rides out a cut link by a safe stop and its
-//! recovery, reports its cycle hop by hop and runs its lockstep twin; with mutual TLS a client
-//! without the certificate is refused.
+//! bit-identical to `ftcctl sim`, and in real time (the cycle on the gateways' sealed UDP socket by
+//! default, or on zenoh) rides out a cut link by a safe stop and its recovery, reports its cycle
+//! hop by hop and runs its lockstep twin; with mutual TLS a client without the certificate is
+//! refused.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ftc_tests::hosts::{Host, TwoHosts};
@@ -303,15 +304,20 @@ fn assert_the_cut_was_a_safe_stop_and_recovered(deadline: &Value) {
 /// and the rig recovers after 5 good cycles. At 500 Hz, half a period and 25 good cycles, a
 /// remote loop missing a third of its deadlines recovered only by luck (a CI run saw none in 7 s);
 /// on a noisy CI VM the loop missed 40 % of even 2.25 ms deadlines, and 25 good cycles in a row
-/// never came in 6 s.
+/// never came in 6 s. Here the cycle is on zenoh (`--cycle-on-zenoh`); the UDP test below cuts it
+/// on the gateways' own socket.
 #[test]
 fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
     let Some(hosts) = two_hosts() else { return };
     ftc_tests::twice_on_a_stall("remote controller link cut", || {
         let _slot = ftc_tests::realtime_slot();
         let (rig, (cfg, out)) = ("test-net-remote-rt", remote_400_hz("network-remote-rt", 10.0));
-        let up = remote_controller_run(&hosts, rig, &cfg, (&out, &[]), || cut_the_link(&hosts, rig));
+        let (up, [log_a, _]) =
+            remote_controller_run_with(&hosts, rig, &cfg, (&out, &[], &["--cycle-on-zenoh"]), || {
+                cut_the_link(&hosts, rig)
+            });
         assert!(up.status.success(), "up --remote-controller: {}", text(&up));
+        assert!(!log_a.contains("the cycle goes over UDP"), "--cycle-on-zenoh: {log_a}");
         let deadline: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("deadline.json")).unwrap()).unwrap();
         assert_the_cut_was_a_safe_stop_and_recovered(&deadline);
@@ -322,15 +328,21 @@ fn a_controller_on_host_b_rides_out_a_200_ms_cut_by_a_safe_stop_and_recovery() {
 /// to the bridge's own encoder → torque latency (measured apart, at the bridge) within 10 %: no
 /// hop is missing or counted twice, and none mixes the two hosts' clocks. `--twin` runs the
 /// lockstep twin at the remote loop's measured median delay. 400 Hz and 90 % of the period, as
-/// for the cut: the link's timing is measured by tests/bench/two_hosts.sh, not asserted here.
+/// for the cut: the link's timing is measured by tests/bench/two_hosts.sh, not asserted here. On
+/// the gateways' defaults: the cycle on their sealed UDP socket, beside zenoh's endpoint.
 #[test]
 fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay() {
     let Some(hosts) = two_hosts() else { return };
     ftc_tests::twice_on_a_stall("remote controller hops", || {
         let _slot = ftc_tests::realtime_slot();
         let (rig, (cfg, out)) = ("test-net-remote-hops", remote_400_hz("network-remote-hops", 6.0));
-        let up = remote_controller_run(&hosts, rig, &cfg, (&out, &["--twin"]), || {});
+        let (up, [log_a, log_b]) =
+            remote_controller_run_with(&hosts, rig, &cfg, (&out, &["--twin"], &[]), || {});
         assert!(up.status.success(), "up --remote-controller --twin: {}", text(&up));
+        let udp = format!("the cycle goes over UDP, sealed: datagrams taken at {}:7448", hosts.a.addr);
+        assert!(log_a.contains(&udp), "gateway A, by default: {log_a}");
+        assert!(log_b.contains("the cycle's UDP session with"), "gateway B: {log_b}");
+        assert!(log_a.contains("in a session of its own"), "gateway A: {log_a}");
         let report = report_json(&out);
         let link = &report["link"];
         let hops = link["hops"].as_array().unwrap_or_else(|| panic!("no link part: {report}"));
@@ -349,8 +361,8 @@ fn a_remote_cycle_is_reported_hop_by_hop_and_its_twin_runs_at_the_remote_delay()
     });
 }
 
-/// `--cycle-udp`: the encoder goes out and the torque comes back as datagrams on a socket of the
-/// gateways' own, everything else over zenoh. The same checks as over zenoh, in one run: a 200 ms
+/// `--cycle-udp ADDR:PORT`: the encoder goes out and the torque comes back as sealed datagrams on a
+/// socket of the gateways' own, bound where asked, everything else over zenoh. The same checks as over zenoh, in one run: a 200 ms
 /// cut is a safe stop the rig recovers from, and the hops of the booked cycles add up to the
 /// bridge's latency within 10 %; the gateways' counts say the cycle crossed as datagrams. The
 /// rig's gateway carries the cycle in one thread (`--cycle-one-thread`: the encoder's reader polls
