@@ -36,6 +36,8 @@ pub enum GatewayError {
     CycleUdp { addr: std::net::SocketAddr, source: std::io::Error },
     #[error("the zenoh endpoint {listen} has no address and port to bind the cycle's UDP socket beside: give one with --cycle-udp ADDR:PORT, or keep the cycle on zenoh with --cycle-on-zenoh")]
     CycleUdpBind { listen: String },
+    #[error("the rig's gateway has its cycle on UDP at {bound} but told no key for it: both hosts need one ftc build")]
+    CycleUdpKey { bound: std::net::SocketAddr },
     #[error("the rig's gateway has its cycle on UDP at {bound}, but {connect} names no host to send to")]
     CycleUdpTarget { bound: std::net::SocketAddr, connect: String },
     #[error("{thread}: {end}")]
@@ -49,7 +51,8 @@ impl GatewayError {
             GatewayError::ConfigFile { .. }
             | GatewayError::ConfigKey { .. }
             | GatewayError::OtherBuild { .. }
-            | GatewayError::CycleUdpBind { .. } => 2,
+            | GatewayError::CycleUdpBind { .. }
+            | GatewayError::CycleUdpKey { .. } => 2,
             _ => 1,
         }
     }

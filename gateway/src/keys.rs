@@ -8,7 +8,8 @@
 //! - `channel/<name>`: a queryable per request channel (`control`, `bridge`, `plant`): the query's
 //!   payload is the request's bytes, the reply the response's; a refusal by the gateway is a
 //!   response with its refused code, a malformed query an error reply with the reason.
-//! - `gateway/rig`, `gateway/remote`: each gateway's status as JSON (its plan, counts, refusals).
+//! - `gateway/rig`, `gateway/remote`: each gateway's status as JSON (its plan, counts, refusals);
+//!   the rig's with the key of its cycle over UDP only when the query asks (`?cycle_key`).
 
 use ftc_shared::ipc::stream::Stream;
 

@@ -167,12 +167,18 @@ struct Info {
     cycle_udp: Option<CycleUdpInfo>,
 }
 
-/// Where the rig's gateway takes the cycle's datagrams, and the run's key that seals them.
+/// Where the rig's gateway takes the cycle's datagrams, and the run's key that seals them: in the
+/// reply to a status query that asks for it (`?cycle_key`, as the other host's gateway does), so
+/// a status shown or logged never carries it.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 struct CycleUdpInfo {
     bound: SocketAddr,
-    key: cycle_udp::CycleKey,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    key: Option<cycle_udp::CycleKey>,
 }
+
+/// The query parameter that asks a rig gateway's status for the cycle's key.
+const CYCLE_KEY_PARAMETER: &str = "cycle_key";
 
 const FRAME_BYTES: [usize; 5] = [
     std::mem::size_of::<EncoderFrame>(),
@@ -336,13 +342,14 @@ fn cycle_udp(
                 .map_err(|source| GatewayError::CycleUdp { addr, source })?;
             let bound = link.local_addr().map_err(|source| GatewayError::CycleUdp { addr, source })?;
             tracing::info!("the cycle goes over UDP, sealed: datagrams taken at {bound}");
-            Ok(Some((CycleUdpInfo { bound, key: link.key() }, link)))
+            Ok(Some((CycleUdpInfo { bound, key: Some(link.key()) }, link)))
         }
         (Side::Remote, Some(info)) => {
             let connect = args.connect.clone().unwrap_or_default();
+            let key = info.key.ok_or(GatewayError::CycleUdpKey { bound: info.bound })?;
             let addr = cycle_udp::target(info.bound, &connect)
                 .ok_or(GatewayError::CycleUdpTarget { bound: info.bound, connect })?;
-            let link = CycleUdp::connect(addr, info.key, streams::TURN)
+            let link = CycleUdp::connect(addr, key, streams::TURN)
                 .map_err(|source| GatewayError::CycleUdp { addr, source })?;
             tracing::info!("the cycle goes over UDP, sealed: datagrams sent to {addr}");
             Ok(Some((info, link)))
@@ -475,7 +482,7 @@ fn serve_status(
     let mut last_line = Instant::now();
     while !stop.is_set() {
         if let Ok(Some(query)) = queryable.recv_timeout(Duration::from_millis(100)) {
-            let now = Info { counts: Some(counts.snapshot()), ..info.clone() };
+            let now = status_now(info, counts, query.parameters().contains_key(CYCLE_KEY_PARAMETER));
             let text = serde_json::to_string(&now).unwrap_or_default();
             if let Err(e) = query.reply(&status_key, text).wait() {
                 tracing::warn!("{status_key}: {e}");
@@ -497,6 +504,15 @@ fn serve_status(
         }
     }
     Ok(None)
+}
+
+/// The gateway's status now; the cycle's key only `with_key`.
+fn status_now(info: &Info, counts: &Counts, with_key: bool) -> Info {
+    let mut now = Info { counts: Some(counts.snapshot()), ..info.clone() };
+    if let Some(udp) = now.cycle_udp.as_mut().filter(|_| !with_key) {
+        udp.key = None;
+    }
+    now
 }
 
 type Named = (String, std::thread::JoinHandle<Result<(), CarryError>>);
@@ -550,11 +566,12 @@ fn wait_for_rig(args: &Args, stop: &StopFlag) -> Result<Mode, GatewayError> {
 /// The other host: the rig host's gateway's info, once it answers.
 fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Result<Info, GatewayError> {
     let key = keys::gateway(&args.rig, Side::Rig.as_str());
+    let selector = format!("{key}?{CYCLE_KEY_PARAMETER}");
     let start = Instant::now();
     let mut said = false;
     loop {
         let replies = session
-            .get(&key)
+            .get(&selector)
             .timeout(Duration::from_millis(500))
             .wait()
             .map_err(|e| GatewayError::Zenoh { key: key.clone(), why: e.to_string() })?;
@@ -585,5 +602,34 @@ fn wait_for_rig_gateway(session: &Session, args: &Args, stop: &StopFlag) -> Resu
             });
         }
         std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_status_carries_the_cycles_key_only_to_a_query_that_asks_for_it() {
+        let key = cycle_udp::CycleKey::random();
+        let info = Info {
+            rig: "r".into(),
+            side: Side::Rig,
+            mode: Mode::Realtime,
+            remote_controller: true,
+            allow_control: false,
+            frame_bytes: FRAME_BYTES,
+            counts: None,
+            cycle_udp: Some(CycleUdpInfo { bound: "10.0.0.1:7448".parse().unwrap(), key: Some(key) }),
+        };
+        let counts = Counts::default();
+        let shown = serde_json::to_string(&status_now(&info, &counts, false)).unwrap();
+        assert!(shown.contains("10.0.0.1:7448") && !shown.contains("\"key\""), "{shown}");
+        let told = serde_json::to_string(&status_now(&info, &counts, true)).unwrap();
+        let back: Info = serde_json::from_str(&told).unwrap();
+        assert_eq!(back.cycle_udp.and_then(|u| u.key), Some(key));
+        let without: Info = serde_json::from_str(&shown).unwrap();
+        assert!(without.cycle_udp.is_some_and(|u| u.key.is_none()), "read back without a key");
     }
 }
