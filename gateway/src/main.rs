@@ -94,7 +94,7 @@ struct Args {
     #[arg(long)]
     torque_thread: bool,
     /// The thread that reads a cycle-path stream for the link (the rig's host: the encoder), and
-    /// with `--cycle-udp` the threads that read its datagrams, run at this SCHED_FIFO priority,
+    /// with the cycle over UDP the threads that read its datagrams, run at this SCHED_FIFO priority,
     /// on `--cycle-cpus`: e.g. the seat a local controller has (config/: 80 on CPU 1, beside the
     /// bridge, which yields to it while it polls for the torque), or over UDP above a gateway
     /// whose zenoh threads sit below the plant. 0: the gateway's own priority and CPUs.
@@ -108,8 +108,8 @@ struct Args {
     /// the zenoh endpoint, at its next port (`--listen tcp/10.0.0.1:7447` → 10.0.0.1:7448), instead
     /// of zenoh's transport, whose round trip was 2-7x a bare UDP ping-pong's (docs/two-hosts.md).
     /// Each datagram is sealed (HMAC-SHA256, a counter against replays) with a key this gateway
-    /// draws and tells the other host over zenoh (TLS where zenoh is configured for it); they are
-    /// not encrypted nor retransmitted. Every other stream and channel stays on zenoh; the other
+    /// draws and tells the other host over zenoh (TLS where zenoh is configured for it), neither
+    /// encrypted nor retransmitted. Every other stream and channel stays on zenoh; the other
     /// host follows without a flag.
     #[arg(long, value_name = "ADDR:PORT", requires = "remote_controller", conflicts_with = "cycle_on_zenoh")]
     cycle_udp: Option<SocketAddr>,
@@ -376,7 +376,10 @@ fn run(args: Args) -> Result<(), GatewayError> {
         allow_control: args.allow_control,
         frame_bytes: FRAME_BYTES,
         counts: None,
-        cycle_udp: udp.as_ref().map(|(info, _)| *info),
+        // The key is the rig's gateway's to tell; the other host's status never carries it.
+        cycle_udp: udp
+            .as_ref()
+            .map(|(info, _)| CycleUdpInfo { key: info.key.filter(|_| side == Side::Rig), ..*info }),
     };
     tracing::info!(
         "gateway for rig {} on the {} side, {:?}, remote controller {}, control from the network {}",
