@@ -60,6 +60,8 @@ pub enum Refused {
     Stale { counter: u64, last: u64 },
     #[error("a {0:?} this end does not take")]
     Handshake(Kind),
+    #[error("a {0:?} goes the other way: one of this end's own, sent back")]
+    Direction(Kind),
 }
 
 /// The run's key: 32 random bytes, drawn by the rig's gateway; hexadecimal in the gateway's info.

@@ -54,6 +54,17 @@ enum End {
     Remote { nonce: u64, rig: SocketAddr },
 }
 
+impl End {
+    /// Whether a datagram of `kind` comes to this end: one of its own sent back would otherwise
+    /// open (both ways share the session's key) and could move the rig's peer.
+    fn takes(self, kind: Kind) -> bool {
+        match self {
+            End::Rig => matches!(kind, Kind::Hello | Kind::Torque),
+            End::Remote { .. } => matches!(kind, Kind::Welcome | Kind::Encoder),
+        }
+    }
+}
+
 /// The session both threads of a gateway use: its seal and where its peer is. Read without a lock
 /// unless it changed (a generation count).
 #[derive(Debug)]
@@ -271,6 +282,9 @@ impl Receiver {
             let len = body.len().min(words.len());
             words[..len].copy_from_slice(&self.buf[body.start..body.start + len]);
             return self.handshake(h.kind, &words[..len], from).map(|()| None);
+        }
+        if !self.link.shared.end.takes(h.kind) {
+            return Err(Refused::Direction(h.kind));
         }
         let current = self.session.as_ref().filter(|(s, _)| s.session == h.session);
         let offered = self.pending.iter().position(|s| s.as_ref().is_some_and(|s| s.session == h.session));
@@ -513,8 +527,15 @@ mod tests {
             matches!(at_rig.recv().unwrap(), Received::Refused(Refused::Stale { .. })),
             "the torque again"
         );
-        // The recorded hello again, from elsewhere: a welcome to a session nobody can seal in.
+        // The rig host's own encoder, sent back to it from elsewhere: refused, and the peer stays.
+        assert!(rig.sender().send(Kind::Encoder, b"k", None).unwrap());
+        let (n, _) = tap.recv_from(&mut buf).unwrap();
         let elsewhere = UdpSocket::bind("127.0.0.1:0").unwrap();
+        elsewhere.send_to(&buf[..n], at).unwrap();
+        assert_eq!(at_rig.recv().unwrap(), Received::Refused(Refused::Direction(Kind::Encoder)));
+        assert!(rig.sender().send(Kind::Encoder, b"k", None).unwrap());
+        assert!(tap.recv_from(&mut buf).is_ok(), "the encoder still goes to the peer it had");
+        // The recorded hello again, from elsewhere: a welcome to a session nobody can seal in.
         elsewhere.send_to(&recorded[0], at).unwrap();
         assert_eq!(at_rig.recv().unwrap(), Received::Hello);
         // The session's own hello replayed is no new one: nothing changes, and a real gateway
