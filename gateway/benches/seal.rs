@@ -20,7 +20,7 @@ fn seal(c: &mut Criterion) {
     let frame = EncoderFrame { k: 7, ..EncoderFrame::zeroed() };
     let h = Handovers { a_latch_ns: 11, ..Handovers::default() };
     let parts: [&[u8]; 2] = [bytemuck::bytes_of(&frame), bytemuck::bytes_of(&h)];
-    let session = Seal::session(&CycleKey::random(), 3, 5);
+    let session = Seal::run(&CycleKey::random()).derive(3, 5);
     let mut buf = [0u8; MAX_DATAGRAM];
     let mut counter = 0u64;
     let mut g = c.benchmark_group("cycle datagram (encoder frame and hand-overs)");

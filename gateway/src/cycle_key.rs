@@ -12,15 +12,16 @@
 use ring::hmac;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-/// What a datagram carries.
+/// What a datagram carries; its byte on the wire.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Kind {
     /// The other host's hello: its nonce under the run's key; a keep-alive under the session's.
-    Hello,
-    Encoder,
-    Torque,
+    Hello = 0,
+    Encoder = 1,
+    Torque = 2,
     /// The rig host's answer to a hello: both nonces, under the run's key.
-    Welcome,
+    Welcome = 3,
 }
 
 /// Every kind, in the order of its byte.
@@ -28,12 +29,7 @@ pub const KINDS: [Kind; 4] = [Kind::Hello, Kind::Encoder, Kind::Torque, Kind::We
 
 impl Kind {
     pub fn index(self) -> usize {
-        match self {
-            Kind::Hello => 0,
-            Kind::Encoder => 1,
-            Kind::Torque => 2,
-            Kind::Welcome => 3,
-        }
+        self as usize
     }
 }
 
@@ -136,9 +132,10 @@ impl Seal {
         Seal { session: 0, hello: 0, key: hmac::Key::new(hmac::HMAC_SHA256, &key.0) }
     }
 
-    /// Session `session` (the rig host's nonce, not 0) for the other host's nonce `hello`.
-    pub fn session(key: &CycleKey, session: u64, hello: u64) -> Self {
-        let mut derive = hmac::Context::with_key(&hmac::Key::new(hmac::HMAC_SHA256, &key.0));
+    /// The run's seal (`self`) → session `session` (the rig host's nonce, not 0) for the other
+    /// host's nonce `hello`.
+    pub fn derive(&self, session: u64, hello: u64) -> Self {
+        let mut derive = hmac::Context::with_key(&self.key);
         derive.update(SESSION_LABEL);
         derive.update(&session.to_le_bytes());
         derive.update(&hello.to_le_bytes());
@@ -149,7 +146,7 @@ impl Seal {
     /// `parts` as one datagram of `kind`, number `counter`, in `buf`; its length.
     pub fn seal(&self, buf: &mut [u8; MAX_DATAGRAM], kind: Kind, counter: u64, parts: &[&[u8]]) -> usize {
         buf[..HEADER].fill(0);
-        buf[0] = kind.index() as u8;
+        buf[0] = kind as u8;
         buf[8..16].copy_from_slice(&self.session.to_le_bytes());
         buf[16..HEADER].copy_from_slice(&counter.to_le_bytes());
         let mut end = HEADER;
@@ -195,7 +192,7 @@ mod tests {
     #[test]
     fn a_datagram_opens_only_with_its_own_key_and_unchanged() {
         let key = CycleKey::from_bytes([7; 32]);
-        let session = Seal::session(&key, 0xa, 0xb);
+        let session = Seal::run(&key).derive(0xa, 0xb);
         let mut buf = [0; MAX_DATAGRAM];
         let n = session.seal(&mut buf, Kind::Torque, 3, &[b"frame", b"hops"]);
         assert_eq!(n, HEADER + 9 + TAG);
@@ -203,9 +200,9 @@ mod tests {
         assert_eq!(h, Header { kind: Kind::Torque, session: 0xa, counter: 3 });
         assert_eq!(&buf[body], b"framehops");
         assert_eq!(session.opens(&buf[..n]), Ok(()));
-        assert_eq!(Seal::session(&key, 0xa, 0xc).opens(&buf[..n]), Err(Refused::Seal), "another hello");
+        assert_eq!(Seal::run(&key).derive(0xa, 0xc).opens(&buf[..n]), Err(Refused::Seal), "another hello");
         assert_eq!(Seal::run(&key).opens(&buf[..n]), Err(Refused::Seal), "the run's key");
-        let stranger = Seal::session(&CycleKey::from_bytes([8; 32]), 0xa, 0xb);
+        let stranger = Seal::run(&CycleKey::from_bytes([8; 32])).derive(0xa, 0xb);
         assert_eq!(stranger.opens(&buf[..n]), Err(Refused::Seal), "another run's key");
         buf[HEADER] ^= 1;
         assert_eq!(session.opens(&buf[..n]), Err(Refused::Seal), "a changed byte");

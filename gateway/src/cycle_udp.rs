@@ -16,9 +16,13 @@
 
 use crate::cycle_key::{header, Header, Seal, KINDS};
 pub use crate::cycle_key::{CycleKey, Kind, Refused, MAX_DATAGRAM};
+use crate::cycle_key::{HEADER, TAG};
+use ftc_shared::ipc::frames::{EncoderFrame, TorqueFrame};
 use ftc_shared::monitor::link::Handovers;
 use std::io;
+use std::mem::size_of;
 use std::net::{SocketAddr, UdpSocket};
+use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -29,21 +33,10 @@ const OFFERED: usize = 4;
 const SEND_TIMEOUT: Duration = Duration::from_millis(1);
 
 const _: () = assert!(
-    crate::cycle_key::HEADER
-        + max(std::mem::size_of::<EncoderFrame>(), std::mem::size_of::<TorqueFrame>())
-        + std::mem::size_of::<Handovers>()
-        + crate::cycle_key::TAG
-        <= MAX_DATAGRAM,
+    HEADER + size_of::<EncoderFrame>() + size_of::<Handovers>() + TAG <= MAX_DATAGRAM
+        && HEADER + size_of::<TorqueFrame>() + size_of::<Handovers>() + TAG <= MAX_DATAGRAM,
     "a cycle-path frame with its hand-overs does not fit a datagram"
 );
-use ftc_shared::ipc::frames::{EncoderFrame, TorqueFrame};
-const fn max(a: usize, b: usize) -> usize {
-    if a > b {
-        a
-    } else {
-        b
-    }
-}
 
 /// Which end of the cycle path this socket is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -70,6 +63,8 @@ impl End {
 #[derive(Debug)]
 struct Shared {
     run_key: CycleKey,
+    /// The run's key as a seal, for the handshake and to derive each session's.
+    run: Seal,
     end: End,
     generation: AtomicU64,
     session: Mutex<Option<(Seal, SocketAddr)>>,
@@ -131,6 +126,7 @@ impl CycleUdp {
         socket.set_write_timeout(Some(SEND_TIMEOUT))?;
         let shared = Shared {
             run_key,
+            run: Seal::run(&run_key),
             end,
             generation: AtomicU64::new(0),
             session: Mutex::new(None),
@@ -161,7 +157,6 @@ impl CycleUdp {
     pub fn receiver(&self) -> Receiver {
         Receiver {
             link: self.clone(),
-            run: Seal::run(&self.shared.run_key),
             seen: 0,
             session: None,
             pending: Default::default(),
@@ -204,8 +199,8 @@ impl Sender {
         match (&self.session, kind, self.link.shared.end) {
             (Some((seal, peer)), _, _) => self.link.send(&mut self.buf, (seal, *peer), kind, &[frame, h]),
             (None, Kind::Hello, End::Remote { nonce, rig }) => {
-                let run = Seal::run(&self.link.shared.run_key);
-                self.link.send(&mut self.buf, (&run, rig), Kind::Hello, &[&nonce.to_le_bytes()])
+                let run = &self.link.shared.run;
+                self.link.send(&mut self.buf, (run, rig), Kind::Hello, &[&nonce.to_le_bytes()])
             }
             (None, _, _) => return Ok(false),
         }
@@ -231,7 +226,6 @@ pub enum Received<'a> {
 #[derive(Debug)]
 pub struct Receiver {
     link: CycleUdp,
-    run: Seal,
     seen: u64,
     session: Option<(Seal, SocketAddr)>,
     /// The sessions the last few welcomes offered (a replayed hello takes one slot, not all).
@@ -254,10 +248,7 @@ impl Receiver {
             self.adopt(now);
         }
         match self.check(n, from) {
-            Ok(Some(body)) => {
-                let kind = KINDS[self.buf[0] as usize];
-                Ok(Received::Frame(kind, &self.buf[body]))
-            }
+            Ok(Some((kind, body))) => Ok(Received::Frame(kind, &self.buf[body])),
             Ok(None) => Ok(Received::Hello),
             Err(why) => Ok(Received::Refused(why)),
         }
@@ -272,12 +263,12 @@ impl Receiver {
         self.session = now;
     }
 
-    /// Datagram `n` bytes long from `from`: a frame's body (where it lies in the buffer), or
-    /// `None` for the handshake's.
-    fn check(&mut self, n: usize, from: SocketAddr) -> Result<Option<std::ops::Range<usize>>, Refused> {
+    /// Datagram `n` bytes long from `from`: a frame's kind and body (where it lies in the
+    /// buffer), or `None` for the handshake's.
+    fn check(&mut self, n: usize, from: SocketAddr) -> Result<Option<(Kind, Range<usize>)>, Refused> {
         let (h, body) = header(&self.buf[..n])?;
         if h.session == 0 {
-            self.run.opens(&self.buf[..n])?;
+            self.link.shared.run.opens(&self.buf[..n])?;
             let mut words = [0u8; 16];
             let len = body.len().min(words.len());
             words[..len].copy_from_slice(&self.buf[body.start..body.start + len]);
@@ -287,13 +278,15 @@ impl Receiver {
             return Err(Refused::Direction(h.kind));
         }
         let current = self.session.as_ref().filter(|(s, _)| s.session == h.session);
-        let offered = self.pending.iter().position(|s| s.as_ref().is_some_and(|s| s.session == h.session));
+        let offered = self
+            .pending
+            .iter()
+            .enumerate()
+            .find_map(|(i, s)| s.as_ref().filter(|s| s.session == h.session).map(|s| (i, s)));
         match (current, offered) {
             (Some((seal, _)), _) => seal.opens(&self.buf[..n])?,
-            (None, Some(i)) => {
-                self.pending[i]
-                    .as_ref()
-                    .map_or(Err(Refused::Session(h.session)), |s| s.opens(&self.buf[..n]))?;
+            (None, Some((i, seal))) => {
+                seal.opens(&self.buf[..n])?;
                 self.open(i, from);
             }
             (None, None) => return Err(Refused::Session(h.session)),
@@ -302,7 +295,7 @@ impl Receiver {
         if self.session.as_ref().is_some_and(|(_, peer)| *peer != from) {
             self.moved(from);
         }
-        Ok(matches!(h.kind, Kind::Encoder | Kind::Torque).then_some(body))
+        Ok(matches!(h.kind, Kind::Encoder | Kind::Torque).then_some((h.kind, body)))
     }
 }
 
@@ -322,7 +315,8 @@ impl Receiver {
                 let mut words = [0u8; 16];
                 words[..8].copy_from_slice(&hello.to_le_bytes());
                 words[8..].copy_from_slice(&session.to_le_bytes());
-                let _ = self.link.send(&mut self.out, (&self.run, from), Kind::Welcome, &[&words]);
+                let _ =
+                    self.link.send(&mut self.out, (&self.link.shared.run, from), Kind::Welcome, &[&words]);
                 Ok(())
             }
             (End::Remote { nonce, rig }, Kind::Welcome) => {
@@ -332,7 +326,7 @@ impl Receiver {
                 }
                 if self.session.is_none() {
                     let session = session.filter(|&s| s != 0).ok_or(Refused::Handshake(kind))?;
-                    let seal = Seal::session(&self.link.shared.run_key, session, nonce);
+                    let seal = self.link.shared.run.derive(session, nonce);
                     self.link.shared.set(seal.clone(), rig);
                     self.adopt(Some((seal.clone(), rig)));
                     tracing::info!("the cycle's UDP session with {rig} is open");
@@ -352,7 +346,7 @@ impl Receiver {
         }
         let session = rand::random::<u64>().max(1);
         self.pending.rotate_right(1);
-        self.pending[0] = Some(Seal::session(&self.link.shared.run_key, session, hello));
+        self.pending[0] = Some(self.link.shared.run.derive(session, hello));
         session
     }
 
@@ -486,7 +480,7 @@ mod tests {
         assert_eq!(stranger.receiver().recv().unwrap(), Received::Nothing, "no welcome for it");
         shake_hands(&rig, &remote);
         // A datagram in the session's number, sealed with what the stranger has.
-        let forged = Seal::session(&key(8), 0x1234, 1);
+        let forged = Seal::run(&key(8)).derive(0x1234, 1);
         let mut buf = [0; MAX_DATAGRAM];
         let n = forged.seal(&mut buf, Kind::Torque, 99, &[b"tau"]);
         let to = rig.local_addr().unwrap();
