@@ -96,10 +96,12 @@ struct Args {
     /// The thread that reads a cycle-path stream for the link (the rig's host: the encoder), and
     /// with the cycle over UDP the threads that read its datagrams, run at this SCHED_FIFO priority,
     /// on `--cycle-cpus`: e.g. the seat a local controller has (config/: 80 on CPU 1, beside the
-    /// bridge, which yields to it while it polls for the torque), or over UDP above a gateway
-    /// whose zenoh threads sit below the plant. 0: the gateway's own priority and CPUs.
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
-    cycle_fifo_priority: u8,
+    /// bridge, which yields to it while it polls for the torque). Default: 3 above
+    /// `--fifo-priority` when that is set, so the cycle does not queue behind the gateway's other
+    /// threads (zenoh's, the other streams'), which at 2 kHz cost it 150-220 µs a late cycle
+    /// (docs/two-hosts.md); 0: the gateway's own priority and CPUs.
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(u8).range(0..=99))]
+    cycle_fifo_priority: Option<u8>,
     /// The CPUs of that thread, e.g. `1`; default: the gateway's.
     #[arg(long, value_delimiter = ',', value_name = "CPU,...")]
     cycle_cpus: Vec<usize>,
@@ -284,11 +286,16 @@ fn apply_plan(priority: u8, cpus: &[usize]) {
     }
 }
 
-/// The cycle-path reader's own real-time settings, if `--cycle-fifo-priority` or `--cycle-cpus`
-/// asks for them.
+/// How far above the gateway's own SCHED_FIFO priority the cycle path's threads sit by default.
+const CYCLE_ABOVE: u8 = 3;
+
+/// The cycle-path reader's own real-time settings: `--cycle-fifo-priority` (by default
+/// [`CYCLE_ABOVE`] the gateway's own, when it has one) and `--cycle-cpus`.
 fn cycle_seat(args: &Args) -> Option<RealtimeSettings> {
-    (args.cycle_fifo_priority > 0 || !args.cycle_cpus.is_empty()).then(|| RealtimeSettings {
-        fifo_priority: args.cycle_fifo_priority.max(args.fifo_priority),
+    let above = (args.fifo_priority > 0).then(|| args.fifo_priority.saturating_add(CYCLE_ABOVE).min(99));
+    let priority = args.cycle_fifo_priority.or(above).unwrap_or(0);
+    (priority > 0 || !args.cycle_cpus.is_empty()).then(|| RealtimeSettings {
+        fifo_priority: priority.max(args.fifo_priority),
         cpus: args.cycle_cpus.clone(),
         ..RealtimeSettings::default()
     })
@@ -634,5 +641,23 @@ mod tests {
         assert_eq!(back.cycle_udp.and_then(|u| u.key), Some(key));
         let without: Info = serde_json::from_str(&shown).unwrap();
         assert!(without.cycle_udp.is_some_and(|u| u.key.is_none()), "read back without a key");
+    }
+
+    #[test]
+    fn the_cycle_sits_above_the_gateways_own_priority_unless_told_otherwise() {
+        let seat = |argv: &[&str]| {
+            let args = Args::try_parse_from([&["ftc-gateway", "--rig", "r"], argv].concat()).unwrap();
+            cycle_seat(&args).map(|s| (s.fifo_priority, s.cpus))
+        };
+        assert_eq!(seat(&["--fifo-priority", "75"]), Some((78, vec![])));
+        assert_eq!(seat(&["--fifo-priority", "98"]), Some((99, vec![])));
+        assert_eq!(
+            seat(&["--fifo-priority", "75", "--cycle-fifo-priority", "0"]),
+            None,
+            "0: the gateway's own"
+        );
+        assert_eq!(seat(&["--fifo-priority", "75", "--cycle-fifo-priority", "70"]), Some((75, vec![])));
+        assert_eq!(seat(&["--cycle-fifo-priority", "80", "--cycle-cpus", "1"]), Some((80, vec![1])));
+        assert_eq!(seat(&[]), None, "an ordinary gateway keeps ordinary cycle threads");
     }
 }

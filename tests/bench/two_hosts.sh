@@ -16,7 +16,8 @@
 #   gateways' priority and more flags in that run only), UDP_B_ARGS (more flags for its other
 #   gateway), ZENOH=0 (no third run per rate with the cycle on zenoh's transport,
 #   --cycle-on-zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not
-#   in a fresh /tmp folder)
+#   in a fresh /tmp folder), TRACE=1 (the kernel's trace of each remote run, and a table of what
+#   held each late cycle: tests/bench/late_cycles.py)
 # The first table's "remote (zenoh)" rows are the remote controller behind the two zenoh gateways
 # on their defaults, which carry the cycle on a UDP socket of their own, each datagram sealed with
 # a key told over zenoh (docs/two-hosts.md); the same with the cycle on zenoh's transport is the
@@ -30,12 +31,35 @@ if [ ! -x $PY ]; then python3 -m venv $ROOT/target/py-readers; fi
 $PY -m pip install --quiet --disable-pip-version-check -r $ROOT/tests/python/requirements.txt
 W=${KEEP_W:-$(mktemp -d /tmp/ftc-bench-XXXX)}; mkdir -p $W; PIN=/run/ftc-bench-ns; N=$$
 A=fb${N}a; B=fb${N}b; AADDR=10.250.0.1; EP=tcp/$AADDR:7447
+T=/sys/kernel/tracing; TRACE_WAS=""
 cleanup() {
   if [ -n "${hold:-}" ]; then kill $hold 2>/dev/null || true; fi
+  if [ -n "$TRACE_WAS" ]; then trace_restore; fi
   for h in $A $B; do for p in $(ip netns pids $h 2>/dev/null); do kill -9 $p 2>/dev/null || true; done
     umount $PIN/$h.mnt 2>/dev/null || true; rm -f $PIN/$h.mnt; ip netns del $h 2>/dev/null || true; done
 }
 trap cleanup EXIT
+# TRACE=1: ftrace's scheduler, interrupt and timer events on CLOCK_MONOTONIC (the runs' own
+# clock), recorded around each remote run and put back as they were at the end.
+TRACE_EVENTS="sched:sched_switch sched:sched_wakeup irq:softirq_entry irq:softirq_exit irq:irq_handler_entry
+  irq_vectors:local_timer_entry irq_vectors:reschedule_entry irq_vectors:call_function_single_entry
+  timer:hrtimer_start timer:hrtimer_expire_entry workqueue:workqueue_execute_start"
+trace_restore() {
+  echo 0 > $T/tracing_on; echo > $T/set_event; echo > $T/trace
+  read -r clock kb <<< "$TRACE_WAS"; echo $clock > $T/trace_clock; echo $kb > $T/buffer_size_kb
+}
+if [ "${TRACE:-0}" = 1 ]; then
+  mountpoint -q $T || mount -t tracefs nodev $T
+  TRACE_WAS="$(sed 's/.*\[\(.*\)\].*/\1/' $T/trace_clock) $(cat $T/buffer_size_kb)"
+  echo 0 > $T/tracing_on; echo mono > $T/trace_clock; echo 200000 > $T/buffer_size_kb
+  echo > $T/set_event; for e in $TRACE_EVENTS; do echo $e >> $T/set_event; done
+fi
+trace() { # trace on | trace off FILE
+  if [ -z "$TRACE_WAS" ]; then return 0; fi
+  if [ $1 = on ]; then echo > $T/trace; echo 1 > $T/tracing_on; else echo 0 > $T/tracing_on; cat $T/trace > $2; echo > $T/trace; fi
+}
+# Each vCPU's steal time (ms, /proc/stat: the hypervisor ran something else) over a run.
+steal() { awk -v hz=$(getconf CLK_TCK) '/^cpu[0-9]/ {printf "%s=%d ", $1, $9 * 1000 / hz}' /proc/stat; }
 mkdir -p $PIN; mountpoint -q $PIN || { mount --bind $PIN $PIN; mount --make-private $PIN; }
 for h in $A $B; do
   ip netns add $h; ip -n $h link set lo up; touch $PIN/$h.mnt
@@ -102,6 +126,7 @@ echo "|---|---|---|---|---|---|---|---|"
 # the local one (the twin's comparison moved aside to compare-twin.*).
 remote() {
   local rate=$1 tag=$2; shift 2; local c=$W/rig-$rate-realtime.toml
+  trace on; echo "before $(steal)" > $W/steal-$tag-$rate
   on $A $BIN/ftcctl up --remote-controller --twin --config $c --rig r$rate --out $W/$tag-$rate --quiet > $W/$tag-$rate.log 2>&1 &
   local up=$!
   on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${prio:-${GW_PRIO:-75}} ${GW_ARGS:-} ${both:-} "$@" > /dev/null 2> $W/gwa-$tag-$rate.log &
@@ -110,6 +135,7 @@ remote() {
   on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$tag-$rate.log &
   # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
   wait $up || echo "ftcctl up exited $?" >> $W/$tag-$rate.log
+  echo "after $(steal)" >> $W/steal-$tag-$rate; trace off $W/$tag-$rate.ftrace
   for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
   for f in md json; do mv $W/$tag-$rate/compare.$f $W/$tag-$rate/compare-twin.$f 2>/dev/null || true; done
   $BIN/ftcctl compare $W/local-$rate $W/$tag-$rate --json > /dev/null 2>> $W/compare.log || true
@@ -120,7 +146,9 @@ placements="remote"; if [ "${ZENOH:-1}" != 0 ]; then placements="$placements zen
 zenoh_rows=""
 for rate in ${RATES:-500 1000 2000}; do
   c=$(cfg $rate realtime)
+  echo "before $(steal)" > $W/steal-local-$rate
   on $A $BIN/ftcctl up --config $c --rig l$rate --out $W/local-$rate --quiet > $W/local-$rate.log 2>&1
+  echo "after $(steal)" >> $W/steal-local-$rate
   echo "| $rate Hz | local | $(figures $W/local-$rate) |"
   prio=${UDP_GW_PRIO:-} both=${UDP_GW_ARGS:-} bonly=${UDP_B_ARGS:-} remote $rate remote ${UDP_ARGS:-}
   echo "| $rate Hz | remote (zenoh) | $(figures $W/remote-$rate) |"
@@ -196,6 +224,31 @@ for rate in ${RATES:-500 1000 2000}; do for pl in $placements; do
   echo; echo "Remote cycle at $rate Hz, hop by hop ($what):"
   sed -n '/^| hop | host/,/^The hops/p' $W/$pl-$rate/report.md || true
 done; done
+
+# The machine under each run: what the hypervisor took from each vCPU (steal), the kernel's
+# preemption model and DAMON's memory scanner (kdamond), which that model does not preempt.
+preempt=$(sed -n 's/.*(\(.*\)).*/\1/p' /sys/kernel/debug/sched/preempt 2>/dev/null || true)
+if [ -z "$preempt" ]; then preempt=$(dmesg 2>/dev/null | sed -n 's/.*Dynamic Preempt: \([a-z]*\).*/\1/p' | tail -1); fi
+damon=$(cat /sys/kernel/mm/damon/admin/kdamonds/*/state 2>/dev/null | sort | uniq -c | awk '{printf "%s %s ", $1, $2}')
+echo; echo "The machine under each run (kernel preemption: ${preempt:-unknown}; DAMON's kdamonds: ${damon:-none}):"; echo
+echo "| rate | placement | vCPU steal ms, each CPU |"; echo "|---|---|---|"
+for rate in ${RATES:-500 1000 2000}; do for pl in local $placements; do
+  f=$W/steal-$pl-$rate; [ -f $f ] || continue
+  python3 - $f $rate $pl <<'PY'
+import sys
+rows = dict(l.split(" ", 1) for l in open(sys.argv[1]).read().splitlines() if " " in l)
+parse = lambda r: {k: int(v) for k, v in (x.split("=") for x in r.split())}
+b, a = parse(rows.get("before", "")), parse(rows.get("after", ""))
+print("| %s Hz | %s | %s |" % (sys.argv[2], sys.argv[3], " / ".join("%d" % (a[c] - b[c]) for c in sorted(b) if c in a)))
+PY
+done; done
+if [ -n "$TRACE_WAS" ]; then
+  for rate in ${RATES:-500 1000 2000}; do for pl in $placements; do
+    [ -f $W/$pl-$rate.ftrace ] || continue
+    echo; echo "What held each late cycle of the remote run at $rate Hz ($pl), from the kernel's trace (late_cycles.py):"; echo
+    $PY $ROOT/tests/bench/late_cycles.py $W/$pl-$rate $W/$pl-$rate.ftrace $((1000000 / rate)) || true
+  done; done
+fi
 
 # A request's round trip and the telemetry a remote client reads, on a lockstep rig (as fast as it goes).
 c=$(cfg 500 lockstep); sed -i "s/duration_s = $SECS.0/duration_s = 3600.0/" $c
