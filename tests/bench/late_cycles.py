@@ -5,8 +5,10 @@ each CPU did between the encoder frame's latch and the deadline.
   late_cycles.py RUN_DIR FTRACE_TEXT PERIOD_US [DEADLINE_US]   → Markdown on stdout
 
 A cycle is put down to the first of these that the trace shows inside its window:
-  - "vCPU n absent": a timer on CPU n fired late, with no event at all on that CPU meanwhile:
-    the hypervisor did not run that vCPU (steal time);
+  - "CPU n's timer fired late": a timer the loop slept on came late; with no event at all on
+    that CPU meanwhile, the hypervisor did not run that vCPU (steal time); else the CPU ran
+    with its timer interrupt held back;
+  - "vCPU n absent": a thread of the cycle's path woken for CPU n waited while it idled;
   - "COMM held CPU n": a thread outside the rig's real-time ones (SCHED_OTHER, e.g. kdamond)
     kept the CPU while a thread of the cycle's path woken on it waited: under `Dynamic Preempt:
     none` a kernel thread is not preempted until it yields;
@@ -25,6 +27,8 @@ TIMER_FIRED = re.compile(r"hrtimer=(\S+) ")
 # A timer that fires this late (its CPU took no interrupt meanwhile) is a vCPU the hypervisor
 # did not run.
 ABSENT_US = 150
+# How long before a window the timers that may fire in it are looked for (s).
+ARMED_S = 0.02
 # A wait for the CPU this long is a hold.
 HELD_US = 150
 # The threads of the cycle's path: the bridge, the controller, and the gateways' cycle threads
@@ -52,7 +56,8 @@ def stamps(run, cycles):
 
 
 def events(path, windows):
-    """The trace's events inside any of `windows` ([(start_s, end_s)], sorted), per window."""
+    """The trace's events inside any of `windows` ([(start_s, end_s)], sorted), per window, with
+    the timers armed in the `ARMED_S` before each (a sleep that ends in the window began earlier)."""
     got = [[] for _ in windows]
     if not windows:
         return got
@@ -66,7 +71,7 @@ def events(path, windows):
             if t > last:
                 break
             for i, (a, b) in enumerate(windows):
-                if a <= t <= b:
+                if a <= t <= b or (a - ARMED_S <= t < a and m.group(5) == "hrtimer_start"):
                     got[i].append((t, int(m.group(3)), m.group(5), m.group(6), m.group(1)))
     return got
 
@@ -89,7 +94,8 @@ def judge(evs, start, end):
     work = {}  # a kworker's last work item
     for t, cpu, ev, rest, comm in evs:
         gap = (t - seen.get(cpu, start)) * 1e6
-        seen[cpu] = t
+        if t >= start:
+            seen[cpu] = t
         if ev == "hrtimer_start":
             h = TIMER_START.match(rest)
             if h:
@@ -99,8 +105,8 @@ def judge(evs, start, end):
             due = h and started.pop(h.group(1), None)
             late = (t - due) * 1e6 if due else 0.0
             if late >= ABSENT_US:
-                why = "no event on it meanwhile: the vCPU was not running" if gap >= 0.8 * late else "interrupts off"
-                causes.append((0, late, f"vCPU {cpu} absent: its timer fired {late:.0f} µs late ({why})", "a vCPU absent"))
+                why = "no event on it meanwhile: the vCPU was not running" if gap >= 0.8 * late else "its timer interrupt held back"
+                causes.append((0, late, f"CPU {cpu}'s timer fired {late:.0f} µs late ({why})", "a CPU's timer fired late"))
         elif ev == "sched_wakeup":
             w = WAKEUP.match(rest)
             if w and w.group(1) in CYCLE_PATH:

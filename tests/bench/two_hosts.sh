@@ -6,6 +6,7 @@
 # a release build (cargo build --release --workspace). Prints Markdown tables: the rig's, the
 # network's floor, what the link adds against it, the tracking remote against local and against
 # the remote run's lockstep twin, each rate's remote cycle hop by hop (report.json → link), the
+# machine under each run (each vCPU's steal time, the kernel's preemption model, DAMON), the
 # remote requests'.
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
@@ -122,6 +123,13 @@ done
 if [ -n "$hold" ]; then kill $hold; wait $hold 2>/dev/null || true; fi
 echo "| rate | controller | miss ratio | latency p50 µs | p99 µs | floor miss ratio | floor jitter p99 µs | safe stops |"
 echo "|---|---|---|---|---|---|---|---|"
+# Ends every process of both hosts, and waits until they are gone (up to 10 s, then SIGKILL): a
+# gateway still closing holds its port, and the next run's gateway could not listen on it.
+settle() {
+  for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done
+  for _ in $(seq 100); do [ -z "$(ip netns pids $A)$(ip netns pids $B)" ] && return 0; sleep 0.1; done
+  for p in $(ip netns pids $A) $(ip netns pids $B); do kill -9 $p 2>/dev/null || true; done; sleep 0.5
+}
 # remote RATE TAG [GATEWAY A FLAGS]: a remote-controller run into $W/TAG-RATE, then compared with
 # the local one (the twin's comparison moved aside to compare-twin.*).
 remote() {
@@ -136,7 +144,7 @@ remote() {
   # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
   wait $up || echo "ftcctl up exited $?" >> $W/$tag-$rate.log
   echo "after $(steal)" >> $W/steal-$tag-$rate; trace off $W/$tag-$rate.ftrace
-  for p in $(ip netns pids $A) $(ip netns pids $B); do kill $p 2>/dev/null || true; done; sleep 1
+  settle
   for f in md json; do mv $W/$tag-$rate/compare.$f $W/$tag-$rate/compare-twin.$f 2>/dev/null || true; done
   $BIN/ftcctl compare $W/local-$rate $W/$tag-$rate --json > /dev/null 2>> $W/compare.log || true
 }
