@@ -51,7 +51,7 @@ trace_restore() {
 }
 if [ "${TRACE:-0}" = 1 ]; then
   mountpoint -q $T || mount -t tracefs nodev $T
-  TRACE_WAS="$(sed 's/.*\[\(.*\)\].*/\1/' $T/trace_clock) $(cat $T/buffer_size_kb)"
+  TRACE_WAS="$(sed 's/.*\[\(.*\)\].*/\1/' $T/trace_clock) $(grep -o '^[0-9]*' $T/buffer_size_kb)"
   echo 0 > $T/tracing_on; echo mono > $T/trace_clock; echo 200000 > $T/buffer_size_kb
   echo > $T/set_event; for e in $TRACE_EVENTS; do echo $e >> $T/set_event; done
 fi
