@@ -1,8 +1,9 @@
 """What held each late cycle of a run, from the kernel's own trace of it (tests/bench/two_hosts.sh
-with TRACE=1 records one per remote run): for every cycle the bridge flagged late or missed, what
-each CPU did between the encoder frame's latch and the deadline.
+with TRACE=1 records one for each remote run on the gateways' defaults, the cycle over UDP): for
+every cycle the bridge flagged late or missed, what each CPU did from the previous latch to the
+next.
 
-  late_cycles.py RUN_DIR FTRACE_TEXT PERIOD_US [DEADLINE_US]   → Markdown on stdout
+  late_cycles.py RUN_DIR FTRACE_TEXT PERIOD_US   → Markdown on stdout
 
 A cycle is put down to the first of these that the trace shows inside its window:
   - "CPU n's timer fired late": a timer the loop slept on came late; with no event at all on
@@ -13,7 +14,7 @@ A cycle is put down to the first of these that the trace shows inside its window
     kept the CPU while a thread of the cycle's path woken on it waited: under `Dynamic Preempt:
     none` a kernel thread is not preempted until it yields;
   - "queued behind the rig's own threads": a thread of the cycle's path waited for the CPU
-    behind other real-time threads (the gateways' other threads, the plant, the bridge);
+    behind other real-time threads (the gateways' other threads, the plant);
   - "nothing on the machine": none of these; the time went in the software.
 """
 import csv, json, re, sys
@@ -56,12 +57,13 @@ def stamps(run, cycles):
 
 
 def events(path, windows):
-    """The trace's events inside any of `windows` ([(start_s, end_s)], sorted), per window, with
-    the timers armed in the `ARMED_S` before each (a sleep that ends in the window began earlier)."""
+    """The trace's events inside any of `windows` ([(start_s, end_s)] of one length, sorted), per
+    window, with the timers armed in the `ARMED_S` before each (a sleep that ends in the window
+    began earlier)."""
     got = [[] for _ in windows]
     if not windows:
         return got
-    last = windows[-1][1]
+    last, lo = windows[-1][1], 0
     with open(path, errors="replace") as f:
         for line in f:
             m = LINE.match(line)
@@ -70,9 +72,14 @@ def events(path, windows):
             t = float(m.group(4))
             if t > last:
                 break
-            for i, (a, b) in enumerate(windows):
-                if a <= t <= b or (a - ARMED_S <= t < a and m.group(5) == "hrtimer_start"):
+            while lo < len(windows) and windows[lo][1] < t:
+                lo += 1  # the trace is in time order: a window that ended stays ended
+            i = lo
+            while i < len(windows) and windows[i][0] - ARMED_S <= t:
+                a, b = windows[i]
+                if a <= t <= b or m.group(5) == "hrtimer_start":
                     got[i].append((t, int(m.group(3)), m.group(5), m.group(6), m.group(1)))
+                i += 1
     return got
 
 
@@ -161,7 +168,6 @@ def waited(ran, cpu, queued, causes):
 
 def main():
     run, trace, period_us = sys.argv[1], sys.argv[2], float(sys.argv[3])
-    deadline_us = float(sys.argv[4]) if len(sys.argv) > 4 else period_us / 2
     cycles = late_cycles(run)
     st = stamps(run, cycles)
     rows = [(k, st[k]) for k in cycles if "latch" in st.get(k, {})]

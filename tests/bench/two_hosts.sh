@@ -17,7 +17,7 @@
 #   gateways' priority and more flags in that run only), UDP_B_ARGS (more flags for its other
 #   gateway), ZENOH=0 (no third run per rate with the cycle on zenoh's transport,
 #   --cycle-on-zenoh: for trying UDP levers), KEEP_W=DIR (the runs' folders and logs there, not
-#   in a fresh /tmp folder), TRACE=1 (the kernel's trace of each remote run, and a table of what
+#   in a fresh /tmp folder), TRACE=1 (the kernel's trace of each default remote run, and what
 #   held each late cycle: tests/bench/late_cycles.py)
 # The first table's "remote (zenoh)" rows are the remote controller behind the two zenoh gateways
 # on their defaults, which carry the cycle on a UDP socket of their own, each datagram sealed with
@@ -55,8 +55,8 @@ if [ "${TRACE:-0}" = 1 ]; then
   echo 0 > $T/tracing_on; echo mono > $T/trace_clock; echo 200000 > $T/buffer_size_kb
   echo > $T/set_event; for e in $TRACE_EVENTS; do echo $e >> $T/set_event; done
 fi
-trace() { # trace on | trace off FILE
-  if [ -z "$TRACE_WAS" ]; then return 0; fi
+trace() { # trace on | trace off FILE (the default remote runs only: late_cycles.py knows their threads)
+  if [ -z "$TRACE_WAS" ] || [ "$tag" != remote ]; then return 0; fi
   if [ $1 = on ]; then echo > $T/trace; echo 1 > $T/tracing_on; else echo 0 > $T/tracing_on; cat $T/trace > $2; echo > $T/trace; fi
 }
 # Each vCPU's steal time (ms, /proc/stat: the hypervisor ran something else) over a run.
@@ -251,11 +251,11 @@ print("| %s Hz | %s | %s |" % (sys.argv[2], sys.argv[3], " / ".join("%d" % (a[c]
 PY
 done; done
 if [ -n "$TRACE_WAS" ]; then
-  for rate in ${RATES:-500 1000 2000}; do for pl in $placements; do
-    [ -f $W/$pl-$rate.ftrace ] || continue
-    echo; echo "What held each late cycle of the remote run at $rate Hz ($pl), from the kernel's trace (late_cycles.py):"; echo
-    $PY $ROOT/tests/bench/late_cycles.py $W/$pl-$rate $W/$pl-$rate.ftrace $((1000000 / rate)) || true
-  done; done
+  for rate in ${RATES:-500 1000 2000}; do
+    [ -f $W/remote-$rate.ftrace ] || continue
+    echo; echo "What held each late cycle of the remote run at $rate Hz (the gateways' default), from the kernel's trace (late_cycles.py):"; echo
+    $PY $ROOT/tests/bench/late_cycles.py $W/remote-$rate $W/remote-$rate.ftrace $((1000000 / rate)) || true
+  done
 fi
 
 # A request's round trip and the telemetry a remote client reads, on a lockstep rig (as fast as it goes).
