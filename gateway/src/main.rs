@@ -98,7 +98,7 @@ struct Args {
     /// on `--cycle-cpus`: e.g. the seat a local controller has (config/: 80 on CPU 1, beside the
     /// bridge, which yields to it while it polls for the torque). Default: 3 above
     /// `--fifo-priority` when that is set, so the cycle does not queue behind the gateway's other
-    /// threads (zenoh's, the other streams'), which at 2 kHz cost it 150-220 µs a late cycle
+    /// threads (zenoh's, the other streams'), which at 2 kHz cost it 150-300 µs a late cycle
     /// (docs/two-hosts.md); 0: the gateway's own priority and CPUs.
     #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(u8).range(0..=99))]
     cycle_fifo_priority: Option<u8>,
