@@ -25,8 +25,7 @@ SWITCH = re.compile(r"prev_comm=(.+?) prev_pid=(\d+) prev_prio=(\d+) prev_state=
 WAKEUP = re.compile(r"comm=(.+?) pid=(\d+) prio=(\d+) target_cpu=(\d+)")
 TIMER_START = re.compile(r"hrtimer=(\S+) function=\S+ expires=(\d+)")
 TIMER_FIRED = re.compile(r"hrtimer=(\S+) ")
-# A timer that fires this late (its CPU took no interrupt meanwhile) is a vCPU the hypervisor
-# did not run.
+# A timer the loop slept on that fires this late held it.
 ABSENT_US = 150
 # How long before a window the timers that may fire in it are looked for (s).
 ARMED_S = 0.02
@@ -113,7 +112,7 @@ def judge(evs, start, end):
             late = (t - due) * 1e6 if due else 0.0
             if late >= ABSENT_US:
                 why = "no event on it meanwhile: the vCPU was not running" if gap >= 0.8 * late else "its timer interrupt held back"
-                causes.append((0, late, f"CPU {cpu}'s timer fired {late:.0f} µs late ({why})", "a CPU's timer fired late"))
+                causes.append((0, late, f"CPU {cpu}'s timer fired {late:.0f} µs late ({why})", "a CPU's timer fired late", None))
         elif ev == "sched_wakeup":
             w = WAKEUP.match(rest)
             if w and w.group(1) in CYCLE_PATH:
@@ -130,11 +129,10 @@ def judge(evs, start, end):
         (comm, _), us = max(queued.items(), key=lambda x: x[1])
         if us >= HELD_US / 3:
             causes.append((2, us, f"the cycle's threads queued {sum(queued.values()):.0f} µs behind the rig's "
-                           f"other threads ({comm}: {us:.0f} µs)", "queued behind the rig's other threads"))
+                           f"other threads ({comm}: {us:.0f} µs)", "queued behind the rig's other threads", None))
     if not causes:
         return ("nothing on the machine", "nothing on the machine")
-    text, label = min(causes, key=lambda c: (c[0], -c[1]))[2:]
-    holder = text.split(" held ")[0]
+    _, _, text, label, holder = min(causes, key=lambda c: (c[0], -c[1]))
     return (f"{text} (its work: {work[holder]})", label) if holder in work else (text, label)
 
 
@@ -158,10 +156,10 @@ def waited(ran, cpu, queued, causes):
             continue  # the path itself: the bridge and the controller take turns by design
         if comm.startswith("swapper"):
             if us >= HELD_US:
-                causes.append((0, us, f"vCPU {cpu} absent: a cycle thread woken for it waited {us:.0f} µs while it idled", "a vCPU absent"))
+                causes.append((0, us, f"vCPU {cpu} absent: a cycle thread woken for it waited {us:.0f} µs while it idled", "a vCPU absent", None))
         elif prio >= 100:
             if us >= HELD_US:
-                causes.append((1, us, f"{comm} held CPU {cpu} {us:.0f} µs while a cycle thread waited", f"{comm} held a CPU"))
+                causes.append((1, us, f"{comm} held CPU {cpu} {us:.0f} µs while a cycle thread waited", f"{comm} held a CPU", comm))
         else:
             queued[(comm, prio)] += us
 
@@ -171,13 +169,10 @@ def main():
     cycles = late_cycles(run)
     st = stamps(run, cycles)
     rows = [(k, st[k]) for k in cycles if "latch" in st.get(k, {})]
-    # From the previous cycle's latch (a late torque can be the last cycle's) to the next latch.
+    # From the previous cycle's latch (a late torque can be the last cycle's) to the next latch;
+    # in the cycles' order, which is the latches' (`events` needs them sorted).
     windows = [(s["latch"] / 1e9 - period_us / 1e6, s["latch"] / 1e9 + period_us / 1e6) for _, s in rows]
-    order = sorted(range(len(rows)), key=lambda i: windows[i][0])
-    evs = events(trace, [windows[i] for i in order])
-    verdict = {}
-    for j, i in enumerate(order):
-        verdict[i] = judge(evs[j], *windows[i]) if evs[j] else ("no trace for this window",) * 2
+    verdict = [judge(e, *w) if e else ("no trace for this window",) * 2 for e, w in zip(events(trace, windows), windows)]
     print("| late cycle | B sent the torque, µs after the latch | the bridge drove, µs after the latch | what held it |")
     print("|---|---|---|---|")
     counts = defaultdict(int)

@@ -55,8 +55,9 @@ if [ "${TRACE:-0}" = 1 ]; then
   echo 0 > $T/tracing_on; echo mono > $T/trace_clock; echo 200000 > $T/buffer_size_kb
   echo > $T/set_event; for e in $TRACE_EVENTS; do echo $e >> $T/set_event; done
 fi
-trace() { # trace on | trace off FILE (the default remote runs only: late_cycles.py knows their threads)
-  if [ -z "$TRACE_WAS" ] || [ "$tag" != remote ]; then return 0; fi
+trace() { # trace TAG on | trace TAG off FILE (the default remote runs only: late_cycles.py knows their threads)
+  if [ -z "$TRACE_WAS" ] || [ "$1" != remote ]; then return 0; fi
+  shift
   if [ $1 = on ]; then echo > $T/trace; echo 1 > $T/tracing_on; else echo 0 > $T/tracing_on; cat $T/trace > $2; echo > $T/trace; fi
 }
 # Each vCPU's steal time (ms, /proc/stat: the hypervisor ran something else) over a run.
@@ -134,7 +135,7 @@ settle() {
 # the local one (the twin's comparison moved aside to compare-twin.*).
 remote() {
   local rate=$1 tag=$2; shift 2; local c=$W/rig-$rate-realtime.toml
-  trace on; echo "before $(steal)" > $W/steal-$tag-$rate
+  trace $tag on; echo "before $(steal)" > $W/steal-$tag-$rate
   on $A $BIN/ftcctl up --remote-controller --twin --config $c --rig r$rate --out $W/$tag-$rate --quiet > $W/$tag-$rate.log 2>&1 &
   local up=$!
   on $A $BIN/ftcctl gateway --rig r$rate --listen $EP --remote-controller --fifo-priority ${prio:-${GW_PRIO:-75}} ${GW_ARGS:-} ${both:-} "$@" > /dev/null 2> $W/gwa-$tag-$rate.log &
@@ -143,7 +144,7 @@ remote() {
   on $B $BIN/controller-svc --config $c --rig r$rate > /dev/null 2> $W/ctl-$tag-$rate.log &
   # A run that ends in error (a twin with no clean cycle to compare) still has its figures.
   wait $up || echo "ftcctl up exited $?" >> $W/$tag-$rate.log
-  echo "after $(steal)" >> $W/steal-$tag-$rate; trace off $W/$tag-$rate.ftrace
+  echo "after $(steal)" >> $W/steal-$tag-$rate; trace $tag off $W/$tag-$rate.ftrace
   settle
   for f in md json; do mv $W/$tag-$rate/compare.$f $W/$tag-$rate/compare-twin.$f 2>/dev/null || true; done
   $BIN/ftcctl compare $W/local-$rate $W/$tag-$rate --json > /dev/null 2>> $W/compare.log || true
