@@ -5,6 +5,7 @@
 
 mod calibrate;
 mod client;
+mod hold;
 mod mcap_info;
 mod metrics;
 mod record;
@@ -89,6 +90,10 @@ enum Command {
     /// ftc-foxglove binary; `ftcctl foxglove --help`, docs/foxglove.md).
     #[command(disable_help_flag = true)]
     Foxglove(GatewayArgs),
+    /// Hold the idle CPUs' wake-up latency as the rig's processes do (`[realtime]
+    /// cpu_wake_latency_us`, with `--idle-poll` their `idle_poll` too) until SIGINT / SIGTERM:
+    /// for a floor measured beside the rig under its setting.
+    HoldWakeLatency(hold::HoldArgs),
     /// Compare two run folders of one scenario (typically a real-time run against its lockstep
     /// twin) over the cycles both have and no flag touched; writes compare.md and compare.json
     /// into RUN_B.
@@ -379,6 +384,7 @@ fn main() -> ExitCode {
         Command::Reload(args) => client::reload(args),
         Command::Fault(cmd) => client::fault(cmd),
         Command::Compare(args) => compare(args),
+        Command::HoldWakeLatency(args) => hold::run(args),
         Command::Record(args) => record::run(args),
         Command::Replay(args) => replay::run(args),
         Command::McapInfo(args) => mcap_info::run(args),

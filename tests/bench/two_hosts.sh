@@ -12,7 +12,8 @@
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
 #   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1, --torque-thread,
 #   --cycle-fifo-priority 80 --cycle-cpus 1), WAKE=kernel (the rig without the config's
-#   cpu_wake_latency_us, the floor too), UDP_ARGS (more flags for the default remote run's
+#   cpu_wake_latency_us, the floor too), IDLE_POLL=1 (the rig's processes and the floor's hold
+#   poll idle CPUs: [realtime] idle_poll), UDP_ARGS (more flags for the default remote run's
 #   rig-side gateway: --cycle-poll-us 0, --cycle-one-thread), UDP_GW_PRIO and UDP_GW_ARGS (both
 #   gateways' priority and more flags in that run only), UDP_B_ARGS (more flags for its other
 #   gateway), ZENOH=0 (no third run per rate with the cycle on zenoh's transport,
@@ -77,7 +78,7 @@ on() { local h=$1; shift; nsenter --net=/run/netns/$h --mount=$PIN/$h.mnt -- "$@
 cfg() { # cfg RATE MODE → a config file
   sed -e 's/recovery = "manual"/recovery = "auto"/' -e "s|urdf = \"fara_at2_3dof.urdf\"|urdf = \"$ROOT/config/fara_at2_3dof.urdf\"|" \
       -e "s/duration_s = 20.0/duration_s = $SECS.0\nmode = \"$2\"/" -e "s/rate_hz = 500.0/rate_hz = $1.0/" \
-      -e "${WAKE_SED:-}" $ROOT/config/paper-sim.toml > $W/rig-$1-$2.toml
+      -e "${WAKE_SED:-}" -e "${IDLE_SED:-}" $ROOT/config/paper-sim.toml > $W/rig-$1-$2.toml
   echo $W/rig-$1-$2.toml
 }
 figures() { # figures RUN_DIR → "miss p50 p99 floor_miss floor_p99 stops"
@@ -92,13 +93,15 @@ print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (miss, lat['p50'], lat['p99'], d
 # (64 bytes) at 500 Hz between the two namespaces, blocking and polling; then zenoh's.
 floor=""
 # The floor runs under the machine setting the rig's runs ask for: the config's idle-CPU wake-up
-# latency (/dev/cpu_dma_latency, held while the file is open), or the kernel's own with WAKE=kernel.
-WAKE_SED=""; hold=""
+# latency (/dev/cpu_dma_latency, and at 0 idle pollers where the kernel has no cpuidle driver, as
+# the rig's processes hold it: ftcctl hold-wake-latency), or the kernel's own with WAKE=kernel.
+WAKE_SED=""; hold=""; IDLE_SED=""; idle_flag=""
+if [ "${IDLE_POLL:-0}" = 1 ]; then IDLE_SED='s/^\[realtime\].*/&\nidle_poll = true/'; idle_flag=--idle-poll; fi
 if [ "${WAKE:-}" = kernel ]; then WAKE_SED="/^cpu_wake_latency_us/d"
 else
   us=$(sed -n 's/^cpu_wake_latency_us = \([0-9]*\).*/\1/p' $ROOT/config/paper-sim.toml)
   if [ -n "$us" ]; then
-    python3 -c "import os,struct,time; f=os.open('/dev/cpu_dma_latency', os.O_WRONLY); os.write(f, struct.pack('i', $us)); time.sleep(3600)" & hold=$!
+    $BIN/ftcctl hold-wake-latency $us $idle_flag & hold=$!
   fi
 fi
 for mode in blocking polling; do
@@ -239,7 +242,8 @@ done; done
 preempt=$(sed -n 's/.*(\(.*\)).*/\1/p' /sys/kernel/debug/sched/preempt 2>/dev/null || true)
 if [ -z "$preempt" ]; then preempt=$(dmesg 2>/dev/null | sed -n 's/.*Dynamic Preempt: \([a-z]*\).*/\1/p' | tail -1); fi
 damon=$(cat /sys/kernel/mm/damon/admin/kdamonds/*/state 2>/dev/null | sort | uniq -c | awk '{printf "%s %s ", $1, $2}')
-echo; echo "The machine under each run (kernel preemption: ${preempt:-unknown}; DAMON's kdamonds: ${damon:-none}):"; echo
+cpuidle=$(cat /sys/devices/system/cpu/cpuidle/current_driver 2>/dev/null || echo none)
+echo; echo "The machine under each run (kernel preemption: ${preempt:-unknown}; DAMON's kdamonds: ${damon:-none}; cpuidle driver: $cpuidle; idle pollers: ${IDLE_POLL:-0}):"; echo
 echo "| rate | placement | vCPU steal ms, each CPU |"; echo "|---|---|---|"
 for rate in ${RATES:-500 1000 2000}; do for pl in local $placements; do
   f=$W/steal-$pl-$rate; [ -f $f ] || continue

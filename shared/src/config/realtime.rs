@@ -39,6 +39,12 @@ pub struct RealtimeSection {
     /// so a frame's wake-up does not pay a halted vCPU's exit. Machine-wide; absent: the kernel's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cpu_wake_latency_us: Option<u32>,
+    /// A thread at SCHED_IDLE polls each CPU while the rig runs (one a CPU a host), for a kernel
+    /// without a cpuidle driver, where `cpu_wake_latency_us = 0` changes nothing and idle CPUs
+    /// halt. On this project's VM it halved the local loop's latency and cut the remote one's by
+    /// a third, and the VM stalled more, 3–12 ms at a time (docs/real-time.md): off by default.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_poll: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bridge: Option<RealtimeOverride>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -139,6 +145,7 @@ impl RealtimeSection {
             lock_memory: o.lock_memory.unwrap_or(self.lock_memory),
             require: o.require.unwrap_or(self.require),
             cpu_wake_latency_us: self.cpu_wake_latency_us,
+            idle_poll: self.idle_poll,
         }
     }
 }
@@ -188,12 +195,15 @@ mod tests {
         use crate::config::Role;
         let s = RealtimeSection {
             cpu_wake_latency_us: Some(0),
+            idle_poll: true,
             plant: Some(RealtimeOverride { fifo_priority: Some(60), ..Default::default() }),
             ..RealtimeSection::default()
         };
         for role in [Role::Bridge, Role::Controller, Role::Plant] {
             assert_eq!(s.for_role(role).cpu_wake_latency_us, Some(0));
+            assert!(s.for_role(role).idle_poll, "machine-wide, every process's");
         }
+        assert!(!RealtimeSection::default().for_role(Role::Bridge).idle_poll, "off unless asked");
         assert_eq!(RealtimeSection::default().for_role(Role::Plant).cpu_wake_latency_us, None);
         for name in ["paper-sim.toml", "paper-experiment.toml"] {
             let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config").join(name);
@@ -201,6 +211,7 @@ mod tests {
             let table: toml::Table = toml::from_str(&text).unwrap();
             let section: RealtimeSection = table["realtime"].clone().try_into().unwrap();
             assert_eq!(section.cpu_wake_latency_us, Some(0), "{name}");
+            assert!(!section.idle_poll, "{name}: the VM stalled more with it (docs/real-time.md)");
         }
     }
 }

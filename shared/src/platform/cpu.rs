@@ -1,5 +1,5 @@
 //! The CPU time this process has used since it started (`getrusage`), for the reports' CPU share:
-//! polling waits trade CPU for latency, and the report says how much.
+//! polling waits trade CPU for latency, and the report says how much (idle pollers left out).
 
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
@@ -32,13 +32,14 @@ impl CpuUse {
     }
 }
 
-/// What the process used so far.
+/// What the process used so far, less the idle time its idle pollers took (`idle_poll`).
 pub fn used() -> CpuUse {
     // SAFETY: getrusage fills the zeroed struct it is given.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
     let ok = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } == 0;
     let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
     let (user_s, system_s) = if ok { (secs(ru.ru_utime), secs(ru.ru_stime)) } else { (0.0, 0.0) };
+    let user_s = (user_s - crate::platform::idle_poll::process_pollers_cpu_s()).max(0.0);
     let wall_s = STARTED.get().map_or(0.0, |t| t.elapsed().as_secs_f64());
     let share = if wall_s > 0.0 { (user_s + system_s) / wall_s } else { 0.0 };
     CpuUse { user_s, system_s, wall_s, share }

@@ -3,7 +3,10 @@
 //! CLOCK_MONOTONIC with `clock_nanosleep(TIMER_ABSTIME)`, optionally spinning the last stretch.
 //! Where the OS refuses a setting, the caller is told which and why, once, and decides.
 
+use crate::platform::affinity::set_affinity;
+pub use crate::platform::affinity::{machine_cpus, CPU_SETSIZE};
 use crate::platform::clock::monotonic_ns;
+use crate::platform::idle_poll;
 
 /// One process's resolved scheduling.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -15,10 +18,9 @@ pub struct RealtimeSettings {
     /// The idle CPUs' wake-up latency the process asks the kernel for while it runs (µs,
     /// `/dev/cpu_dma_latency`); `None`: the kernel's own choice.
     pub cpu_wake_latency_us: Option<u32>,
+    /// Idle CPUs polled by the process's own threads (`idle_poll`), whatever the kernel does.
+    pub idle_poll: bool,
 }
-
-/// CPUs a `cpu_set_t` can name (glibc's `CPU_SETSIZE`); `CPU_SET` past it writes out of bounds.
-pub const CPU_SETSIZE: usize = 1024;
 
 /// One setting the OS refused.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -30,26 +32,6 @@ pub struct Refused {
 
 fn last_os_error() -> String {
     std::io::Error::last_os_error().to_string()
-}
-
-/// CPUs this machine has (configured, online or not).
-pub fn machine_cpus() -> usize {
-    // SAFETY: sysconf with a valid name has no preconditions.
-    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
-    usize::try_from(n).unwrap_or(1).clamp(1, CPU_SETSIZE)
-}
-
-/// Pins the calling thread to `cpus` (each < [`CPU_SETSIZE`]; the config checks it).
-fn set_affinity(cpus: impl Iterator<Item = usize>) -> bool {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it for cpu <
-    // CPU_SETSIZE, which the filter guarantees.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for cpu in cpus.filter(|c| *c < CPU_SETSIZE) {
-            libc::CPU_SET(cpu, &mut set);
-        }
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-    }
 }
 
 /// The process's request on `/dev/cpu_dma_latency`: the kernel keeps it while the file is open.
@@ -70,6 +52,19 @@ fn hold_cpu_wake_latency(us: u32) -> Result<(), String> {
         .map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
     file.write_all(&value.to_ne_bytes()).map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
     let _ = CPU_WAKE_LATENCY.set(file);
+    Ok(())
+}
+
+/// The process's idle pollers (`idle_poll`), said once.
+fn start_idle_pollers() -> Result<(), String> {
+    static SAID: std::sync::Once = std::sync::Once::new();
+    let cpus = idle_poll::poll_for_process()?;
+    SAID.call_once(|| {
+        tracing::info!(
+            "idle_poll: a thread at SCHED_IDLE polls each of CPUs {cpus:?} (one a CPU on this host), \
+             taking only their idle time"
+        );
+    });
     Ok(())
 }
 
@@ -104,6 +99,19 @@ pub fn apply(section: &RealtimeSettings) -> Vec<Refused> {
     if let Some(us) = section.cpu_wake_latency_us {
         if let Err(reason) = hold_cpu_wake_latency(us) {
             refused.push(Refused { setting: format!("CPU wake-up latency {us} µs"), reason });
+        }
+        if us == 0 && !section.idle_poll && !idle_poll::kernel_honours_wake_latency() {
+            refused.push(Refused {
+                setting: "CPU wake-up latency 0 µs (idle CPUs polling)".into(),
+                reason: "this kernel has no cpuidle driver, so idle CPUs halt whatever is asked; \
+                         [realtime] idle_poll = true polls them from the rig's processes"
+                    .into(),
+            });
+        }
+    }
+    if section.idle_poll {
+        if let Err(reason) = start_idle_pollers() {
+            refused.push(Refused { setting: "idle_poll".into(), reason });
         }
     }
     if section.fifo_priority > 0 {
@@ -214,7 +222,11 @@ mod tests {
     fn a_wake_up_latency_is_held_by_the_kernel_or_refused_with_the_file_named() {
         use std::io::Read;
         let r = apply(&RealtimeSettings { cpu_wake_latency_us: Some(0), ..RealtimeSettings::default() });
-        if let Some(refusal) = r.first() {
+        // Without a cpuidle driver the request is moot, and said so, naming the way out.
+        let moot =
+            r.iter().filter(|x| x.reason.contains("no cpuidle driver") && x.reason.contains("idle_poll"));
+        assert_eq!(moot.count(), usize::from(!idle_poll::kernel_honours_wake_latency()), "{r:?}");
+        if let Some(refusal) = r.iter().find(|x| !x.reason.contains("no cpuidle driver")) {
             // Not root: refused, naming the setting and the file.
             assert!(
                 refusal.setting.contains("wake-up latency") && refusal.reason.contains("cpu_dma_latency")
@@ -227,6 +239,34 @@ mod tests {
         let mut value = [0u8; 4];
         std::fs::File::open("/dev/cpu_dma_latency").unwrap().read_exact(&mut value).unwrap();
         assert_eq!(i32::from_ne_bytes(value), 0);
+    }
+
+    #[test]
+    fn idle_poll_starts_one_poller_a_cpu_at_sched_idle_for_the_process() {
+        let r = apply(&RealtimeSettings { idle_poll: true, ..RealtimeSettings::default() });
+        assert!(r.is_empty(), "{r:?}");
+        assert!(apply(&RealtimeSettings { idle_poll: true, ..RealtimeSettings::default() }).is_empty());
+        let pollers = || {
+            let mut found = Vec::new();
+            for task in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+                let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+                if let Some(cpu) = comm.trim().strip_prefix("ftc-idle-") {
+                    let tid: i32 = task.file_name().to_string_lossy().parse().unwrap();
+                    // SAFETY: sched_getscheduler on a thread of this process.
+                    found.push((cpu.parse::<usize>().unwrap(), unsafe { libc::sched_getscheduler(tid) }));
+                }
+            }
+            found.sort_unstable();
+            found
+        };
+        let expected: Vec<(usize, i32)> = (0..machine_cpus()).map(|c| (c, libc::SCHED_IDLE)).collect();
+        // Each names itself and takes SCHED_IDLE as it starts.
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while pollers() != expected && std::time::Instant::now() < until {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        let pollers = pollers();
+        assert_eq!(pollers, expected, "one a CPU, once a process, each at SCHED_IDLE");
     }
 
     #[test]
