@@ -1,7 +1,7 @@
 //! Idle CPUs that poll instead of halting (`[realtime] idle_poll`), for a kernel that cannot be
 //! asked for it. The PM QoS request `cpu_wake_latency_us = 0` puts on `/dev/cpu_dma_latency` is
 //! honoured by the cpuidle driver; with none (`/sys/devices/system/cpu/cpuidle/current_driver`
-//! reads `none`, as on this project's VM since its reboot of 2026-12-23) it changes nothing, an
+//! reads `none`, as on the VM booted 2026-12-23 that stops 48–51 ran on) it changes nothing, an
 //! idle vCPU halts, and each frame pays a halted vCPU's wake-up (docs/real-time.md). So a thread
 //! per CPU at SCHED_IDLE spins there: it runs only when nothing else wants the CPU, and whatever
 //! wakes takes the CPU from it at once, on a vCPU that is running — the kernel's own poll state
