@@ -56,19 +56,23 @@ impl IdlePollers {
     /// in `dir` before it spins. A CPU it cannot be pinned to (offline, outside the process's
     /// cpuset) gets none.
     pub fn start(dir: &Path, cpus: &[usize], name: &str) -> std::io::Result<Self> {
-        let stop = Arc::new(AtomicBool::new(false));
-        let polling = Arc::new(AtomicUsize::new(0));
-        let mut threads = Vec::with_capacity(cpus.len());
+        // Built as it goes: a spawn that fails drops it, which stops the pollers spawned before.
+        let mut pollers = IdlePollers {
+            cpus: cpus.to_vec(),
+            stop: Arc::new(AtomicBool::new(false)),
+            polling: Arc::new(AtomicUsize::new(0)),
+            threads: Vec::with_capacity(cpus.len()),
+        };
         for &cpu in cpus {
             let lock = dir.join(format!("ftc-idle-poll-cpu{cpu}.lock"));
-            let (stop, polling) = (Arc::clone(&stop), Arc::clone(&polling));
+            let (stop, polling) = (Arc::clone(&pollers.stop), Arc::clone(&pollers.polling));
             let thread = std::thread::Builder::new()
                 .name(format!("{name}-{cpu}"))
                 .stack_size(STACK)
                 .spawn(move || poll_cpu(cpu, &lock, &stop, &polling))?;
-            threads.push(thread);
+            pollers.threads.push(thread);
         }
-        Ok(IdlePollers { cpus: cpus.to_vec(), stop, polling, threads })
+        Ok(pollers)
     }
 
     pub fn cpus(&self) -> &[usize] {
@@ -87,8 +91,8 @@ impl IdlePollers {
         for thread in &self.threads {
             let mut clock: libc::clockid_t = 0;
             let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-            // SAFETY: the thread is alive until joined (in drop, which needs `&mut self`); the
-            // clock id and timespec are filled by the calls.
+            // SAFETY: a thread's pthread_t stays valid until it is joined (in drop, which needs
+            // `&mut self`), ended or not; the clock id and timespec are filled by the calls.
             let ok = unsafe {
                 libc::pthread_getcpuclockid(thread.as_pthread_t(), &mut clock) == 0
                     && libc::clock_gettime(clock, &mut ts) == 0
@@ -123,8 +127,15 @@ fn poll_cpu(cpu: usize, lock: &Path, stop: &AtomicBool, polling: &AtomicUsize) {
     if !make_idle() || !set_affinity(std::iter::once(cpu)) {
         return;
     }
-    // A lock that cannot be made (a read-only folder): the poller spins all the same.
-    let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(lock).ok();
+    // Another user's lock is opened to read (flock needs no more); a lock that can be neither
+    // made nor opened (a read-only folder): the poller spins all the same.
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(lock)
+        .or_else(|_| std::fs::File::open(lock))
+        .ok();
     if let Some(file) = &file {
         // SAFETY: flock on a file descriptor this thread's `file` keeps open.
         while unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
