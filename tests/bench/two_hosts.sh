@@ -93,8 +93,8 @@ print('%.2e | %.0f | %.0f | %.2e | %.0f | %d' % (miss, lat['p50'], lat['p99'], d
 # (64 bytes) at 500 Hz between the two namespaces, blocking and polling; then zenoh's.
 floor=""
 # The floor runs under the machine setting the rig's runs ask for: the config's idle-CPU wake-up
-# latency (/dev/cpu_dma_latency, and at 0 idle pollers where the kernel has no cpuidle driver, as
-# the rig's processes hold it: ftcctl hold-wake-latency), or the kernel's own with WAKE=kernel.
+# latency (/dev/cpu_dma_latency; with IDLE_POLL=1 the rig's idle pollers too), held as the rig's
+# processes hold it (ftcctl hold-wake-latency), or the kernel's own with WAKE=kernel.
 WAKE_SED=""; hold=""; IDLE_SED=""; idle_flag=""
 if [ "${IDLE_POLL:-0}" = 1 ]; then IDLE_SED='s/^\[realtime\].*/&\nidle_poll = true/'; idle_flag=--idle-poll; fi
 if [ "${WAKE:-}" = kernel ]; then WAKE_SED="/^cpu_wake_latency_us/d"

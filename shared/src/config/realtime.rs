@@ -41,8 +41,8 @@ pub struct RealtimeSection {
     pub cpu_wake_latency_us: Option<u32>,
     /// A thread at SCHED_IDLE polls each CPU while the rig runs (one a CPU a host), for a kernel
     /// without a cpuidle driver, where `cpu_wake_latency_us = 0` changes nothing and idle CPUs
-    /// halt. On this project's VM it halved the local loop's latency and cut the remote one's by
-    /// a third, and the VM stalled more, 3–12 ms at a time (docs/real-time.md): off by default.
+    /// halt. On this project's VM it halved the local loop's latency and took 5–10 µs off the
+    /// remote one's, and the VM stalled more, 3–12 ms at a time (docs/real-time.md): off by default.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub idle_poll: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]

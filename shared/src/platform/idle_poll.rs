@@ -160,7 +160,8 @@ pub fn process_pollers_cpu_s() -> f64 {
 }
 
 /// The process's pollers, once, on every CPU of the machine (the request they stand in for is
-/// machine-wide); the CPUs they run on. They stay for the process's life, as the request does.
+/// machine-wide), said when they start; the CPUs they run on. They stay for the process's life,
+/// as the request does.
 pub fn poll_for_process() -> Result<&'static [usize], String> {
     if let Some(p) = POLLERS.get() {
         return Ok(p.cpus());
@@ -168,16 +169,19 @@ pub fn poll_for_process() -> Result<&'static [usize], String> {
     let cpus: Vec<usize> = (0..machine_cpus()).collect();
     let pollers =
         IdlePollers::start(&lock_dir(), &cpus, "ftc-idle").map_err(|e| format!("idle pollers: {e}"))?;
-    let pollers = POLLERS.get_or_init(|| pollers);
-    Ok(pollers.cpus())
+    if POLLERS.set(pollers).is_ok() {
+        tracing::info!(
+            "idle_poll: a thread at SCHED_IDLE polls each of CPUs {cpus:?} (one a CPU on this host), \
+             taking only their idle time"
+        );
+    } // else another thread's came first, and this call's are dropped (stopped)
+    Ok(POLLERS.get().map_or(&[], IdlePollers::cpus))
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
+pub(crate) mod test_support {
     /// The calling process's threads named `name`: (policy, state, CPU time in ticks).
-    fn threads_named(name: &str) -> Vec<(i32, char, u64)> {
+    pub(crate) fn threads_named(name: &str) -> Vec<(i32, char, u64)> {
         let mut found = Vec::new();
         for task in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
             let dir = task.path();
@@ -197,6 +201,12 @@ mod tests {
         }
         found
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_support::threads_named;
+    use super::*;
 
     fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
         let until = std::time::Instant::now() + Duration::from_secs(5);

@@ -55,19 +55,6 @@ fn hold_cpu_wake_latency(us: u32) -> Result<(), String> {
     Ok(())
 }
 
-/// The process's idle pollers (`idle_poll`), said once.
-fn start_idle_pollers() -> Result<(), String> {
-    static SAID: std::sync::Once = std::sync::Once::new();
-    let cpus = idle_poll::poll_for_process()?;
-    SAID.call_once(|| {
-        tracing::info!(
-            "idle_poll: a thread at SCHED_IDLE polls each of CPUs {cpus:?} (one a CPU on this host), \
-             taking only their idle time"
-        );
-    });
-    Ok(())
-}
-
 /// Applies the settings to the calling thread (and process, for `mlockall`); returns what the OS
 /// refused. Timer slack is always set to 1 ns: the default 50 µs makes every wake-up late. A CPU
 /// the machine lacks is a refusal of its own (the others are still used).
@@ -110,7 +97,7 @@ pub fn apply(section: &RealtimeSettings) -> Vec<Refused> {
         }
     }
     if section.idle_poll {
-        if let Err(reason) = start_idle_pollers() {
+        if let Err(reason) = idle_poll::poll_for_process() {
             refused.push(Refused { setting: "idle_poll".into(), reason });
         }
     }
@@ -243,30 +230,24 @@ mod tests {
 
     #[test]
     fn idle_poll_starts_one_poller_a_cpu_at_sched_idle_for_the_process() {
+        use crate::platform::idle_poll::test_support::threads_named;
         let r = apply(&RealtimeSettings { idle_poll: true, ..RealtimeSettings::default() });
         assert!(r.is_empty(), "{r:?}");
         assert!(apply(&RealtimeSettings { idle_poll: true, ..RealtimeSettings::default() }).is_empty());
-        let pollers = || {
-            let mut found = Vec::new();
-            for task in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
-                let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
-                if let Some(cpu) = comm.trim().strip_prefix("ftc-idle-") {
-                    let tid: i32 = task.file_name().to_string_lossy().parse().unwrap();
-                    // SAFETY: sched_getscheduler on a thread of this process.
-                    found.push((cpu.parse::<usize>().unwrap(), unsafe { libc::sched_getscheduler(tid) }));
-                }
-            }
-            found.sort_unstable();
-            found
+        // Each poller's scheduling, CPU by CPU.
+        let pollers = || -> Vec<Vec<i32>> {
+            (0..machine_cpus() + 1)
+                .map(|c| threads_named(&format!("ftc-idle-{c}")).iter().map(|t| t.0).collect())
+                .collect()
         };
-        let expected: Vec<(usize, i32)> = (0..machine_cpus()).map(|c| (c, libc::SCHED_IDLE)).collect();
-        // Each names itself and takes SCHED_IDLE as it starts.
+        let mut expected = vec![vec![libc::SCHED_IDLE]; machine_cpus()];
+        expected.push(Vec::new()); // none past the machine's CPUs
+                                   // Each names itself and takes SCHED_IDLE as it starts.
         let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
         while pollers() != expected && std::time::Instant::now() < until {
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
-        let pollers = pollers();
-        assert_eq!(pollers, expected, "one a CPU, once a process, each at SCHED_IDLE");
+        assert_eq!(pollers(), expected, "one a CPU, once a process, each at SCHED_IDLE");
     }
 
     #[test]
