@@ -237,22 +237,30 @@ for rate in ${RATES:-500 1000 2000}; do for pl in $placements; do
   sed -n '/^| hop | host/,/^The hops/p' $W/$pl-$rate/report.md || true
 done; done
 
-# The machine under each run: what the hypervisor took from each vCPU (steal), the kernel's
-# preemption model and DAMON's memory scanner (kdamond), which that model does not preempt.
+# The machine under each run: what the hypervisor took from each vCPU (steal), the stalls the
+# bridge saw (it woke a period or more late, or the plant's state at a tick was stale: deadline.json
+# → stalls) beside the run's late cycles, the kernel's preemption model and DAMON's memory scanner
+# (kdamond), which that model does not preempt.
 preempt=$(sed -n 's/.*(\(.*\)).*/\1/p' /sys/kernel/debug/sched/preempt 2>/dev/null || true)
 if [ -z "$preempt" ]; then preempt=$(dmesg 2>/dev/null | sed -n 's/.*Dynamic Preempt: \([a-z]*\).*/\1/p' | tail -1); fi
 damon=$(cat /sys/kernel/mm/damon/admin/kdamonds/*/state 2>/dev/null | sort | uniq -c | awk '{printf "%s %s ", $1, $2}')
 cpuidle=$(cat /sys/devices/system/cpu/cpuidle/current_driver 2>/dev/null || echo none)
 echo; echo "The machine under each run (kernel preemption: ${preempt:-unknown}; DAMON's kdamonds: ${damon:-none}; cpuidle driver: $cpuidle; idle pollers: ${IDLE_POLL:-0}):"; echo
-echo "| rate | placement | vCPU steal ms, each CPU |"; echo "|---|---|---|"
+echo "| rate | placement | vCPU steal ms, each CPU | stalls the bridge saw (longest ms) | cycles in a stall's settling | late or missed cycles |"
+echo "|---|---|---|---|---|---|"
 for rate in ${RATES:-500 1000 2000}; do for pl in local $placements; do
   f=$W/steal-$pl-$rate; [ -f $f ] || continue
-  python3 - $f $rate $pl <<'PY'
-import sys
+  python3 - $f $rate $pl $W/$pl-$rate/deadline.json <<'PY'
+import json, sys
 rows = dict(l.split(" ", 1) for l in open(sys.argv[1]).read().splitlines() if " " in l)
 parse = lambda r: {k: int(v) for k, v in (x.split("=") for x in r.split())}
 b, a = parse(rows.get("before", "")), parse(rows.get("after", ""))
-print("| %s Hz | %s | %s |" % (sys.argv[2], sys.argv[3], " / ".join("%d" % (a[c] - b[c]) for c in sorted(b) if c in a)))
+try: d = json.load(open(sys.argv[4]))
+except (OSError, ValueError): d = {}
+s = d.get("stalls", {})
+stalls = "%d (%.1f)" % (s["count"], s["longest_ms"]) if s else "–"
+print("| %s Hz | %s | %s | %s | %s | %s |" % (sys.argv[2], sys.argv[3], " / ".join("%d" % (a[c] - b[c]) for c in sorted(b) if c in a),
+      stalls, s.get("cycles_affected", "–"), d["late"] + d["missed"] if d else "–"))
 PY
 done; done
 if [ -n "$TRACE_WAS" ]; then
