@@ -6,8 +6,8 @@
 # a release build (cargo build --release --workspace). Prints Markdown tables: the rig's, the
 # network's floor, what the link adds against it, the tracking remote against local and against
 # the remote run's lockstep twin, each rate's remote cycle hop by hop (report.json → link), the
-# machine under each run (each vCPU's steal time, the kernel's preemption model, DAMON), the
-# remote requests'.
+# machine under each run (each vCPU's steal time, the stalls the bridge saw beside the run's late
+# cycles, the kernel's preemption model, DAMON), the remote requests'.
 #   usage: tests/bench/two_hosts.sh [SECONDS per run, default 10] [netem args, e.g. "delay 1ms loss 1%"]
 #   environment: RATES (default "500 1000 2000"), FTC_BIN (default target/release), GW_PRIO (the
 #   gateways' SCHED_FIFO priority, default 75), GW_ARGS (more gateway flags: --batched, --cpus 1, --torque-thread,
