@@ -56,6 +56,11 @@ pub struct UpArgs {
     /// run here as usual.
     #[arg(long)]
     pub remote_controller: bool,
+    /// With `--remote-controller`: give up when no controller has answered after this many
+    /// seconds (exit status 1, the plant stopped), for scripts that must not hang on a host that
+    /// never comes; default: wait until one answers or a signal comes, saying so every 10 s.
+    #[arg(long, value_name = "S", requires = "remote_controller")]
+    pub wait_controller_s: Option<u32>,
 }
 
 /// What `up` does when a child dies.
@@ -205,7 +210,7 @@ impl<'a> Rig<'a> {
     }
 
     /// `--remote-controller`: waits until a controller answers on the rig's control channel
-    /// (through the gateways), in this rig's mode.
+    /// (through the gateways), in this rig's mode, or `--wait-controller-s` has passed.
     fn wait_for_remote_controller(&self, stop: &StopFlag) -> Result<(), Failure> {
         use ftc_shared::ipc::control::{self as control_channel, request, ControlRequest};
         let name = &self.cfg.file().rig.name;
@@ -238,6 +243,14 @@ impl<'a> Rig<'a> {
                      and controller-svc --config …)"
                 );
                 said = Some(Instant::now());
+            }
+            if let Some(s) =
+                self.args.wait_controller_s.filter(|s| start.elapsed() >= Duration::from_secs(u64::from(*s)))
+            {
+                return Err(runtime(format!(
+                    "no controller of rig {name} answered within {s} s (--wait-controller-s): is the other host's \
+                     gateway connected (ftcctl gateway --rig {name} --connect …) and its controller-svc up?"
+                )));
             }
             std::thread::sleep(Duration::from_millis(200));
         }

@@ -273,3 +273,35 @@ fn up_writes_the_partial_run_when_its_bridge_dies_and_the_recording_ends_with_th
         serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
     assert_eq!(report["drive_watchdog_trips"], 1, "{report}");
 }
+
+/// `ftcctl up --remote-controller` with no controller on any host (a peer that never comes):
+/// after `--wait-controller-s` it gives up with exit status 1, naming what to start on the other
+/// host, and its plant is stopped, not left running.
+#[test]
+fn up_gives_up_on_a_remote_controller_that_never_answers_and_stops_its_plant() {
+    let _slot = ftc_tests::realtime_slot();
+    let rig = "test-remote-never";
+    let dir = scratch("remote-never");
+    let cfg = ftc_tests::realtime_config(&dir, &[]);
+    let out = dir.join("run");
+    let o = Command::new(bin("ftcctl"))
+        .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--quiet"])
+        .args([
+            "--rig",
+            rig,
+            "--out",
+            out.to_str().unwrap(),
+            "--remote-controller",
+            "--wait-controller-s",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("waiting for a controller of rig test-remote-never"), "{stderr}");
+    assert!(stderr.contains("no controller of rig test-remote-never answered within 2 s"), "{stderr}");
+    let pattern = format!("plant-sim --config {}", out.join("config.toml").display());
+    let left = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
+    assert!(left.stdout.is_empty(), "no plant left: {}", String::from_utf8_lossy(&left.stdout));
+}
