@@ -284,19 +284,22 @@ fn up_gives_up_on_a_remote_controller_that_never_answers_and_stops_its_plant() {
     let dir = scratch("remote-never");
     let cfg = ftc_tests::realtime_config(&dir, &[]);
     let out = dir.join("run");
-    let o = Command::new(bin("ftcctl"))
+    let wait = ["--remote-controller", "--wait-controller-s", "2"];
+    let mut up = Command::new(bin("ftcctl"))
         .args(["up", "--config", cfg.to_str().unwrap(), "--mode", "realtime", "--quiet"])
-        .args([
-            "--rig",
-            rig,
-            "--out",
-            out.to_str().unwrap(),
-            "--remote-controller",
-            "--wait-controller-s",
-            "2",
-        ])
-        .output()
+        .args(["--rig", rig, "--out", out.to_str().unwrap()])
+        .args(wait)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    // One that waited for ever would hang the suite: past a minute it is killed, and fails.
+    let until = Instant::now() + Duration::from_secs(60);
+    while up.try_wait().unwrap().is_none() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let _ = up.kill();
+    let o = up.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("waiting for a controller of rig test-remote-never"), "{stderr}");
