@@ -241,8 +241,8 @@ mod tests {
                 .collect()
         };
         let mut expected = vec![vec![libc::SCHED_IDLE]; machine_cpus()];
-        expected.push(Vec::new()); // none past the machine's CPUs
-                                   // Each names itself and takes SCHED_IDLE as it starts.
+        // None past the machine's CPUs; each names itself and takes SCHED_IDLE as it starts.
+        expected.push(Vec::new());
         let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
         while pollers() != expected && std::time::Instant::now() < until {
             std::thread::sleep(std::time::Duration::from_millis(10));
